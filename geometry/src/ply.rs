@@ -1,0 +1,429 @@
+//! PLY (Stanford polygon format) for triangle meshes and point clouds.
+//!
+//! Writes `binary_little_endian` (the default: compact and exact) or `ascii`, with vertex
+//! positions as `double` so world coordinates keep full precision, optional `nx ny nz` normals
+//! (`float`) and `red green blue` colours (`uchar`), and triangle faces as
+//! `list uchar int vertex_indices`. Reads ASCII and binary little-endian files with any scalar
+//! property types, ignores properties and elements it does not know, and fan-triangulates
+//! polygons.
+
+use std::io::{self, BufRead, BufReader, Read};
+use std::path::Path;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PlyFormat {
+    Ascii,
+    BinaryLittleEndian,
+}
+
+/// Vertices with optional per-vertex normals and colours, and triangles (empty for a cloud).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PlyData {
+    pub vertices: Vec<[f64; 3]>,
+    pub normals: Option<Vec<[f32; 3]>>,
+    pub colors: Option<Vec<[u8; 3]>>,
+    pub faces: Vec<[u32; 3]>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Scalar {
+    I8,
+    U8,
+    I16,
+    U16,
+    I32,
+    U32,
+    F32,
+    F64,
+}
+
+impl Scalar {
+    fn parse(s: &str) -> Option<Scalar> {
+        Some(match s {
+            "char" | "int8" => Scalar::I8,
+            "uchar" | "uint8" => Scalar::U8,
+            "short" | "int16" => Scalar::I16,
+            "ushort" | "uint16" => Scalar::U16,
+            "int" | "int32" => Scalar::I32,
+            "uint" | "uint32" => Scalar::U32,
+            "float" | "float32" => Scalar::F32,
+            "double" | "float64" => Scalar::F64,
+            _ => return None,
+        })
+    }
+
+    fn read_binary(self, r: &mut impl Read) -> io::Result<f64> {
+        let mut b = [0u8; 8];
+        Ok(match self {
+            Scalar::I8 => {
+                r.read_exact(&mut b[..1])?;
+                b[0] as i8 as f64
+            }
+            Scalar::U8 => {
+                r.read_exact(&mut b[..1])?;
+                b[0] as f64
+            }
+            Scalar::I16 => {
+                r.read_exact(&mut b[..2])?;
+                i16::from_le_bytes([b[0], b[1]]) as f64
+            }
+            Scalar::U16 => {
+                r.read_exact(&mut b[..2])?;
+                u16::from_le_bytes([b[0], b[1]]) as f64
+            }
+            Scalar::I32 => {
+                r.read_exact(&mut b[..4])?;
+                i32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64
+            }
+            Scalar::U32 => {
+                r.read_exact(&mut b[..4])?;
+                u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64
+            }
+            Scalar::F32 => {
+                r.read_exact(&mut b[..4])?;
+                f32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64
+            }
+            Scalar::F64 => {
+                r.read_exact(&mut b)?;
+                f64::from_le_bytes(b)
+            }
+        })
+    }
+}
+
+#[derive(Debug, Clone)]
+enum Property {
+    Scalar {
+        name: String,
+        ty: Scalar,
+    },
+    List {
+        name: String,
+        count: Scalar,
+        item: Scalar,
+    },
+}
+
+#[derive(Debug, Clone)]
+struct Element {
+    name: String,
+    count: usize,
+    properties: Vec<Property>,
+}
+
+fn bad(path: &Path, msg: impl std::fmt::Display) -> io::Error {
+    io::Error::new(
+        io::ErrorKind::InvalidData,
+        format!("{}: {msg}", path.display()),
+    )
+}
+
+impl PlyData {
+    pub fn read(path: &Path) -> io::Result<PlyData> {
+        let file = std::fs::File::open(path)
+            .map_err(|e| io::Error::new(e.kind(), format!("{}: {e}", path.display())))?;
+        let mut r = BufReader::new(file);
+        let mut line = String::new();
+        r.read_line(&mut line)?;
+        if line.trim_end() != "ply" {
+            return Err(bad(path, "not a PLY file (first line is not \"ply\")"));
+        }
+        let mut format = None;
+        let mut elements: Vec<Element> = Vec::new();
+        loop {
+            line.clear();
+            if r.read_line(&mut line)? == 0 {
+                return Err(bad(path, "header has no end_header"));
+            }
+            let t: Vec<&str> = line.split_whitespace().collect();
+            match t.as_slice() {
+                ["format", "ascii", _] => format = Some(PlyFormat::Ascii),
+                ["format", "binary_little_endian", _] => {
+                    format = Some(PlyFormat::BinaryLittleEndian)
+                }
+                ["format", f, _] => {
+                    return Err(bad(
+                        path,
+                        format!(
+                            "PLY format {f} is not supported (use ascii or binary_little_endian)"
+                        ),
+                    ));
+                }
+                ["comment", ..] | ["obj_info", ..] | [] => {}
+                ["element", name, count] => elements.push(Element {
+                    name: name.to_string(),
+                    count: count
+                        .parse()
+                        .map_err(|_| bad(path, format!("bad element count {count}")))?,
+                    properties: vec![],
+                }),
+                ["property", "list", count, item, name] => {
+                    let el = elements
+                        .last_mut()
+                        .ok_or_else(|| bad(path, "property before element"))?;
+                    el.properties.push(Property::List {
+                        name: name.to_string(),
+                        count: Scalar::parse(count)
+                            .ok_or_else(|| bad(path, format!("unknown type {count}")))?,
+                        item: Scalar::parse(item)
+                            .ok_or_else(|| bad(path, format!("unknown type {item}")))?,
+                    });
+                }
+                ["property", ty, name] => {
+                    let el = elements
+                        .last_mut()
+                        .ok_or_else(|| bad(path, "property before element"))?;
+                    el.properties.push(Property::Scalar {
+                        name: name.to_string(),
+                        ty: Scalar::parse(ty)
+                            .ok_or_else(|| bad(path, format!("unknown type {ty}")))?,
+                    });
+                }
+                ["end_header"] => break,
+                _ => {
+                    return Err(bad(
+                        path,
+                        format!("unexpected header line {:?}", line.trim_end()),
+                    ));
+                }
+            }
+        }
+        let format = format.ok_or_else(|| bad(path, "header has no format line"))?;
+
+        let mut out = PlyData::default();
+        let mut ascii_tokens: Vec<String> = Vec::new();
+        let mut ascii_pos = 0usize;
+        if format == PlyFormat::Ascii {
+            let mut rest = String::new();
+            r.read_to_string(&mut rest)?;
+            ascii_tokens = rest.split_whitespace().map(str::to_string).collect();
+        }
+        let mut next = |ty: Scalar, r: &mut BufReader<std::fs::File>| -> io::Result<f64> {
+            match format {
+                PlyFormat::BinaryLittleEndian => ty.read_binary(r),
+                PlyFormat::Ascii => {
+                    let tok = ascii_tokens
+                        .get(ascii_pos)
+                        .ok_or_else(|| bad(path, "file ends before its data"))?;
+                    ascii_pos += 1;
+                    tok.parse::<f64>()
+                        .map_err(|_| bad(path, format!("cannot parse number {tok:?}")))
+                }
+            }
+        };
+
+        for el in &elements {
+            let is_vertex = el.name == "vertex";
+            let is_face = el.name == "face";
+            let names: Vec<&str> = el
+                .properties
+                .iter()
+                .map(|p| match p {
+                    Property::Scalar { name, .. } | Property::List { name, .. } => name.as_str(),
+                })
+                .collect();
+            let has = |n: &str| names.contains(&n);
+            if is_vertex {
+                if !(has("x") && has("y") && has("z")) {
+                    return Err(bad(path, "vertex element lacks x, y, z"));
+                }
+                if has("nx") && has("ny") && has("nz") {
+                    out.normals = Some(Vec::with_capacity(el.count));
+                }
+                if has("red") && has("green") && has("blue") {
+                    out.colors = Some(Vec::with_capacity(el.count));
+                }
+                out.vertices.reserve(el.count);
+            }
+            let mut values = vec![0.0f64; el.properties.len()];
+            let mut list: Vec<f64> = Vec::new();
+            for _ in 0..el.count {
+                for (k, p) in el.properties.iter().enumerate() {
+                    match p {
+                        Property::Scalar { ty, .. } => values[k] = next(*ty, &mut r)?,
+                        Property::List { name, count, item } => {
+                            let n = next(*count, &mut r)? as usize;
+                            list.clear();
+                            for _ in 0..n {
+                                list.push(next(*item, &mut r)?);
+                            }
+                            if is_face && (name == "vertex_indices" || name == "vertex_index") {
+                                if n < 3 {
+                                    return Err(bad(path, "face with fewer than 3 vertices"));
+                                }
+                                for i in 1..n - 1 {
+                                    out.faces.push([
+                                        list[0] as u32,
+                                        list[i] as u32,
+                                        list[i + 1] as u32,
+                                    ]);
+                                }
+                            }
+                        }
+                    }
+                }
+                if is_vertex {
+                    let get = |n: &str| values[names.iter().position(|x| *x == n).unwrap()];
+                    out.vertices.push([get("x"), get("y"), get("z")]);
+                    if let Some(nv) = out.normals.as_mut() {
+                        nv.push([get("nx") as f32, get("ny") as f32, get("nz") as f32]);
+                    }
+                    if let Some(cv) = out.colors.as_mut() {
+                        cv.push([get("red") as u8, get("green") as u8, get("blue") as u8]);
+                    }
+                }
+            }
+        }
+        let nv = out.vertices.len() as u32;
+        if let Some(f) = out.faces.iter().find(|f| f.iter().any(|&i| i >= nv)) {
+            return Err(bad(
+                path,
+                format!("face {f:?} refers to a vertex past the {nv} vertices"),
+            ));
+        }
+        Ok(out)
+    }
+
+    /// Serialises to PLY bytes.
+    pub fn to_bytes(&self, format: PlyFormat) -> Vec<u8> {
+        let mut h = String::from("ply\n");
+        h.push_str(match format {
+            PlyFormat::Ascii => "format ascii 1.0\n",
+            PlyFormat::BinaryLittleEndian => "format binary_little_endian 1.0\n",
+        });
+        h.push_str(&format!("element vertex {}\n", self.vertices.len()));
+        h.push_str("property double x\nproperty double y\nproperty double z\n");
+        if self.normals.is_some() {
+            h.push_str("property float nx\nproperty float ny\nproperty float nz\n");
+        }
+        if self.colors.is_some() {
+            h.push_str("property uchar red\nproperty uchar green\nproperty uchar blue\n");
+        }
+        if !self.faces.is_empty() {
+            h.push_str(&format!("element face {}\n", self.faces.len()));
+            h.push_str("property list uchar int vertex_indices\n");
+        }
+        h.push_str("end_header\n");
+        let mut b = h.into_bytes();
+        match format {
+            PlyFormat::BinaryLittleEndian => {
+                for (i, v) in self.vertices.iter().enumerate() {
+                    for c in v {
+                        b.extend(c.to_le_bytes());
+                    }
+                    if let Some(n) = &self.normals {
+                        for c in n[i] {
+                            b.extend(c.to_le_bytes());
+                        }
+                    }
+                    if let Some(c) = &self.colors {
+                        b.extend(c[i]);
+                    }
+                }
+                for f in &self.faces {
+                    b.push(3);
+                    for i in f {
+                        b.extend((*i as i32).to_le_bytes());
+                    }
+                }
+            }
+            PlyFormat::Ascii => {
+                let mut s = String::new();
+                for (i, v) in self.vertices.iter().enumerate() {
+                    s.push_str(&format!("{:?} {:?} {:?}", v[0], v[1], v[2]));
+                    if let Some(n) = &self.normals {
+                        s.push_str(&format!(" {:?} {:?} {:?}", n[i][0], n[i][1], n[i][2]));
+                    }
+                    if let Some(c) = &self.colors {
+                        s.push_str(&format!(" {} {} {}", c[i][0], c[i][1], c[i][2]));
+                    }
+                    s.push('\n');
+                }
+                for f in &self.faces {
+                    s.push_str(&format!("3 {} {} {}\n", f[0], f[1], f[2]));
+                }
+                b.extend(s.into_bytes());
+            }
+        }
+        b
+    }
+
+    /// Writes atomically (temporary name, then rename).
+    pub fn write(&self, path: &Path, format: PlyFormat) -> io::Result<()> {
+        crate::colmap::write_atomic(path, &self.to_bytes(format))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn mesh() -> PlyData {
+        PlyData {
+            vertices: vec![
+                [0.0, 0.0, 0.0],
+                [1.0 / 3.0, 0.0, 1e-9],
+                [0.0, 123456.789, -2.0],
+                [1.0, 1.0, 1.0],
+            ],
+            normals: Some(vec![[0.0, 0.0, 1.0]; 4]),
+            colors: Some(vec![[1, 2, 3], [255, 0, 0], [0, 255, 0], [9, 9, 9]]),
+            faces: vec![[0, 1, 2], [1, 3, 2]],
+        }
+    }
+
+    #[test]
+    fn round_trip_both_formats() {
+        for (fmt, name) in [
+            (PlyFormat::BinaryLittleEndian, "bin"),
+            (PlyFormat::Ascii, "ascii"),
+        ] {
+            let p = std::env::temp_dir()
+                .join(format!("geometry-ply-{name}-{}.ply", std::process::id()));
+            let m = mesh();
+            m.write(&p, fmt).unwrap();
+            assert_eq!(PlyData::read(&p).unwrap(), m, "{name}");
+            let cloud = PlyData {
+                faces: vec![],
+                normals: None,
+                colors: None,
+                ..mesh()
+            };
+            cloud.write(&p, fmt).unwrap();
+            assert_eq!(PlyData::read(&p).unwrap(), cloud, "{name} cloud");
+        }
+    }
+
+    #[test]
+    fn reads_float_vertices_quads_and_unknown_properties() {
+        let p = std::env::temp_dir().join(format!("geometry-ply-quad-{}.ply", std::process::id()));
+        std::fs::write(
+            &p,
+            "ply\nformat ascii 1.0\ncomment made by hand\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\nproperty float intensity\nelement face 1\nproperty list uchar uint vertex_index\nend_header\n0 0 0 9\n1 0 0 9\n1 1 0 9\n0 1 0 9\n4 0 1 2 3\n",
+        )
+        .unwrap();
+        let m = PlyData::read(&p).unwrap();
+        assert_eq!(m.vertices.len(), 4);
+        assert_eq!(m.faces, vec![[0, 1, 2], [0, 2, 3]]);
+        assert!(m.normals.is_none() && m.colors.is_none());
+    }
+
+    #[test]
+    fn rejects_big_endian_and_bad_indices() {
+        let p = std::env::temp_dir().join(format!("geometry-ply-be-{}.ply", std::process::id()));
+        std::fs::write(&p, "ply\nformat binary_big_endian 1.0\nend_header\n").unwrap();
+        assert!(
+            PlyData::read(&p)
+                .unwrap_err()
+                .to_string()
+                .contains("not supported")
+        );
+        std::fs::write(&p, "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n3 0 1 2\n").unwrap();
+        assert!(
+            PlyData::read(&p)
+                .unwrap_err()
+                .to_string()
+                .contains("past the 1 vertices")
+        );
+    }
+}
