@@ -1,0 +1,130 @@
+//! Image textures and layered albedo.
+//!
+//! A texture stores 8-bit sRGB texels, as the photographs the paper used do, and is sampled in
+//! linear light. Texel (i, j) (column i, row j from the top of the image) covers
+//! `u in [i/w, (i+1)/w)`, `v in [1 - (j+1)/h, 1 - j/h)`: v points up the image, as in Blender
+//! and OpenGL. Bilinear sampling interpolates between texel centres.
+
+use crate::srgb_to_linear;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TextureFilter {
+    /// The texel that contains the sample point: full texture resolution, no smoothing.
+    Nearest,
+    /// Bilinear interpolation between the four nearest texel centres.
+    Bilinear,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TextureWrap {
+    /// Tile the texture: `u` and `v` are taken modulo 1.
+    Repeat,
+    /// Clamp to the edge texels.
+    Clamp,
+}
+
+#[derive(Debug, Clone)]
+pub struct Texture {
+    pub width: u32,
+    pub height: u32,
+    /// Row-major sRGB-encoded texels, row 0 at the top (v = 1).
+    pub texels: Vec<[u8; 3]>,
+    pub filter: TextureFilter,
+    pub wrap: TextureWrap,
+}
+
+impl Texture {
+    pub fn new(width: u32, height: u32, texels: Vec<[u8; 3]>, filter: TextureFilter, wrap: TextureWrap) -> Self {
+        assert_eq!(texels.len(), (width * height) as usize, "texel count must be width x height");
+        assert!(width > 0 && height > 0, "texture must not be empty");
+        Texture { width, height, texels, filter, wrap }
+    }
+
+    /// A `cells x cells` texel checkerboard of black and white texels, the top-left one white.
+    pub fn checkerboard(cells: u32, filter: TextureFilter, wrap: TextureWrap) -> Self {
+        let texels = (0..cells * cells)
+            .map(|k| if ((k % cells) + (k / cells)) % 2 == 0 { [255; 3] } else { [0; 3] })
+            .collect();
+        Texture::new(cells, cells, texels, filter, wrap)
+    }
+
+    #[inline]
+    fn texel_linear(&self, i: i64, j: i64) -> [f32; 3] {
+        let (w, h) = (self.width as i64, self.height as i64);
+        let (i, j) = match self.wrap {
+            TextureWrap::Repeat => (i.rem_euclid(w), j.rem_euclid(h)),
+            TextureWrap::Clamp => (i.clamp(0, w - 1), j.clamp(0, h - 1)),
+        };
+        let t = self.texels[(j * w + i) as usize];
+        [srgb_to_linear(t[0]), srgb_to_linear(t[1]), srgb_to_linear(t[2])]
+    }
+
+    /// Linear RGB at texture coordinates `(u, v)`.
+    #[inline]
+    pub fn sample(&self, u: f64, v: f64) -> [f32; 3] {
+        // Continuous texel coordinates: x across, y down from the top row.
+        let x = u * self.width as f64;
+        let y = (1.0 - v) * self.height as f64;
+        match self.filter {
+            TextureFilter::Nearest => self.texel_linear(x.floor() as i64, y.floor() as i64),
+            TextureFilter::Bilinear => {
+                let (xs, ys) = (x - 0.5, y - 0.5);
+                let (x0, y0) = (xs.floor(), ys.floor());
+                let (fx, fy) = ((xs - x0) as f32, (ys - y0) as f32);
+                let (x0, y0) = (x0 as i64, y0 as i64);
+                let a = self.texel_linear(x0, y0);
+                let b = self.texel_linear(x0 + 1, y0);
+                let c = self.texel_linear(x0, y0 + 1);
+                let d = self.texel_linear(x0 + 1, y0 + 1);
+                let mut out = [0f32; 3];
+                for k in 0..3 {
+                    let top = a[k] + (b[k] - a[k]) * fx;
+                    let bottom = c[k] + (d[k] - c[k]) * fx;
+                    out[k] = top + (bottom - top) * fy;
+                }
+                out
+            }
+        }
+    }
+}
+
+/// Index into [`crate::Scene`]'s texture list.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TextureId(pub u32);
+
+/// One layer of a layered albedo: a texture repeated `tiling` times over the mesh's UV range,
+/// blended over the layers below with `alpha` (the paper: a grass tile at 0.15 over an aerial
+/// image at 1.0).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TextureLayer {
+    pub texture: TextureId,
+    /// Repeats in u and v (10 in the paper's grass layer).
+    pub tiling: [f64; 2],
+    /// Opacity in [0, 1].
+    pub alpha: f32,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nearest_returns_exact_texels() {
+        let t = Texture::checkerboard(2, TextureFilter::Nearest, TextureWrap::Repeat);
+        assert_eq!(t.sample(0.25, 0.75), [1.0; 3]); // top-left texel, white
+        assert_eq!(t.sample(0.75, 0.75), [0.0; 3]);
+        assert_eq!(t.sample(0.25, 0.25), [0.0; 3]);
+        assert_eq!(t.sample(1.25, 0.75), [1.0; 3], "repeat wraps");
+    }
+
+    #[test]
+    fn bilinear_interpolates_between_texel_centres() {
+        let t = Texture::checkerboard(2, TextureFilter::Bilinear, TextureWrap::Clamp);
+        assert_eq!(t.sample(0.25, 0.75), [1.0; 3], "exact at a texel centre");
+        let mid = t.sample(0.5, 0.75);
+        assert!((mid[0] - 0.5).abs() < 1e-6, "halfway between white and black: {mid:?}");
+        assert_eq!(t.sample(0.01, 0.99), [1.0; 3], "clamp holds the edge texel");
+    }
+}
