@@ -11,7 +11,9 @@ use renderer::*;
 use std::hint::black_box;
 
 fn hills(x: f64, y: f64) -> f64 {
-    3.0 * (x / 17.0).sin() * (y / 23.0).cos() + 2.0 * (x / 41.0 + y / 29.0).sin() + 0.5 * (x / 5.0).cos() * (y / 7.0).sin()
+    3.0 * (x / 17.0).sin() * (y / 23.0).cos()
+        + 2.0 * (x / 41.0 + y / 29.0).sin()
+        + 0.5 * (x / 5.0).cos() * (y / 7.0).sin()
 }
 
 fn terrain() -> TriangleMesh {
@@ -27,34 +29,62 @@ fn scene() -> Scene {
             [v as u8, (v / 2 + 60) as u8, (v / 3 + 20) as u8]
         })
         .collect();
-    let tex = b.add_texture(Texture::new(512, 512, texels, TextureFilter::Bilinear, TextureWrap::Repeat));
+    let tex = b.add_texture(Texture::new(
+        512,
+        512,
+        texels,
+        TextureFilter::Bilinear,
+        TextureWrap::Repeat,
+    ));
     let m = b.add_material(Material {
-        albedo: Albedo::Layered(vec![TextureLayer { texture: tex, tiling: [10.0, 10.0], alpha: 1.0 }]),
+        albedo: Albedo::Layered(vec![TextureLayer {
+            texture: tex,
+            tiling: [10.0, 10.0],
+            alpha: 1.0,
+        }]),
         shading: Shading::Lambertian,
     });
     b.add_mesh(&terrain(), m);
-    let sun = Sun { direction_to_sun: DVec3::new(0.0, -(30f64.to_radians().sin()), 30f64.to_radians().cos()), intensity: 1.0, color: [1.0; 3] };
-    b.build(Lighting { sun: Some(sun), ambient_intensity: 0.25, ambient_color: [1.0; 3] })
+    let sun = Sun {
+        direction_to_sun: DVec3::new(0.0, -(30f64.to_radians().sin()), 30f64.to_radians().cos()),
+        intensity: 1.0,
+        color: [1.0; 3],
+    };
+    b.build(Lighting {
+        sun: Some(sun),
+        ambient_intensity: 0.25,
+        ambient_color: [1.0; 3],
+    })
 }
 
 /// A nadir camera 60 m above the middle of the terrain, rotated 10 degrees about its axis.
 fn camera() -> (geometry::Camera, geometry::Rigid3) {
     let cam = geometry::Camera::pinhole_from_hfov(geometry::CameraId(1), 400, 300, 60.0);
     // Camera z down (nadir), x east, y south.
-    let world_from_cam = DQuat::from_rotation_z(10f64.to_radians()) * DQuat::from_rotation_x(std::f64::consts::PI);
-    (cam, geometry::Rigid3::cam_from_world_from_center(DVec3::new(3.0, -7.0, 60.0), world_from_cam))
+    let world_from_cam =
+        DQuat::from_rotation_z(10f64.to_radians()) * DQuat::from_rotation_x(std::f64::consts::PI);
+    (
+        cam,
+        geometry::Rigid3::cam_from_world_from_center(DVec3::new(3.0, -7.0, 60.0), world_from_cam),
+    )
 }
 
 fn bench_render(c: &mut Criterion) {
     let scene = scene();
     let (cam, pose) = camera();
-    let options = RenderOptions { samples_per_pixel: 16, ..Default::default() };
+    let options = RenderOptions {
+        samples_per_pixel: 16,
+        ..Default::default()
+    };
     let samples = cam.width * cam.height * options.samples_per_pixel as u64;
     let mut g = c.benchmark_group("render");
     g.sample_size(10);
     g.throughput(Throughput::Elements(samples));
     for threads in [1, 2] {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
         g.bench_function(format!("{threads}_thread"), |b| {
             b.iter(|| pool.install(|| black_box(render(&scene, &cam, &pose, &options))))
         });
@@ -64,7 +94,11 @@ fn bench_render(c: &mut Criterion) {
 
 fn bench_bvh(c: &mut Criterion) {
     let mesh = terrain();
-    let tris: Vec<[DVec3; 3]> = mesh.triangles.iter().map(|t| t.map(|i| mesh.positions[i as usize])).collect();
+    let tris: Vec<[DVec3; 3]> = mesh
+        .triangles
+        .iter()
+        .map(|t| t.map(|i| mesh.positions[i as usize]))
+        .collect();
     let (cam, pose) = camera();
     let world_from_cam = pose.inverse();
     let rays: Vec<Ray> = (0..100_000u32)
@@ -78,25 +112,43 @@ fn bench_bvh(c: &mut Criterion) {
         .iter()
         .map(|t| {
             let v = |p: DVec3| Vec3A::new(p.x as f32, p.y as f32, p.z as f32);
-            obvhs::triangle::Triangle { v0: v(t[0]), v1: v(t[1]), v2: v(t[2]) }
+            obvhs::triangle::Triangle {
+                v0: v(t[0]),
+                v1: v(t[1]),
+                v2: v(t[2]),
+            }
         })
         .collect();
-    let cwbvh = obvhs::cwbvh::builder::build_cwbvh_from_tris(&obv_tris, obvhs::BvhBuildParams::medium_build(), &mut std::time::Duration::default());
+    let cwbvh = obvhs::cwbvh::builder::build_cwbvh_from_tris(
+        &obv_tris,
+        obvhs::BvhBuildParams::medium_build(),
+        &mut std::time::Duration::default(),
+    );
 
     let mut g = c.benchmark_group("bvh");
     g.throughput(Throughput::Elements(rays.len() as u64));
     g.bench_function("ours_closest_hit_f64_triangles", |b| {
-        b.iter(|| rays.iter().filter(|r| ours.intersect(r, 0.0, f64::INFINITY).is_some()).count())
+        b.iter(|| {
+            rays.iter()
+                .filter(|r| ours.intersect(r, 0.0, f64::INFINITY).is_some())
+                .count()
+        })
     });
     g.bench_function("obvhs_cwbvh_closest_hit_f32_triangles", |b| {
         b.iter(|| {
             rays.iter()
                 .filter(|r| {
                     let o = Vec3A::new(r.origin.x as f32, r.origin.y as f32, r.origin.z as f32);
-                    let d = Vec3A::new(r.direction.x as f32, r.direction.y as f32, r.direction.z as f32);
+                    let d = Vec3A::new(
+                        r.direction.x as f32,
+                        r.direction.y as f32,
+                        r.direction.z as f32,
+                    );
                     let ray = obvhs::ray::Ray::new_inf(o, d);
                     let mut hit = obvhs::ray::RayHit::none();
-                    cwbvh.ray_traverse(ray, &mut hit, |ray, id| obv_tris[cwbvh.primitive_indices[id] as usize].intersect(ray))
+                    cwbvh.ray_traverse(ray, &mut hit, |ray, id| {
+                        obv_tris[cwbvh.primitive_indices[id] as usize].intersect(ray)
+                    })
                 })
                 .count()
         })

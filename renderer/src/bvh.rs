@@ -68,7 +68,10 @@ struct Aabb {
 }
 
 impl Aabb {
-    const EMPTY: Aabb = Aabb { min: DVec3::splat(f64::INFINITY), max: DVec3::splat(f64::NEG_INFINITY) };
+    const EMPTY: Aabb = Aabb {
+        min: DVec3::splat(f64::INFINITY),
+        max: DVec3::splat(f64::NEG_INFINITY),
+    };
     fn grow(&mut self, p: DVec3) {
         self.min = self.min.min(p);
         self.max = self.max.max(p);
@@ -102,19 +105,42 @@ impl Bvh {
         }
         let mut order: Vec<u32> = (0..n as u32).collect();
         let mut nodes = Vec::with_capacity(2 * n.max(1));
-        nodes.push(Node { min: [0.0; 3], left_or_first: 0, max: [0.0; 3], count: 0 });
+        nodes.push(Node {
+            min: [0.0; 3],
+            left_or_first: 0,
+            max: [0.0; 3],
+            count: 0,
+        });
         if n == 0 {
-            nodes[0] = Node { min: [1.0; 3], left_or_first: 0, max: [-1.0; 3], count: 0 };
+            nodes[0] = Node {
+                min: [1.0; 3],
+                left_or_first: 0,
+                max: [-1.0; 3],
+                count: 0,
+            };
             // An empty leaf whose box nothing hits.
-            return Bvh { nodes, tris: vec![] };
+            return Bvh {
+                nodes,
+                tris: vec![],
+            };
         }
-        let mut builder = Builder { bounds: &bounds, centroids: &centroids, order: &mut order, nodes: &mut nodes };
+        let mut builder = Builder {
+            bounds: &bounds,
+            centroids: &centroids,
+            order: &mut order,
+            nodes: &mut nodes,
+        };
         builder.subdivide(0, 0, n);
         let tris = order
             .iter()
             .map(|&i| {
                 let t = &triangles[i as usize];
-                Tri { v0: t[0], e1: t[1] - t[0], e2: t[2] - t[0], id: i }
+                Tri {
+                    v0: t[0],
+                    e1: t[1] - t[0],
+                    e2: t[2] - t[0],
+                    id: i,
+                }
             })
             .collect();
         Bvh { nodes, tris }
@@ -129,7 +155,12 @@ impl Bvh {
         let mut best: Option<Hit> = None;
         self.traverse(ray, t_min, t_max, |tri, t_lim| {
             if let Some((t, b1, b2)) = tri.intersect(ray, t_min, t_lim) {
-                best = Some(Hit { t, triangle: tri.id, b1, b2 });
+                best = Some(Hit {
+                    t,
+                    triangle: tri.id,
+                    b1,
+                    b2,
+                });
                 return Visit::Shrink(t);
             }
             Visit::Continue
@@ -151,8 +182,18 @@ impl Bvh {
     }
 
     #[inline(always)]
-    fn traverse(&self, ray: &Ray, t_min: f64, t_max: f64, mut on_tri: impl FnMut(&Tri, f64) -> Visit) {
-        let origin = Vec3A::new(ray.origin.x as f32, ray.origin.y as f32, ray.origin.z as f32);
+    fn traverse(
+        &self,
+        ray: &Ray,
+        t_min: f64,
+        t_max: f64,
+        mut on_tri: impl FnMut(&Tri, f64) -> Visit,
+    ) {
+        let origin = Vec3A::new(
+            ray.origin.x as f32,
+            ray.origin.y as f32,
+            ray.origin.z as f32,
+        );
         let inv = Vec3A::new(
             (1.0 / ray.direction.x) as f32,
             (1.0 / ray.direction.y) as f32,
@@ -269,7 +310,12 @@ impl Builder<'_> {
             cb.grow(self.centroids[i as usize]);
         }
         let (min, max) = widen(&bb);
-        self.nodes[node_idx] = Node { min, max, left_or_first: first as u32, count: count as u32 };
+        self.nodes[node_idx] = Node {
+            min,
+            max,
+            left_or_first: first as u32,
+            count: count as u32,
+        };
         if count <= 1 {
             return;
         }
@@ -284,7 +330,8 @@ impl Builder<'_> {
             let mut bin_count = [0usize; BINS];
             let scale = BINS as f64 / extent[axis];
             for &i in &self.order[first..first + count] {
-                let b = (((self.centroids[i as usize][axis] - cb.min[axis]) * scale) as usize).min(BINS - 1);
+                let b = (((self.centroids[i as usize][axis] - cb.min[axis]) * scale) as usize)
+                    .min(BINS - 1);
                 bin_count[b] += 1;
                 bin_bounds[b].merge(&self.bounds[i as usize]);
             }
@@ -310,7 +357,8 @@ impl Builder<'_> {
             }
         }
         let leaf_cost = INTERSECT_COST * count as f64;
-        let split_cost = TRAVERSAL_COST + INTERSECT_COST * best.0 / bb.area().max(f64::MIN_POSITIVE);
+        let split_cost =
+            TRAVERSAL_COST + INTERSECT_COST * best.0 / bb.area().max(f64::MIN_POSITIVE);
         if best.0.is_infinite() {
             // All centroids coincide: no binned split exists.
             if count > MAX_LEAF {
@@ -328,7 +376,8 @@ impl Builder<'_> {
         let mut i = 0;
         let mut j = slice.len();
         while i < j {
-            let b = (((centroids[slice[i] as usize][axis] - cb.min[axis]) * scale) as usize).min(BINS - 1);
+            let b = (((centroids[slice[i] as usize][axis] - cb.min[axis]) * scale) as usize)
+                .min(BINS - 1);
             if b < split_bin {
                 i += 1;
             } else {
@@ -341,7 +390,12 @@ impl Builder<'_> {
 
     fn split_at(&mut self, node_idx: usize, first: usize, count: usize, left_count: usize) {
         let left = self.nodes.len();
-        let dummy = Node { min: [0.0; 3], left_or_first: 0, max: [0.0; 3], count: 0 };
+        let dummy = Node {
+            min: [0.0; 3],
+            left_or_first: 0,
+            max: [0.0; 3],
+            count: 0,
+        };
         self.nodes.push(dummy);
         self.nodes.push(dummy);
         self.nodes[node_idx].left_or_first = left as u32;
@@ -389,11 +443,17 @@ mod tests {
         let bvh = Bvh::build(&tris);
         for _ in 0..2000 {
             let origin = DVec3::new(rng(&mut s), rng(&mut s), rng(&mut s)) * 30.0 - 15.0;
-            let direction = (DVec3::new(rng(&mut s), rng(&mut s), rng(&mut s)) * 2.0 - 1.0).normalize();
+            let direction =
+                (DVec3::new(rng(&mut s), rng(&mut s), rng(&mut s)) * 2.0 - 1.0).normalize();
             let ray = Ray { origin, direction };
             let mut best: Option<(f64, u32)> = None;
             for (i, t) in tris.iter().enumerate() {
-                let tri = Tri { v0: t[0], e1: t[1] - t[0], e2: t[2] - t[0], id: i as u32 };
+                let tri = Tri {
+                    v0: t[0],
+                    e1: t[1] - t[0],
+                    e2: t[2] - t[0],
+                    id: i as u32,
+                };
                 if let Some((th, _, _)) = tri.intersect(&ray, 0.0, f64::INFINITY) {
                     if best.is_none_or(|b| th < b.0) {
                         best = Some((th, i as u32));

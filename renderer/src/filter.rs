@@ -28,19 +28,27 @@ impl Default for PixelFilter {
 impl PixelFilter {
     /// Mitchell–Netravali with B = C = 1/3 and a 2 px radius.
     pub fn mitchell() -> Self {
-        PixelFilter::MitchellNetravali { radius_px: 2.0, b: 1.0 / 3.0, c: 1.0 / 3.0 }
+        PixelFilter::MitchellNetravali {
+            radius_px: 2.0,
+            b: 1.0 / 3.0,
+            c: 1.0 / 3.0,
+        }
     }
 
     /// Gaussian with the given sigma, truncated at 3 sigma.
     pub fn gaussian(sigma_px: f64) -> Self {
-        PixelFilter::Gaussian { sigma_px, radius_px: 3.0 * sigma_px }
+        PixelFilter::Gaussian {
+            sigma_px,
+            radius_px: 3.0 * sigma_px,
+        }
     }
 
     /// Half-width of the square support in pixels.
     pub fn radius_px(&self) -> f64 {
         match *self {
             PixelFilter::Box => 0.5,
-            PixelFilter::MitchellNetravali { radius_px, .. } | PixelFilter::Gaussian { radius_px, .. } => radius_px,
+            PixelFilter::MitchellNetravali { radius_px, .. }
+            | PixelFilter::Gaussian { radius_px, .. } => radius_px,
         }
     }
 
@@ -48,12 +56,19 @@ impl PixelFilter {
     pub fn weight(&self, dx: f64, dy: f64) -> f64 {
         match *self {
             PixelFilter::Box => {
-                if dx.abs() <= 0.5 && dy.abs() <= 0.5 { 1.0 } else { 0.0 }
+                if dx.abs() <= 0.5 && dy.abs() <= 0.5 {
+                    1.0
+                } else {
+                    0.0
+                }
             }
             PixelFilter::MitchellNetravali { radius_px, b, c } => {
                 mitchell_1d(2.0 * dx / radius_px, b, c) * mitchell_1d(2.0 * dy / radius_px, b, c)
             }
-            PixelFilter::Gaussian { sigma_px, radius_px } => {
+            PixelFilter::Gaussian {
+                sigma_px,
+                radius_px,
+            } => {
                 let g = |x: f64| {
                     if x.abs() >= radius_px {
                         0.0
@@ -72,9 +87,15 @@ impl PixelFilter {
 fn mitchell_1d(x: f64, b: f64, c: f64) -> f64 {
     let x = x.abs();
     if x < 1.0 {
-        ((12.0 - 9.0 * b - 6.0 * c) * x * x * x + (-18.0 + 12.0 * b + 6.0 * c) * x * x + (6.0 - 2.0 * b)) / 6.0
+        ((12.0 - 9.0 * b - 6.0 * c) * x * x * x
+            + (-18.0 + 12.0 * b + 6.0 * c) * x * x
+            + (6.0 - 2.0 * b))
+            / 6.0
     } else if x < 2.0 {
-        ((-b - 6.0 * c) * x * x * x + (6.0 * b + 30.0 * c) * x * x + (-12.0 * b - 48.0 * c) * x + (8.0 * b + 24.0 * c))
+        ((-b - 6.0 * c) * x * x * x
+            + (6.0 * b + 30.0 * c) * x * x
+            + (-12.0 * b - 48.0 * c) * x
+            + (8.0 * b + 24.0 * c))
             / 6.0
     } else {
         0.0

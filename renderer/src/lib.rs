@@ -32,7 +32,10 @@ pub mod texture;
 pub use bvh::{Hit, Ray};
 pub use filter::PixelFilter;
 pub use render::{NO_HIT, RenderOptions, RenderOutput, camera_ray, render};
-pub use scene::{Albedo, Lighting, Material, MaterialId, ObjectId, Scene, SceneBuilder, Shading, Sun, TriangleMesh};
+pub use scene::{
+    Albedo, Lighting, Material, MaterialId, ObjectId, Scene, SceneBuilder, Shading, Sun,
+    TriangleMesh,
+};
 pub use texture::{Texture, TextureFilter, TextureId, TextureLayer, TextureWrap};
 
 use std::sync::LazyLock;
@@ -41,7 +44,11 @@ static SRGB_TO_LINEAR: LazyLock<[f32; 256]> = LazyLock::new(|| {
     let mut t = [0f32; 256];
     for (i, v) in t.iter_mut().enumerate() {
         let c = i as f64 / 255.0;
-        *v = if c <= 0.04045 { c / 12.92 } else { ((c + 0.055) / 1.055).powf(2.4) } as f32;
+        *v = if c <= 0.04045 {
+            c / 12.92
+        } else {
+            ((c + 0.055) / 1.055).powf(2.4)
+        } as f32;
     }
     t
 });
@@ -56,7 +63,11 @@ pub fn srgb_to_linear(code: u8) -> f32 {
 #[inline]
 pub fn linear_to_srgb8(linear: f32) -> u8 {
     let c = linear.clamp(0.0, 1.0) as f64;
-    let s = if c <= 0.0031308 { 12.92 * c } else { 1.055 * c.powf(1.0 / 2.4) - 0.055 };
+    let s = if c <= 0.0031308 {
+        12.92 * c
+    } else {
+        1.055 * c.powf(1.0 / 2.4) - 0.055
+    };
     (s * 255.0).round() as u8
 }
 

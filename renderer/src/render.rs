@@ -31,7 +31,13 @@ pub struct RenderOptions {
 
 impl Default for RenderOptions {
     fn default() -> Self {
-        RenderOptions { samples_per_pixel: 16, filter: PixelFilter::Box, seed: 0, background: [0.0; 3], tile_size: 32 }
+        RenderOptions {
+            samples_per_pixel: 16,
+            filter: PixelFilter::Box,
+            seed: 0,
+            background: [0.0; 3],
+            tile_size: 32,
+        }
     }
 }
 
@@ -45,7 +51,9 @@ impl RenderOptions {
         }
         let r = self.filter.radius_px();
         if !(r > 0.0 && r.is_finite()) {
-            return Err(format!("pixel filter radius must be positive and finite, got {r}"));
+            return Err(format!(
+                "pixel filter radius must be positive and finite, got {r}"
+            ));
         }
         Ok(())
     }
@@ -74,22 +82,48 @@ pub struct RenderOutput {
 
 /// The world-frame ray through pixel position `xy` (COLMAP pixel convention) of a camera at
 /// `cam_from_world`. This is the one function the renderer uses to make camera rays.
-pub fn camera_ray(camera: &Camera, world_from_cam: &Rigid3, xy: DVec2) -> Result<Ray, UndistortError> {
+pub fn camera_ray(
+    camera: &Camera,
+    world_from_cam: &Rigid3,
+    xy: DVec2,
+) -> Result<Ray, UndistortError> {
     let d = camera.ray_from_img(xy)?;
-    Ok(Ray { origin: world_from_cam.translation, direction: world_from_cam.transform_vector(d) })
+    Ok(Ray {
+        origin: world_from_cam.translation,
+        direction: world_from_cam.transform_vector(d),
+    })
 }
 
 /// Renders `scene` as seen by `camera` at `cam_from_world`.
-pub fn render(scene: &Scene, camera: &Camera, cam_from_world: &Rigid3, options: &RenderOptions) -> RenderOutput {
+pub fn render(
+    scene: &Scene,
+    camera: &Camera,
+    cam_from_world: &Rigid3,
+    options: &RenderOptions,
+) -> RenderOutput {
     options.check().expect("invalid render options");
     let (w, h) = (camera.width as u32, camera.height as u32);
     let world_from_cam = cam_from_world.inverse();
     let ts = options.tile_size;
-    let tiles: Vec<(u32, u32)> = (0..h.div_ceil(ts)).flat_map(|ty| (0..w.div_ceil(ts)).map(move |tx| (tx * ts, ty * ts))).collect();
+    let tiles: Vec<(u32, u32)> = (0..h.div_ceil(ts))
+        .flat_map(|ty| (0..w.div_ceil(ts)).map(move |tx| (tx * ts, ty * ts)))
+        .collect();
 
     let rendered: Vec<Tile> = tiles
         .par_iter()
-        .map(|&(x0, y0)| render_tile(scene, camera, cam_from_world, &world_from_cam, options, x0, y0, (x0 + ts).min(w), (y0 + ts).min(h)))
+        .map(|&(x0, y0)| {
+            render_tile(
+                scene,
+                camera,
+                cam_from_world,
+                &world_from_cam,
+                options,
+                x0,
+                y0,
+                (x0 + ts).min(w),
+                (y0 + ts).min(h),
+            )
+        })
         .collect();
 
     let n = (w * h) as usize;
@@ -199,7 +233,9 @@ fn render_tile(
                     continue;
                 }
                 let l = match camera_ray(camera, world_from_cam, centre + DVec2::new(dx, dy)) {
-                    Ok(ray) => scene.intersect(&ray).map_or(options.background, |hit| scene.shade(&ray, &hit)),
+                    Ok(ray) => scene
+                        .intersect(&ray)
+                        .map_or(options.background, |hit| scene.shade(&ray, &hit)),
                     Err(_) => {
                         t.invalid_samples += 1;
                         options.background
@@ -211,7 +247,11 @@ fn render_tile(
                 wsum += wgt;
             }
             let inv = if wsum != 0.0 { 1.0 / wsum } else { 0.0 };
-            t.radiance.push([(sum[0] * inv) as f32, (sum[1] * inv) as f32, (sum[2] * inv) as f32]);
+            t.radiance.push([
+                (sum[0] * inv) as f32,
+                (sum[1] * inv) as f32,
+                (sum[2] * inv) as f32,
+            ]);
         }
     }
     t
@@ -239,6 +279,9 @@ impl RenderOutput {
 
     /// Mean of the three channels of linear radiance, per pixel.
     pub fn luminance_mean(&self) -> Vec<f32> {
-        self.radiance.iter().map(|l| (l[0] + l[1] + l[2]) / 3.0).collect()
+        self.radiance
+            .iter()
+            .map(|l| (l[0] + l[1] + l[2]) / 3.0)
+            .collect()
     }
 }

@@ -14,7 +14,12 @@ pub fn mix64(mut z: u64) -> u64 {
 /// A uniform number in [0, 1) from a hash of the given keys.
 #[inline(always)]
 pub fn hash_uniform(seed: u64, a: u64, b: u64, c: u64) -> f64 {
-    let h = mix64(seed ^ mix64(a.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ mix64(b ^ mix64(c.wrapping_add(0x632B_E59B_D9B4_E019)))));
+    let h = mix64(
+        seed ^ mix64(
+            a.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+                ^ mix64(b ^ mix64(c.wrapping_add(0x632B_E59B_D9B4_E019))),
+        ),
+    );
     (h >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
 }
 
@@ -54,8 +59,17 @@ mod tests {
 
     #[test]
     fn depends_on_seed_and_pixel() {
-        assert_ne!(stratified_offset(1, 0, 0, 0, 4), stratified_offset(2, 0, 0, 0, 4));
-        assert_ne!(stratified_offset(1, 0, 0, 0, 4), stratified_offset(1, 1, 0, 0, 4));
-        assert_eq!(stratified_offset(1, 5, 6, 2, 4), stratified_offset(1, 5, 6, 2, 4));
+        assert_ne!(
+            stratified_offset(1, 0, 0, 0, 4),
+            stratified_offset(2, 0, 0, 0, 4)
+        );
+        assert_ne!(
+            stratified_offset(1, 0, 0, 0, 4),
+            stratified_offset(1, 1, 0, 0, 4)
+        );
+        assert_eq!(
+            stratified_offset(1, 5, 6, 2, 4),
+            stratified_offset(1, 5, 6, 2, 4)
+        );
     }
 }

@@ -19,14 +19,25 @@ impl TriangleMesh {
     pub fn quad(a: DVec3, b: DVec3, c: DVec3, d: DVec3) -> Self {
         TriangleMesh {
             positions: vec![a, b, c, d],
-            uvs: Some(vec![DVec2::new(0.0, 0.0), DVec2::new(1.0, 0.0), DVec2::new(1.0, 1.0), DVec2::new(0.0, 1.0)]),
+            uvs: Some(vec![
+                DVec2::new(0.0, 0.0),
+                DVec2::new(1.0, 0.0),
+                DVec2::new(1.0, 1.0),
+                DVec2::new(0.0, 1.0),
+            ]),
             triangles: vec![[0, 1, 2], [0, 2, 3]],
         }
     }
 
     /// A regular heightfield `z = height(x, y)` on `nx x ny` cells of `spacing_m`, starting at
     /// `origin` (x east, y north), UVs spanning [0, 1] over the whole grid.
-    pub fn heightfield(origin: DVec2, nx: u32, ny: u32, spacing_m: f64, height: impl Fn(f64, f64) -> f64) -> Self {
+    pub fn heightfield(
+        origin: DVec2,
+        nx: u32,
+        ny: u32,
+        spacing_m: f64,
+        height: impl Fn(f64, f64) -> f64,
+    ) -> Self {
         let mut positions = Vec::with_capacity(((nx + 1) * (ny + 1)) as usize);
         let mut uvs = Vec::with_capacity(positions.capacity());
         for j in 0..=ny {
@@ -45,7 +56,11 @@ impl TriangleMesh {
                 triangles.push([idx(i, j), idx(i + 1, j + 1), idx(i, j + 1)]);
             }
         }
-        TriangleMesh { positions, uvs: Some(uvs), triangles }
+        TriangleMesh {
+            positions,
+            uvs: Some(uvs),
+            triangles,
+        }
     }
 
     /// A flat disc of `segments` triangles around `center`, facing `normal`.
@@ -58,8 +73,14 @@ impl TriangleMesh {
             let phi = std::f64::consts::TAU * k as f64 / segments as f64;
             positions.push(center + radius_m * (phi.cos() * a + phi.sin() * b));
         }
-        let triangles = (0..segments).map(|k| [0, 1 + k, 1 + (k + 1) % segments]).collect();
-        TriangleMesh { positions, uvs: None, triangles }
+        let triangles = (0..segments)
+            .map(|k| [0, 1 + k, 1 + (k + 1) % segments])
+            .collect();
+        TriangleMesh {
+            positions,
+            uvs: None,
+            triangles,
+        }
     }
 }
 
@@ -116,7 +137,11 @@ pub struct Lighting {
 impl Default for Lighting {
     fn default() -> Self {
         Lighting {
-            sun: Some(Sun { direction_to_sun: DVec3::Z, intensity: 1.0, color: [1.0; 3] }),
+            sun: Some(Sun {
+                direction_to_sun: DVec3::Z,
+                intensity: 1.0,
+                color: [1.0; 3],
+            }),
             ambient_intensity: 0.25,
             ambient_color: [1.0; 3],
         }
@@ -147,7 +172,11 @@ impl SceneBuilder {
     pub fn add_material(&mut self, material: Material) -> MaterialId {
         if let Albedo::Layered(layers) = &material.albedo {
             for l in layers {
-                assert!((l.texture.0 as usize) < self.textures.len(), "material refers to texture {} not added", l.texture.0);
+                assert!(
+                    (l.texture.0 as usize) < self.textures.len(),
+                    "material refers to texture {} not added",
+                    l.texture.0
+                );
             }
         }
         self.materials.push(material);
@@ -155,7 +184,11 @@ impl SceneBuilder {
     }
 
     pub fn add_mesh(&mut self, mesh: &TriangleMesh, material: MaterialId) -> ObjectId {
-        assert!((material.0 as usize) < self.materials.len(), "mesh refers to material {} not added", material.0);
+        assert!(
+            (material.0 as usize) < self.materials.len(),
+            "mesh refers to material {} not added",
+            material.0
+        );
         let object = self.object_material.len() as u32;
         self.object_material.push(material.0);
         for t in &mesh.triangles {
@@ -244,7 +277,8 @@ impl Scene {
     }
 
     fn albedo(&self, hit: &Hit) -> [f32; 3] {
-        let material = &self.materials[self.object_material[self.triangle_object[hit.triangle as usize] as usize] as usize];
+        let material = &self.materials
+            [self.object_material[self.triangle_object[hit.triangle as usize] as usize] as usize];
         match &material.albedo {
             Albedo::Constant(c) => *c,
             Albedo::Layered(layers) => {
@@ -252,7 +286,8 @@ impl Scene {
                 let p = (1.0 - hit.b1 - hit.b2) * uv[0] + hit.b1 * uv[1] + hit.b2 * uv[2];
                 let mut c = [0f32; 3];
                 for l in layers {
-                    let t = self.textures[l.texture.0 as usize].sample(p.x * l.tiling[0], p.y * l.tiling[1]);
+                    let t = self.textures[l.texture.0 as usize]
+                        .sample(p.x * l.tiling[0], p.y * l.tiling[1]);
                     for k in 0..3 {
                         c[k] = l.alpha * t[k] + (1.0 - l.alpha) * c[k];
                     }
@@ -264,7 +299,8 @@ impl Scene {
 
     /// Linear radiance leaving the hit point towards the ray origin.
     pub fn shade(&self, ray: &Ray, hit: &Hit) -> [f32; 3] {
-        let material = &self.materials[self.object_material[self.triangle_object[hit.triangle as usize] as usize] as usize];
+        let material = &self.materials
+            [self.object_material[self.triangle_object[hit.triangle as usize] as usize] as usize];
         let albedo = self.albedo(hit);
         if material.shading == Shading::Shadeless {
             return albedo;
@@ -275,7 +311,11 @@ impl Scene {
             n = -n;
         }
         let light = &self.lighting;
-        let mut irradiance = [light.ambient_intensity * light.ambient_color[0], light.ambient_intensity * light.ambient_color[1], light.ambient_intensity * light.ambient_color[2]];
+        let mut irradiance = [
+            light.ambient_intensity * light.ambient_color[0],
+            light.ambient_intensity * light.ambient_color[1],
+            light.ambient_intensity * light.ambient_color[2],
+        ];
         if let Some(sun) = &light.sun {
             let cos_theta = n.dot(sun.direction_to_sun);
             if cos_theta > 0.0 {
@@ -283,7 +323,10 @@ impl Scene {
                 // Offset along the normal, scaled to the coordinate magnitude, so the shadow ray
                 // cannot re-hit its own triangle through rounding.
                 let eps = 1e-7 * (1.0 + p.abs().max_element());
-                let shadow = Ray { origin: p + n * eps, direction: sun.direction_to_sun };
+                let shadow = Ray {
+                    origin: p + n * eps,
+                    direction: sun.direction_to_sun,
+                };
                 if !self.occluded(&shadow, f64::INFINITY) {
                     let e = sun.intensity * cos_theta as f32;
                     for k in 0..3 {
@@ -292,6 +335,10 @@ impl Scene {
                 }
             }
         }
-        [albedo[0] * irradiance[0], albedo[1] * irradiance[1], albedo[2] * irradiance[2]]
+        [
+            albedo[0] * irradiance[0],
+            albedo[1] * irradiance[1],
+            albedo[2] * irradiance[2],
+        ]
     }
 }

@@ -36,16 +36,38 @@ pub struct Texture {
 }
 
 impl Texture {
-    pub fn new(width: u32, height: u32, texels: Vec<[u8; 3]>, filter: TextureFilter, wrap: TextureWrap) -> Self {
-        assert_eq!(texels.len(), (width * height) as usize, "texel count must be width x height");
+    pub fn new(
+        width: u32,
+        height: u32,
+        texels: Vec<[u8; 3]>,
+        filter: TextureFilter,
+        wrap: TextureWrap,
+    ) -> Self {
+        assert_eq!(
+            texels.len(),
+            (width * height) as usize,
+            "texel count must be width x height"
+        );
         assert!(width > 0 && height > 0, "texture must not be empty");
-        Texture { width, height, texels, filter, wrap }
+        Texture {
+            width,
+            height,
+            texels,
+            filter,
+            wrap,
+        }
     }
 
     /// A `cells x cells` texel checkerboard of black and white texels, the top-left one white.
     pub fn checkerboard(cells: u32, filter: TextureFilter, wrap: TextureWrap) -> Self {
         let texels = (0..cells * cells)
-            .map(|k| if ((k % cells) + (k / cells)) % 2 == 0 { [255; 3] } else { [0; 3] })
+            .map(|k| {
+                if ((k % cells) + (k / cells)) % 2 == 0 {
+                    [255; 3]
+                } else {
+                    [0; 3]
+                }
+            })
             .collect();
         Texture::new(cells, cells, texels, filter, wrap)
     }
@@ -58,7 +80,11 @@ impl Texture {
             TextureWrap::Clamp => (i.clamp(0, w - 1), j.clamp(0, h - 1)),
         };
         let t = self.texels[(j * w + i) as usize];
-        [srgb_to_linear(t[0]), srgb_to_linear(t[1]), srgb_to_linear(t[2])]
+        [
+            srgb_to_linear(t[0]),
+            srgb_to_linear(t[1]),
+            srgb_to_linear(t[2]),
+        ]
     }
 
     /// Linear RGB at texture coordinates `(u, v)`.
@@ -124,7 +150,10 @@ mod tests {
         let t = Texture::checkerboard(2, TextureFilter::Bilinear, TextureWrap::Clamp);
         assert_eq!(t.sample(0.25, 0.75), [1.0; 3], "exact at a texel centre");
         let mid = t.sample(0.5, 0.75);
-        assert!((mid[0] - 0.5).abs() < 1e-6, "halfway between white and black: {mid:?}");
+        assert!(
+            (mid[0] - 0.5).abs() < 1e-6,
+            "halfway between white and black: {mid:?}"
+        );
         assert_eq!(t.sample(0.01, 0.99), [1.0; 3], "clamp holds the edge texel");
     }
 }

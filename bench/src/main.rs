@@ -1,0 +1,175 @@
+//! `bench`: the synthetic photogrammetry benchmark's command line. See `bench --help`.
+
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "bench",
+    version,
+    about = "Synthetic photogrammetry benchmark: render exact scenes, reconstruct them, score against ground truth"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a suite and write the leaderboard (the default when no subcommand is given).
+    Run {
+        #[arg(long, default_value = "standard")]
+        suite: String,
+    },
+    /// List the benchmark scenes: id, version, content hash, description.
+    List {
+        #[arg(long)]
+        json: bool,
+    },
+    /// Render a scene to a dataset folder.
+    Render {
+        scene: String,
+        #[arg(long)]
+        preset: Option<String>,
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Run the renderer validation experiments of the paper's section 3.
+    Validate {
+        /// Write the full report as JSON to this file.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// The paper's sizes: full sensor resolution, 100 images per camera, 1000 control boards (hours).
+        #[arg(long)]
+        full: bool,
+        /// Folder for the figures (PNG).
+        #[arg(long, default_value = "results/validation")]
+        figures: PathBuf,
+        /// Rendered images per camera (default 20, or 100 with --full).
+        #[arg(long)]
+        images: Option<usize>,
+        /// Keep drawing images (in batches of 8) until each camera has this many matched corners.
+        #[arg(long)]
+        min_corners: Option<usize>,
+        /// Upper bound on the images per camera.
+        #[arg(long)]
+        max_images: Option<usize>,
+        /// Fraction of the paper's pixel counts per axis (default 0.125, or 1 with --full).
+        #[arg(long)]
+        scale: Option<f64>,
+        /// Warped checkerboards in the detector control (default 100, or 1000 with --full).
+        #[arg(long)]
+        control_images: Option<usize>,
+        /// Radiance samples per pixel of the projection renders.
+        #[arg(long)]
+        spp: Option<u32>,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+    /// Reconstruct a dataset with one method.
+    Reconstruct {
+        dataset: PathBuf,
+        #[arg(long)]
+        method: Option<String>,
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Score a reconstruction folder against a dataset's ground truth.
+    Score {
+        dataset: PathBuf,
+        recon: PathBuf,
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+}
+
+fn not_built(what: &str, issue: u32) -> ExitCode {
+    eprintln!(
+        "bench {what}: not built yet (tracked in issue {issue}); `bench validate` is available now"
+    );
+    ExitCode::from(2)
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match cli.command.unwrap_or(Command::Run {
+        suite: "standard".into(),
+    }) {
+        Command::Run { .. } => not_built("run (the leaderboard)", 6),
+        Command::List { .. } => not_built("list", 3),
+        Command::Render { .. } => not_built("render", 3),
+        Command::Reconstruct { .. } => not_built("reconstruct", 5),
+        Command::Score { .. } => not_built("score", 4),
+        Command::Validate {
+            json,
+            full,
+            figures,
+            images,
+            min_corners,
+            max_images,
+            scale,
+            control_images,
+            spp,
+            seed,
+        } => {
+            let mut o = if full {
+                bench::validate::ValidateOptions::full()
+            } else {
+                bench::validate::ValidateOptions::quick()
+            };
+            if let Some(n) = images {
+                o.images_per_camera = n;
+            }
+            if let Some(n) = min_corners {
+                o.min_corners_per_camera = n;
+            }
+            if let Some(n) = max_images {
+                o.max_images_per_camera = n;
+            }
+            if let Some(s) = scale {
+                if !(s > 0.0 && s <= 1.0) {
+                    eprintln!("bench validate: --scale must be in (0, 1], got {s}");
+                    return ExitCode::from(2);
+                }
+                o.pixel_scale = s;
+            }
+            if let Some(n) = control_images {
+                o.control_images = n;
+            }
+            if let Some(n) = spp {
+                if n == 0 {
+                    eprintln!("bench validate: --spp must be at least 1");
+                    return ExitCode::from(2);
+                }
+                o.samples_per_pixel = n;
+            }
+            o.seed = seed;
+            o.figures_dir = Some(figures);
+            let report = bench::validate::run(&o, &mut |line| eprintln!("{line}"));
+            println!("{}", bench::validate::format_tables(&report));
+            if let Some(path) = json {
+                let text = serde_json::to_string_pretty(&report).expect("report serialises");
+                if let Err(e) = geometry::colmap::write_atomic(&path, text.as_bytes()) {
+                    eprintln!("bench validate: cannot write {}: {e}", path.display());
+                    return ExitCode::from(1);
+                }
+            }
+            if report.passed {
+                ExitCode::SUCCESS
+            } else {
+                eprintln!(
+                    "bench validate: FAILED: {}",
+                    report
+                        .checks
+                        .iter()
+                        .filter(|c| !c.passed)
+                        .map(|c| format!("{} ({})", c.name, c.detail))
+                        .collect::<Vec<_>>()
+                        .join("; ")
+                );
+                ExitCode::from(1)
+            }
+        }
+    }
+}

@@ -1,0 +1,4 @@
+//! Cross-crate integration tests, one module per area.
+
+mod rendering;
+mod validation;
