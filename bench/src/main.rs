@@ -17,23 +17,21 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Run a suite and write the leaderboard (the default when no subcommand is given).
+    /// Run a suite and write the leaderboard (the default when no subcommand is given):
+    /// `bench run [--suite ci|standard|full] [--methods ...] [--seeds N] [--shard I/N] [--check BASELINE]`.
     Run {
-        #[arg(long, default_value = "standard")]
-        suite: String,
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
+        args: Vec<String>,
     },
-    /// List the benchmark scenes: id, version, content hash, description.
+    /// List the benchmark scenes: `bench list [--json]`.
     List {
-        #[arg(long)]
-        json: bool,
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
+        args: Vec<String>,
     },
-    /// Render a scene to a dataset folder.
+    /// Render a scene to a dataset folder: `bench render SCENE [--preset P] [--seed N] --out DIR`.
     Render {
-        scene: String,
-        #[arg(long)]
-        preset: Option<String>,
-        #[arg(long)]
-        out: Option<PathBuf>,
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
+        args: Vec<String>,
     },
     /// Run the renderer validation experiments of the paper's section 3.
     Validate {
@@ -46,7 +44,7 @@ enum Command {
         /// Folder for the figures (PNG).
         #[arg(long, default_value = "results/validation")]
         figures: PathBuf,
-        /// Rendered images per camera (default 20, or 100 with --full).
+        /// Rendered images per camera (default 16, or 100 with --full).
         #[arg(long)]
         images: Option<usize>,
         /// Keep drawing images (in batches of 8) until each camera has this many matched corners.
@@ -55,10 +53,10 @@ enum Command {
         /// Upper bound on the images per camera.
         #[arg(long)]
         max_images: Option<usize>,
-        /// Fraction of the paper's pixel counts per axis (default 0.125, or 1 with --full).
+        /// Fraction of the paper's pixel counts per axis (default 0.0625, or 1 with --full).
         #[arg(long)]
         scale: Option<f64>,
-        /// Warped checkerboards in the detector control (default 100, or 1000 with --full).
+        /// Warped checkerboards in the detector control (default 1000).
         #[arg(long)]
         control_images: Option<usize>,
         /// Radiance samples per pixel of the projection renders.
@@ -67,20 +65,16 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
-    /// Reconstruct a dataset with one method.
+    /// Reconstruct a dataset with one method:
+    /// `bench reconstruct DATASET --method M [--settings S] --out DIR`.
     Reconstruct {
-        dataset: PathBuf,
-        #[arg(long)]
-        method: Option<String>,
-        #[arg(long)]
-        out: Option<PathBuf>,
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
+        args: Vec<String>,
     },
-    /// Score a reconstruction folder against a dataset's ground truth.
+    /// Score a reconstruction against a dataset's truth: `bench score DATASET RECON [--json FILE]`.
     Score {
-        dataset: PathBuf,
-        recon: PathBuf,
-        #[arg(long)]
-        json: Option<PathBuf>,
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
+        args: Vec<String>,
     },
 }
 
@@ -93,9 +87,7 @@ fn not_built(what: &str, issue: u32) -> ExitCode {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    match cli.command.unwrap_or(Command::Run {
-        suite: "standard".into(),
-    }) {
+    match cli.command.unwrap_or(Command::Run { args: vec![] }) {
         Command::Run { .. } => not_built("run (the leaderboard)", 6),
         Command::List { .. } => not_built("list", 3),
         Command::Render { .. } => not_built("render", 3),

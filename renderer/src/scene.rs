@@ -342,3 +342,101 @@ impl Scene {
         ]
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::texture::{TextureFilter, TextureWrap};
+
+    #[test]
+    fn layers_blend_bottom_first_with_alpha() {
+        // A red base at alpha 1 under a 2 x 2 white/black tile repeated 10 times at alpha 0.15,
+        // as the paper lays grass over its aerial image.
+        let mut b = SceneBuilder::new();
+        let base = b.add_texture(Texture::new(
+            1,
+            1,
+            vec![[255, 0, 0]],
+            TextureFilter::Nearest,
+            TextureWrap::Repeat,
+        ));
+        let tile = b.add_texture(Texture::checkerboard(
+            2,
+            TextureFilter::Nearest,
+            TextureWrap::Repeat,
+        ));
+        let m = b.add_material(Material {
+            albedo: Albedo::Layered(vec![
+                TextureLayer {
+                    texture: base,
+                    tiling: [1.0, 1.0],
+                    alpha: 1.0,
+                },
+                TextureLayer {
+                    texture: tile,
+                    tiling: [10.0, 10.0],
+                    alpha: 0.15,
+                },
+            ]),
+            shading: Shading::Shadeless,
+        });
+        b.add_mesh(
+            &TriangleMesh::quad(DVec3::ZERO, DVec3::X, DVec3::new(1.0, 1.0, 0.0), DVec3::Y),
+            m,
+        );
+        let scene = b.build(Lighting::default());
+        let ray_at = |x: f64, y: f64| Ray {
+            origin: DVec3::new(x, y, 1.0),
+            direction: DVec3::NEG_Z,
+        };
+        // u = 0.01 -> tile u 0.1 (white column), v = 0.99 -> tile v 9.9 (top row): white.
+        let r = ray_at(0.01, 0.99);
+        let c = scene.shade(&r, &scene.intersect(&r).unwrap());
+        assert!(
+            (c[0] - 1.0).abs() < 1e-6 && (c[1] - 0.15).abs() < 1e-6 && (c[2] - 0.15).abs() < 1e-6,
+            "{c:?}"
+        );
+        // One tile texel to the right (tile u 0.6): black.
+        let r = ray_at(0.06, 0.99);
+        let c = scene.shade(&r, &scene.intersect(&r).unwrap());
+        assert!((c[0] - 0.85).abs() < 1e-6 && c[1].abs() < 1e-6, "{c:?}");
+    }
+
+    #[test]
+    fn shadeless_ignores_light_and_lambertian_follows_cosine() {
+        let mut b = SceneBuilder::new();
+        let lit = b.add_material(Material {
+            albedo: Albedo::Constant([0.8; 3]),
+            shading: Shading::Lambertian,
+        });
+        b.add_mesh(
+            &TriangleMesh::quad(
+                DVec3::new(-1.0, -1.0, 0.0),
+                DVec3::new(1.0, -1.0, 0.0),
+                DVec3::new(1.0, 1.0, 0.0),
+                DVec3::new(-1.0, 1.0, 0.0),
+            ),
+            lit,
+        );
+        let t = 60f64.to_radians();
+        let sun = Sun {
+            direction_to_sun: DVec3::new(t.sin(), 0.0, t.cos()),
+            intensity: 2.0,
+            color: [1.0, 0.5, 0.25],
+        };
+        let scene = b.build(Lighting {
+            sun: Some(sun),
+            ambient_intensity: 0.1,
+            ambient_color: [1.0; 3],
+        });
+        let r = Ray {
+            origin: DVec3::new(0.0, 0.0, 3.0),
+            direction: DVec3::NEG_Z,
+        };
+        let c = scene.shade(&r, &scene.intersect(&r).unwrap());
+        for (k, col) in [1.0f32, 0.5, 0.25].iter().enumerate() {
+            let expected = 0.8 * (2.0 * 0.5 * col + 0.1);
+            assert!((c[k] - expected).abs() < 1e-6, "{c:?}");
+        }
+    }
+}

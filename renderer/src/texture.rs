@@ -33,6 +33,8 @@ pub struct Texture {
     pub texels: Vec<[u8; 3]>,
     pub filter: TextureFilter,
     pub wrap: TextureWrap,
+    /// sRGB code -> linear, held by value so the hot sampling path reads no shared static.
+    decode: [f32; 256],
 }
 
 impl Texture {
@@ -49,12 +51,14 @@ impl Texture {
             "texel count must be width x height"
         );
         assert!(width > 0 && height > 0, "texture must not be empty");
+        let decode = std::array::from_fn(|i| srgb_to_linear(i as u8));
         Texture {
             width,
             height,
             texels,
             filter,
             wrap,
+            decode,
         }
     }
 
@@ -81,9 +85,9 @@ impl Texture {
         };
         let t = self.texels[(j * w + i) as usize];
         [
-            srgb_to_linear(t[0]),
-            srgb_to_linear(t[1]),
-            srgb_to_linear(t[2]),
+            self.decode[t[0] as usize],
+            self.decode[t[1] as usize],
+            self.decode[t[2] as usize],
         ]
     }
 

@@ -7,7 +7,7 @@ use bench::validate::{ValidateOptions, run};
 #[test]
 fn validation_experiments_hold_at_small_size() {
     let options = ValidateOptions {
-        pixel_scale: 0.125,
+        pixel_scale: 0.0625,
         images_per_camera: 8,
         min_corners_per_camera: 150,
         max_images_per_camera: 160,

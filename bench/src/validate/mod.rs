@@ -4,7 +4,9 @@
 //!   checkerboard on each inner wall, the five cameras of Table 2, poses drawn as in Table 1;
 //!   Harris corners matched to the true projected corners by nearest neighbour (kiddo).
 //! * Detector control (Table 4): analytically drawn, randomly warped checkerboards (no renderer)
-//!   through the same detector, so the renderer's error can be told from the detector's.
+//!   through the same detector, so the renderer's error can be told from the detector's. The
+//!   warps are perspective views of a checker plane with the renders' range of distances and
+//!   obliquities, so both see corners of the same shapes.
 //! * Round trip: mesh vertices and random surface points projected with the camera model, the
 //!   renderer's ray cast through that pixel position, and the hit reprojected, for every camera
 //!   model including distorted ones.
@@ -48,7 +50,8 @@ pub struct ValidateOptions {
     pub max_images_per_camera: usize,
     /// Radiance samples per pixel of the projection renders (box filter).
     pub samples_per_pixel: u32,
-    /// Warped checkerboards of the detector control (the paper: 1000).
+    /// Warped checkerboards of the detector control per camera (the paper drew 1000 in all;
+    /// a narrow field of view sees few corners per board, so each camera gets this many).
     pub control_images: usize,
     pub seed: u64,
     /// Where the figures go; `None` writes none.
@@ -59,12 +62,12 @@ impl ValidateOptions {
     /// A run of a few minutes on 2 cores.
     pub fn quick() -> Self {
         ValidateOptions {
-            pixel_scale: 0.125,
+            pixel_scale: 0.0625,
             images_per_camera: 16,
-            min_corners_per_camera: 200,
+            min_corners_per_camera: 150,
             max_images_per_camera: 200,
-            samples_per_pixel: 16,
-            control_images: 100,
+            samples_per_pixel: 64,
+            control_images: 1000,
             seed: 1,
             figures_dir: None,
         }
@@ -77,7 +80,7 @@ impl ValidateOptions {
             images_per_camera: 100,
             min_corners_per_camera: 300,
             max_images_per_camera: 400,
-            samples_per_pixel: 16,
+            samples_per_pixel: 64,
             control_images: 1000,
             seed: 1,
             figures_dir: None,
@@ -97,7 +100,7 @@ pub struct CornerStats {
     pub mean_dy_px: f64,
     pub var_dx_px2: f64,
     pub var_dy_px2: f64,
-    /// Standard errors of the two variances (their sampling spread).
+    /// Standard errors of the two variances (their sampling spread, from the fourth moment).
     pub var_dx_se_px2: f64,
     pub var_dy_se_px2: f64,
     /// Table 3: dx and dy against x, y (from the principal point) and radius.
@@ -136,6 +139,9 @@ pub struct ValidationReport {
     pub seed: u64,
     pub projection: Vec<CornerStats>,
     pub detector_control: CornerStats,
+    /// The control per camera: boards drawn with each projection camera, the reference for
+    /// that camera's variance check.
+    pub detector_control_per_camera: Vec<CornerStats>,
     /// Largest |reprojected hit - pixel| over all round-trip points and camera models.
     pub roundtrip_max_px: f64,
     /// Largest distance between a ray's hit and the surface point it was cast at (m).
@@ -153,11 +159,18 @@ pub fn run(options: &ValidateOptions, log: &mut dyn FnMut(&str)) -> ValidationRe
     let room = checker_room();
     let mut projection = Vec::new();
     let mut figure1 = None;
-    for (k, &(hfov, w, h)) in PAPER_CAMERAS.iter().enumerate() {
-        let width = ((w as f64 * options.pixel_scale).round() as u64).max(16);
-        let height = ((h as f64 * options.pixel_scale).round() as u64).max(16);
-        let camera = Camera::pinhole_from_hfov(CameraId(k as u32 + 1), width, height, hfov);
-        let (stats, fig) = projection_experiment(&room, &camera, options, k as u64);
+    let cameras: Vec<Camera> = PAPER_CAMERAS
+        .iter()
+        .enumerate()
+        .map(|(k, &(hfov, w, h))| {
+            let width = ((w as f64 * options.pixel_scale).round() as u64).max(16);
+            let height = ((h as f64 * options.pixel_scale).round() as u64).max(16);
+            Camera::pinhole_from_hfov(CameraId(k as u32 + 1), width, height, hfov)
+        })
+        .collect();
+    for (k, camera) in cameras.iter().enumerate() {
+        let (hfov, width, height) = (PAPER_CAMERAS[k].0, camera.width, camera.height);
+        let (stats, fig) = projection_experiment(&room, camera, options, k as u64);
         log(&format!(
             "projection: hFOV {:>4.1} deg {}x{}: {} corners in {} images, mean dx {:+.4} dy {:+.4} px, var dx {:.4} dy {:.4} px^2",
             hfov,
@@ -175,7 +188,7 @@ pub fn run(options: &ValidateOptions, log: &mut dyn FnMut(&str)) -> ValidationRe
         }
         projection.push(stats);
     }
-    let control = detector_control(options);
+    let (control, control_per_camera) = detector_control(options, &cameras);
     log(&format!(
         "detector control: {} corners in {} boards, mean dx {:+.4} dy {:+.4} px, var dx {:.4} dy {:.4} px^2",
         control.corners,
@@ -210,7 +223,7 @@ pub fn run(options: &ValidateOptions, log: &mut dyn FnMut(&str)) -> ValidationRe
     ));
 
     let mut checks = Vec::new();
-    for s in &projection {
+    for (s, control) in projection.iter().zip(&control_per_camera) {
         let ok = s.corners > 0 && s.mean_dx_px.abs() <= 0.02 && s.mean_dy_px.abs() <= 0.02;
         checks.push(Check {
             name: format!("projection bias hFOV {:.1}", s.hfov_deg),
@@ -223,7 +236,8 @@ pub fn run(options: &ValidateOptions, log: &mut dyn FnMut(&str)) -> ValidationRe
             ),
         });
         // "No larger than the control's by more than its sampling spread": the difference
-        // must be within three standard errors of the two variance estimates combined.
+        // must be within three standard errors of the two variance estimates combined,
+        // against the control drawn with the same camera.
         let lim_x = control.var_dx_px2
             + 3.0 * (control.var_dx_se_px2.powi(2) + s.var_dx_se_px2.powi(2)).sqrt();
         let lim_y = control.var_dy_px2
@@ -232,8 +246,8 @@ pub fn run(options: &ValidateOptions, log: &mut dyn FnMut(&str)) -> ValidationRe
             name: format!("projection variance hFOV {:.1}", s.hfov_deg),
             passed: s.var_dx_px2 <= lim_x && s.var_dy_px2 <= lim_y,
             detail: format!(
-                "var dx {:.4} (limit {:.4}), var dy {:.4} (limit {:.4}) px^2",
-                s.var_dx_px2, lim_x, s.var_dy_px2, lim_y
+                "var dx {:.4} (control {:.4}, limit {:.4}), var dy {:.4} (control {:.4}, limit {:.4}) px^2",
+                s.var_dx_px2, control.var_dx_px2, lim_x, s.var_dy_px2, control.var_dy_px2, lim_y
             ),
         });
     }
@@ -282,6 +296,7 @@ pub fn run(options: &ValidateOptions, log: &mut dyn FnMut(&str)) -> ValidationRe
         seed: options.seed,
         projection,
         detector_control: control,
+        detector_control_per_camera: control_per_camera,
         roundtrip_max_px: rt.max_px,
         roundtrip_max_hit_error_m: rt.max_hit_m,
         roundtrip_points: rt.points,
@@ -505,8 +520,8 @@ fn corner_stats(
         mean_dy_px: mean_dy,
         var_dx_px2: var_dx,
         var_dy_px2: var_dy,
-        var_dx_se_px2: variance_standard_error(var_dx, matches.len()),
-        var_dy_se_px2: variance_standard_error(var_dy, matches.len()),
+        var_dx_se_px2: variance_standard_error(&dx),
+        var_dy_se_px2: variance_standard_error(&dy),
         regressions,
     }
 }
@@ -597,136 +612,236 @@ fn projection_experiment(
 
 // ------------------------------------------------------------------------- detector control
 
-/// Side of the control images (px), comparable to the reduced projection renders.
-const CONTROL_SIZE: (u32, u32) = (640, 480);
-/// Subsamples per axis used to integrate a pixel's coverage of the warped board.
+/// Subsamples per axis used to integrate a pixel's coverage of the board (a regular grid: the
+/// coverage is exact to 1/256, finer than the 8-bit quantisation that follows).
 const CONTROL_SUPERSAMPLING: u32 = 16;
 
-/// A checkerboard warped by a random homography `img_from_board` (board units are squares):
-/// square size 15–60 px, any rotation, shear up to 0.3, aspect 0.7–1.3 and a mild perspective.
-fn random_board_homography(rng: &mut StdRng) -> nalgebra::Matrix3<f64> {
-    let (w, h) = (CONTROL_SIZE.0 as f64, CONTROL_SIZE.1 as f64);
-    let s = rng.random_range(15.0..60.0);
-    let a = rng.random_range(0.0..std::f64::consts::TAU);
-    let shear = rng.random_range(-0.3..0.3);
-    let aspect = rng.random_range(0.7..1.3);
-    let rot = nalgebra::Matrix3::new(a.cos(), -a.sin(), 0.0, a.sin(), a.cos(), 0.0, 0.0, 0.0, 1.0);
-    let affine = nalgebra::Matrix3::new(
-        s * aspect,
-        s * shear,
-        rng.random_range(0.0..1.0) * s,
-        0.0,
-        s / aspect,
-        rng.random_range(0.0..1.0) * s,
-        0.0,
-        0.0,
-        1.0,
-    );
-    // Perspective about the image centre, at most 15 % foreshortening across the image.
-    let g = 0.15 / w.max(h);
-    let persp = nalgebra::Matrix3::new(
-        1.0,
-        0.0,
-        0.0,
-        0.0,
-        1.0,
-        0.0,
-        rng.random_range(-g..g),
-        rng.random_range(-g..g),
-        1.0,
-    );
-    let to_centre = nalgebra::Matrix3::new(1.0, 0.0, w / 2.0, 0.0, 1.0, h / 2.0, 0.0, 0.0, 1.0);
-    let from_centre = nalgebra::Matrix3::new(1.0, 0.0, -w / 2.0, 0.0, 1.0, -h / 2.0, 0.0, 0.0, 1.0);
-    to_centre * persp * from_centre * to_centre * rot * affine
+/// A checkerboard plane seen in perspective, warped as the rendered walls are: 1 m squares on a
+/// plane 1–9 m ahead, tilted up to 75 deg from the optical axis in a random direction, with a
+/// random in-plane rotation and offset, through one of the projection experiment's cameras
+/// (same fields of view and pixel counts, so the corners have the same sizes in pixels).
+/// Everything is in the camera frame.
+struct ControlBoard {
+    camera: Camera,
+    /// A point of the plane on the optical axis.
+    origin: DVec3,
+    normal: DVec3,
+    /// In-plane unit axes of the checker squares.
+    e1: DVec3,
+    e2: DVec3,
 }
 
-fn apply_h(h: &nalgebra::Matrix3<f64>, x: f64, y: f64) -> (f64, f64) {
-    let p = h * nalgebra::Vector3::new(x, y, 1.0);
-    (p.x / p.z, p.y / p.z)
-}
+impl ControlBoard {
+    fn random(rng: &mut StdRng, camera: &Camera) -> Self {
+        let camera = camera.clone();
+        let distance = rng.random_range(1.0..9.0);
+        let cos_tilt = rng.random_range(75f64.to_radians().cos()..1.0);
+        let azimuth = rng.random_range(0.0..std::f64::consts::TAU);
+        let sin_tilt = (1.0 - cos_tilt * cos_tilt).sqrt();
+        // Facing the camera: the normal points back along -z, tilted by the drawn angle.
+        let normal = DVec3::new(
+            sin_tilt * azimuth.cos(),
+            sin_tilt * azimuth.sin(),
+            -cos_tilt,
+        );
+        let a = normal.any_orthonormal_vector();
+        let b = normal.cross(a);
+        let spin = rng.random_range(0.0..std::f64::consts::TAU);
+        let e1 = a * spin.cos() + b * spin.sin();
+        let e2 = normal.cross(e1);
+        let offset = DVec2::new(rng.random_range(0.0..1.0), rng.random_range(0.0..1.0));
+        let origin = DVec3::new(0.0, 0.0, distance) - e1 * offset.x - e2 * offset.y;
+        ControlBoard {
+            camera,
+            origin,
+            normal,
+            e1,
+            e2,
+        }
+    }
 
-fn detector_control(options: &ValidateOptions) -> CornerStats {
-    let harris_options = harris::HarrisOptions::default();
-    let (w, h) = CONTROL_SIZE;
-    let border = harris_options.border_px as f64 + 2.0;
-    let mut rng = StdRng::seed_from_u64(options.seed.wrapping_add(0xC0_47_01));
-    let boards: Vec<nalgebra::Matrix3<f64>> = (0..options.control_images)
-        .map(|_| random_board_homography(&mut rng))
-        .collect();
-    let per_board: Vec<Vec<[f64; 4]>> = boards
-        .par_iter()
-        .map(|img_from_board| {
-            let board_from_img = img_from_board
-                .try_inverse()
-                .expect("homography is invertible");
-            let n = CONTROL_SUPERSAMPLING;
-            let mut linear = vec![0f32; (w * h) as usize];
-            for y in 0..h {
-                for x in 0..w {
-                    let mut white = 0u32;
+    /// Board coordinates (in squares) where the ray through normalised image point `(u, v)`
+    /// meets the plane, or `None` past the horizon.
+    fn board_at(&self, u: f64, v: f64) -> Option<(f64, f64)> {
+        let ray = DVec3::new(u, v, 1.0);
+        let t = self.normal.dot(self.origin) / self.normal.dot(ray);
+        if !(t > 0.0) {
+            return None;
+        }
+        let d = ray * t - self.origin;
+        Some((d.dot(self.e1), d.dot(self.e2)))
+    }
+
+    fn corner(&self, i: i64, j: i64) -> DVec3 {
+        self.origin + self.e1 * i as f64 + self.e2 * j as f64
+    }
+
+    /// The board drawn by exact (supersampled) area coverage, 8-bit sRGB encoded as the
+    /// renders are, as grey in [0, 1]. Past the horizon: mid grey.
+    fn draw(&self) -> Vec<f32> {
+        let (w, h) = (self.camera.width as u32, self.camera.height as u32);
+        let n = CONTROL_SUPERSAMPLING;
+        let (f, _) = self.camera.focal();
+        let c = self.camera.principal_point();
+        let mut gray = vec![0f32; (w * h) as usize];
+        for y in 0..h {
+            for x in 0..w {
+                // Pixels whose 3 x 3 probe points agree lie inside one square (squares that
+                // could hide between probes are far below the corner spacing used): only the
+                // others are integrated.
+                let class = |px: f64, py: f64| match self.board_at((px - c.x) / f, (py - c.y) / f) {
+                    Some((a, b)) => {
+                        ((a.floor() as i64 + b.floor() as i64).rem_euclid(2) == 0) as u8
+                    }
+                    None => 2,
+                };
+                let first = class(x as f64, y as f64);
+                let uniform = (0..9).all(|k| {
+                    class(
+                        x as f64 + (k % 3) as f64 * 0.5,
+                        y as f64 + (k / 3) as f64 * 0.5,
+                    ) == first
+                });
+                let (mut white, mut sky) = (0u32, 0u32);
+                if uniform {
+                    match first {
+                        1 => white = n * n,
+                        2 => sky = n * n,
+                        _ => {}
+                    }
+                } else {
                     for sy in 0..n {
                         for sx in 0..n {
-                            let (px, py) = (
-                                x as f64 + (sx as f64 + 0.5) / n as f64,
-                                y as f64 + (sy as f64 + 0.5) / n as f64,
-                            );
-                            let (u, v) = apply_h(&board_from_img, px, py);
-                            if (u.floor() as i64 + v.floor() as i64).rem_euclid(2) == 0 {
-                                white += 1;
+                            let px = x as f64 + (sx as f64 + 0.5) / n as f64;
+                            let py = y as f64 + (sy as f64 + 0.5) / n as f64;
+                            match class(px, py) {
+                                1 => white += 1,
+                                2 => sky += 1,
+                                _ => {}
                             }
                         }
                     }
-                    linear[(y * w + x) as usize] = white as f32 / (n * n) as f32;
                 }
+                let linear = (white as f32 + 0.5 * sky as f32) / (n * n) as f32;
+                gray[(y * w + x) as usize] = renderer::linear_to_srgb8(linear) as f32 / 255.0;
             }
-            // The same 8-bit sRGB encoding as the rendered images.
-            let gray: Vec<f32> = linear
-                .iter()
-                .map(|l| renderer::linear_to_srgb8(*l) as f32 / 255.0)
-                .collect();
-            let detected = harris::detect(&gray, w, h, &harris_options);
-            // True corners: integer board points inside the border, spaced like the renders'.
-            let corners_of = |u: i64, v: i64| apply_h(img_from_board, u as f64, v as f64);
-            let mut truth = Vec::new();
-            let (mut umin, mut umax, mut vmin, mut vmax) = (i64::MAX, i64::MIN, i64::MAX, i64::MIN);
-            for (cx, cy) in [
-                (0.0, 0.0),
-                (w as f64, 0.0),
-                (0.0, h as f64),
-                (w as f64, h as f64),
+        }
+        gray
+    }
+
+    /// True corners eligible by the same rules as the rendered ones.
+    fn true_corners(&self, border_px: f64) -> Vec<[f64; 2]> {
+        let cam = &self.camera;
+        let project = |p: DVec3| cam.img_from_cam(p);
+        let mut out = Vec::new();
+        // Board extent covering the image: from the image corners' board coordinates, bounded
+        // (near the horizon the board runs to infinity, and its corners there are too dense).
+        let (f, _) = cam.focal();
+        let c = cam.principal_point();
+        let mut range = (i64::MAX, i64::MIN, i64::MAX, i64::MIN);
+        let (w, h) = (cam.width as f64, cam.height as f64);
+        for k in 0..=16 {
+            for (x, y) in [
+                (w * k as f64 / 16.0, 0.0),
+                (w * k as f64 / 16.0, h),
+                (0.0, h * k as f64 / 16.0),
+                (w, h * k as f64 / 16.0),
             ] {
-                let (u, v) = apply_h(&board_from_img, cx, cy);
-                umin = umin.min(u.floor() as i64);
-                umax = umax.max(u.ceil() as i64);
-                vmin = vmin.min(v.floor() as i64);
-                vmax = vmax.max(v.ceil() as i64);
-            }
-            for v in vmin..=vmax {
-                for u in umin..=umax {
-                    let (x, y) = corners_of(u, v);
-                    if x < border || y < border || x > w as f64 - border || y > h as f64 - border {
-                        continue;
-                    }
-                    let spaced = [(1, 0), (-1, 0), (0, 1), (0, -1)].iter().all(|(a, b)| {
-                        let (qx, qy) = corners_of(u + a, v + b);
-                        (qx - x).hypot(qy - y) >= MIN_SPACING_PX
-                    });
-                    if spaced {
-                        truth.push([x, y]);
-                    }
+                if let Some((a, b)) = self.board_at((x - c.x) / f, (y - c.y) / f) {
+                    range = (
+                        range.0.min(a.floor() as i64),
+                        range.1.max(a.ceil() as i64),
+                        range.2.min(b.floor() as i64),
+                        range.3.max(b.ceil() as i64),
+                    );
                 }
             }
-            match_corners(&truth, &detected)
+        }
+        let clamp = |v: i64| v.clamp(-200, 200);
+        for j in clamp(range.2)..=clamp(range.3) {
+            for i in clamp(range.0)..=clamp(range.1) {
+                let p = self.corner(i, j);
+                let Some(xy) = project(p) else { continue };
+                if xy.x < border_px
+                    || xy.y < border_px
+                    || xy.x > w - border_px
+                    || xy.y > h - border_px
+                {
+                    continue;
+                }
+                if p.normalize().dot(self.normal).abs() < 75f64.to_radians().cos() {
+                    continue;
+                }
+                let spaced = [(1, 0), (-1, 0), (0, 1), (0, -1)].iter().all(|(a, b)| {
+                    project(self.corner(i + a, j + b))
+                        .is_some_and(|q| (q - xy).length() >= MIN_SPACING_PX)
+                });
+                if spaced {
+                    out.push([xy.x, xy.y]);
+                }
+            }
+        }
+        out
+    }
+}
+
+/// The control over all boards (Table 4), and per camera (the boards drawn with that camera,
+/// one in five): the detector's own error depends on the corners' sizes in pixels, so each
+/// camera's renders are compared with the control of the same camera.
+fn detector_control(
+    options: &ValidateOptions,
+    cameras: &[Camera],
+) -> (CornerStats, Vec<CornerStats>) {
+    let harris_options = harris::HarrisOptions::default();
+    let border = harris_options.border_px as f64 + 2.0;
+    let mut rng = StdRng::seed_from_u64(options.seed.wrapping_add(0xC0_47_01));
+    let boards: Vec<ControlBoard> = (0..options.control_images * cameras.len())
+        .map(|k| ControlBoard::random(&mut rng, &cameras[k % cameras.len()]))
+        .collect();
+    let per_board: Vec<Vec<[f64; 4]>> = boards
+        .par_iter()
+        .map(|board| {
+            let (w, h) = (board.camera.width as u32, board.camera.height as u32);
+            let detected = harris::detect(&board.draw(), w, h, &harris_options);
+            // Positions relative to the principal point, as for the renders.
+            let c = board.camera.principal_point();
+            let centred: Vec<[f64; 2]> = board
+                .true_corners(border)
+                .iter()
+                .map(|t| [t[0], t[1]])
+                .collect();
+            match_corners(&centred, &detected)
+                .into_iter()
+                .map(|m| [m[0], m[1], m[2] - c.x, m[3] - c.y])
+                .collect()
+        })
+        .collect();
+    let per_camera = cameras
+        .iter()
+        .enumerate()
+        .map(|(c, camera)| {
+            let m: Vec<[f64; 4]> = per_board
+                .iter()
+                .skip(c)
+                .step_by(cameras.len())
+                .flatten()
+                .copied()
+                .collect();
+            let images = per_board.iter().skip(c).step_by(cameras.len()).count();
+            corner_stats(
+                camera.hfov_deg(),
+                camera.width,
+                camera.height,
+                images,
+                DVec2::ZERO,
+                &m,
+            )
         })
         .collect();
     let matches: Vec<[f64; 4]> = per_board.into_iter().flatten().collect();
-    corner_stats(
-        f64::NAN,
-        w as u64,
-        h as u64,
-        boards.len(),
-        DVec2::new(w as f64 / 2.0, h as f64 / 2.0),
-        &matches,
+    (
+        corner_stats(f64::NAN, 0, 0, boards.len(), DVec2::ZERO, &matches),
+        per_camera,
     )
 }
 
@@ -883,17 +998,17 @@ fn point_spread() -> (Psf, Vec<(String, Vec<f32>)>) {
         ..Default::default()
     });
     let (boxed, img1) = fraction(RenderOptions {
-        samples_per_pixel: 64,
+        samples_per_pixel: 1024,
         filter: PixelFilter::Box,
         ..Default::default()
     });
     let (mitchell, img2) = fraction(RenderOptions {
-        samples_per_pixel: 64,
+        samples_per_pixel: 1024,
         filter: PixelFilter::mitchell(),
         ..Default::default()
     });
     let (gauss, img3) = fraction(RenderOptions {
-        samples_per_pixel: 64,
+        samples_per_pixel: 1024,
         filter: PixelFilter::gaussian(0.5),
         ..Default::default()
     });
@@ -1146,7 +1261,10 @@ pub fn format_tables(r: &ValidationReport) -> String {
         "| name | width | height | boards | corners | mean dx | mean dy | var dx | var dy |"
     );
     let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
-    row(&mut s, "warped imagery".into(), &r.detector_control);
+    row(&mut s, "warped imagery, all".into(), &r.detector_control);
+    for c in &r.detector_control_per_camera {
+        row(&mut s, format!("warped imagery, hFOV {:.1}", c.hfov_deg), c);
+    }
     let _ = writeln!(
         s,
         "\n## Table 3: error against image position (all cameras; p-values of slope and bias)\n"

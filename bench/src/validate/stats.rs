@@ -18,13 +18,21 @@ pub fn mean_var(v: &[f64]) -> (f64, f64) {
     (m, var)
 }
 
-/// Standard error of a sample variance from `n` roughly normal values: `var * sqrt(2 / (n-1))`.
-pub fn variance_standard_error(var: f64, n: usize) -> f64 {
-    if n < 2 {
-        f64::INFINITY
-    } else {
-        var * (2.0 / (n as f64 - 1.0)).sqrt()
+/// Standard error of the sample variance of `v`, from its fourth central moment:
+/// `sqrt((m4 - (n - 3) / (n - 1) * s^4) / n)`. Unlike the normal-theory `s^2 sqrt(2 / (n - 1))`
+/// this holds for heavy-tailed errors, which corner errors are (a few corners at awkward
+/// angles carry much of the variance).
+pub fn variance_standard_error(v: &[f64]) -> f64 {
+    let n = v.len();
+    if n < 4 {
+        return f64::INFINITY;
     }
+    let (m, var) = mean_var(v);
+    let nf = n as f64;
+    let m4 = v.iter().map(|x| (x - m).powi(4)).sum::<f64>() / nf;
+    ((m4 - (nf - 3.0) / (nf - 1.0) * var * var) / nf)
+        .max(0.0)
+        .sqrt()
 }
 
 /// `dv = slope * iv + bias`, with two-sided p-values of slope = 0 and bias = 0.
@@ -92,6 +100,38 @@ pub fn erfc(x: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn variance_standard_error_matches_normal_theory_for_normal_data() {
+        // Deterministic normal quantiles: the kurtosis is 3, so the estimate approaches
+        // s^2 sqrt(2 / n).
+        let n = 20_000;
+        let v: Vec<f64> = (0..n)
+            .map(|i| {
+                let p = (i as f64 + 0.5) / n as f64;
+                // Inverse normal CDF by bisection on erfc.
+                let (mut lo, mut hi) = (-10.0f64, 10.0f64);
+                for _ in 0..80 {
+                    let mid = 0.5 * (lo + hi);
+                    if 0.5 * erfc(-mid / std::f64::consts::SQRT_2) < p {
+                        lo = mid
+                    } else {
+                        hi = mid
+                    }
+                }
+                0.5 * (lo + hi)
+            })
+            .collect();
+        let (_, var) = mean_var(&v);
+        let se = variance_standard_error(&v);
+        let normal = var * (2.0 / n as f64).sqrt();
+        assert!((se / normal - 1.0).abs() < 0.05, "{se} vs {normal}");
+        // Heavy tails (a few large values) give a larger spread than normal theory says.
+        let mut heavy = vec![0.1; 1000];
+        heavy.extend([3.0, -3.0]);
+        let (_, var) = mean_var(&heavy);
+        assert!(variance_standard_error(&heavy) > 3.0 * var * (2.0 / 1001.0f64).sqrt());
+    }
 
     #[test]
     fn erfc_known_values() {
