@@ -49,24 +49,17 @@ struct Tri {
     id: u32,
 }
 
-/// Two sibling nodes in one 64-byte cache line: traversal always tests both children.
-#[derive(Debug, Clone, Copy)]
-#[repr(C, align(64))]
-struct NodePair([Node; 2]);
-
-/// Nodes are addressed as `2 * pair + side`; the root is node 0 (its sibling slot is unused),
-/// an interior node's children are nodes `left_or_first` and `left_or_first + 1` (even).
 #[derive(Debug, Clone)]
 pub struct Bvh {
-    pairs: Vec<NodePair>,
+    nodes: Vec<Node>,
     tris: Vec<Tri>,
 }
 
 const BINS: usize = 16;
-const MAX_LEAF: usize = 4;
+const MAX_LEAF: usize = 2;
 /// Relative SAH cost of a node visit against a triangle test.
 const TRAVERSAL_COST: f64 = 1.0;
-const INTERSECT_COST: f64 = 1.0;
+const INTERSECT_COST: f64 = 3.0;
 
 #[derive(Clone, Copy)]
 struct Aabb {
@@ -111,20 +104,23 @@ impl Bvh {
             centroids.push((t[0] + t[1] + t[2]) / 3.0);
         }
         let mut order: Vec<u32> = (0..n as u32).collect();
-        // Root at 0, an unused slot at 1, then sibling pairs at even indices. A node whose box
-        // is inverted (min > max) is hit by no ray.
-        let unused = Node {
-            min: [1.0; 3],
+        let mut nodes = Vec::with_capacity(2 * n.max(1));
+        nodes.push(Node {
+            min: [0.0; 3],
             left_or_first: 0,
-            max: [-1.0; 3],
+            max: [0.0; 3],
             count: 0,
-        };
-        let mut nodes = Vec::with_capacity(2 * n.max(1) + 2);
-        nodes.push(unused);
-        nodes.push(unused);
+        });
         if n == 0 {
+            nodes[0] = Node {
+                min: [1.0; 3],
+                left_or_first: 0,
+                max: [-1.0; 3],
+                count: 0,
+            };
+            // An empty leaf whose box nothing hits.
             return Bvh {
-                pairs: vec![NodePair([unused, unused])],
+                nodes,
                 tris: vec![],
             };
         }
@@ -147,21 +143,11 @@ impl Bvh {
                 }
             })
             .collect();
-        debug_assert!(nodes.len() % 2 == 0);
-        let pairs = nodes
-            .chunks_exact(2)
-            .map(|c| NodePair([c[0], c[1]]))
-            .collect();
-        Bvh { pairs, tris }
+        Bvh { nodes, tris }
     }
 
     pub fn node_count(&self) -> usize {
-        self.pairs.len() * 2 - 1
-    }
-
-    #[inline(always)]
-    fn node(&self, index: u32) -> &Node {
-        &self.pairs[(index >> 1) as usize].0[(index & 1) as usize]
+        self.nodes.len()
     }
 
     /// Closest hit with `t` in `(t_min, t_max)`.
@@ -222,7 +208,7 @@ impl Bvh {
         let mut sp = 0usize;
         let mut node_idx = 0u32;
         loop {
-            let node = self.node(node_idx);
+            let node = &self.nodes[node_idx as usize];
             if node.count > 0 {
                 let first = node.left_or_first as usize;
                 for tri in &self.tris[first..first + node.count as usize] {
@@ -238,9 +224,8 @@ impl Bvh {
             } else {
                 let l = node.left_or_first;
                 let r = l + 1;
-                let pair = &self.pairs[(l >> 1) as usize].0;
-                let tl = slab(&pair[0], origin, inv, t_min_f, t_lim_f);
-                let tr = slab(&pair[1], origin, inv, t_min_f, t_lim_f);
+                let tl = slab(&self.nodes[l as usize], origin, inv, t_min_f, t_lim_f);
+                let tr = slab(&self.nodes[r as usize], origin, inv, t_min_f, t_lim_f);
                 match (tl, tr) {
                     (Some(a), Some(b)) => {
                         let (near, far) = if a <= b { (l, r) } else { (r, l) };

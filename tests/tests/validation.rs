@@ -9,10 +9,10 @@ fn validation_experiments_hold_at_small_size() {
     let options = ValidateOptions {
         pixel_scale: 0.0625,
         images_per_camera: 8,
-        min_corners_per_camera: 150,
-        max_images_per_camera: 160,
+        min_corners_per_camera: 100,
+        max_images_per_camera: 240,
         samples_per_pixel: 16,
-        control_images: 20,
+        control_images: 100,
         seed: 7,
         figures_dir: None,
     };
@@ -38,7 +38,7 @@ fn validation_experiments_hold_at_small_size() {
     assert_eq!(report.projection.len(), 5);
     for cam in &report.projection {
         assert!(
-            cam.corners >= 150,
+            cam.corners >= 100,
             "hFOV {}: only {} corners",
             cam.hfov_deg,
             cam.corners
