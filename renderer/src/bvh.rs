@@ -273,24 +273,31 @@ impl Tri {
     /// Möller–Trumbore in f64; `(t, b1, b2)` for a hit with `t` in `(t_min, t_max)`. Two-sided.
     #[inline(always)]
     fn intersect(&self, ray: &Ray, t_min: f64, t_max: f64) -> Option<(f64, f64, f64)> {
+        // Division-free rejection: barycentrics and t are compared as numerators against the
+        // determinant (sign-normalised); the one division happens only for a hit.
         let p = ray.direction.cross(self.e2);
         let det = self.e1.dot(p);
         if det == 0.0 {
             return None;
         }
-        let inv_det = 1.0 / det;
+        let (det_abs, sign) = if det > 0.0 { (det, 1.0) } else { (-det, -1.0) };
         let s = ray.origin - self.v0;
-        let b1 = s.dot(p) * inv_det;
-        if !(0.0..=1.0).contains(&b1) {
+        let u = s.dot(p) * sign;
+        if u < 0.0 || u > det_abs {
             return None;
         }
         let q = s.cross(self.e1);
-        let b2 = ray.direction.dot(q) * inv_det;
-        if b2 < 0.0 || b1 + b2 > 1.0 {
+        let v = ray.direction.dot(q) * sign;
+        if v < 0.0 || u + v > det_abs {
             return None;
         }
-        let t = self.e2.dot(q) * inv_det;
-        (t > t_min && t < t_max).then_some((t, b1, b2))
+        let t_num = self.e2.dot(q) * sign;
+        if !(t_num > t_min * det_abs && t_num < t_max * det_abs) {
+            return None;
+        }
+        let inv = 1.0 / det_abs;
+        let t = t_num * inv;
+        (t > t_min && t < t_max).then_some((t, u * inv, v * inv))
     }
 }
 

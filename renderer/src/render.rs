@@ -203,10 +203,7 @@ fn render_tile(
                     Some(hit) => {
                         let p = scene.hit_point(&hit);
                         t.depth_m.push(cam_from_world.transform_point(p).z as f32);
-                        let mut nrm = scene.geometric_normal(hit.triangle);
-                        if nrm.dot(ray.direction) > 0.0 {
-                            nrm = -nrm;
-                        }
+                        let nrm = scene.facing_normal(hit.triangle, ray.direction);
                         t.normal.push([nrm.x as f32, nrm.y as f32, nrm.z as f32]);
                         t.triangle_id.push(hit.triangle);
                         t.object_id.push(scene.object_of_triangle(hit.triangle).0);

@@ -29,29 +29,22 @@ impl TriangleMesh {
         }
     }
 
-    /// A regular heightfield `z = height(x, y)` on `nx x ny` cells of `spacing_m`, starting at
-    /// `origin` (x east, y north), UVs spanning [0, 1] over the whole grid.
-    pub fn heightfield(
-        origin: DVec2,
-        nx: u32,
-        ny: u32,
-        spacing_m: f64,
-        height: impl Fn(f64, f64) -> f64,
-    ) -> Self {
-        let mut positions = Vec::with_capacity(((nx + 1) * (ny + 1)) as usize);
+    /// A regular grid of `nu x nv` quads (two triangles each) with vertex `(i, j)` at
+    /// `point(i / nu, j / nv)` and UV `(i / nu, j / nv)`.
+    pub fn grid(nu: u32, nv: u32, point: impl Fn(f64, f64) -> DVec3) -> Self {
+        let mut positions = Vec::with_capacity(((nu + 1) * (nv + 1)) as usize);
         let mut uvs = Vec::with_capacity(positions.capacity());
-        for j in 0..=ny {
-            for i in 0..=nx {
-                let x = origin.x + i as f64 * spacing_m;
-                let y = origin.y + j as f64 * spacing_m;
-                positions.push(DVec3::new(x, y, height(x, y)));
-                uvs.push(DVec2::new(i as f64 / nx as f64, j as f64 / ny as f64));
+        for j in 0..=nv {
+            for i in 0..=nu {
+                let uv = DVec2::new(i as f64 / nu as f64, j as f64 / nv as f64);
+                positions.push(point(uv.x, uv.y));
+                uvs.push(uv);
             }
         }
-        let mut triangles = Vec::with_capacity((2 * nx * ny) as usize);
-        let idx = |i: u32, j: u32| j * (nx + 1) + i;
-        for j in 0..ny {
-            for i in 0..nx {
+        let mut triangles = Vec::with_capacity((2 * nu * nv) as usize);
+        let idx = |i: u32, j: u32| j * (nu + 1) + i;
+        for j in 0..nv {
+            for i in 0..nu {
                 triangles.push([idx(i, j), idx(i + 1, j), idx(i + 1, j + 1)]);
                 triangles.push([idx(i, j), idx(i + 1, j + 1), idx(i, j + 1)]);
             }
@@ -61,6 +54,23 @@ impl TriangleMesh {
             uvs: Some(uvs),
             triangles,
         }
+    }
+
+    /// A regular heightfield `z = height(x, y)` on `nx x ny` cells of `spacing_m`, starting at
+    /// `origin` (x east, y north), UVs spanning [0, 1] over the whole grid.
+    pub fn heightfield(
+        origin: DVec2,
+        nx: u32,
+        ny: u32,
+        spacing_m: f64,
+        height: impl Fn(f64, f64) -> f64,
+    ) -> Self {
+        TriangleMesh::grid(nx, ny, |u, v| {
+            // Exact grid coordinates: origin + index * spacing.
+            let x = origin.x + (u * nx as f64).round() * spacing_m;
+            let y = origin.y + (v * ny as f64).round() * spacing_m;
+            DVec3::new(x, y, height(x, y))
+        })
     }
 
     /// A flat disc of `segments` triangles around `center`, facing `normal`.
@@ -262,6 +272,13 @@ impl Scene {
         self.normals[id as usize]
     }
 
+    /// The geometric normal of the side of triangle `id` that a ray along `direction` sees
+    /// (surfaces are two-sided).
+    pub fn facing_normal(&self, id: u32, direction: DVec3) -> DVec3 {
+        let n = self.normals[id as usize];
+        if n.dot(direction) > 0.0 { -n } else { n }
+    }
+
     pub fn intersect(&self, ray: &Ray) -> Option<Hit> {
         self.bvh.intersect(ray, 0.0, f64::INFINITY)
     }
@@ -306,10 +323,7 @@ impl Scene {
             return albedo;
         }
         // Two-sided: the normal of the side the ray sees.
-        let mut n = self.normals[hit.triangle as usize];
-        if n.dot(ray.direction) > 0.0 {
-            n = -n;
-        }
+        let n = self.facing_normal(hit.triangle, ray.direction);
         let light = &self.lighting;
         let mut irradiance = [
             light.ambient_intensity * light.ambient_color[0],

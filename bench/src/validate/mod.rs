@@ -358,29 +358,7 @@ fn room_walls() -> Vec<(DVec3, DVec3, DVec3)> {
 }
 
 fn wall_mesh(origin: DVec3, du: DVec3, dv: DVec3) -> TriangleMesh {
-    let n = ROOM_CELLS;
-    let mut positions = Vec::new();
-    let mut uvs = Vec::new();
-    for j in 0..=n {
-        for i in 0..=n {
-            let (u, v) = (i as f64 / n as f64, j as f64 / n as f64);
-            positions.push(origin + du * u + dv * v);
-            uvs.push(DVec2::new(u, v));
-        }
-    }
-    let idx = |i: u32, j: u32| j * (n + 1) + i;
-    let mut triangles = Vec::new();
-    for j in 0..n {
-        for i in 0..n {
-            triangles.push([idx(i, j), idx(i + 1, j), idx(i + 1, j + 1)]);
-            triangles.push([idx(i, j), idx(i + 1, j + 1), idx(i, j + 1)]);
-        }
-    }
-    TriangleMesh {
-        positions,
-        uvs: Some(uvs),
-        triangles,
-    }
+    TriangleMesh::grid(ROOM_CELLS, ROOM_CELLS, |u, v| origin + du * u + dv * v)
 }
 
 /// A pose as in the paper's Table 1: centre uniform in [-4, 4]^3 m, orientation from Euler
