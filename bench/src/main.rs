@@ -138,7 +138,22 @@ fn main() -> ExitCode {
             }
             o.seed = seed;
             o.figures_dir = Some(figures);
-            let report = bench::validate::run(&o, &mut |line| eprintln!("{line}"));
+            // A bar on a terminal (one step per experiment); nothing in pipes and CI, where the
+            // tables on stdout are the output.
+            let bar = indicatif::ProgressBar::new(bench::validate::STAGES as u64);
+            bar.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{elapsed_precise} [{bar:30}] {pos}/{len} {msg}",
+                )
+                .expect("valid template")
+                .progress_chars("=> "),
+            );
+            bar.set_message("projection, first camera");
+            let report = bench::validate::run(&o, &mut |line| {
+                bar.println(line);
+                bar.inc(1);
+            });
+            bar.finish_and_clear();
             println!("{}", bench::validate::format_tables(&report));
             if let Some(path) = json {
                 let text = serde_json::to_string_pretty(&report).expect("report serialises");

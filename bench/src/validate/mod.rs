@@ -154,7 +154,11 @@ pub struct ValidationReport {
     pub passed: bool,
 }
 
-/// Runs every experiment. Progress lines go to `log`.
+/// Number of progress lines [`run`] reports: one per camera, the control, the round trip, the
+/// point spread, the texture check and the figures.
+pub const STAGES: usize = PAPER_CAMERAS.len() + 5;
+
+/// Runs every experiment, reporting one line per finished stage to `log`.
 pub fn run(options: &ValidateOptions, log: &mut dyn FnMut(&str)) -> ValidationReport {
     let room = checker_room();
     let mut projection = Vec::new();
@@ -288,6 +292,8 @@ pub fn run(options: &ValidateOptions, log: &mut dyn FnMut(&str)) -> ValidationRe
         } else {
             log(&format!("figures written to {}", dir.display()));
         }
+    } else {
+        log("figures: none requested");
     }
 
     ValidationReport {
