@@ -1223,8 +1223,16 @@ pub fn format_tables(r: &ValidationReport) -> String {
         let _ = writeln!(
             s,
             "| {name} | {} | {} | {} | {} | {:+.4} | {:+.4} | {:.4} | {:.4} |",
-            c.width,
-            c.height,
+            if c.width == 0 {
+                "all".to_string()
+            } else {
+                c.width.to_string()
+            },
+            if c.height == 0 {
+                "all".to_string()
+            } else {
+                c.height.to_string()
+            },
             c.images,
             c.corners,
             c.mean_dx_px,
