@@ -264,8 +264,15 @@ enum Visit {
 fn slab(node: &Node, origin: Vec3A, inv: Vec3A, t_min: f32, t_max: f32) -> Option<f32> {
     let t0 = (Vec3A::from(node.min) - origin) * inv;
     let t1 = (Vec3A::from(node.max) - origin) * inv;
-    let near = t0.min(t1).max_element().max(t_min);
-    let far = t0.max(t1).min_element().min(t_max);
+    let lo = t0.min(t1);
+    let hi = t0.max(t1);
+    // Plain comparisons (maxss/minss) instead of f32::max/min, whose NaN handling costs extra
+    // instructions on this hot path. A NaN slab (0 * inf, ray in a box face's plane) makes the
+    // comparison false and keeps the other operand: the box is kept, never wrongly culled.
+    let fmax = |a: f32, b: f32| if a > b { a } else { b };
+    let fmin = |a: f32, b: f32| if a < b { a } else { b };
+    let near = fmax(fmax(fmax(lo.x, lo.y), lo.z), t_min);
+    let far = fmin(fmin(fmin(hi.x, hi.y), hi.z), t_max);
     (near <= far).then_some(near)
 }
 
