@@ -76,14 +76,26 @@ impl Texture {
         Texture::new(cells, cells, texels, filter, wrap)
     }
 
+    /// Column or row index `i` and its successor, wrapped or clamped into `[0, n)`: one
+    /// integer division per axis, not one per texel fetch.
     #[inline]
-    fn texel_linear(&self, i: i64, j: i64) -> [f32; 3] {
-        let (w, h) = (self.width as i64, self.height as i64);
-        let (i, j) = match self.wrap {
-            TextureWrap::Repeat => (i.rem_euclid(w), j.rem_euclid(h)),
-            TextureWrap::Clamp => (i.clamp(0, w - 1), j.clamp(0, h - 1)),
-        };
-        let t = self.texels[(j * w + i) as usize];
+    fn wrap_pair(&self, i: i64, n: u32) -> (usize, usize) {
+        let n = n as i64;
+        match self.wrap {
+            TextureWrap::Repeat => {
+                let i0 = i.rem_euclid(n);
+                (i0 as usize, if i0 + 1 == n { 0 } else { i0 as usize + 1 })
+            }
+            TextureWrap::Clamp => (
+                (i.clamp(0, n - 1)) as usize,
+                ((i + 1).clamp(0, n - 1)) as usize,
+            ),
+        }
+    }
+
+    #[inline]
+    fn texel_linear(&self, i: usize, j: usize) -> [f32; 3] {
+        let t = self.texels[j * self.width as usize + i];
         [
             self.decode[t[0] as usize],
             self.decode[t[1] as usize],
@@ -98,16 +110,21 @@ impl Texture {
         let x = u * self.width as f64;
         let y = (1.0 - v) * self.height as f64;
         match self.filter {
-            TextureFilter::Nearest => self.texel_linear(x.floor() as i64, y.floor() as i64),
+            TextureFilter::Nearest => {
+                let (i, _) = self.wrap_pair(x.floor() as i64, self.width);
+                let (j, _) = self.wrap_pair(y.floor() as i64, self.height);
+                self.texel_linear(i, j)
+            }
             TextureFilter::Bilinear => {
                 let (xs, ys) = (x - 0.5, y - 0.5);
                 let (x0, y0) = (xs.floor(), ys.floor());
                 let (fx, fy) = ((xs - x0) as f32, (ys - y0) as f32);
-                let (x0, y0) = (x0 as i64, y0 as i64);
-                let a = self.texel_linear(x0, y0);
-                let b = self.texel_linear(x0 + 1, y0);
-                let c = self.texel_linear(x0, y0 + 1);
-                let d = self.texel_linear(x0 + 1, y0 + 1);
+                let (i0, i1) = self.wrap_pair(x0 as i64, self.width);
+                let (j0, j1) = self.wrap_pair(y0 as i64, self.height);
+                let a = self.texel_linear(i0, j0);
+                let b = self.texel_linear(i1, j0);
+                let c = self.texel_linear(i0, j1);
+                let d = self.texel_linear(i1, j1);
                 let mut out = [0f32; 3];
                 for k in 0..3 {
                     let top = a[k] + (b[k] - a[k]) * fx;
