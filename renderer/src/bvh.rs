@@ -6,7 +6,7 @@
 //! 10^-3 px at a 1 cm GSD). Box tests stay in f32, with boxes widened outward so that rounding
 //! can only add candidates, never lose a hit. `benches/render.rs` measures this against obvhs.
 
-use glam::{DVec3, Vec3A};
+use glam::{DVec3, Vec3A, Vec4};
 
 /// A ray `origin + t * direction`, `t` in `(t_min, t_max)`.
 #[derive(Debug, Clone, Copy)]
@@ -28,9 +28,40 @@ pub struct Hit {
     pub b2: f64,
 }
 
+/// A node as traversal reads it: two aligned 16-byte lanes, each one SSE load. The fourth
+/// lane of `lo` holds the bits of `left_or_first`, that of `hi` the bits of `count`.
 #[derive(Debug, Clone, Copy)]
 #[repr(C, align(32))]
 struct Node {
+    lo: Vec4,
+    hi: Vec4,
+}
+
+impl Node {
+    fn pack(b: &BuildNode) -> Node {
+        Node {
+            lo: Vec4::new(
+                b.min[0],
+                b.min[1],
+                b.min[2],
+                f32::from_bits(b.left_or_first),
+            ),
+            hi: Vec4::new(b.max[0], b.max[1], b.max[2], f32::from_bits(b.count)),
+        }
+    }
+    #[inline(always)]
+    fn left_or_first(&self) -> u32 {
+        self.lo.w.to_bits()
+    }
+    #[inline(always)]
+    fn count(&self) -> u32 {
+        self.hi.w.to_bits()
+    }
+}
+
+/// A node while the tree is built.
+#[derive(Debug, Clone, Copy)]
+struct BuildNode {
     min: [f32; 3],
     /// Interior: index of the left child (the right one follows). Leaf: first primitive.
     left_or_first: u32,
@@ -105,14 +136,14 @@ impl Bvh {
         }
         let mut order: Vec<u32> = (0..n as u32).collect();
         let mut nodes = Vec::with_capacity(2 * n.max(1));
-        nodes.push(Node {
+        nodes.push(BuildNode {
             min: [0.0; 3],
             left_or_first: 0,
             max: [0.0; 3],
             count: 0,
         });
         if n == 0 {
-            nodes[0] = Node {
+            nodes[0] = BuildNode {
                 min: [1.0; 3],
                 left_or_first: 0,
                 max: [-1.0; 3],
@@ -120,7 +151,7 @@ impl Bvh {
             };
             // An empty leaf whose box nothing hits.
             return Bvh {
-                nodes,
+                nodes: nodes.iter().map(Node::pack).collect(),
                 tris: vec![],
             };
         }
@@ -143,7 +174,10 @@ impl Bvh {
                 }
             })
             .collect();
-        Bvh { nodes, tris }
+        Bvh {
+            nodes: nodes.iter().map(Node::pack).collect(),
+            tris,
+        }
     }
 
     pub fn node_count(&self) -> usize {
@@ -209,9 +243,9 @@ impl Bvh {
         let mut node_idx = 0u32;
         loop {
             let node = &self.nodes[node_idx as usize];
-            if node.count > 0 {
-                let first = node.left_or_first as usize;
-                for tri in &self.tris[first..first + node.count as usize] {
+            if node.count() > 0 {
+                let first = node.left_or_first() as usize;
+                for tri in &self.tris[first..first + node.count() as usize] {
                     match on_tri(tri, t_lim) {
                         Visit::Continue => {}
                         Visit::Shrink(t) => {
@@ -222,7 +256,7 @@ impl Bvh {
                     }
                 }
             } else {
-                let l = node.left_or_first;
+                let l = node.left_or_first();
                 let r = l + 1;
                 let tl = slab(&self.nodes[l as usize], origin, inv, t_min_f, t_lim_f);
                 let tr = slab(&self.nodes[r as usize], origin, inv, t_min_f, t_lim_f);
@@ -262,8 +296,8 @@ enum Visit {
 
 #[inline(always)]
 fn slab(node: &Node, origin: Vec3A, inv: Vec3A, t_min: f32, t_max: f32) -> Option<f32> {
-    let t0 = (Vec3A::from(node.min) - origin) * inv;
-    let t1 = (Vec3A::from(node.max) - origin) * inv;
+    let t0 = (Vec3A::from_vec4(node.lo) - origin) * inv;
+    let t1 = (Vec3A::from_vec4(node.hi) - origin) * inv;
     let lo = t0.min(t1);
     let hi = t0.max(t1);
     // Plain comparisons (maxss/minss) instead of f32::max/min, whose NaN handling costs extra
@@ -312,7 +346,7 @@ struct Builder<'a> {
     bounds: &'a [Aabb],
     centroids: &'a [DVec3],
     order: &'a mut [u32],
-    nodes: &'a mut Vec<Node>,
+    nodes: &'a mut Vec<BuildNode>,
 }
 
 impl Builder<'_> {
@@ -324,7 +358,7 @@ impl Builder<'_> {
             cb.grow(self.centroids[i as usize]);
         }
         let (min, max) = widen(&bb);
-        self.nodes[node_idx] = Node {
+        self.nodes[node_idx] = BuildNode {
             min,
             max,
             left_or_first: first as u32,
@@ -404,7 +438,7 @@ impl Builder<'_> {
 
     fn split_at(&mut self, node_idx: usize, first: usize, count: usize, left_count: usize) {
         let left = self.nodes.len();
-        let dummy = Node {
+        let dummy = BuildNode {
             min: [0.0; 3],
             left_or_first: 0,
             max: [0.0; 3],
