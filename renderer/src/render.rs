@@ -7,9 +7,9 @@
 
 use crate::bvh::Ray;
 use crate::filter::PixelFilter;
-use crate::sampler::stratified_offset;
+use crate::sampler::PixelSamples;
 use crate::scene::Scene;
-use geometry::{Camera, DVec2, Rigid3, UndistortError};
+use geometry::{Camera, DMat3, DVec2, DVec3, Rigid3, UndistortError};
 use rayon::prelude::*;
 
 /// Marks "no surface" in the id buffers.
@@ -80,18 +80,57 @@ pub struct RenderOutput {
     pub invalid_samples: u64,
 }
 
-/// The world-frame ray through pixel position `xy` (COLMAP pixel convention) of a camera at
-/// `cam_from_world`. This is the one function the renderer uses to make camera rays.
+/// The camera rays of one posed camera: the one way the renderer makes them. Each ray goes
+/// through the camera model (iterative undistortion for the distorted models); a model without
+/// distortion takes the direct pinhole inverse, which is the same formula without the call
+/// chain.
+pub struct CameraRays<'a> {
+    camera: &'a Camera,
+    origin: DVec3,
+    world_from_cam: DMat3,
+    /// `(fx, fy, cx, cy)` for the models without distortion.
+    pinhole: Option<[f64; 4]>,
+}
+
+impl<'a> CameraRays<'a> {
+    pub fn new(camera: &'a Camera, world_from_cam: &Rigid3) -> Self {
+        let pinhole = (!camera.model.has_distortion()).then(|| {
+            let (fx, fy) = camera.focal();
+            let c = camera.principal_point();
+            [fx, fy, c.x, c.y]
+        });
+        CameraRays {
+            camera,
+            origin: world_from_cam.translation,
+            world_from_cam: world_from_cam.rotation_matrix(),
+            pinhole,
+        }
+    }
+
+    /// The world-frame ray through pixel position `xy` (COLMAP pixel convention).
+    #[inline]
+    pub fn ray(&self, xy: DVec2) -> Result<Ray, UndistortError> {
+        let d = match self.pinhole {
+            Some([fx, fy, cx, cy]) => {
+                DVec3::new((xy.x - cx) / fx, (xy.y - cy) / fy, 1.0).normalize()
+            }
+            None => self.camera.ray_from_img(xy)?,
+        };
+        Ok(Ray {
+            origin: self.origin,
+            direction: self.world_from_cam * d,
+        })
+    }
+}
+
+/// The world-frame ray through pixel position `xy` of a camera at `world_from_cam`; see
+/// [`CameraRays`].
 pub fn camera_ray(
     camera: &Camera,
     world_from_cam: &Rigid3,
     xy: DVec2,
 ) -> Result<Ray, UndistortError> {
-    let d = camera.ray_from_img(xy)?;
-    Ok(Ray {
-        origin: world_from_cam.translation,
-        direction: world_from_cam.transform_vector(d),
-    })
+    CameraRays::new(camera, world_from_cam).ray(xy)
 }
 
 /// Renders `scene` as seen by `camera` at `cam_from_world`.
@@ -193,12 +232,14 @@ fn render_tile(
     };
     let spp = options.samples_per_pixel;
     let radius = options.filter.radius_px();
+    let rays = CameraRays::new(camera, world_from_cam);
     for py in y0..y1 {
         for px in x0..x1 {
             let centre = DVec2::new(px as f64 + 0.5, py as f64 + 0.5);
+            let pixel_samples = PixelSamples::new(options.seed, px, py);
             // Ground-truth buffers from the pixel-centre ray.
             let mut centre_radiance = None;
-            match camera_ray(camera, world_from_cam, centre) {
+            match rays.ray(centre) {
                 Ok(ray) => match scene.intersect(&ray) {
                     Some(hit) => {
                         let p = scene.hit_point(&hit);
@@ -223,13 +264,13 @@ fn render_tile(
             let mut sum = [0f64; 3];
             let mut wsum = 0f64;
             for k in 0..spp {
-                let (ox, oy) = stratified_offset(options.seed, px, py, k, spp);
+                let (ox, oy) = pixel_samples.offset(k, spp);
                 let (dx, dy) = ((2.0 * ox - 1.0) * radius, (2.0 * oy - 1.0) * radius);
                 let wgt = options.filter.weight(dx, dy);
                 if wgt == 0.0 {
                     continue;
                 }
-                let l = match camera_ray(camera, world_from_cam, centre + DVec2::new(dx, dy)) {
+                let l = match rays.ray(centre + DVec2::new(dx, dy)) {
                     Ok(ray) => scene
                         .intersect(&ray)
                         .map_or(options.background, |hit| scene.shade(&ray, &hit)),

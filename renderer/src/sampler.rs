@@ -32,14 +32,34 @@ pub fn hash_uniform(seed: u64, a: u64, b: u64, c: u64) -> f64 {
 /// centre (0.5, 0.5), which is rendering without antialiasing.
 #[inline]
 pub fn stratified_offset(seed: u64, px: u32, py: u32, k: u32, n: u32) -> (f64, f64) {
-    if n <= 1 {
-        return (0.5, 0.5);
+    PixelSamples::new(seed, px, py).offset(k, n)
+}
+
+/// The sample pattern of one pixel (its scrambling hashed once), see [`stratified_offset`].
+#[derive(Debug, Clone, Copy)]
+pub struct PixelSamples {
+    scramble: u64,
+}
+
+impl PixelSamples {
+    #[inline]
+    pub fn new(seed: u64, px: u32, py: u32) -> Self {
+        PixelSamples {
+            scramble: mix64(seed ^ mix64(((py as u64) << 32) | px as u64)),
+        }
     }
-    let pixel = mix64(seed ^ mix64(((py as u64) << 32) | px as u64));
-    let x = owen_scramble(k.reverse_bits(), pixel as u32);
-    let y = owen_scramble(sobol_dimension_1(k), (pixel >> 32) as u32);
-    let to_unit = |v: u32| (v as f64 + 0.5) * (1.0 / 4_294_967_296.0);
-    (to_unit(x), to_unit(y))
+
+    /// Offset in [0, 1)^2 of sample `k` of `n`.
+    #[inline]
+    pub fn offset(&self, k: u32, n: u32) -> (f64, f64) {
+        if n <= 1 {
+            return (0.5, 0.5);
+        }
+        let x = owen_scramble(k.reverse_bits(), self.scramble as u32);
+        let y = owen_scramble(sobol_dimension_1(k), (self.scramble >> 32) as u32);
+        let to_unit = |v: u32| (v as f64 + 0.5) * (1.0 / 4_294_967_296.0);
+        (to_unit(x), to_unit(y))
+    }
 }
 
 /// The second dimension of the Sobol sequence (primitive polynomial x + 1): direction numbers
