@@ -111,13 +111,13 @@ impl Texture {
         let y = (1.0 - v) * self.height as f64;
         match self.filter {
             TextureFilter::Nearest => {
-                let (i, _) = self.wrap_pair(x.floor() as i64, self.width);
-                let (j, _) = self.wrap_pair(y.floor() as i64, self.height);
+                let (i, _) = self.wrap_pair(floor_i64(x), self.width);
+                let (j, _) = self.wrap_pair(floor_i64(y), self.height);
                 self.texel_linear(i, j)
             }
             TextureFilter::Bilinear => {
                 let (xs, ys) = (x - 0.5, y - 0.5);
-                let (x0, y0) = (xs.floor(), ys.floor());
+                let (x0, y0) = (floor_i64(xs) as f64, floor_i64(ys) as f64);
                 let (fx, fy) = ((xs - x0) as f32, (ys - y0) as f32);
                 let (i0, i1) = self.wrap_pair(x0 as i64, self.width);
                 let (j0, j1) = self.wrap_pair(y0 as i64, self.height);
@@ -135,6 +135,14 @@ impl Texture {
             }
         }
     }
+}
+
+/// `x.floor() as i64` without the libm call that `f64::floor` is on x86-64 before SSE4.1
+/// (texture lookups are on the per-sample path). Exact for |x| < 2^53.
+#[inline(always)]
+fn floor_i64(x: f64) -> i64 {
+    let t = x as i64;
+    if (t as f64) > x { t - 1 } else { t }
 }
 
 /// Index into [`crate::Scene`]'s texture list.
@@ -156,6 +164,24 @@ pub struct TextureLayer {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn floor_matches_std() {
+        for x in [
+            -2.5,
+            -2.0,
+            -1e-300,
+            -0.0,
+            0.0,
+            0.3,
+            1.0,
+            7.999999999,
+            1e15 + 0.5,
+            -1e15 - 0.5,
+        ] {
+            assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
+        }
+    }
 
     #[test]
     fn nearest_returns_exact_texels() {
