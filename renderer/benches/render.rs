@@ -134,6 +134,18 @@ fn bench_bvh(c: &mut Criterion) {
                 .count()
         })
     });
+    g.bench_function("ours_closest_hit_packets_of_4", |b| {
+        b.iter(|| {
+            rays.chunks_exact(4)
+                .map(|c| {
+                    ours.intersect4(&[c[0], c[1], c[2], c[3]], 0.0)
+                        .iter()
+                        .filter(|h| h.is_some())
+                        .count()
+                })
+                .sum::<usize>()
+        })
+    });
     g.bench_function("obvhs_cwbvh_closest_hit_f32_triangles", |b| {
         b.iter(|| {
             rays.iter()

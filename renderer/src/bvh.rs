@@ -288,6 +288,91 @@ impl Bvh {
     }
 }
 
+impl Bvh {
+    /// Closest hits of four rays traversed together: one node visit tests the node's box
+    /// against all four (SIMD lanes), so coherent rays (the samples of one pixel) share the
+    /// traversal. Each lane's result equals [`Bvh::intersect`] of that ray.
+    pub fn intersect4(&self, rays: &[Ray; 4], t_min: f64) -> [Option<Hit>; 4] {
+        let mut best: [Option<Hit>; 4] = [None; 4];
+        let lane =
+            |f: &dyn Fn(&Ray) -> f32| Vec4::new(f(&rays[0]), f(&rays[1]), f(&rays[2]), f(&rays[3]));
+        let ox = lane(&|r| r.origin.x as f32);
+        let oy = lane(&|r| r.origin.y as f32);
+        let oz = lane(&|r| r.origin.z as f32);
+        let ix = lane(&|r| (1.0 / r.direction.x) as f32);
+        let iy = lane(&|r| (1.0 / r.direction.y) as f32);
+        let iz = lane(&|r| (1.0 / r.direction.z) as f32);
+        let t_min4 = Vec4::splat(t_min as f32);
+        let mut t_lim = [f64::INFINITY; 4];
+        let mut t_lim4 = Vec4::splat(f32::INFINITY);
+        let mut stack = [0u32; 64];
+        let mut sp = 0usize;
+        let mut node_idx = 0u32;
+        let test = |node: &Node, t_lim4: Vec4| -> (u32, f32) {
+            let (lo, hi) = (node.lo, node.hi);
+            let tx0 = (Vec4::splat(lo.x) - ox) * ix;
+            let tx1 = (Vec4::splat(hi.x) - ox) * ix;
+            let ty0 = (Vec4::splat(lo.y) - oy) * iy;
+            let ty1 = (Vec4::splat(hi.y) - oy) * iy;
+            let tz0 = (Vec4::splat(lo.z) - oz) * iz;
+            let tz1 = (Vec4::splat(hi.z) - oz) * iz;
+            let near = tx0.min(tx1).max(ty0.min(ty1)).max(tz0.min(tz1)).max(t_min4);
+            let far = tx0.max(tx1).min(ty0.max(ty1)).min(tz0.max(tz1)).min(t_lim4);
+            let mask = near.cmple(far).bitmask();
+            (mask, near.min_element())
+        };
+        loop {
+            let node = &self.nodes[node_idx as usize];
+            if node.count() > 0 {
+                let first = node.left_or_first() as usize;
+                for tri in &self.tris[first..first + node.count() as usize] {
+                    for k in 0..4 {
+                        if let Some((t, b1, b2)) = tri.intersect(&rays[k], t_min, t_lim[k]) {
+                            best[k] = Some(Hit {
+                                t,
+                                triangle: tri.id,
+                                b1,
+                                b2,
+                            });
+                            t_lim[k] = t;
+                        }
+                    }
+                }
+                let w = |t: f64| (t as f32) * (1.0 + 1e-6) + 1e-6;
+                t_lim4 = Vec4::new(w(t_lim[0]), w(t_lim[1]), w(t_lim[2]), w(t_lim[3]));
+            } else {
+                let l = node.left_or_first();
+                let r = l + 1;
+                let (ml, tl) = test(&self.nodes[l as usize], t_lim4);
+                let (mr, tr) = test(&self.nodes[r as usize], t_lim4);
+                match (ml != 0, mr != 0) {
+                    (true, true) => {
+                        let (near, far) = if tl <= tr { (l, r) } else { (r, l) };
+                        stack[sp] = far;
+                        sp += 1;
+                        node_idx = near;
+                        continue;
+                    }
+                    (true, false) => {
+                        node_idx = l;
+                        continue;
+                    }
+                    (false, true) => {
+                        node_idx = r;
+                        continue;
+                    }
+                    (false, false) => {}
+                }
+            }
+            if sp == 0 {
+                return best;
+            }
+            sp -= 1;
+            node_idx = stack[sp];
+        }
+    }
+}
+
 enum Visit {
     Continue,
     Shrink(f64),
@@ -476,6 +561,33 @@ mod tests {
         z = (z ^ (z >> 30)).wrapping_mul(0xBF58476D1CE4E5B9);
         z = (z ^ (z >> 27)).wrapping_mul(0x94D049BB133111EB);
         ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    #[test]
+    fn four_ray_packets_match_single_rays() {
+        let mut s = 11u64;
+        let tris: Vec<[DVec3; 3]> = (0..300)
+            .map(|_| {
+                let c = DVec3::new(rng(&mut s), rng(&mut s), rng(&mut s)) * 20.0 - 10.0;
+                let d = |s: &mut u64| DVec3::new(rng(s), rng(s), rng(s)) * 2.0 - 1.0;
+                [c + d(&mut s), c + d(&mut s), c + d(&mut s)]
+            })
+            .collect();
+        let bvh = Bvh::build(&tris);
+        for _ in 0..500 {
+            // Coherent and incoherent packets alike.
+            let base = DVec3::new(rng(&mut s), rng(&mut s), rng(&mut s)) * 30.0 - 15.0;
+            let spread = if rng(&mut s) < 0.5 { 0.01 } else { 1.0 };
+            let rays: [Ray; 4] = std::array::from_fn(|_| Ray {
+                origin: base + DVec3::new(rng(&mut s), rng(&mut s), rng(&mut s)) * spread,
+                direction: (DVec3::new(rng(&mut s), rng(&mut s), rng(&mut s)) * 2.0 - 1.0)
+                    .normalize(),
+            });
+            let packet = bvh.intersect4(&rays, 0.0);
+            for k in 0..4 {
+                assert_eq!(packet[k], bvh.intersect(&rays[k], 0.0, f64::INFINITY));
+            }
+        }
     }
 
     #[test]

@@ -263,26 +263,57 @@ fn render_tile(
             }
             let mut sum = [0f64; 3];
             let mut wsum = 0f64;
-            for k in 0..spp {
-                let (ox, oy) = pixel_samples.offset(k, spp);
-                let (dx, dy) = ((2.0 * ox - 1.0) * radius, (2.0 * oy - 1.0) * radius);
-                let wgt = options.filter.weight(dx, dy);
-                if wgt == 0.0 {
-                    continue;
-                }
-                let l = match rays.ray(centre + DVec2::new(dx, dy)) {
-                    Ok(ray) => scene
-                        .intersect(&ray)
-                        .map_or(options.background, |hit| scene.shade(&ray, &hit)),
-                    Err(_) => {
-                        t.invalid_samples += 1;
-                        options.background
-                    }
-                };
+            let mut accumulate = |wgt: f64, l: [f32; 3]| {
                 for c in 0..3 {
                     sum[c] += wgt * l[c] as f64;
                 }
                 wsum += wgt;
+            };
+            // Samples go in packets of four through the BVH (a pixel's rays are coherent);
+            // each lane's hit is exactly the single-ray hit, and the weighted sum runs in
+            // sample order, so the pixel value does not depend on the packing.
+            let mut k = 0;
+            while k < spp {
+                let lanes = (spp - k).min(4);
+                let mut sample = [(0f64, Err(UndistortError::OutsideValidDomain)); 4];
+                for (j, s) in sample.iter_mut().enumerate().take(lanes as usize) {
+                    let (ox, oy) = pixel_samples.offset(k + j as u32, spp);
+                    let (dx, dy) = ((2.0 * ox - 1.0) * radius, (2.0 * oy - 1.0) * radius);
+                    *s = (
+                        options.filter.weight(dx, dy),
+                        rays.ray(centre + DVec2::new(dx, dy)),
+                    );
+                }
+                k += lanes;
+                if lanes == 4 && sample.iter().all(|(_, r)| r.is_ok()) {
+                    let packet: [Ray; 4] =
+                        std::array::from_fn(|j| *sample[j].1.as_ref().expect("checked"));
+                    let hits = scene.intersect4(&packet);
+                    for j in 0..4 {
+                        let wgt = sample[j].0;
+                        if wgt != 0.0 {
+                            let l = hits[j]
+                                .map_or(options.background, |hit| scene.shade(&packet[j], &hit));
+                            accumulate(wgt, l);
+                        }
+                    }
+                    continue;
+                }
+                for (wgt, ray) in sample.iter().take(lanes as usize) {
+                    if *wgt == 0.0 {
+                        continue;
+                    }
+                    let l = match ray {
+                        Ok(ray) => scene
+                            .intersect(ray)
+                            .map_or(options.background, |hit| scene.shade(ray, &hit)),
+                        Err(_) => {
+                            t.invalid_samples += 1;
+                            options.background
+                        }
+                    };
+                    accumulate(*wgt, l);
+                }
             }
             let inv = if wsum != 0.0 { 1.0 / wsum } else { 0.0 };
             t.radiance.push([

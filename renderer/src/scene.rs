@@ -283,6 +283,11 @@ impl Scene {
         self.bvh.intersect(ray, 0.0, f64::INFINITY)
     }
 
+    /// Closest hits of four rays traversed as one packet; lane k equals `intersect(&rays[k])`.
+    pub fn intersect4(&self, rays: &[Ray; 4]) -> [Option<Hit>; 4] {
+        self.bvh.intersect4(rays, 0.0)
+    }
+
     pub fn occluded(&self, ray: &Ray, t_max: f64) -> bool {
         self.bvh.occluded(ray, 0.0, t_max)
     }
