@@ -298,9 +298,7 @@ impl Scene {
         (1.0 - hit.b1 - hit.b2) * v[0] + hit.b1 * v[1] + hit.b2 * v[2]
     }
 
-    fn albedo(&self, hit: &Hit) -> [f32; 3] {
-        let material = &self.materials
-            [self.object_material[self.triangle_object[hit.triangle as usize] as usize] as usize];
+    fn albedo(&self, material: &Material, hit: &Hit) -> [f32; 3] {
         match &material.albedo {
             Albedo::Constant(c) => *c,
             Albedo::Layered(layers) => {
@@ -323,7 +321,7 @@ impl Scene {
     pub fn shade(&self, ray: &Ray, hit: &Hit) -> [f32; 3] {
         let material = &self.materials
             [self.object_material[self.triangle_object[hit.triangle as usize] as usize] as usize];
-        let albedo = self.albedo(hit);
+        let albedo = self.albedo(material, hit);
         if material.shading == Shading::Shadeless {
             return albedo;
         }
