@@ -563,16 +563,21 @@ mod tests {
         ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
     }
 
+    /// `n` triangles of up to 2 m across, scattered in a 20 m cube.
+    fn random_triangles(s: &mut u64, n: usize) -> Vec<[DVec3; 3]> {
+        (0..n)
+            .map(|_| {
+                let c = DVec3::new(rng(s), rng(s), rng(s)) * 20.0 - 10.0;
+                let mut d = || DVec3::new(rng(s), rng(s), rng(s)) * 2.0 - 1.0;
+                [c + d(), c + d(), c + d()]
+            })
+            .collect()
+    }
+
     #[test]
     fn four_ray_packets_match_single_rays() {
         let mut s = 11u64;
-        let tris: Vec<[DVec3; 3]> = (0..300)
-            .map(|_| {
-                let c = DVec3::new(rng(&mut s), rng(&mut s), rng(&mut s)) * 20.0 - 10.0;
-                let d = |s: &mut u64| DVec3::new(rng(s), rng(s), rng(s)) * 2.0 - 1.0;
-                [c + d(&mut s), c + d(&mut s), c + d(&mut s)]
-            })
-            .collect();
+        let tris = random_triangles(&mut s, 300);
         let bvh = Bvh::build(&tris);
         for _ in 0..500 {
             // Coherent and incoherent packets alike.
@@ -593,13 +598,7 @@ mod tests {
     #[test]
     fn matches_brute_force_on_random_triangles() {
         let mut s = 7u64;
-        let tris: Vec<[DVec3; 3]> = (0..500)
-            .map(|_| {
-                let c = DVec3::new(rng(&mut s), rng(&mut s), rng(&mut s)) * 20.0 - 10.0;
-                let d = |s: &mut u64| DVec3::new(rng(s), rng(s), rng(s)) * 2.0 - 1.0;
-                [c + d(&mut s), c + d(&mut s), c + d(&mut s)]
-            })
-            .collect();
+        let tris = random_triangles(&mut s, 500);
         let bvh = Bvh::build(&tris);
         for _ in 0..2000 {
             let origin = DVec3::new(rng(&mut s), rng(&mut s), rng(&mut s)) * 30.0 - 15.0;
