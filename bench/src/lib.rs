@@ -4,8 +4,10 @@
 //!   (`bench validate`), with the Harris detector ([`validate::harris`]) and the statistics
 //!   ([`validate::stats`]) they use.
 //!
-//! Still to come (see the open issues): scenes and datasets (`bench list`, `bench render`),
-//! reconstruction adapters (`bench reconstruct`), scoring (`bench score`) and the leaderboard
+//! * [`scenes`]: `bench list` and `bench render` over the bench-scenes crate.
+//!
+//! Still to come (see the open issues): reconstruction adapters (`bench reconstruct`), scoring (`bench score`) and the leaderboard
 //! (`bench run`).
 
+pub mod scenes;
 pub mod validate;

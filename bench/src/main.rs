@@ -23,15 +23,32 @@ enum Command {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
         args: Vec<String>,
     },
-    /// List the benchmark scenes: `bench list [--json]`.
+    /// List the benchmark scenes: id, version, content hash, description.
     List {
-        #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
-        args: Vec<String>,
+        /// One JSON array on stdout instead of the table.
+        #[arg(long)]
+        json: bool,
     },
-    /// Render a scene to a dataset folder: `bench render SCENE [--preset P] [--seed N] --out DIR`.
+    /// Render a scene to a dataset folder (the published dataset format).
     Render {
-        #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
-        args: Vec<String>,
+        /// A scene id (see `bench list`) or the path of a scene file (.toml).
+        scene: String,
+        /// ci (seconds), standard (minutes) or full (the paper's resolution).
+        #[arg(long, default_value = "ci")]
+        preset: String,
+        /// Seed of everything random (pose noise, render jitter, degradations, priors).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// The dataset folder to write (written under a temporary name, renamed at the end).
+        #[arg(long)]
+        out: PathBuf,
+        /// Replace an existing folder.
+        #[arg(long)]
+        force: bool,
+        /// Also write OUT.tar.gz, the folder as a published dataset (its manifest holds the
+        /// checksums).
+        #[arg(long)]
+        archive: bool,
     },
     /// Run the renderer validation experiments of the paper's section 3.
     Validate {
@@ -89,8 +106,15 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command.unwrap_or(Command::Run { args: vec![] }) {
         Command::Run { .. } => not_built("run (the leaderboard)", 6),
-        Command::List { .. } => not_built("list", 3),
-        Command::Render { .. } => not_built("render", 3),
+        Command::List { json } => bench::scenes::list(json),
+        Command::Render {
+            scene,
+            preset,
+            seed,
+            out,
+            force,
+            archive,
+        } => bench::scenes::render(&scene, &preset, seed, &out, force, archive),
         Command::Reconstruct { .. } => not_built("reconstruct", 5),
         Command::Score { .. } => not_built("score", 4),
         Command::Validate {

@@ -6,6 +6,7 @@
 //! and OpenGL. Bilinear sampling interpolates between texel centres.
 
 use crate::srgb_to_linear;
+use std::sync::Arc;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -29,8 +30,9 @@ pub enum TextureWrap {
 pub struct Texture {
     pub width: u32,
     pub height: u32,
-    /// Row-major sRGB-encoded texels, row 0 at the top (v = 1).
-    pub texels: Vec<[u8; 3]>,
+    /// Row-major sRGB-encoded texels, row 0 at the top (v = 1). Shared, so a generated texture
+    /// cached once can go into many scenes without a copy.
+    pub texels: Arc<Vec<[u8; 3]>>,
     pub filter: TextureFilter,
     pub wrap: TextureWrap,
     /// sRGB code -> linear, held by value so the hot sampling path reads no shared static.
@@ -41,10 +43,11 @@ impl Texture {
     pub fn new(
         width: u32,
         height: u32,
-        texels: Vec<[u8; 3]>,
+        texels: impl Into<Arc<Vec<[u8; 3]>>>,
         filter: TextureFilter,
         wrap: TextureWrap,
     ) -> Self {
+        let texels = texels.into();
         assert_eq!(
             texels.len(),
             (width * height) as usize,
@@ -64,7 +67,7 @@ impl Texture {
 
     /// A `cells x cells` texel checkerboard of black and white texels, the top-left one white.
     pub fn checkerboard(cells: u32, filter: TextureFilter, wrap: TextureWrap) -> Self {
-        let texels = (0..cells * cells)
+        let texels: Vec<[u8; 3]> = (0..cells * cells)
             .map(|k| {
                 if ((k % cells) + (k / cells)) % 2 == 0 {
                     [255; 3]

@@ -1,4 +1,7 @@
 //! Cross-crate integration tests, one module per area.
 
+mod colmap;
+mod common;
 mod rendering;
+mod scenes;
 mod validation;
