@@ -631,3 +631,40 @@ Generated data, dedicated to the public domain (CC0 1.0).
         model = camera.model.name(),
     )
 }
+
+/// A digest of what a scene's generators make of it: the ci preset's true mesh, every planned
+/// and true pose (seed 1), and its first image rendered 64 px wide at 2 samples per pixel with
+/// the degradations. Recorded in `scenes/hashes.json` beside the definition hash, so a change
+/// to generator code that alters a scene fails the hash test until the scene's version is
+/// bumped.
+pub fn fingerprint(file: &SceneFile) -> Result<String, DatasetError> {
+    let mut def = file.preset("ci").map_err(|e| DatasetError(e.to_string()))?.clone();
+    def.camera.scale = 64.0 / def.camera.width_px as f64;
+    def.render.samples_per_pixel = 2;
+    let mut world = world::build(&def);
+    let images = plan_images(&def, &world, 1);
+    let mut h = sha2::Sha256::new();
+    use sha2::Digest;
+    h.update(world.mesh.to_bytes(PlyFormat::BinaryLittleEndian));
+    for im in &images {
+        h.update(format!("{} {:?} {:?} {:?}\n", im.name, im.planned, im.cam_from_world, im.direction_to_sun));
+    }
+    let camera = camera_of(&def);
+    let first = &images[0];
+    world.scene.lighting.sun = Some(Sun {
+        direction_to_sun: first.direction_to_sun,
+        intensity: def.lighting.sun_intensity as f32,
+        color: [1.0; 3],
+    });
+    let options = RenderOptions {
+        samples_per_pixel: 2,
+        filter: def.render.filter,
+        seed: 1,
+        background: def.render.background.map(|c| c as f32),
+        tile_size: 32,
+    };
+    let out = renderer::render(&world.scene, &camera, &first.cam_from_world, &options);
+    let (img, _) = degrade(&out.radiance, &camera, def.render.exposure, &def.degradations, 1);
+    h.update(img.as_raw());
+    Ok(crate::def::hex(&h.finalize()))
+}

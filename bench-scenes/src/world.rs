@@ -443,33 +443,52 @@ fn add_building(w: &mut Builder, index: usize, b: &BuildingDef, terrain: Option<
     w.add(format!("building {index} roof"), &roof, m);
 }
 
-/// The six inner walls of the checker room, each a `cells x cells` grid (its vertices are the
-/// checker corners) with a `cells x cells`-texel checkerboard sampled nearest, shadeless.
-fn add_room(w: &mut Builder, r: &RoomDef) {
-    let tex = w.b.add_texture(Texture::checkerboard(
-        r.cells,
+/// A shadeless material with a `cells x cells`-texel checkerboard sampled nearest.
+fn checker_material(b: &mut SceneBuilder, cells: u32) -> MaterialId {
+    let tex = b.add_texture(Texture::checkerboard(
+        cells,
         TextureFilter::Nearest,
         TextureWrap::Clamp,
     ));
-    let m = w.b.add_material(Material {
+    b.add_material(Material {
         albedo: Albedo::Layered(vec![TextureLayer {
             texture: tex,
             tiling: [1.0, 1.0],
             alpha: 1.0,
         }]),
         shading: Shading::Shadeless,
-    });
+    })
+}
+
+/// The six inner walls of the checker room, each a `cells x cells` grid (its vertices are the
+/// checker corners) with a `cells x cells`-texel checkerboard sampled nearest, shadeless.
+fn add_room(w: &mut Builder, r: &RoomDef) {
+    let m = checker_material(&mut w.b, r.cells);
     for (k, mesh) in room_walls(r.half_size_m, r.cells).iter().enumerate() {
         w.add(format!("room wall {k}"), mesh, m);
     }
 }
 
-/// The walls of a cube of side `2 * half_size_m` centred at the origin, as `cells x cells`
-/// grids: floor, ceiling, y = -s, y = +s, x = -s, x = +s.
-pub fn room_walls(half_size_m: f64, cells: u32) -> Vec<TriangleMesh> {
+/// The checker room alone, unlit (it is shadeless): the scene of `bench validate`.
+pub fn checker_room(half_size_m: f64, cells: u32) -> Scene {
+    let mut b = SceneBuilder::new();
+    let m = checker_material(&mut b, cells);
+    for mesh in room_walls(half_size_m, cells) {
+        b.add_mesh(&mesh, m);
+    }
+    b.build(Lighting {
+        sun: None,
+        ambient_intensity: 0.0,
+        ambient_color: [0.0; 3],
+    })
+}
+
+/// Each wall of a cube of side `2 * half_size_m` centred at the origin as (corner, u edge,
+/// v edge): floor, ceiling, y = -s, y = +s, x = -s, x = +s.
+pub fn room_wall_frames(half_size_m: f64) -> Vec<(DVec3, DVec3, DVec3)> {
     let s = half_size_m;
     let e = 2.0 * s;
-    [
+    vec![
         (DVec3::new(-s, -s, -s), DVec3::X * e, DVec3::Y * e),
         (DVec3::new(-s, -s, s), DVec3::X * e, DVec3::Y * e),
         (DVec3::new(-s, -s, -s), DVec3::X * e, DVec3::Z * e),
@@ -477,9 +496,14 @@ pub fn room_walls(half_size_m: f64, cells: u32) -> Vec<TriangleMesh> {
         (DVec3::new(-s, -s, -s), DVec3::Y * e, DVec3::Z * e),
         (DVec3::new(s, -s, -s), DVec3::Y * e, DVec3::Z * e),
     ]
-    .into_iter()
-    .map(|(origin, du, dv)| TriangleMesh::grid(cells, cells, |u, v| origin + du * u + dv * v))
-    .collect()
+}
+
+/// The room's walls as `cells x cells` grids, in [`room_wall_frames`] order.
+pub fn room_walls(half_size_m: f64, cells: u32) -> Vec<TriangleMesh> {
+    room_wall_frames(half_size_m)
+        .into_iter()
+        .map(|(origin, du, dv)| TriangleMesh::grid(cells, cells, |u, v| origin + du * u + dv * v))
+        .collect()
 }
 
 /// A rock-like blob standing on a round textured plate at the origin (plate top at z = 0).

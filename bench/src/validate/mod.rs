@@ -323,48 +323,14 @@ const ROOM_CELLS: u32 = 10;
 
 /// The six inner walls of a 10 m cube centred at the origin, each a 10 x 10 grid of 1 m cells
 /// (so the mesh vertices are the checker corners) with a 10 x 10-texel checker texture sampled
-/// nearest, shadeless.
+/// nearest, shadeless: the same room as the `checker-room` benchmark scene.
 fn checker_room() -> Scene {
-    let mut b = SceneBuilder::new();
-    let tex = b.add_texture(Texture::checkerboard(
-        ROOM_CELLS,
-        TextureFilter::Nearest,
-        TextureWrap::Clamp,
-    ));
-    let m = b.add_material(Material {
-        albedo: Albedo::Layered(vec![TextureLayer {
-            texture: tex,
-            tiling: [1.0, 1.0],
-            alpha: 1.0,
-        }]),
-        shading: Shading::Shadeless,
-    });
-    for (origin, du, dv) in room_walls() {
-        b.add_mesh(&wall_mesh(origin, du, dv), m);
-    }
-    b.build(Lighting {
-        sun: None,
-        ambient_intensity: 0.0,
-        ambient_color: [0.0; 3],
-    })
+    bench_scenes::world::checker_room(ROOM_HALF_M, ROOM_CELLS)
 }
 
 /// Each wall as (corner, u edge, v edge), 10 m edges.
 fn room_walls() -> Vec<(DVec3, DVec3, DVec3)> {
-    let s = ROOM_HALF_M;
-    let e = 2.0 * s;
-    vec![
-        (DVec3::new(-s, -s, -s), DVec3::X * e, DVec3::Y * e), // floor z = -5
-        (DVec3::new(-s, -s, s), DVec3::X * e, DVec3::Y * e),  // ceiling z = +5
-        (DVec3::new(-s, -s, -s), DVec3::X * e, DVec3::Z * e), // y = -5
-        (DVec3::new(-s, s, -s), DVec3::X * e, DVec3::Z * e),  // y = +5
-        (DVec3::new(-s, -s, -s), DVec3::Y * e, DVec3::Z * e), // x = -5
-        (DVec3::new(s, -s, -s), DVec3::Y * e, DVec3::Z * e),  // x = +5
-    ]
-}
-
-fn wall_mesh(origin: DVec3, du: DVec3, dv: DVec3) -> TriangleMesh {
-    TriangleMesh::grid(ROOM_CELLS, ROOM_CELLS, |u, v| origin + du * u + dv * v)
+    bench_scenes::world::room_wall_frames(ROOM_HALF_M)
 }
 
 /// A pose as in the paper's Table 1: centre uniform in [-4, 4]^3 m, orientation from Euler
