@@ -7,6 +7,7 @@ use crate::noise::derive_seed;
 use geometry::Camera;
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
+use rayon::prelude::*;
 use std::io::Cursor;
 
 /// What was applied to one image, with its seed (recorded in `images/NAME.json`).
@@ -136,10 +137,11 @@ fn gaussian_blur(img: &[[f64; 3]], w: usize, h: usize, sigma: f64) -> Vec<[f64; 
     let k: Vec<f64> = (-r..=r).map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp()).collect();
     let sum: f64 = k.iter().sum();
     let k: Vec<f64> = k.iter().map(|x| x / sum).collect();
+    // Rows in parallel; each output pixel is a fixed sum, so the result is thread-independent.
     let pass = |src: &[[f64; 3]], horizontal: bool| -> Vec<[f64; 3]> {
         let mut dst = vec![[0.0; 3]; w * h];
-        for y in 0..h {
-            for x in 0..w {
+        dst.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
+            for (x, out) in row.iter_mut().enumerate() {
                 let mut acc = [0.0; 3];
                 for (t, kv) in k.iter().enumerate() {
                     let o = t as i64 - r;
@@ -153,9 +155,9 @@ fn gaussian_blur(img: &[[f64; 3]], w: usize, h: usize, sigma: f64) -> Vec<[f64; 
                         acc[c] += kv * s[c];
                     }
                 }
-                dst[y * w + x] = acc;
+                *out = acc;
             }
-        }
+        });
         dst
     };
     let tmp = pass(img, true);

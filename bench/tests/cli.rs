@@ -1,0 +1,72 @@
+//! The `bench` binary as a user runs it: `bench list --json`, and bad `bench render` input
+//! getting one clear line and a non-zero exit.
+
+use std::process::Command;
+
+fn bench(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_bench")).args(args).output().unwrap()
+}
+
+#[test]
+fn list_json_lists_every_scene_with_version_and_hash() {
+    let out = bench(&["list", "--json"]);
+    assert!(out.status.success());
+    let rows: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let ids: Vec<&str> = rows
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["id"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        ids,
+        [
+            "uas-seed",
+            "checker-room",
+            "facade-orbit",
+            "corridor",
+            "low-texture",
+            "repetitive-texture",
+            "turntable"
+        ]
+    );
+    for r in rows.as_array().unwrap() {
+        assert!(r["version"].as_u64().unwrap() >= 1);
+        assert!(r["hash"].as_str().unwrap().chars().all(|c| c.is_ascii_hexdigit()));
+        assert_eq!(r["presets"], serde_json::json!(["ci", "full", "standard"]));
+    }
+    let table = bench(&["list"]);
+    assert!(String::from_utf8(table.stdout).unwrap().lines().count() == 8);
+}
+
+#[test]
+fn render_rejects_bad_input_with_one_line() {
+    let dir = std::env::temp_dir().join(format!("bench-cli-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(dir.join("existing")).unwrap();
+    let d = |p: &str| dir.join(p).to_string_lossy().to_string();
+
+    let out = bench(&["render", "no-such-scene", "--out", &d("x")]);
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains("no-such-scene") && err.contains("uas-seed"), "{err}");
+
+    let out = bench(&["render", "uas-seed", "--preset", "huge", "--out", &d("x")]);
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(err.contains("no preset `huge`") && err.contains("ci, full, standard"), "{err}");
+
+    let out = bench(&["render", "uas-seed", "--out", &d("existing")]);
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(err.contains("already exists") && err.contains("--force"), "{err}");
+
+    std::fs::write(dir.join("bad.toml"), "id = \"x\"\nversion = 0\n").unwrap();
+    let out = bench(&["render", &d("bad.toml"), "--out", &d("y")]);
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(err.contains("bad.toml") && err.contains("missing field"), "{err}");
+    assert!(!dir.join("x").exists() && !dir.join("y").exists(), "nothing written");
+    let _ = std::fs::remove_dir_all(&dir);
+}
