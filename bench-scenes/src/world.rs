@@ -251,19 +251,8 @@ pub fn build(def: &SceneDef) -> World {
         ..
     }) = (&def.gcps, &def.flight)
     {
-        let top = w.b.add_texture(Texture::checkerboard(
-            2,
-            TextureFilter::Nearest,
-            TextureWrap::Clamp,
-        ));
-        let top_m = w.b.add_material(Material {
-            albedo: Albedo::Layered(vec![TextureLayer {
-                texture: top,
-                tiling: [1.0, 1.0],
-                alpha: 1.0,
-            }]),
-            shading: Shading::Lambertian,
-        });
+        let top = Texture::checkerboard(2, TextureFilter::Nearest, TextureWrap::Clamp);
+        let top_m = textured_material(&mut w.b, top, Shading::Lambertian);
         let side_m = w.b.add_material(Material {
             albedo: Albedo::Constant([0.8; 3]),
             shading: Shading::Lambertian,
@@ -407,15 +396,7 @@ fn add_building(w: &mut Builder, index: usize, b: &BuildingDef, terrain: Option<
             filter: TextureFilter::Bilinear,
             wrap: TextureWrap::Clamp,
         };
-        let t = w.b.add_texture(textures::texture(&tex));
-        let m = w.b.add_material(Material {
-            albedo: Albedo::Layered(vec![TextureLayer {
-                texture: t,
-                tiling: [1.0, 1.0],
-                alpha: 1.0,
-            }]),
-            shading: Shading::Lambertian,
-        });
+        let m = textured_material(&mut w.b, textures::texture(&tex), Shading::Lambertian);
         let quad = TriangleMesh::quad(
             c[k].extend(base),
             c[n].extend(base),
@@ -443,21 +424,23 @@ fn add_building(w: &mut Builder, index: usize, b: &BuildingDef, terrain: Option<
     w.add(format!("building {index} roof"), &roof, m);
 }
 
-/// A shadeless material with a `cells x cells`-texel checkerboard sampled nearest.
-fn checker_material(b: &mut SceneBuilder, cells: u32) -> MaterialId {
-    let tex = b.add_texture(Texture::checkerboard(
-        cells,
-        TextureFilter::Nearest,
-        TextureWrap::Clamp,
-    ));
+/// A material of one texture, untiled, opaque.
+fn textured_material(b: &mut SceneBuilder, texture: Texture, shading: Shading) -> MaterialId {
+    let texture = b.add_texture(texture);
     b.add_material(Material {
         albedo: Albedo::Layered(vec![TextureLayer {
-            texture: tex,
+            texture,
             tiling: [1.0, 1.0],
             alpha: 1.0,
         }]),
-        shading: Shading::Shadeless,
+        shading,
     })
+}
+
+/// A shadeless material with a `cells x cells`-texel checkerboard sampled nearest.
+fn checker_material(b: &mut SceneBuilder, cells: u32) -> MaterialId {
+    let checker = Texture::checkerboard(cells, TextureFilter::Nearest, TextureWrap::Clamp);
+    textured_material(b, checker, Shading::Shadeless)
 }
 
 /// The six inner walls of the checker room, each a `cells x cells` grid (its vertices are the

@@ -18,18 +18,13 @@ fn list_json_lists_every_scene_with_version_and_hash() {
         .iter()
         .map(|r| r["id"].as_str().unwrap())
         .collect();
-    assert_eq!(
-        ids,
-        [
-            "uas-seed",
-            "checker-room",
-            "facade-orbit",
-            "corridor",
-            "low-texture",
-            "repetitive-texture",
-            "turntable"
-        ]
-    );
+    let committed: Vec<String> = bench_scenes::catalog::all()
+        .unwrap()
+        .iter()
+        .map(|s| s.id().to_string())
+        .collect();
+    assert_eq!(ids, committed);
+    assert_eq!(ids.len(), 7);
     for r in rows.as_array().unwrap() {
         assert!(r["version"].as_u64().unwrap() >= 1);
         assert!(r["hash"].as_str().unwrap().chars().all(|c| c.is_ascii_hexdigit()));
