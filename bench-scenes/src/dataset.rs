@@ -75,6 +75,8 @@ pub struct Manifest {
     pub gsd_m: f64,
     /// The flight plan's nominal GSD at this preset's resolution (grid flights).
     pub nominal_gsd_m: Option<f64>,
+    /// The area of interest of a grid flight: `[x_min, y_min, x_max, y_max]` (m).
+    pub aoi_m: Option<[f64; 4]>,
     /// Every other file (relative path) and its sha256.
     pub files: BTreeMap<String, String>,
 }
@@ -487,6 +489,19 @@ fn write_dataset(
         }
         _ => None,
     };
+    let aoi_m = match &def.flight {
+        FlightDef::Grid {
+            aoi_center_m: c,
+            aoi_size_m: s,
+            ..
+        } => Some([
+            c[0] - s[0] / 2.0,
+            c[1] - s[1] / 2.0,
+            c[0] + s[0] / 2.0,
+            c[1] + s[1] / 2.0,
+        ]),
+        _ => None,
+    };
     put(root, "README.md", readme(def, req, &camera, images.len(), gsd_m).as_bytes())?;
 
     let mut files = BTreeMap::new();
@@ -505,6 +520,7 @@ fn write_dataset(
         camera_model: camera.model.name().to_string(),
         gsd_m,
         nominal_gsd_m,
+        aoi_m,
         files,
     };
     put(root, "manifest.json", &json_bytes(&manifest))?;
