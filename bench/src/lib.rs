@@ -5,9 +5,11 @@
 //!   ([`validate::stats`]) they use.
 //!
 //! * [`scenes`]: `bench list` and `bench render` over the bench-scenes crate.
+//! * [`score`]: `bench score` over the evaluate crate.
 //!
-//! Still to come (see the open issues): reconstruction adapters (`bench reconstruct`), scoring (`bench score`) and the leaderboard
+//! Still to come (see the open issues): reconstruction adapters (`bench reconstruct`) and the leaderboard
 //! (`bench run`).
 
 pub mod scenes;
+pub mod score;
 pub mod validate;

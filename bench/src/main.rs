@@ -88,10 +88,16 @@ enum Command {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
         args: Vec<String>,
     },
-    /// Score a reconstruction against a dataset's truth: `bench score DATASET RECON [--json FILE]`.
+    /// Score a reconstruction (a COLMAP model folder, text or binary, optional dense.ply and
+    /// run.json) against a dataset's ground truth.
     Score {
-        #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
-        args: Vec<String>,
+        /// The dataset folder (from `bench render`).
+        dataset: PathBuf,
+        /// The reconstruction folder.
+        recon: PathBuf,
+        /// Write the full report as JSON to this file.
+        #[arg(long)]
+        json: Option<PathBuf>,
     },
 }
 
@@ -116,7 +122,11 @@ fn main() -> ExitCode {
             archive,
         } => bench::scenes::render(&scene, &preset, seed, &out, force, archive),
         Command::Reconstruct { .. } => not_built("reconstruct", 5),
-        Command::Score { .. } => not_built("score", 4),
+        Command::Score {
+            dataset,
+            recon,
+            json,
+        } => bench::score::run(&dataset, &recon, json.as_deref()),
         Command::Validate {
             json,
             full,

@@ -2,5 +2,12 @@
 //! Evaluate never runs a method.
 //!
 //! * [`distance`]: signed point-to-mesh distance (BVH, angle-weighted pseudo-normals).
+//! * [`truth`]: a dataset folder's ground truth.
+//! * [`score`]: poses, intrinsics, surface, check points, tracks of one reconstruction.
 
 pub mod distance;
+pub mod score;
+pub mod truth;
+
+pub use score::{Recon, ScoreOptions, ScoreReport, score};
+pub use truth::{ScoreError, Truth};

@@ -1,0 +1,766 @@
+//! Scores one reconstruction against a dataset's truth, following DESIGN.md's "Scoring".
+//!
+//! * Alignment: Umeyama Sim3 of the estimated to the true camera centres (all registered
+//!   images). Where the method says it georegistered (`run.json`: `"georegistered": true`), the
+//!   poses are also scored as they are, in the world frame, under `georegistered`.
+//! * Surface, check points and dense cloud are scored in the *scoring frame*: the world frame
+//!   for a georegistered reconstruction (what a surveyor would use), the Sim3-aligned frame
+//!   otherwise; `surface_frame` says which.
+//! * Unregistered images count as infinite centre error in the AUC.
+//! * Tolerances for accuracy / completeness / F-score are multiples of the dataset's GSD;
+//!   completeness is measured against samples (one per GSD^2) on the mesh faces seen from at
+//!   least two images (the renderer's triangle-id buffers, `gt/visibility.json`).
+
+use crate::distance::MeshDistance;
+use crate::truth::{GcpRole, ScoreError, Truth};
+use geometry::transform::rotation_angle_deg;
+use geometry::{Camera, DVec2, DVec3, ImageId, PlyData, Reconstruction, Rigid3, Sim3};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// Centre-error thresholds of the AUC (m), as in the COLMAP/ETH3D pose benchmarks.
+pub const AUC_THRESHOLDS_M: [f64; 4] = [0.02, 0.05, 0.2, 0.5];
+
+#[derive(Debug, Clone)]
+pub struct ScoreOptions {
+    /// Accuracy / completeness / F-score tolerances in GSD multiples.
+    pub tolerances_gsd: Vec<f64>,
+    /// Signed-error histogram: bins of this width (GSD) over +-`histogram_range_gsd`.
+    pub histogram_bin_gsd: f64,
+    pub histogram_range_gsd: f64,
+    /// A track is consistent when every observation's true surface point is within this many
+    /// GSD of their centroid.
+    pub track_tolerance_gsd: f64,
+    /// Completeness samples per face: one per (spacing x GSD)^2.
+    pub completeness_spacing_gsd: f64,
+}
+
+impl Default for ScoreOptions {
+    fn default() -> Self {
+        ScoreOptions {
+            tolerances_gsd: vec![1.0, 2.0, 5.0, 10.0, 20.0],
+            histogram_bin_gsd: 0.5,
+            histogram_range_gsd: 20.0,
+            track_tolerance_gsd: 2.0,
+            completeness_spacing_gsd: 1.0,
+        }
+    }
+}
+
+/// A reconstruction folder: COLMAP model, optional `dense.ply`, optional `run.json`.
+pub struct Recon {
+    pub model: Reconstruction,
+    pub dense: Option<PlyData>,
+    pub georegistered: bool,
+    pub run: Option<serde_json::Value>,
+}
+
+impl Recon {
+    pub fn load(dir: &Path) -> Result<Recon, ScoreError> {
+        if !dir.is_dir() {
+            return Err(ScoreError(format!(
+                "{} is not a folder: give the reconstruction folder (a COLMAP model, optional dense.ply and run.json)",
+                dir.display()
+            )));
+        }
+        let model = Reconstruction::read(dir).map_err(|e| ScoreError(e.to_string()))?;
+        let dense_path = dir.join("dense.ply");
+        let dense = if dense_path.exists() {
+            Some(PlyData::read(&dense_path).map_err(|e| {
+                ScoreError(format!("cannot read {}: {e}", dense_path.display()))
+            })?)
+        } else {
+            None
+        };
+        let run_path = dir.join("run.json");
+        let run: Option<serde_json::Value> = if run_path.exists() {
+            let text = std::fs::read_to_string(&run_path)
+                .map_err(|e| ScoreError(format!("cannot read {}: {e}", run_path.display())))?;
+            Some(
+                serde_json::from_str(&text)
+                    .map_err(|e| ScoreError(format!("{}: {e}", run_path.display())))?,
+            )
+        } else {
+            None
+        };
+        let georegistered = run
+            .as_ref()
+            .and_then(|r| r["georegistered"].as_bool())
+            .unwrap_or(false);
+        Ok(Recon {
+            model,
+            dense,
+            georegistered,
+            run,
+        })
+    }
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct PoseErrors {
+    pub camera_center_rmse_m: Option<f64>,
+    pub camera_center_median_m: Option<f64>,
+    pub camera_center_rmse_gsd: Option<f64>,
+    pub camera_center_median_gsd: Option<f64>,
+    pub rotation_error_median_deg: Option<f64>,
+    /// AUC of the centre-error CDF up to each threshold (m, as a string key), unregistered
+    /// images at infinite error.
+    pub auc: BTreeMap<String, f64>,
+    pub per_image: Vec<ImageError>,
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct ImageError {
+    pub name: String,
+    pub center_error_m: f64,
+    pub rotation_error_deg: f64,
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Alignment {
+    pub scale: f64,
+    /// w, x, y, z of `true_from_estimated`.
+    pub rotation: [f64; 4],
+    pub translation_m: [f64; 3],
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct IntrinsicsError {
+    pub camera_id: u32,
+    pub focal_error_pct: f64,
+    pub principal_point_error_px: f64,
+    /// RMS over the image of the difference of the two distortion displacement fields
+    /// (`x - (f n + c)`, n the undistorted normalised point), px.
+    pub distortion_rms_px: f64,
+    /// RMS over the image of where the estimated camera puts each true pixel ray, px: all of
+    /// focal length, principal point and distortion together.
+    pub intrinsics_rms_px: f64,
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct DistanceStats {
+    pub count: usize,
+    pub mean_m: f64,
+    pub std_m: f64,
+    pub rmse_m: f64,
+    pub median_abs_m: f64,
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Histogram {
+    /// Bin edges (m), `counts.len() + 1` of them.
+    pub edges_m: Vec<f64>,
+    pub counts: Vec<u64>,
+    pub below: u64,
+    pub above: u64,
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct SurfaceScore {
+    pub tolerance_gsd: f64,
+    pub tolerance_m: f64,
+    pub accuracy: f64,
+    pub completeness: f64,
+    pub f_score: f64,
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct PointToMesh {
+    #[serde(flatten)]
+    pub all: DistanceStats,
+    pub inside_aoi: Option<DistanceStats>,
+    pub outside_aoi: Option<DistanceStats>,
+    pub histogram: Histogram,
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct CloudScore {
+    pub points: usize,
+    pub point_to_mesh: Option<PointToMesh>,
+    pub surface: Vec<SurfaceScore>,
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct CheckPoint {
+    pub id: u32,
+    pub role: GcpRole,
+    pub observations: usize,
+    pub error_m: [f64; 3],
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct CheckPoints {
+    pub rmse_x_m: f64,
+    pub rmse_y_m: f64,
+    pub rmse_z_m: f64,
+    pub rmse_m: f64,
+    pub count: usize,
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Tracks {
+    pub tracks: usize,
+    /// Tracks whose observations all see one true surface point (within the tolerance).
+    pub consistent_fraction: f64,
+    pub tolerance_m: f64,
+    pub reprojection_error_mean_px: f64,
+    pub reprojection_error_median_px: f64,
+    pub reprojection_error_p95_px: f64,
+}
+
+/// Everything `bench score` reports.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct ScoreReport {
+    pub images: usize,
+    pub registered: usize,
+    pub gsd_m: f64,
+    pub camera_center_rmse_m: Option<f64>,
+    pub camera_center_median_m: Option<f64>,
+    pub camera_center_rmse_gsd: Option<f64>,
+    pub camera_center_median_gsd: Option<f64>,
+    pub rotation_error_median_deg: Option<f64>,
+    pub auc: BTreeMap<String, f64>,
+    pub alignment: Option<Alignment>,
+    /// Poses in the method's own world frame, without re-alignment (georegistered methods).
+    pub georegistered: Option<PoseErrors>,
+    pub intrinsics: Vec<IntrinsicsError>,
+    /// "world" or "sim3-aligned".
+    pub surface_frame: String,
+    pub points: usize,
+    pub point_to_mesh: Option<PointToMesh>,
+    pub surface: Vec<SurfaceScore>,
+    pub dense: Option<CloudScore>,
+    /// 3-D RMSE of the check points (never used in the adjustment), triangulated from their
+    /// image observations with the estimated cameras.
+    pub check_points_rmse_m: Option<f64>,
+    pub check_points: Option<CheckPoints>,
+    pub control_points: Option<CheckPoints>,
+    pub gcp_points: Vec<CheckPoint>,
+    pub tracks: Option<Tracks>,
+    pub per_image: Vec<ImageError>,
+}
+
+/// Signed distances of a scored cloud, for maps and histograms.
+pub struct ScoredCloud {
+    pub points: Vec<DVec3>,
+    pub signed_distance_m: Vec<f64>,
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+}
+
+pub fn distance_stats(d: &[f64]) -> Option<DistanceStats> {
+    if d.is_empty() {
+        return None;
+    }
+    let n = d.len() as f64;
+    let mean = d.iter().sum::<f64>() / n;
+    let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n;
+    let rmse = (d.iter().map(|x| x * x).sum::<f64>() / n).sqrt();
+    let mut abs: Vec<f64> = d.iter().map(|x| x.abs()).collect();
+    Some(DistanceStats {
+        count: d.len(),
+        mean_m: mean,
+        std_m: var.sqrt(),
+        rmse_m: rmse,
+        median_abs_m: median(&mut abs),
+    })
+}
+
+pub fn histogram(d: &[f64], bin_m: f64, range_m: f64) -> Histogram {
+    let bins = (2.0 * range_m / bin_m).round().max(1.0) as usize;
+    let edges_m: Vec<f64> = (0..=bins).map(|i| -range_m + i as f64 * bin_m).collect();
+    let mut counts = vec![0u64; bins];
+    let (mut below, mut above) = (0, 0);
+    for &x in d {
+        if x < -range_m {
+            below += 1;
+        } else if x >= range_m {
+            above += 1;
+        } else {
+            let i = (((x + range_m) / bin_m).floor() as usize).min(bins - 1);
+            counts[i] += 1;
+        }
+    }
+    Histogram {
+        edges_m,
+        counts,
+        below,
+        above,
+    }
+}
+
+/// AUC of the recall-vs-error curve up to `threshold`, normalised to [0, 1]; `errors` may hold
+/// `f64::INFINITY` for unregistered images (COLMAP benchmark's pose AUC).
+pub fn auc(errors: &[f64], threshold: f64) -> f64 {
+    let n = errors.len();
+    if n == 0 {
+        return 0.0;
+    }
+    let mut e: Vec<f64> = errors.to_vec();
+    e.sort_by(f64::total_cmp);
+    let (mut area, mut prev_e, mut prev_r) = (0.0, 0.0, 0.0);
+    for (i, &x) in e.iter().enumerate() {
+        if x > threshold {
+            break;
+        }
+        area += prev_r * (x - prev_e);
+        prev_e = x;
+        prev_r = (i + 1) as f64 / n as f64;
+    }
+    area += prev_r * (threshold - prev_e);
+    area / threshold
+}
+
+/// Pose errors of estimated poses (already in the truth's frame) against the truth, by name.
+fn pose_errors(
+    truth: &Truth,
+    est: &BTreeMap<String, Rigid3>,
+) -> PoseErrors {
+    let mut per_image = Vec::new();
+    let mut all = Vec::new();
+    for im in truth.model.images.values() {
+        match est.get(&im.name) {
+            Some(p) => {
+                let e = (p.camera_center() - im.cam_from_world.camera_center()).length();
+                let r = rotation_angle_deg(im.cam_from_world.rotation, p.rotation);
+                per_image.push(ImageError {
+                    name: im.name.clone(),
+                    center_error_m: e,
+                    rotation_error_deg: r,
+                });
+                all.push(e);
+            }
+            None => all.push(f64::INFINITY),
+        }
+    }
+    let mut c: Vec<f64> = per_image.iter().map(|i| i.center_error_m).collect();
+    let mut r: Vec<f64> = per_image.iter().map(|i| i.rotation_error_deg).collect();
+    let rmse = (!c.is_empty()).then(|| (c.iter().map(|x| x * x).sum::<f64>() / c.len() as f64).sqrt());
+    let med = (!c.is_empty()).then(|| median(&mut c));
+    PoseErrors {
+        camera_center_rmse_m: rmse,
+        camera_center_median_m: med,
+        camera_center_rmse_gsd: rmse.map(|x| x / truth.gsd_m),
+        camera_center_median_gsd: med.map(|x| x / truth.gsd_m),
+        rotation_error_median_deg: (!r.is_empty()).then(|| median(&mut r)),
+        auc: AUC_THRESHOLDS_M
+            .iter()
+            .map(|&t| (format!("{t}"), auc(&all, t)))
+            .collect(),
+        per_image,
+    }
+}
+
+fn intrinsics_error(truth: &Camera, est: &Camera) -> IntrinsicsError {
+    // Compare at the truth's resolution when the method worked on resized images.
+    let s = truth.width as f64 / est.width as f64;
+    let (tf, _) = truth.focal();
+    let (ef, _) = est.focal();
+    let focal_error_pct = (ef * s - tf).abs() / tf * 100.0;
+    let principal_point_error_px = (est.principal_point() * s - truth.principal_point()).length();
+    let (mut d2, mut i2, mut n) = (0.0, 0.0, 0usize);
+    let displacement = |c: &Camera, x: DVec2| -> Option<DVec2> {
+        let u = c.cam_from_img(x).ok()?;
+        let (fx, fy) = c.focal();
+        Some(x - (DVec2::new(fx * u.x, fy * u.y) + c.principal_point()))
+    };
+    for j in 0..24 {
+        for i in 0..32 {
+            let x = DVec2::new(
+                (i as f64 + 0.5) / 32.0 * truth.width as f64,
+                (j as f64 + 0.5) / 24.0 * truth.height as f64,
+            );
+            let (Some(dt), Some(de)) = (displacement(truth, x), displacement(est, x / s)) else {
+                continue;
+            };
+            let Ok(u) = truth.cam_from_img(x) else { continue };
+            let Some(xe) = est.img_from_cam(u.extend(1.0)) else { continue };
+            d2 += (de * s - dt).length_squared();
+            i2 += (xe * s - x).length_squared();
+            n += 1;
+        }
+    }
+    let n = n.max(1) as f64;
+    IntrinsicsError {
+        camera_id: est.id.0,
+        focal_error_pct,
+        principal_point_error_px,
+        distortion_rms_px: (d2 / n).sqrt(),
+        intrinsics_rms_px: (i2 / n).sqrt(),
+    }
+}
+
+/// Uniform samples (one per `spacing^2`) on the mesh faces seen from at least two images.
+pub fn completeness_samples(truth: &Truth, spacing_m: f64) -> Vec<DVec3> {
+    let mut seen: BTreeMap<u32, u32> = BTreeMap::new();
+    for faces in truth.visibility.values() {
+        for f in faces.keys() {
+            *seen.entry(*f).or_default() += 1;
+        }
+    }
+    let faces: Vec<u32> = seen.into_iter().filter(|(_, n)| *n >= 2).map(|(f, _)| f).collect();
+    faces
+        .par_iter()
+        .flat_map_iter(|&f| {
+            let [a, b, c] = truth.mesh.faces[f as usize].map(|i| DVec3::from(truth.mesh.vertices[i as usize]));
+            let area = 0.5 * (b - a).cross(c - a).length();
+            let k = ((area.sqrt() / spacing_m).ceil() as usize).max(1);
+            let mut out = Vec::with_capacity(k * k);
+            let kf = k as f64;
+            for i in 0..k {
+                for j in 0..k - i {
+                    // The centroids of the k^2 sub-triangles of a uniform subdivision.
+                    let (u, v) = ((i as f64 + 1.0 / 3.0) / kf, (j as f64 + 1.0 / 3.0) / kf);
+                    out.push(a + (b - a) * u + (c - a) * v);
+                    if i + j + 1 < k {
+                        let (u, v) = ((i as f64 + 2.0 / 3.0) / kf, (j as f64 + 2.0 / 3.0) / kf);
+                        out.push(a + (b - a) * u + (c - a) * v);
+                    }
+                }
+            }
+            out
+        })
+        .collect()
+}
+
+/// Distance from each sample to its nearest cloud point (kiddo k-d tree over the cloud).
+pub fn nearest_cloud_distance(cloud: &[DVec3], samples: &[DVec3]) -> Vec<f64> {
+    if cloud.is_empty() {
+        return vec![f64::INFINITY; samples.len()];
+    }
+    let pts: Vec<[f64; 3]> = cloud.iter().map(|p| p.to_array()).collect();
+    let tree: kiddo::ImmutableKdTree<f64, 3> =
+        kiddo::ImmutableKdTree::new_from_slice(&pts).expect("non-empty point set");
+    samples
+        .par_iter()
+        .map(|s| {
+            tree.query(&s.to_array())
+                .nearest_one::<kiddo::SquaredEuclidean<f64>>()
+                .execute()
+                .distance
+                .sqrt()
+        })
+        .collect()
+}
+
+fn cloud_score(
+    truth: &Truth,
+    points: &[DVec3],
+    distance: &MeshDistance,
+    samples: &[DVec3],
+    opts: &ScoreOptions,
+) -> (CloudScore, Vec<f64>) {
+    let d = distance.signed_distances(points);
+    let g = truth.gsd_m;
+    let point_to_mesh = distance_stats(&d).map(|all| {
+        let (inside, outside): (Vec<(f64, bool)>, Vec<(f64, bool)>) = d
+            .iter()
+            .zip(points)
+            .map(|(x, p)| (*x, truth.in_aoi(*p)))
+            .partition(|(_, i)| *i);
+        let strip = |v: Vec<(f64, bool)>| v.into_iter().map(|(x, _)| x).collect::<Vec<_>>();
+        PointToMesh {
+            all,
+            inside_aoi: truth.aoi_m.and_then(|_| distance_stats(&strip(inside))),
+            outside_aoi: truth.aoi_m.and_then(|_| distance_stats(&strip(outside))),
+            histogram: histogram(&d, opts.histogram_bin_gsd * g, opts.histogram_range_gsd * g),
+        }
+    });
+    let to_cloud = nearest_cloud_distance(points, samples);
+    let surface = opts
+        .tolerances_gsd
+        .iter()
+        .map(|&t| {
+            let tol = t * g;
+            let accuracy = if d.is_empty() {
+                0.0
+            } else {
+                d.iter().filter(|x| x.abs() <= tol).count() as f64 / d.len() as f64
+            };
+            let completeness = if to_cloud.is_empty() {
+                0.0
+            } else {
+                to_cloud.iter().filter(|x| **x <= tol).count() as f64 / to_cloud.len() as f64
+            };
+            let f_score = if accuracy + completeness > 0.0 {
+                2.0 * accuracy * completeness / (accuracy + completeness)
+            } else {
+                0.0
+            };
+            SurfaceScore {
+                tolerance_gsd: t,
+                tolerance_m: tol,
+                accuracy,
+                completeness,
+                f_score,
+            }
+        })
+        .collect();
+    (
+        CloudScore {
+            points: points.len(),
+            point_to_mesh,
+            surface,
+        },
+        d,
+    )
+}
+
+/// Least-squares intersection of rays (origin, unit direction): the point nearest all of them.
+pub fn triangulate_rays(rays: &[(DVec3, DVec3)]) -> Option<DVec3> {
+    if rays.len() < 2 {
+        return None;
+    }
+    let mut a = nalgebra::Matrix3::<f64>::zeros();
+    let mut b = nalgebra::Vector3::<f64>::zeros();
+    for (o, d) in rays {
+        let d = nalgebra::Vector3::new(d.x, d.y, d.z);
+        let o = nalgebra::Vector3::new(o.x, o.y, o.z);
+        let m = nalgebra::Matrix3::identity() - d * d.transpose();
+        a += m;
+        b += m * o;
+    }
+    let x = a.lu().solve(&b)?;
+    Some(DVec3::new(x.x, x.y, x.z))
+}
+
+fn rmse_of(points: &[CheckPoint], role: GcpRole) -> Option<CheckPoints> {
+    let e: Vec<[f64; 3]> = points.iter().filter(|p| p.role == role).map(|p| p.error_m).collect();
+    if e.is_empty() {
+        return None;
+    }
+    let n = e.len() as f64;
+    let axis = |k: usize| (e.iter().map(|v| v[k] * v[k]).sum::<f64>() / n).sqrt();
+    Some(CheckPoints {
+        rmse_x_m: axis(0),
+        rmse_y_m: axis(1),
+        rmse_z_m: axis(2),
+        rmse_m: (axis(0).powi(2) + axis(1).powi(2) + axis(2).powi(2)).sqrt(),
+        count: e.len(),
+    })
+}
+
+/// Scores `recon` against `truth`. `distance` is the truth mesh prepared once (it is reused
+/// across reconstructions of one dataset). Returns the report and the scored sparse cloud.
+pub fn score(
+    truth: &Truth,
+    recon: &Recon,
+    distance: &MeshDistance,
+    opts: &ScoreOptions,
+) -> Result<(ScoreReport, ScoredCloud), ScoreError> {
+    let true_by_name: BTreeMap<&str, &geometry::Image> =
+        truth.model.images.values().map(|i| (i.name.as_str(), i)).collect();
+    let registered: Vec<&geometry::Image> = recon
+        .model
+        .images
+        .values()
+        .filter(|i| true_by_name.contains_key(i.name.as_str()))
+        .collect();
+    let src: Vec<DVec3> = registered.iter().map(|i| i.cam_from_world.camera_center()).collect();
+    let dst: Vec<DVec3> = registered
+        .iter()
+        .map(|i| true_by_name[i.name.as_str()].cam_from_world.camera_center())
+        .collect();
+    let sim = Sim3::umeyama(&src, &dst);
+    let aligned: BTreeMap<String, Rigid3> = match &sim {
+        Some(s) => registered
+            .iter()
+            .map(|i| (i.name.clone(), s.transform_pose(&i.cam_from_world)))
+            .collect(),
+        None => BTreeMap::new(),
+    };
+    let poses = pose_errors(truth, &aligned);
+    let as_is: BTreeMap<String, Rigid3> = registered
+        .iter()
+        .map(|i| (i.name.clone(), i.cam_from_world))
+        .collect();
+    let georegistered = recon.georegistered.then(|| pose_errors(truth, &as_is));
+
+    // The scoring frame for points and check points.
+    let to_frame = if recon.georegistered { Some(Sim3::IDENTITY) } else { sim };
+    let intrinsics = recon
+        .model
+        .cameras
+        .values()
+        .filter_map(|c| {
+            let im = registered.iter().find(|i| i.camera_id == c.id)?;
+            let t = &truth.model.cameras[&true_by_name[im.name.as_str()].camera_id];
+            Some(intrinsics_error(t, c))
+        })
+        .collect();
+
+    let samples = completeness_samples(truth, opts.completeness_spacing_gsd * truth.gsd_m);
+    let sparse: Vec<DVec3> = match &to_frame {
+        Some(s) => recon.model.points3d.values().map(|p| s.transform_point(p.xyz)).collect(),
+        None => Vec::new(),
+    };
+    let (sparse_score, sparse_d) = cloud_score(truth, &sparse, distance, &samples, opts);
+    let dense = match (&recon.dense, &to_frame) {
+        (Some(ply), Some(s)) => {
+            let pts: Vec<DVec3> = ply.vertices.iter().map(|v| s.transform_point(DVec3::from(*v))).collect();
+            Some(cloud_score(truth, &pts, distance, &samples, opts).0)
+        }
+        _ => None,
+    };
+
+    // GCPs: triangulated from their observations with the estimated cameras in the frame.
+    let est_by_name: BTreeMap<&str, &geometry::Image> =
+        recon.model.images.values().map(|i| (i.name.as_str(), i)).collect();
+    let mut gcp_points = Vec::new();
+    if let Some(frame) = &to_frame {
+        for g in &truth.gcps {
+            let rays: Vec<(DVec3, DVec3)> = truth
+                .observations
+                .iter()
+                .filter(|o| o.gcp == g.id)
+                .filter_map(|o| {
+                    let im = est_by_name.get(o.image.as_str())?;
+                    let cam = recon.model.cameras.get(&im.camera_id)?;
+                    let t = &truth.model.cameras[&true_by_name.get(o.image.as_str())?.camera_id];
+                    let scale = cam.width as f64 / t.width as f64;
+                    let u = cam.cam_from_img(o.xy * scale).ok()?;
+                    let pose = frame.transform_pose(&im.cam_from_world);
+                    let world_from_cam = pose.inverse();
+                    Some((
+                        world_from_cam.translation,
+                        world_from_cam.transform_vector(u.extend(1.0).normalize()),
+                    ))
+                })
+                .collect();
+            if let Some(x) = triangulate_rays(&rays) {
+                let e = x - g.xyz;
+                gcp_points.push(CheckPoint {
+                    id: g.id,
+                    role: g.role,
+                    observations: rays.len(),
+                    error_m: e.to_array(),
+                });
+            }
+        }
+    }
+    let check_points = rmse_of(&gcp_points, GcpRole::Check);
+    let control_points = rmse_of(&gcp_points, GcpRole::Control);
+
+    let tracks = track_diagnostics(truth, recon, opts)?;
+    let report = ScoreReport {
+        images: truth.model.images.len(),
+        registered: registered.len(),
+        gsd_m: truth.gsd_m,
+        camera_center_rmse_m: poses.camera_center_rmse_m,
+        camera_center_median_m: poses.camera_center_median_m,
+        camera_center_rmse_gsd: poses.camera_center_rmse_gsd,
+        camera_center_median_gsd: poses.camera_center_median_gsd,
+        rotation_error_median_deg: poses.rotation_error_median_deg,
+        auc: poses.auc.clone(),
+        alignment: sim.map(|s| Alignment {
+            scale: s.scale,
+            rotation: [s.rotation.w, s.rotation.x, s.rotation.y, s.rotation.z],
+            translation_m: s.translation.to_array(),
+        }),
+        georegistered,
+        intrinsics,
+        surface_frame: if recon.georegistered { "world" } else { "sim3-aligned" }.into(),
+        points: sparse.len(),
+        point_to_mesh: sparse_score.point_to_mesh,
+        surface: sparse_score.surface,
+        dense,
+        check_points_rmse_m: check_points.as_ref().map(|c| c.rmse_m),
+        check_points,
+        control_points,
+        gcp_points,
+        tracks,
+        per_image: poses.per_image,
+    };
+    Ok((
+        report,
+        ScoredCloud {
+            points: sparse,
+            signed_distance_m: sparse_d,
+        },
+    ))
+}
+
+/// Track consistency (from the true depth of every observed pixel) and reprojection errors.
+fn track_diagnostics(
+    truth: &Truth,
+    recon: &Recon,
+    opts: &ScoreOptions,
+) -> Result<Option<Tracks>, ScoreError> {
+    if recon.model.points3d.is_empty() {
+        return Ok(None);
+    }
+    let true_by_name: BTreeMap<&str, &geometry::Image> =
+        truth.model.images.values().map(|i| (i.name.as_str(), i)).collect();
+    // Depth maps of the images that observe something.
+    let mut depth: BTreeMap<ImageId, (usize, usize, Vec<f32>)> = BTreeMap::new();
+    for im in recon.model.images.values() {
+        if true_by_name.contains_key(im.name.as_str()) && !im.points2d.is_empty() {
+            depth.insert(im.id, truth.depth(&im.name)?);
+        }
+    }
+    let tol = opts.track_tolerance_gsd * truth.gsd_m;
+    let results: Vec<(Option<bool>, Vec<f64>)> = recon
+        .model
+        .points3d
+        .values()
+        .collect::<Vec<_>>()
+        .par_iter()
+        .map(|p| {
+            let mut surface = Vec::new();
+            let mut reproj = Vec::new();
+            for t in &p.track {
+                let Some(im) = recon.model.images.get(&t.image_id) else { continue };
+                let Some(obs) = im.points2d.get(t.point2d_idx as usize) else { continue };
+                if let Some(cam) = recon.model.cameras.get(&im.camera_id)
+                    && let Some(xy) = cam.img_from_cam(im.cam_from_world.transform_point(p.xyz))
+                {
+                    reproj.push((xy - obs.xy).length());
+                }
+                let (Some(ti), Some((w, h, d))) = (true_by_name.get(im.name.as_str()), depth.get(&im.id)) else {
+                    continue;
+                };
+                let tc = &truth.model.cameras[&ti.camera_id];
+                let xy = obs.xy * (tc.width as f64 / recon.model.cameras[&im.camera_id].width as f64);
+                let (px, py) = (xy.x.floor(), xy.y.floor());
+                if px < 0.0 || py < 0.0 || px >= *w as f64 || py >= *h as f64 {
+                    continue;
+                }
+                let z = d[py as usize * w + px as usize] as f64;
+                let Ok(u) = tc.cam_from_img(xy) else { continue };
+                if !z.is_finite() {
+                    continue;
+                }
+                surface.push(ti.cam_from_world.inverse().transform_point(u.extend(1.0) * z));
+            }
+            let consistent = (surface.len() >= 2).then(|| {
+                let c = surface.iter().copied().sum::<DVec3>() / surface.len() as f64;
+                surface.iter().all(|s| (*s - c).length() <= tol)
+            });
+            (consistent, reproj)
+        })
+        .collect();
+    let judged: Vec<bool> = results.iter().filter_map(|r| r.0).collect();
+    let mut reproj: Vec<f64> = results.into_iter().flat_map(|r| r.1).collect();
+    let n = reproj.len().max(1) as f64;
+    let mean = reproj.iter().sum::<f64>() / n;
+    reproj.sort_by(f64::total_cmp);
+    let pick = |q: f64| reproj.get(((reproj.len() as f64 - 1.0) * q).round() as usize).copied().unwrap_or(0.0);
+    Ok(Some(Tracks {
+        tracks: judged.len(),
+        consistent_fraction: if judged.is_empty() {
+            0.0
+        } else {
+            judged.iter().filter(|c| **c).count() as f64 / judged.len() as f64
+        },
+        tolerance_m: tol,
+        reprojection_error_mean_px: mean,
+        reprojection_error_median_px: pick(0.5),
+        reprojection_error_p95_px: pick(0.95),
+    }))
+}
