@@ -85,7 +85,7 @@ fn nadir_rotation(forward: DVec3, pitch_deg: f64) -> DQuat {
     let x = y.cross(down);
     let nadir = DQuat::from_mat3(&DMat3::from_cols(x, y, down));
     // Tilting forward turns the optical axis towards `forward`: about camera x.
-    nadir * DQuat::from_rotation_x(-pitch_deg.to_radians())
+    nadir * DQuat::from_rotation_x(pitch_deg.to_radians())
 }
 
 /// World-from-camera rotation of a camera at `eye` looking at `target`, image top towards +z.

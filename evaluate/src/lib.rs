@@ -4,8 +4,10 @@
 //! * [`distance`]: signed point-to-mesh distance (BVH, angle-weighted pseudo-normals).
 //! * [`truth`]: a dataset folder's ground truth.
 //! * [`score`]: poses, intrinsics, surface, check points, tracks of one reconstruction.
+//! * [`figures`]: gridded maps (PNG heatmaps), signed-error histograms and a cube profile (SVG).
 
 pub mod distance;
+pub mod figures;
 pub mod score;
 pub mod truth;
 

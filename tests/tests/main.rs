@@ -4,4 +4,5 @@ mod colmap;
 mod common;
 mod rendering;
 mod scenes;
+mod scoring;
 mod validation;

@@ -1,0 +1,308 @@
+//! `evaluate` against answers known in advance: the truth scores perfectly, a known Sim3 is
+//! undone, a known perturbation gives its error, and the signed distance agrees with
+//! CloudCompare's C2M away from edges while its sign is right at edges and corners.
+
+use crate::common::{closest_on_triangle, dataset, scratch};
+use evaluate::distance::MeshDistance;
+use evaluate::{Recon, ScoreOptions, Truth};
+use geometry::{DQuat, DVec3, Point3D, Point3DId, PlyData, PlyFormat, Reconstruction, Sim3};
+use std::process::Command;
+
+fn truth() -> Truth {
+    Truth::load(dataset("uas-seed", "ci", 1)).unwrap()
+}
+
+/// The true model with every 50th terrain vertex inside the AOI as a 3-D point.
+fn truth_with_points(t: &Truth) -> Reconstruction {
+    let mut m = t.model.clone();
+    for (k, v) in t.mesh.vertices.iter().enumerate().step_by(50) {
+        let p = DVec3::from(*v);
+        if t.in_aoi(p) {
+            m.points3d.insert(
+                Point3DId(k as u64 + 1),
+                Point3D {
+                    xyz: p,
+                    color: [0; 3],
+                    error: 0.0,
+                    track: vec![],
+                },
+            );
+        }
+    }
+    m
+}
+
+fn recon(model: Reconstruction, georegistered: bool) -> Recon {
+    Recon {
+        model,
+        dense: None,
+        georegistered,
+        run: None,
+    }
+}
+
+#[test]
+fn the_truth_scores_perfectly() {
+    let t = truth();
+    let md = MeshDistance::new(&t.mesh.vertices, &t.mesh.faces);
+    let (r, _) = evaluate::score(&t, &recon(truth_with_points(&t), true), &md, &ScoreOptions::default()).unwrap();
+    assert_eq!((r.registered, r.images), (24, 24));
+    assert!(r.camera_center_rmse_m.unwrap() < 1e-9);
+    assert!(r.rotation_error_median_deg.unwrap() < 1e-6);
+    assert!(r.auc.values().all(|a| (*a - 1.0).abs() < 1e-9), "{:?}", r.auc);
+    let g = r.georegistered.as_ref().unwrap();
+    assert_eq!(g.camera_center_rmse_m, Some(0.0));
+    let p = r.point_to_mesh.as_ref().unwrap();
+    assert!(r.points > 50 && p.all.rmse_m < 1e-9, "{} {:?}", r.points, p.all);
+    assert!(r.intrinsics.iter().all(|i| i.focal_error_pct == 0.0 && i.intrinsics_rms_px < 1e-9));
+    // Check points triangulate onto themselves (uas-seed has no click noise).
+    let c = r.check_points.as_ref().unwrap();
+    assert_eq!(c.count, 4);
+    assert!(r.check_points_rmse_m.unwrap() < 1e-6, "{c:?}");
+    // Every point is on the surface: accuracy 1 at every tolerance.
+    assert!(r.surface.iter().all(|s| s.accuracy == 1.0));
+    let json = serde_json::to_value(&r).unwrap();
+    for key in [
+        "images",
+        "registered",
+        "camera_center_rmse_m",
+        "camera_center_median_m",
+        "rotation_error_median_deg",
+        "auc",
+        "points",
+        "check_points_rmse_m",
+        "gsd_m",
+    ] {
+        assert!(!json[key].is_null(), "key {key} missing");
+    }
+    for key in ["mean_m", "std_m", "rmse_m", "median_abs_m"] {
+        assert!(json["point_to_mesh"][key].is_number(), "point_to_mesh.{key}");
+    }
+}
+
+#[test]
+fn a_known_sim3_is_undone() {
+    let t = truth();
+    let md = MeshDistance::new(&t.mesh.vertices, &t.mesh.faces);
+    let moved = Sim3::new(
+        0.37,
+        DQuat::from_euler(glam::EulerRot::ZYX, 0.7, -0.2, 0.4),
+        DVec3::new(12.0, -3.0, 100.0),
+    );
+    let mut m = truth_with_points(&t);
+    for im in m.images.values_mut() {
+        im.cam_from_world = moved.transform_pose(&im.cam_from_world);
+    }
+    for p in m.points3d.values_mut() {
+        p.xyz = moved.transform_point(p.xyz);
+    }
+    let (r, _) = evaluate::score(&t, &recon(m, false), &md, &ScoreOptions::default()).unwrap();
+    let a = r.alignment.as_ref().unwrap();
+    assert!((a.scale - 1.0 / 0.37).abs() < 1e-9, "{a:?}");
+    assert!(r.camera_center_rmse_m.unwrap() < 1e-9);
+    assert!(r.rotation_error_median_deg.unwrap() < 1e-6);
+    assert!(r.point_to_mesh.as_ref().unwrap().all.rmse_m < 1e-8);
+    assert!(r.check_points_rmse_m.unwrap() < 1e-6);
+    assert_eq!(r.surface_frame, "sim3-aligned");
+    assert!(r.georegistered.is_none());
+}
+
+#[test]
+fn a_known_perturbation_gives_its_error_and_unregistered_images_count() {
+    let t = truth();
+    let md = MeshDistance::new(&t.mesh.vertices, &t.mesh.faces);
+    let mut m = t.model.clone();
+    // Image 5: centre moved 0.3 m east; image 9: turned 2 deg about its optical axis.
+    let im = m.images.values_mut().nth(4).unwrap();
+    let c = im.cam_from_world.camera_center() + DVec3::new(0.3, 0.0, 0.0);
+    let world_from_cam = im.cam_from_world.inverse().rotation;
+    im.cam_from_world = geometry::Rigid3::cam_from_world_from_center(c, world_from_cam);
+    let moved_name = im.name.clone();
+    let im = m.images.values_mut().nth(8).unwrap();
+    im.cam_from_world.rotation = DQuat::from_rotation_z(2f64.to_radians()) * im.cam_from_world.rotation;
+    im.cam_from_world.translation = DQuat::from_rotation_z(2f64.to_radians()) * im.cam_from_world.translation;
+    let turned_name = im.name.clone();
+    // Four images not registered.
+    let drop: Vec<_> = m.images.keys().rev().take(4).copied().collect();
+    for id in drop {
+        m.images.remove(&id);
+    }
+    let (r, _) = evaluate::score(&t, &recon(m, true), &md, &ScoreOptions::default()).unwrap();
+    assert_eq!((r.registered, r.images), (20, 24));
+    let g = r.georegistered.as_ref().unwrap();
+    for e in &g.per_image {
+        if e.name == moved_name {
+            assert!((e.center_error_m - 0.3).abs() < 1e-9, "{e:?}");
+        } else {
+            assert!(e.center_error_m < 1e-9, "{e:?}");
+        }
+        if e.name == turned_name {
+            assert!((e.rotation_error_deg - 2.0).abs() < 1e-9, "{e:?}");
+        } else {
+            assert!(e.rotation_error_deg < 1e-6, "{e:?}");
+        }
+    }
+    assert!((g.camera_center_rmse_m.unwrap() - (0.09f64 / 20.0).sqrt()).abs() < 1e-9);
+    // 19 of 24 images at zero error, one at 0.3 m, four infinite.
+    assert!((g.auc["0.2"] - 19.0 / 24.0).abs() < 1e-9, "{:?}", g.auc);
+    assert!((g.auc["0.5"] - (19.0 / 24.0 + (1.0 / 24.0) * 0.2 / 0.5)).abs() < 1e-9, "{:?}", g.auc);
+}
+
+/// Quads as separate triangles pairs, each quad with its own vertices (welded by position).
+fn quads(qs: &[[[f64; 3]; 4]]) -> PlyData {
+    let mut mesh = PlyData::default();
+    for q in qs {
+        let b = mesh.vertices.len() as u32;
+        mesh.vertices.extend(q);
+        mesh.faces.push([b, b + 1, b + 2]);
+        mesh.faces.push([b, b + 2, b + 3]);
+    }
+    mesh
+}
+
+/// The faces of a 4 m box from z = 0 to 4, wound outwards, without the bottom.
+fn box_sides_and_top() -> Vec<[[f64; 3]; 4]> {
+    let (l, h) = (-2.0, 2.0);
+    vec![
+        [[l, l, 4.], [h, l, 4.], [h, h, 4.], [l, h, 4.]],
+        [[l, l, 0.], [h, l, 0.], [h, l, 4.], [l, l, 4.]],
+        [[h, l, 0.], [h, h, 0.], [h, h, 4.], [h, l, 4.]],
+        [[h, h, 0.], [l, h, 0.], [l, h, 4.], [h, h, 4.]],
+        [[l, h, 0.], [l, l, 0.], [l, l, 4.], [l, h, 4.]],
+    ]
+}
+
+fn lcg(state: &mut u64) -> f64 {
+    *state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+    (*state >> 11) as f64 / (1u64 << 53) as f64
+}
+
+fn brute_distance(mesh: &PlyData, p: DVec3) -> f64 {
+    mesh.faces
+        .iter()
+        .map(|f| {
+            let [a, b, c] = f.map(|i| DVec3::from(mesh.vertices[i as usize]));
+            (closest_on_triangle(p, a, b, c) - p).length()
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+#[test]
+fn signs_are_right_at_edges_and_corners_of_a_closed_box() {
+    let (l, h) = (-2.0, 2.0);
+    let mut faces = box_sides_and_top();
+    faces.push([[l, l, 0.], [l, h, 0.], [h, h, 0.], [h, l, 0.]]);
+    let mesh = quads(&faces);
+    let md = MeshDistance::new(&mesh.vertices, &mesh.faces);
+    let mut s = 11u64;
+    let (mut at_features, mut n) = (0, 0);
+    for _ in 0..20000 {
+        let p = DVec3::new(lcg(&mut s) * 6.0 - 3.0, lcg(&mut s) * 6.0 - 3.0, lcg(&mut s) * 6.0 - 1.0);
+        let near = md.nearest(p);
+        let brute = brute_distance(&mesh, p);
+        assert!((near.signed_distance.abs() - brute).abs() < 1e-12, "{p}");
+        if brute < 1e-9 {
+            continue;
+        }
+        // The brute-force sign: inside the solid box is behind the surface.
+        let inside = p.x.abs() < 2.0 && p.y.abs() < 2.0 && p.z > 0.0 && p.z < 4.0;
+        assert_eq!(near.signed_distance < 0.0, inside, "{p}: {near:?}");
+        if !matches!(near.feature, evaluate::distance::Feature::Face) {
+            at_features += 1;
+        }
+        n += 1;
+    }
+    // Most points outside a box see an edge or a corner, where a face normal alone misleads.
+    assert!(at_features > n / 4, "{at_features} of {n}");
+}
+
+#[test]
+fn signed_distance_agrees_with_cloudcompare_c2m_away_from_edges() {
+    // A 4 m box standing on a 20 m square of ground.
+    let mut faces = vec![[[-10., -10., 0.], [10., -10., 0.], [10., 10., 0.], [-10., 10., 0.]]];
+    faces.extend(box_sides_and_top());
+    let mesh = quads(&faces);
+    let md = MeshDistance::new(&mesh.vertices, &mesh.faces);
+    let mut s = 7u64;
+    let pts: Vec<DVec3> = (0..5000)
+        .map(|_| DVec3::new(lcg(&mut s) * 16.0 - 8.0, lcg(&mut s) * 16.0 - 8.0, lcg(&mut s) * 7.0 - 1.0))
+        .collect();
+    let ours = md.signed_distances(&pts);
+    let dir = scratch("cloudcompare");
+    mesh.write(&dir.join("mesh.ply"), PlyFormat::BinaryLittleEndian).unwrap();
+    let cloud: String = pts.iter().map(|p| format!("{:.9} {:.9} {:.9}\n", p.x, p.y, p.z)).collect();
+    std::fs::write(dir.join("cloud.xyz"), cloud).unwrap();
+    let out = Command::new("CloudCompare")
+        .current_dir(&dir)
+        .env("QT_QPA_PLATFORM", "offscreen")
+        .args(["-SILENT", "-AUTO_SAVE", "OFF", "-C_EXPORT_FMT", "ASC", "-PREC", "12"])
+        .args(["-O", "cloud.xyz", "-O", "mesh.ply", "-C2M_DIST", "-SAVE_CLOUDS", "FILE", "c2m.asc"])
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run CloudCompare ({e}): apt-get install -y cloudcompare (.ci/run does)"));
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stdout));
+    let text = std::fs::read_to_string(dir.join("c2m.asc")).unwrap();
+    let theirs: Vec<f64> = text
+        .lines()
+        .map(|l| l.split_whitespace().nth(3).unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(theirs.len(), pts.len());
+    let (mut compared, mut worst, mut sign_differs) = (0, 0.0f64, 0);
+    for ((p, a), b) in pts.iter().zip(&ours).zip(&theirs) {
+        // Away from edges: the nearest point lies inside a face, at least 5 cm from its edges
+        // and from the mesh's edges (x, y or z at a box or ground boundary).
+        let q = md.nearest(*p).point;
+        let margin = |v: f64, edges: &[f64]| edges.iter().all(|e| (v - e).abs() > 0.05);
+        let away = margin(q.x, &[-10.0, -2.0, 2.0, 10.0])
+            && margin(q.y, &[-10.0, -2.0, 2.0, 10.0])
+            && margin(q.z, &[0.0, 4.0])
+            || (q.z.abs() < 1e-12 && margin(q.x, &[-10.0, -2.0, 2.0, 10.0]) && margin(q.y, &[-10.0, -2.0, 2.0, 10.0]))
+            || ((q.z - 4.0).abs() < 1e-12 && margin(q.x, &[-2.0, 2.0]) && margin(q.y, &[-2.0, 2.0]));
+        if away {
+            worst = worst.max((a - b).abs());
+            compared += 1;
+        } else if (a < &0.0) != (b < &0.0) {
+            sign_differs += 1;
+        }
+    }
+    eprintln!(
+        "CloudCompare C2M: {compared} points away from edges, worst difference {worst:.2e} m; \
+         near edges its sign differs from ours at {sign_differs} points"
+    );
+    assert!(compared > 1000, "{compared}");
+    assert!(worst < 1e-5, "worst difference {worst} m");
+}
+
+#[test]
+fn completeness_samples_cover_seen_faces_and_nearest_matches_brute_force() {
+    let t = truth();
+    let spacing = t.gsd_m;
+    let samples = evaluate::score::completeness_samples(&t, spacing);
+    // The seen area divided by the sample area, within the rounding of whole subdivisions.
+    let mut seen = std::collections::BTreeMap::<u32, u32>::new();
+    for f in t.visibility.values() {
+        for k in f.keys() {
+            *seen.entry(*k).or_default() += 1;
+        }
+    }
+    let area: f64 = seen
+        .iter()
+        .filter(|(_, n)| **n >= 2)
+        .map(|(f, _)| {
+            let [a, b, c] = t.mesh.faces[*f as usize].map(|i| DVec3::from(t.mesh.vertices[i as usize]));
+            0.5 * (b - a).cross(c - a).length()
+        })
+        .sum();
+    let ratio = samples.len() as f64 * spacing * spacing / area;
+    assert!((1.0..2.5).contains(&ratio), "{ratio}");
+    // Nearest cloud distance equals brute force.
+    let mut s = 3u64;
+    let cloud: Vec<DVec3> = (0..400)
+        .map(|_| DVec3::new(lcg(&mut s) * 40.0 - 20.0, lcg(&mut s) * 40.0 - 20.0, lcg(&mut s) * 4.0 - 2.0))
+        .collect();
+    let probe = &samples[..2000.min(samples.len())];
+    let fast = evaluate::score::nearest_cloud_distance(&cloud, probe);
+    for (q, d) in probe.iter().zip(&fast) {
+        let brute = cloud.iter().map(|c| (*c - *q).length()).fold(f64::INFINITY, f64::min);
+        assert!((brute - d).abs() < 1e-9);
+    }
+}
