@@ -98,6 +98,16 @@ enum Command {
         /// Write the full report as JSON to this file.
         #[arg(long)]
         json: Option<PathBuf>,
+        /// Write maps (PNG), the signed-error histogram and a profile through the cube (SVG)
+        /// into this folder.
+        #[arg(long)]
+        figures: Option<PathBuf>,
+        /// Map cell size in metres (default 0.5).
+        #[arg(long, conflicts_with = "cell_gsd")]
+        cell_m: Option<f64>,
+        /// Map cell size in GSD multiples.
+        #[arg(long)]
+        cell_gsd: Option<f64>,
     },
 }
 
@@ -126,7 +136,19 @@ fn main() -> ExitCode {
             dataset,
             recon,
             json,
-        } => bench::score::run(&dataset, &recon, json.as_deref()),
+            figures,
+            cell_m,
+            cell_gsd,
+        } => bench::score::run(
+            &dataset,
+            &recon,
+            json.as_deref(),
+            figures.as_deref(),
+            match (cell_m, cell_gsd) {
+                (_, Some(g)) => bench::score::Cell::Gsd(g),
+                (m, None) => bench::score::Cell::Metres(m.unwrap_or(0.5)),
+            },
+        ),
         Command::Validate {
             json,
             full,

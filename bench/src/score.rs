@@ -1,17 +1,105 @@
 //! `bench score DATASET RECON [--json FILE]`.
 
 use evaluate::distance::MeshDistance;
-use evaluate::{Recon, ScoreOptions, Truth};
+use evaluate::figures::{Grid, MapKind, mesh_height, write_histograms, write_map, write_profile};
+use evaluate::score::ScoredCloud;
+use evaluate::{Recon, ScoreError, ScoreOptions, ScoreReport, Truth};
+use glam::DVec3;
 use std::path::Path;
 use std::process::ExitCode;
 
-/// Scores and prints the headline numbers; the full report goes to `--json`.
-pub fn run(dataset: &Path, recon: &Path, json: Option<&Path>) -> ExitCode {
-    let result = (|| -> Result<evaluate::ScoreReport, evaluate::ScoreError> {
+/// Map cell size.
+#[derive(Debug, Clone, Copy)]
+pub enum Cell {
+    Metres(f64),
+    Gsd(f64),
+}
+
+/// Writes the maps, the histogram and (where the scene has a box) a profile through it.
+pub fn write_figures(
+    truth: &Truth,
+    report: &ScoreReport,
+    cloud: &ScoredCloud,
+    cell: Cell,
+    dir: &Path,
+) -> Result<(), ScoreError> {
+    let io = |e: std::io::Error| ScoreError(format!("cannot write figures into {}: {e}", dir.display()));
+    std::fs::create_dir_all(dir).map_err(io)?;
+    let cell_m = match cell {
+        Cell::Metres(m) => m,
+        Cell::Gsd(g) => g * truth.gsd_m,
+    };
+    if !(cell_m > 0.0) {
+        return Err(ScoreError(format!("map cell size must be positive, got {cell_m} m")));
+    }
+    // Extent: the AOI with a 10 % margin, else the cloud's own bounds.
+    let extent = match truth.aoi_m {
+        Some(a) => {
+            let (mx, my) = (0.1 * (a[2] - a[0]), 0.1 * (a[3] - a[1]));
+            [a[0] - mx, a[1] - my, a[2] + mx, a[3] + my]
+        }
+        None => {
+            let mut e = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+            for p in &cloud.points {
+                e = [e[0].min(p.x), e[1].min(p.y), e[2].max(p.x), e[3].max(p.y)];
+            }
+            if e[0].is_finite() { e } else { [0.0, 0.0, 1.0, 1.0] }
+        }
+    };
+    let grid = Grid::new(&cloud.points, &cloud.signed_distance_m, extent, cell_m);
+    for kind in [MapKind::Elevation, MapKind::SignedError, MapKind::PointCount, MapKind::ErrorStd] {
+        write_map(&grid, kind, truth.aoi_m, &dir.join(format!("map_{}.png", kind.name()))).map_err(io)?;
+    }
+    if let Some(p) = &report.point_to_mesh {
+        write_histograms(
+            &[("sparse".to_string(), p.histogram.clone())],
+            "Signed distance to the true surface",
+            &dir.join("histogram.svg"),
+        )
+        .map_err(io)?;
+    }
+    if let Some((lo, hi)) = truth.object_bounds("box 0") {
+        let c = (lo + hi) / 2.0;
+        let size = (hi - lo).x.max((hi - lo).y);
+        let (x0, x1) = (c.x - 2.0 * size, c.x + 2.0 * size);
+        let tris: Vec<[DVec3; 3]> = truth
+            .mesh
+            .faces
+            .iter()
+            .map(|f| f.map(|i| DVec3::from(truth.mesh.vertices[i as usize])))
+            .filter(|t| {
+                let (a, b) = (t.iter().map(|v| v.x).fold(f64::INFINITY, f64::min), t.iter().map(|v| v.x).fold(f64::NEG_INFINITY, f64::max));
+                let (ya, yb) = (t.iter().map(|v| v.y).fold(f64::INFINITY, f64::min), t.iter().map(|v| v.y).fold(f64::NEG_INFINITY, f64::max));
+                b >= x0 && a <= x1 && ya <= c.y && yb >= c.y
+            })
+            .collect();
+        let half_width = (2.0 * truth.gsd_m).max(0.05);
+        write_profile(
+            &cloud.points,
+            c.y,
+            half_width,
+            (x0, x1),
+            &|x| mesh_height(&tris, x, c.y),
+            &format!("Profile through the cube at y = {:.2} m", c.y),
+            &dir.join("profile_cube.svg"),
+        )
+        .map_err(io)?;
+    }
+    Ok(())
+}
+
+/// Scores and prints the headline numbers; the full report goes to `--json`, the pictures to
+/// `--figures`.
+pub fn run(dataset: &Path, recon: &Path, json: Option<&Path>, figures: Option<&Path>, cell: Cell) -> ExitCode {
+    let result = (|| -> Result<ScoreReport, ScoreError> {
         let truth = Truth::load(dataset)?;
         let recon = Recon::load(recon)?;
         let distance = MeshDistance::new(&truth.mesh.vertices, &truth.mesh.faces);
-        Ok(evaluate::score(&truth, &recon, &distance, &ScoreOptions::default())?.0)
+        let (report, cloud) = evaluate::score(&truth, &recon, &distance, &ScoreOptions::default())?;
+        if let Some(dir) = figures {
+            write_figures(&truth, &report, &cloud, cell, dir)?;
+        }
+        Ok(report)
     })();
     let report = match result {
         Ok(r) => r,

@@ -51,6 +51,8 @@ pub struct Truth {
     pub observations: Vec<GcpObservation>,
     /// Per image name: mesh faces seen through pixel centres, with pixel counts.
     pub visibility: BTreeMap<String, BTreeMap<u32, u32>>,
+    /// Named face ranges of the mesh (`gt/objects.json`): name, first face, face count.
+    pub objects: Vec<(String, u32, u32)>,
 }
 
 fn read(path: &Path) -> Result<String, ScoreError> {
@@ -130,8 +132,24 @@ impl Truth {
         } else {
             BTreeMap::new()
         };
+        let obj_path = dir.join("gt/objects.json");
+        let mut objects = Vec::new();
+        if obj_path.exists() {
+            let v: serde_json::Value = serde_json::from_str(&read(&obj_path)?)
+                .map_err(|e| ScoreError(format!("{}: {e}", obj_path.display())))?;
+            for o in v.as_array().into_iter().flatten() {
+                if let (Some(n), Some(f), Some(c)) = (
+                    o["name"].as_str(),
+                    o["first_triangle"].as_u64(),
+                    o["triangle_count"].as_u64(),
+                ) {
+                    objects.push((n.to_string(), f as u32, c as u32));
+                }
+            }
+        }
         Ok(Truth {
             dir: dir.to_path_buf(),
+            objects,
             gsd_m,
             aoi_m,
             model,
@@ -149,6 +167,21 @@ impl Truth {
         let b = std::fs::read(&path)
             .map_err(|e| ScoreError(format!("cannot read {}: {e}", path.display())))?;
         read_npy_f32(&b).ok_or_else(|| ScoreError(format!("{}: not a float32 .npy", path.display())))
+    }
+
+    /// Bounding box (min, max) of a named object's faces.
+    pub fn object_bounds(&self, name: &str) -> Option<(DVec3, DVec3)> {
+        let (_, first, count) = self.objects.iter().find(|o| o.0 == name)?;
+        let mut lo = DVec3::splat(f64::INFINITY);
+        let mut hi = DVec3::splat(f64::NEG_INFINITY);
+        for f in &self.mesh.faces[*first as usize..(*first + *count) as usize] {
+            for &i in f {
+                let v = DVec3::from(self.mesh.vertices[i as usize]);
+                lo = lo.min(v);
+                hi = hi.max(v);
+            }
+        }
+        Some((lo, hi))
     }
 
     /// Is `p` inside the area of interest (always, when there is none)?

@@ -306,3 +306,39 @@ fn completeness_samples_cover_seen_faces_and_nearest_matches_brute_force() {
         assert!((brute - d).abs() < 1e-9);
     }
 }
+
+#[test]
+fn figures_are_written_for_a_scored_cloud() {
+    let t = truth();
+    let md = MeshDistance::new(&t.mesh.vertices, &t.mesh.faces);
+    let mut m = truth_with_points(&t);
+    // Lift every other point by 5 cm so the maps and histogram have something to show.
+    for (k, p) in m.points3d.values_mut().enumerate() {
+        if k % 2 == 0 {
+            p.xyz.z += 0.05;
+        }
+    }
+    let (r, cloud) = evaluate::score(&t, &recon(m, true), &md, &ScoreOptions::default()).unwrap();
+    let p = r.point_to_mesh.as_ref().unwrap();
+    assert!((p.all.mean_m - 0.025).abs() < 0.003, "{:?}", p.all);
+    let dir = scratch("figures");
+    bench::score::write_figures(&t, &r, &cloud, bench::score::Cell::Metres(2.0), &dir).unwrap();
+    for name in ["elevation", "signed_error", "point_count", "error_std"] {
+        let img = image::open(dir.join(format!("map_{name}.png"))).unwrap();
+        assert!(img.width() > 100 && img.height() > 100, "{name}");
+    }
+    for name in ["histogram.svg", "profile_cube.svg"] {
+        let svg = std::fs::read_to_string(dir.join(name)).unwrap();
+        assert!(svg.starts_with("<svg") && svg.contains("</svg>"), "{name}");
+    }
+    // Histograms of several reconstructions overlay in one chart.
+    let h = p.histogram.clone();
+    evaluate::figures::write_histograms(
+        &[("a".into(), h.clone()), ("b".into(), h)],
+        "overlay",
+        &dir.join("overlay.svg"),
+    )
+    .unwrap();
+    let svg = std::fs::read_to_string(dir.join("overlay.svg")).unwrap();
+    assert!(svg.matches("<polyline").count() >= 2, "one line per reconstruction");
+}
