@@ -764,3 +764,69 @@ fn track_diagnostics(
         reprojection_error_p95_px: pick(0.95),
     }))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use geometry::{PlyData, Reconstruction};
+    use std::collections::BTreeMap;
+
+    /// A 10 m x 10 m square (two faces) seen by two images, GSD 0.1 m.
+    fn square_truth() -> Truth {
+        let mesh = PlyData {
+            vertices: vec![[0.0, 0.0, 0.0], [10.0, 0.0, 0.0], [10.0, 10.0, 0.0], [0.0, 10.0, 0.0]],
+            normals: None,
+            colors: None,
+            faces: vec![[0, 1, 2], [0, 2, 3]],
+        };
+        let seen: BTreeMap<u32, u32> = [(0, 5), (1, 5)].into_iter().collect();
+        Truth {
+            dir: "/nonexistent".into(),
+            gsd_m: 0.1,
+            aoi_m: None,
+            model: Reconstruction::default(),
+            mesh,
+            gcps: vec![],
+            observations: vec![],
+            visibility: [("a".to_string(), seen.clone()), ("b".to_string(), seen)].into_iter().collect(),
+            objects: vec![],
+        }
+    }
+
+    #[test]
+    fn completeness_of_half_a_square_is_a_half() {
+        let t = square_truth();
+        let samples = completeness_samples(&t, t.gsd_m);
+        // 10^4 samples of 0.01 m^2 each cover the 100 m^2 exactly.
+        let n = samples.len();
+        assert!((9_000..=12_000).contains(&n), "{n}");
+        // A cloud covering the left half densely (every 5 cm).
+        let cloud: Vec<DVec3> = (0..100)
+            .flat_map(|i| (0..200).map(move |j| DVec3::new(i as f64 * 0.05, j as f64 * 0.05, 0.0)))
+            .collect();
+        let d = nearest_cloud_distance(&cloud, &samples);
+        // Brute force on every sample.
+        for (s, x) in samples.iter().zip(&d).step_by(37) {
+            let b = cloud.iter().map(|c| (*c - *s).length()).fold(f64::INFINITY, f64::min);
+            assert!((b - x).abs() < 1e-12);
+        }
+        let within = d.iter().filter(|x| **x <= 0.1).count() as f64 / n as f64;
+        assert!((within - 0.5).abs() < 0.02, "completeness {within}");
+        // Faces seen from one image only are not part of the reference surface.
+        let mut one = square_truth();
+        one.visibility.remove("b");
+        assert!(completeness_samples(&one, one.gsd_m).is_empty());
+    }
+
+    #[test]
+    fn auc_counts_unregistered_as_infinite() {
+        assert!((auc(&[0.0, 0.0], 0.1) - 1.0).abs() < 1e-12);
+        assert!((auc(&[0.0, f64::INFINITY], 0.1) - 0.5).abs() < 1e-12);
+        // One image at half the threshold: recall 1 over the second half.
+        assert!((auc(&[0.05], 0.1) - 0.5).abs() < 1e-12);
+        let h = histogram(&[-3.0, -0.5, 0.2, 0.7, 5.0], 1.0, 2.0);
+        assert_eq!((h.below, h.above, h.counts.clone()), (1, 1, vec![0, 1, 2, 0]));
+        let s = distance_stats(&[1.0, -1.0, 3.0]).unwrap();
+        assert!((s.mean_m - 1.0).abs() < 1e-12 && (s.median_abs_m - 1.0).abs() < 1e-12);
+    }
+}

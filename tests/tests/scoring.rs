@@ -229,23 +229,7 @@ fn signed_distance_agrees_with_cloudcompare_c2m_away_from_edges() {
         .collect();
     let ours = md.signed_distances(&pts);
     let dir = scratch("cloudcompare");
-    mesh.write(&dir.join("mesh.ply"), PlyFormat::BinaryLittleEndian).unwrap();
-    let cloud: String = pts.iter().map(|p| format!("{:.9} {:.9} {:.9}\n", p.x, p.y, p.z)).collect();
-    std::fs::write(dir.join("cloud.xyz"), cloud).unwrap();
-    let out = Command::new("CloudCompare")
-        .current_dir(&dir)
-        .env("QT_QPA_PLATFORM", "offscreen")
-        .args(["-SILENT", "-AUTO_SAVE", "OFF", "-C_EXPORT_FMT", "ASC", "-PREC", "12"])
-        .args(["-O", "cloud.xyz", "-O", "mesh.ply", "-C2M_DIST", "-SAVE_CLOUDS", "FILE", "c2m.asc"])
-        .output()
-        .unwrap_or_else(|e| panic!("cannot run CloudCompare ({e}): apt-get install -y cloudcompare (.ci/run does)"));
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stdout));
-    let text = std::fs::read_to_string(dir.join("c2m.asc")).unwrap();
-    let theirs: Vec<f64> = text
-        .lines()
-        .map(|l| l.split_whitespace().nth(3).unwrap().parse().unwrap())
-        .collect();
-    assert_eq!(theirs.len(), pts.len());
+    let theirs = cloudcompare_c2m(&mesh, &pts, &dir.join("box"));
     let (mut compared, mut worst, mut sign_differs) = (0, 0.0f64, 0);
     for ((p, a), b) in pts.iter().zip(&ours).zip(&theirs) {
         // Away from edges: the nearest point lies inside a face, at least 5 cm from its edges
@@ -270,6 +254,53 @@ fn signed_distance_agrees_with_cloudcompare_c2m_away_from_edges() {
     );
     assert!(compared > 1000, "{compared}");
     assert!(worst < 1e-5, "worst difference {worst} m");
+
+    // The uas-seed mesh (hills, cube, GCP targets) with points within half a metre of it.
+    let t = truth();
+    let md = MeshDistance::new(&t.mesh.vertices, &t.mesh.faces);
+    let pts: Vec<DVec3> = (0..5000)
+        .map(|_| {
+            let f = t.mesh.faces[(lcg(&mut s) * t.mesh.faces.len() as f64) as usize];
+            let [a, b, c] = f.map(|i| DVec3::from(t.mesh.vertices[i as usize]));
+            let (u, v) = (lcg(&mut s), lcg(&mut s));
+            let (u, v) = if u + v > 1.0 { (1.0 - u, 1.0 - v) } else { (u, v) };
+            a + (b - a) * u + (c - a) * v + DVec3::new(lcg(&mut s) - 0.5, lcg(&mut s) - 0.5, lcg(&mut s) - 0.5)
+        })
+        .collect();
+    let theirs = cloudcompare_c2m(&t.mesh, &pts, &dir.join("uas"));
+    let (mut compared, mut worst) = (0, 0.0f64);
+    for (p, b) in pts.iter().zip(&theirs) {
+        let n = md.nearest(*p);
+        if matches!(n.feature, evaluate::distance::Feature::Face) {
+            worst = worst.max((n.signed_distance - b).abs());
+            compared += 1;
+        }
+    }
+    eprintln!("CloudCompare C2M on the uas-seed mesh: {compared} points inside faces, worst difference {worst:.2e} m");
+    assert!(worst < 1e-5, "worst difference {worst} m");
+}
+
+/// CloudCompare's signed C2M distances of `pts` to `mesh`, in `dir`.
+fn cloudcompare_c2m(mesh: &PlyData, pts: &[DVec3], dir: &std::path::Path) -> Vec<f64> {
+    std::fs::create_dir_all(dir).unwrap();
+    mesh.write(&dir.join("mesh.ply"), PlyFormat::BinaryLittleEndian).unwrap();
+    let cloud: String = pts.iter().map(|p| format!("{:.9} {:.9} {:.9}\n", p.x, p.y, p.z)).collect();
+    std::fs::write(dir.join("cloud.xyz"), cloud).unwrap();
+    let out = Command::new("CloudCompare")
+        .current_dir(dir)
+        .env("QT_QPA_PLATFORM", "offscreen")
+        .args(["-SILENT", "-AUTO_SAVE", "OFF", "-C_EXPORT_FMT", "ASC", "-PREC", "12"])
+        .args(["-O", "cloud.xyz", "-O", "mesh.ply", "-C2M_DIST", "-SAVE_CLOUDS", "FILE", "c2m.asc"])
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run CloudCompare ({e}): apt-get install -y cloudcompare (.ci/run does)"));
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stdout));
+    let text = std::fs::read_to_string(dir.join("c2m.asc")).unwrap();
+    let d: Vec<f64> = text
+        .lines()
+        .map(|l| l.split_whitespace().nth(3).unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(d.len(), pts.len());
+    d
 }
 
 #[test]
