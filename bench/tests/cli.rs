@@ -65,3 +65,12 @@ fn render_rejects_bad_input_with_one_line() {
     assert!(!dir.join("x").exists() && !dir.join("y").exists(), "nothing written");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn score_rejects_missing_folders_with_one_line() {
+    let out = bench(&["score", "/nonexistent/dataset", "/nonexistent/recon"]);
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains("/nonexistent/dataset/manifest.json") && err.contains("bench render"), "{err}");
+}
