@@ -93,6 +93,19 @@ pub struct MeshDistance {
     edge_normal: Vec<[DVec3; 3]>,
 }
 
+/// Interleaves the low 21 bits of x, y, z (Morton code).
+fn morton3(x: u64, y: u64, z: u64) -> u64 {
+    fn spread(mut v: u64) -> u64 {
+        v &= 0x1f_ffff;
+        v = (v | v << 32) & 0x1f00000000ffff;
+        v = (v | v << 16) & 0x1f0000ff0000ff;
+        v = (v | v << 8) & 0x100f00f00f00f00f;
+        v = (v | v << 4) & 0x10c30c30c30c30c3;
+        (v | v << 2) & 0x1249249249249249
+    }
+    spread(x) | spread(y) << 1 | spread(z) << 2
+}
+
 fn box_distance2(lo: DVec3, hi: DVec3, p: DVec3) -> f64 {
     let d = (lo - p).max(DVec3::ZERO).max(p - hi);
     d.length_squared()
@@ -221,8 +234,22 @@ impl MeshDistance {
     /// The closest mesh point to `p`, with its signed distance. Ties between triangles go to the
     /// lower original triangle index, so the answer is the same whatever the traversal.
     pub fn nearest(&self, p: DVec3) -> Nearest {
+        self.nearest_from(p, None).0
+    }
+
+    /// [`Self::nearest`], starting from the distance to triangle `hint` (a leaf-order index,
+    /// from the previous query of a nearby point) so most of the tree is pruned at once. The
+    /// answer does not depend on the hint: it is the minimum of (distance, original index) over
+    /// all triangles, and only nodes farther than a found distance are skipped.
+    fn nearest_from(&self, p: DVec3, hint: Option<u32>) -> (Nearest, u32) {
         let mut best_d2 = f64::INFINITY;
         let mut best: Option<(u32, DVec3, Feature)> = None;
+        if let Some(k) = hint {
+            let [a, b, c] = self.tris[k as usize];
+            let (q, f) = closest_point_on_triangle(p, a, b, c);
+            best_d2 = (q - p).length_squared();
+            best = Some((k, q, f));
+        }
         let mut stack: [u32; 64] = [0; 64];
         let mut sp = 1usize;
         while sp > 0 {
@@ -268,21 +295,59 @@ impl MeshDistance {
         };
         let d = best_d2.sqrt();
         let side = (p - q).dot(n);
-        Nearest {
-            triangle: self.original[k as usize],
-            point: q,
-            feature,
-            signed_distance: if side < 0.0 { -d } else { d },
-        }
+        (
+            Nearest {
+                triangle: self.original[k as usize],
+                point: q,
+                feature,
+                signed_distance: if side < 0.0 { -d } else { d },
+            },
+            k,
+        )
     }
 
-    /// Signed distances of many points, in parallel (the order of `points` is kept).
+    /// Signed distances of many points, in parallel (the order of `points` is kept). Points
+    /// are visited in Morton (z-curve) order in chunks, each query starting from the previous
+    /// point's triangle: neighbours share most of their traversal and their cache lines. The
+    /// values are those of [`Self::nearest`], whatever the thread count.
     pub fn signed_distances(&self, points: &[DVec3]) -> Vec<f64> {
-        points
+        if points.is_empty() {
+            return Vec::new();
+        }
+        let (mut lo, mut hi) = (points[0], points[0]);
+        for p in points {
+            lo = lo.min(*p);
+            hi = hi.max(*p);
+        }
+        let scale = (hi - lo).max_element().max(f64::MIN_POSITIVE);
+        let mut order: Vec<(u64, u32)> = points
             .par_iter()
-            .with_min_len(1024)
-            .map(|p| self.nearest(*p).signed_distance)
-            .collect()
+            .enumerate()
+            .map(|(i, p)| {
+                let q = ((*p - lo) / scale * 2097151.0).clamp(DVec3::ZERO, DVec3::splat(2097151.0));
+                (morton3(q.x as u64, q.y as u64, q.z as u64), i as u32)
+            })
+            .collect();
+        order.par_sort_unstable();
+        let mut out = vec![0.0; points.len()];
+        let chunks: Vec<Vec<(u32, f64)>> = order
+            .par_chunks(1024)
+            .map(|chunk| {
+                let mut hint = None;
+                chunk
+                    .iter()
+                    .map(|&(_, i)| {
+                        let (n, k) = self.nearest_from(points[i as usize], hint);
+                        hint = Some(k);
+                        (i, n.signed_distance)
+                    })
+                    .collect()
+            })
+            .collect();
+        for (i, d) in chunks.into_iter().flatten() {
+            out[i as usize] = d;
+        }
+        out
     }
 }
 
@@ -346,6 +411,26 @@ mod tests {
         assert!(n.signed_distance > 0.0);
         let n = md.nearest(DVec3::new(1.05, 0.5, 1.05));
         assert!(matches!(n.feature, Feature::Edge(_)) && n.signed_distance > 0.0);
+    }
+
+    #[test]
+    fn batched_distances_equal_single_queries() {
+        let (v, f) = cube();
+        let md = MeshDistance::new(&v, &f);
+        let pts: Vec<DVec3> = (0..5000)
+            .map(|k| {
+                let t = k as f64 * 0.618034;
+                DVec3::new((t * 7.1).sin() * 2.0, (t * 3.3).cos() * 2.0, (t * 1.7).sin() * 2.0)
+            })
+            .collect();
+        let batch = md.signed_distances(&pts);
+        for (p, d) in pts.iter().zip(&batch) {
+            assert_eq!(*d, md.nearest(*p).signed_distance);
+        }
+        assert_eq!(morton3(1, 0, 0), 1);
+        assert_eq!(morton3(0, 1, 0), 2);
+        assert_eq!(morton3(0, 0, 1), 4);
+        assert_eq!(morton3(3, 0, 0), 9);
     }
 
     #[test]

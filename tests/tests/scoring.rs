@@ -373,3 +373,77 @@ fn figures_are_written_for_a_scored_cloud() {
     let svg = std::fs::read_to_string(dir.join("overlay.svg")).unwrap();
     assert!(svg.matches("<polyline").count() >= 2, "one line per reconstruction");
 }
+
+#[test]
+fn track_diagnostics_and_intrinsics_errors_are_what_was_put_in() {
+    let t = truth();
+    let md = MeshDistance::new(&t.mesh.vertices, &t.mesh.faces);
+    let mut m = t.model.clone();
+    let camera = m.cameras.values().next().unwrap().clone();
+    // Terrain vertices in the AOI, observed where they project into an image and the depth map
+    // says nothing is in front: exact tracks.
+    let depths: std::collections::BTreeMap<geometry::ImageId, (usize, usize, Vec<f32>)> = m
+        .images
+        .values()
+        .map(|im| (im.id, t.depth(&im.name).unwrap()))
+        .collect();
+    let mut next = 1u64;
+    for v in t.mesh.vertices.iter().step_by(13) {
+        let p = DVec3::from(*v);
+        if !t.in_aoi(p) {
+            continue;
+        }
+        let mut track = Vec::new();
+        for im in m.images.values_mut() {
+            let pc = im.cam_from_world.transform_point(p);
+            let Some(xy) = camera.img_from_cam(pc) else { continue };
+            if !camera.contains(xy) {
+                continue;
+            }
+            let (w, _, d) = &depths[&im.id];
+            let z = d[xy.y as usize * w + xy.x as usize] as f64;
+            if (z - pc.z).abs() > 0.05 {
+                continue;
+            }
+            im.points2d.push(geometry::Point2D { xy, point3d_id: Some(Point3DId(next)) });
+            track.push(geometry::TrackElement { image_id: im.id, point2d_idx: im.points2d.len() as u32 - 1 });
+        }
+        if track.len() >= 2 {
+            m.points3d.insert(Point3DId(next), Point3D { xyz: p, color: [0; 3], error: 0.0, track });
+            next += 1;
+        }
+    }
+    let (r, _) = evaluate::score(&t, &recon(m.clone(), true), &md, &ScoreOptions::default()).unwrap();
+    let tr = r.tracks.as_ref().unwrap();
+    assert!(tr.tracks > 100, "{tr:?}");
+    assert_eq!(tr.consistent_fraction, 1.0, "{tr:?}");
+    assert!(tr.reprojection_error_p95_px < 1e-6, "{tr:?}");
+
+    // Every 4th track gets one observation of another point 10 m away: those are inconsistent.
+    let ids: Vec<Point3DId> = m.points3d.keys().copied().collect();
+    let mut bad = 0;
+    for (k, id) in ids.iter().enumerate().step_by(4) {
+        let p = m.points3d[id].xyz;
+        let far = ids.iter().find(|o| (m.points3d[*o].xyz - p).length() > 10.0).copied();
+        let Some(far) = far else { continue };
+        let te = m.points3d[&far].track[0];
+        m.points3d.get_mut(id).unwrap().track[0] = te;
+        bad += 1;
+        let _ = k;
+    }
+    let (r, _) = evaluate::score(&t, &recon(m.clone(), true), &md, &ScoreOptions::default()).unwrap();
+    let tr = r.tracks.as_ref().unwrap();
+    let want = 1.0 - bad as f64 / tr.tracks as f64;
+    assert!((tr.consistent_fraction - want).abs() < 1e-9, "{} vs {want}", tr.consistent_fraction);
+
+    // A focal length 1 % long: 1 % focal error, the same principal point.
+    let c = m.cameras.values_mut().next().unwrap();
+    c.params[0] *= 1.01;
+    c.params[1] *= 1.01;
+    let (r, _) = evaluate::score(&t, &recon(m, true), &md, &ScoreOptions::default()).unwrap();
+    let i = &r.intrinsics[0];
+    assert!((i.focal_error_pct - 1.0).abs() < 1e-9, "{i:?}");
+    assert!(i.principal_point_error_px < 1e-12);
+    // The field moves by up to 1 % of the distance from the centre (at most ~3.6 px here).
+    assert!(i.intrinsics_rms_px > 0.5 && i.intrinsics_rms_px < 3.6, "{i:?}");
+}
