@@ -22,7 +22,7 @@ fn terrain() -> TriangleMesh {
 
 fn scene() -> Scene {
     let mut b = SceneBuilder::new();
-    let texels = (0..512 * 512)
+    let texels: Vec<[u8; 3]> = (0..512 * 512)
         .map(|k| {
             let (i, j) = (k % 512, k / 512);
             let v = ((i * 7 + j * 13) ^ (i * j)) % 200 + 30;
