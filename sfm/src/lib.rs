@@ -1,5 +1,10 @@
 //! The Rust reference Structure-from-Motion pipeline: features, matching, two-view geometry,
 //! RANSAC, incremental mapping, bundle adjustment, georegistration.
 //!
-//! Not built yet: see issue 5. Invariant for when it is: this crate sees only what a real user
-//! has (images, GNSS priors, GCP coordinates and observations) and never reads ground truth.
+//! Invariant: this crate sees only what a real user has (images, GNSS priors, GCP coordinates
+//! and observations) and never reads ground truth.
+//!
+//! Built so far (issue 5 is in progress): [`image`] (grey images) and [`features::sift`].
+
+pub mod features;
+pub mod image;

@@ -1,0 +1,82 @@
+//! Local features: keypoints and descriptors.
+//!
+//! * [`sift`]: difference-of-Gaussians SIFT with a 128-D float descriptor (RootSIFT option).
+
+pub mod sift;
+
+/// A detected feature, positions in input-image pixels (centre of the top-left pixel at
+/// (0.5, 0.5)).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Keypoint {
+    pub x: f32,
+    pub y: f32,
+    /// Blur scale of the detection (pixels).
+    pub scale: f32,
+    /// Radians, image x towards image y.
+    pub orientation: f32,
+    pub response: f32,
+}
+
+/// Features of one image: keypoints and their descriptors (float, unit length, row-major
+/// `descriptor_len` per keypoint; or binary).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FeatureSet {
+    pub keypoints: Vec<Keypoint>,
+    pub descriptor_len: usize,
+    pub float_descriptors: Vec<f32>,
+    /// Binary descriptors, `descriptor_len / 8` bytes each.
+    pub binary_descriptors: Vec<u8>,
+}
+
+impl FeatureSet {
+    pub fn len(&self) -> usize {
+        self.keypoints.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.keypoints.is_empty()
+    }
+
+    /// Positions scaled by `factor` (features found on a downsampled image, reported in the
+    /// original image's pixels).
+    pub fn scale_positions(&mut self, factor: f32) {
+        for k in &mut self.keypoints {
+            k.x *= factor;
+            k.y *= factor;
+            k.scale *= factor;
+        }
+    }
+}
+
+/// Indices of the keypoints to keep (in the given order, which is strongest first): at most
+/// `max` in all; with `grid > 1`, first up to `max / grid^2` per cell of a `grid x grid`
+/// partition, then the strongest of the rest, so features spread over the image.
+pub fn select(keypoints: &[Keypoint], width: usize, height: usize, max: usize, grid: usize) -> Vec<usize> {
+    if grid <= 1 {
+        return (0..keypoints.len().min(max)).collect();
+    }
+    let per_cell = (max / (grid * grid)).max(1);
+    let mut count = vec![0usize; grid * grid];
+    let mut taken = vec![false; keypoints.len()];
+    let mut out = Vec::new();
+    for (i, k) in keypoints.iter().enumerate() {
+        let cx = ((k.x / width as f32 * grid as f32) as usize).min(grid - 1);
+        let cy = ((k.y / height as f32 * grid as f32) as usize).min(grid - 1);
+        let c = cy * grid + cx;
+        if count[c] < per_cell && out.len() < max {
+            count[c] += 1;
+            taken[i] = true;
+            out.push(i);
+        }
+    }
+    for i in 0..keypoints.len() {
+        if out.len() >= max {
+            break;
+        }
+        if !taken[i] {
+            out.push(i);
+        }
+    }
+    out.sort_unstable();
+    out
+}

@@ -1,0 +1,532 @@
+//! SIFT (Lowe 2004, with VLFeat's and COLMAP's conventions): difference-of-Gaussians scale
+//! space, extrema refined to sub-pixel and sub-scale by a quadratic fit, edge responses
+//! rejected, one or more dominant orientations, and the 4 x 4 x 8 gradient-histogram
+//! descriptor (trilinear binning, Gaussian window, clamped at 0.2), optionally RootSIFT.
+//!
+//! Positions follow the workspace convention: the centre of the top-left pixel is (0.5, 0.5).
+//! Sample `i` of an octave whose pixels are `2^o` input pixels wide sits at `i 2^o + 0.5`
+//! (`o = -1` for the upsampled first octave).
+
+use super::{FeatureSet, Keypoint, select};
+use crate::image::GrayImage;
+
+/// SIFT settings (COLMAP's `SiftExtraction` defaults where they exist).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SiftOptions {
+    /// Keep at most this many features (strongest DoG response first).
+    pub max_features: usize,
+    /// -1 doubles the image first (finer features, 4x the work), 0 starts at full resolution.
+    pub first_octave: i32,
+    /// Scale levels per octave.
+    pub levels_per_octave: usize,
+    /// Blur of the first level (in its octave's pixels).
+    pub sigma0: f32,
+    /// Minimum |DoG| at a refined extremum, for images in [0, 1] (COLMAP: 0.02 / levels).
+    pub peak_threshold: f32,
+    /// Maximum ratio of principal curvatures (Lowe's r).
+    pub edge_threshold: f32,
+    /// Up to this many orientations per keypoint.
+    pub max_orientations: usize,
+    /// L1-normalise and square-root the descriptor (Arandjelović and Zisserman 2012).
+    pub root_sift: bool,
+    /// Keep features spread over a `grid x grid` partition of the image (0 or 1: no grid).
+    pub grid: usize,
+}
+
+impl Default for SiftOptions {
+    fn default() -> Self {
+        SiftOptions {
+            max_features: 4096,
+            first_octave: 0,
+            levels_per_octave: 3,
+            sigma0: 1.6,
+            peak_threshold: 0.02 / 3.0,
+            edge_threshold: 10.0,
+            max_orientations: 2,
+            root_sift: true,
+            grid: 0,
+        }
+    }
+}
+
+/// Blur assumed already present in the input image (pixels).
+const INPUT_SIGMA: f32 = 0.5;
+const DESCRIPTOR_CELLS: usize = 4;
+const ORIENTATION_BINS: usize = 8;
+pub const DESCRIPTOR_LEN: usize = DESCRIPTOR_CELLS * DESCRIPTOR_CELLS * ORIENTATION_BINS;
+
+/// Separable Gaussian blur out to 4 sigma, edges clamped.
+fn blur(img: &GrayImage, sigma: f32) -> GrayImage {
+    if sigma <= 0.01 {
+        return img.clone();
+    }
+    let r = (4.0 * sigma).ceil() as i64;
+    let mut k: Vec<f32> = (-r..=r).map(|i| (-(i * i) as f32 / (2.0 * sigma * sigma)).exp()).collect();
+    let s: f32 = k.iter().sum();
+    k.iter_mut().for_each(|v| *v /= s);
+    let (w, h) = (img.width, img.height);
+    let mut tmp = vec![0f32; w * h];
+    for y in 0..h {
+        let row = &img.data[y * w..(y + 1) * w];
+        for x in 0..w {
+            let mut acc = 0.0;
+            for (t, kv) in k.iter().enumerate() {
+                let sx = (x as i64 + t as i64 - r).clamp(0, w as i64 - 1) as usize;
+                acc += kv * row[sx];
+            }
+            tmp[y * w + x] = acc;
+        }
+    }
+    let mut out = vec![0f32; w * h];
+    for y in 0..h {
+        for (t, kv) in k.iter().enumerate() {
+            let sy = (y as i64 + t as i64 - r).clamp(0, h as i64 - 1) as usize;
+            let src = &tmp[sy * w..(sy + 1) * w];
+            let dst = &mut out[y * w..(y + 1) * w];
+            for x in 0..w {
+                dst[x] += kv * src[x];
+            }
+        }
+    }
+    GrayImage { width: w, height: h, data: out }
+}
+
+fn upsample2(img: &GrayImage) -> GrayImage {
+    // Sample j of the result sits at input position j / 2 (bilinear).
+    let (w, h) = (img.width * 2, img.height * 2);
+    let mut data = vec![0f32; w * h];
+    for y in 0..h {
+        let fy = y as f32 / 2.0;
+        let y0 = (fy.floor() as usize).min(img.height - 1);
+        let y1 = (y0 + 1).min(img.height - 1);
+        let ty = fy - y0 as f32;
+        for x in 0..w {
+            let fx = x as f32 / 2.0;
+            let x0 = (fx.floor() as usize).min(img.width - 1);
+            let x1 = (x0 + 1).min(img.width - 1);
+            let tx = fx - x0 as f32;
+            let a = img.at(x0, y0) + (img.at(x1, y0) - img.at(x0, y0)) * tx;
+            let b = img.at(x0, y1) + (img.at(x1, y1) - img.at(x0, y1)) * tx;
+            data[y * w + x] = a + (b - a) * ty;
+        }
+    }
+    GrayImage { width: w, height: h, data }
+}
+
+fn downsample2(img: &GrayImage) -> GrayImage {
+    let (w, h) = (img.width / 2, img.height / 2);
+    let mut data = Vec::with_capacity(w * h);
+    for y in 0..h {
+        for x in 0..w {
+            data.push(img.at(2 * x, 2 * y));
+        }
+    }
+    GrayImage { width: w, height: h, data }
+}
+
+struct Octave {
+    /// Input pixels per octave pixel: 2^o.
+    step: f32,
+    gauss: Vec<GrayImage>,
+    dog: Vec<GrayImage>,
+}
+
+fn scale_space(img: &GrayImage, o: &SiftOptions) -> Vec<Octave> {
+    let s = o.levels_per_octave;
+    let (mut base, mut step, input_sigma) = if o.first_octave < 0 {
+        (upsample2(img), 0.5f32, 2.0 * INPUT_SIGMA)
+    } else {
+        (img.clone(), 1.0f32, INPUT_SIGMA)
+    };
+    base = blur(&base, (o.sigma0 * o.sigma0 - input_sigma * input_sigma).max(0.0).sqrt());
+    let k = 2f32.powf(1.0 / s as f32);
+    let mut octaves = Vec::new();
+    while base.width >= 16 && base.height >= 16 {
+        let mut gauss = vec![base];
+        for l in 1..s + 3 {
+            let prev = o.sigma0 * k.powi(l as i32 - 1);
+            let next = prev * k;
+            let g = blur(&gauss[l - 1], (next * next - prev * prev).sqrt());
+            gauss.push(g);
+        }
+        let dog = (0..s + 2)
+            .map(|l| GrayImage {
+                width: gauss[l].width,
+                height: gauss[l].height,
+                data: gauss[l + 1].data.iter().zip(&gauss[l].data).map(|(a, b)| a - b).collect(),
+            })
+            .collect();
+        let next_base = downsample2(&gauss[s]);
+        octaves.push(Octave { step, gauss, dog });
+        base = next_base;
+        step *= 2.0;
+    }
+    octaves
+}
+
+/// A refined extremum in octave coordinates.
+struct Extremum {
+    octave: usize,
+    x: f32,
+    y: f32,
+    /// Fractional level in [0, s + 1].
+    level: f32,
+    response: f32,
+}
+
+fn is_extremum(dog: &[GrayImage], l: usize, x: usize, y: usize) -> bool {
+    let v = dog[l].at(x, y);
+    let (mut is_max, mut is_min) = (true, true);
+    for d in &dog[l - 1..=l + 1] {
+        for dy in 0..3 {
+            for dx in 0..3 {
+                let u = d.at(x + dx - 1, y + dy - 1);
+                if std::ptr::eq(d, &dog[l]) && dx == 1 && dy == 1 {
+                    continue;
+                }
+                is_max &= v > u;
+                is_min &= v < u;
+            }
+        }
+        if !is_max && !is_min {
+            return false;
+        }
+    }
+    is_max || is_min
+}
+
+fn refine(oct: &Octave, oi: usize, l0: usize, x0: usize, y0: usize, o: &SiftOptions) -> Option<Extremum> {
+    let dog = &oct.dog;
+    let (w, h) = (dog[0].width, dog[0].height);
+    let (mut x, mut y, mut l) = (x0, y0, l0);
+    for _ in 0..5 {
+        let d = |dl: i32, dx: i32, dy: i32| {
+            dog[(l as i32 + dl) as usize].at((x as i32 + dx) as usize, (y as i32 + dy) as usize)
+        };
+        let v = d(0, 0, 0);
+        let g = [
+            0.5 * (d(0, 1, 0) - d(0, -1, 0)),
+            0.5 * (d(0, 0, 1) - d(0, 0, -1)),
+            0.5 * (d(1, 0, 0) - d(-1, 0, 0)),
+        ];
+        let hxx = d(0, 1, 0) + d(0, -1, 0) - 2.0 * v;
+        let hyy = d(0, 0, 1) + d(0, 0, -1) - 2.0 * v;
+        let hss = d(1, 0, 0) + d(-1, 0, 0) - 2.0 * v;
+        let hxy = 0.25 * (d(0, 1, 1) - d(0, 1, -1) - d(0, -1, 1) + d(0, -1, -1));
+        let hxs = 0.25 * (d(1, 1, 0) - d(1, -1, 0) - d(-1, 1, 0) + d(-1, -1, 0));
+        let hys = 0.25 * (d(1, 0, 1) - d(1, 0, -1) - d(-1, 0, 1) + d(-1, 0, -1));
+        let hm = nalgebra::Matrix3::new(hxx, hxy, hxs, hxy, hyy, hys, hxs, hys, hss);
+        let off = hm.lu().solve(&nalgebra::Vector3::new(-g[0], -g[1], -g[2]))?;
+        if !off.iter().all(|c| c.is_finite()) {
+            return None;
+        }
+        // Move to the neighbouring sample when the extremum lies closer to it.
+        let (mx, my, ml) = (off[0].round() as i32, off[1].round() as i32, off[2].round() as i32);
+        if mx == 0 && my == 0 && ml == 0 {
+            let response = v + 0.5 * (g[0] * off[0] + g[1] * off[1] + g[2] * off[2]);
+            if response.abs() < o.peak_threshold {
+                return None;
+            }
+            let (tr, det) = (hxx + hyy, hxx * hyy - hxy * hxy);
+            let r = o.edge_threshold;
+            if det <= 0.0 || tr * tr * r >= (r + 1.0) * (r + 1.0) * det {
+                return None;
+            }
+            return Some(Extremum {
+                octave: oi,
+                x: x as f32 + off[0],
+                y: y as f32 + off[1],
+                level: l as f32 + off[2],
+                response,
+            });
+        }
+        let (nx, ny, nl) = (x as i32 + mx, y as i32 + my, l as i32 + ml);
+        if nx < 1 || ny < 1 || nx >= w as i32 - 1 || ny >= h as i32 - 1 || nl < 1 || nl > dog.len() as i32 - 2 {
+            return None;
+        }
+        (x, y, l) = (nx as usize, ny as usize, nl as usize);
+    }
+    None
+}
+
+/// Gradient magnitude and angle at (x, y) of a Gaussian level.
+#[inline]
+fn gradient(g: &GrayImage, x: usize, y: usize) -> (f32, f32) {
+    let dx = 0.5 * (g.at(x + 1, y) - g.at(x - 1, y));
+    let dy = 0.5 * (g.at(x, y + 1) - g.at(x, y - 1));
+    ((dx * dx + dy * dy).sqrt(), dy.atan2(dx))
+}
+
+fn orientations(oct: &Octave, e: &Extremum, o: &SiftOptions) -> Vec<f32> {
+    let s = o.levels_per_octave as f32;
+    let sigma = o.sigma0 * 2f32.powf(e.level / s);
+    let g = &oct.gauss[(e.level.round() as usize).min(oct.gauss.len() - 1)];
+    let ws = 1.5 * sigma;
+    let r = (3.0 * ws).ceil() as i64;
+    let (cx, cy) = (e.x.round() as i64, e.y.round() as i64);
+    let mut hist = [0f32; 36];
+    for dy in -r..=r {
+        for dx in -r..=r {
+            let (x, y) = (cx + dx, cy + dy);
+            if x < 1 || y < 1 || x >= g.width as i64 - 1 || y >= g.height as i64 - 1 {
+                continue;
+            }
+            let (fx, fy) = (x as f32 - e.x, y as f32 - e.y);
+            let r2 = fx * fx + fy * fy;
+            if r2 > (r * r) as f32 {
+                continue;
+            }
+            let (m, a) = gradient(g, x as usize, y as usize);
+            let wgt = (-r2 / (2.0 * ws * ws)).exp();
+            let bin = ((a + std::f32::consts::PI) / std::f32::consts::TAU * 36.0).floor() as i64;
+            hist[bin.rem_euclid(36) as usize] += wgt * m;
+        }
+    }
+    for _ in 0..6 {
+        let prev = hist;
+        for b in 0..36 {
+            hist[b] = (prev[(b + 35) % 36] + prev[b] + prev[(b + 1) % 36]) / 3.0;
+        }
+    }
+    let max = hist.iter().copied().fold(0.0, f32::max);
+    let mut peaks: Vec<(f32, f32)> = Vec::new();
+    for b in 0..36 {
+        let (l, c, rr) = (hist[(b + 35) % 36], hist[b], hist[(b + 1) % 36]);
+        if c > l && c > rr && c >= 0.8 * max {
+            let off = 0.5 * (l - rr) / (l - 2.0 * c + rr);
+            let angle = (b as f32 + 0.5 + off) / 36.0 * std::f32::consts::TAU - std::f32::consts::PI;
+            peaks.push((c, angle));
+        }
+    }
+    peaks.sort_by(|a, b| b.0.total_cmp(&a.0));
+    peaks.into_iter().take(o.max_orientations).map(|p| p.1).collect()
+}
+
+fn descriptor(oct: &Octave, e: &Extremum, angle: f32, o: &SiftOptions) -> [f32; DESCRIPTOR_LEN] {
+    let s = o.levels_per_octave as f32;
+    let sigma = o.sigma0 * 2f32.powf(e.level / s);
+    let g = &oct.gauss[(e.level.round() as usize).min(oct.gauss.len() - 1)];
+    let cell = 3.0 * sigma;
+    let n = DESCRIPTOR_CELLS as f32;
+    let radius = (cell * (n + 1.0) * std::f32::consts::FRAC_1_SQRT_2).ceil() as i64;
+    let (sin, cos) = angle.sin_cos();
+    let mut d = [0f32; DESCRIPTOR_LEN];
+    let (cx, cy) = (e.x.round() as i64, e.y.round() as i64);
+    let win = n / 2.0;
+    for dy in -radius..=radius {
+        for dx in -radius..=radius {
+            let (x, y) = (cx + dx, cy + dy);
+            if x < 1 || y < 1 || x >= g.width as i64 - 1 || y >= g.height as i64 - 1 {
+                continue;
+            }
+            let (fx, fy) = (x as f32 - e.x, y as f32 - e.y);
+            // Rotate into the keypoint frame, in cell units, bins centred at half integers.
+            let u = (cos * fx + sin * fy) / cell;
+            let v = (-sin * fx + cos * fy) / cell;
+            let (bu, bv) = (u + win - 0.5, v + win - 0.5);
+            if bu <= -1.0 || bv <= -1.0 || bu >= n || bv >= n {
+                continue;
+            }
+            let (m, a) = gradient(g, x as usize, y as usize);
+            let wgt = (-(u * u + v * v) / (2.0 * win * win)).exp() * m;
+            let rel = (a - angle).rem_euclid(std::f32::consts::TAU) / std::f32::consts::TAU * ORIENTATION_BINS as f32;
+            let (iu, iv, io) = (bu.floor(), bv.floor(), rel.floor());
+            let (tu, tv, to) = (bu - iu, bv - iv, rel - io);
+            for (du, wu) in [(0, 1.0 - tu), (1, tu)] {
+                let cu = iu as i64 + du;
+                if !(0..DESCRIPTOR_CELLS as i64).contains(&cu) {
+                    continue;
+                }
+                for (dv, wv) in [(0, 1.0 - tv), (1, tv)] {
+                    let cv = iv as i64 + dv;
+                    if !(0..DESCRIPTOR_CELLS as i64).contains(&cv) {
+                        continue;
+                    }
+                    for (dor, wo) in [(0, 1.0 - to), (1, to)] {
+                        let co = (io as i64 + dor).rem_euclid(ORIENTATION_BINS as i64);
+                        let k = (cv as usize * DESCRIPTOR_CELLS + cu as usize) * ORIENTATION_BINS + co as usize;
+                        d[k] += wgt * wu * wv * wo;
+                    }
+                }
+            }
+        }
+    }
+    normalize_descriptor(&mut d, o.root_sift);
+    d
+}
+
+/// L2-normalise, clamp at 0.2, renormalise; RootSIFT then takes the square root of the
+/// L1-normalised vector. The result has unit L2 norm either way.
+fn normalize_descriptor(d: &mut [f32; DESCRIPTOR_LEN], root: bool) {
+    let norm = d.iter().map(|v| v * v).sum::<f32>().sqrt().max(1e-12);
+    for v in d.iter_mut() {
+        *v = (*v / norm).min(0.2);
+    }
+    let norm = d.iter().map(|v| v * v).sum::<f32>().sqrt().max(1e-12);
+    d.iter_mut().for_each(|v| *v /= norm);
+    if root {
+        let l1 = d.iter().sum::<f32>().max(1e-12);
+        d.iter_mut().for_each(|v| *v = (*v / l1).sqrt());
+    }
+}
+
+/// Detects and describes SIFT features of a grey image in [0, 1].
+pub fn extract(img: &GrayImage, o: &SiftOptions) -> FeatureSet {
+    let octaves = scale_space(img, o);
+    let mut found: Vec<Extremum> = Vec::new();
+    for (oi, oct) in octaves.iter().enumerate() {
+        let (w, h) = (oct.dog[0].width, oct.dog[0].height);
+        let pre = 0.8 * o.peak_threshold;
+        for l in 1..oct.dog.len() - 1 {
+            for y in 1..h - 1 {
+                for x in 1..w - 1 {
+                    if oct.dog[l].at(x, y).abs() > pre && is_extremum(&oct.dog, l, x, y) {
+                        if let Some(e) = refine(oct, oi, l, x, y, o) {
+                            found.push(e);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    // Strongest first (ties by position, so the order is total), then the grid and count cap.
+    found.sort_by(|a, b| {
+        b.response
+            .abs()
+            .total_cmp(&a.response.abs())
+            .then(a.octave.cmp(&b.octave))
+            .then(a.y.total_cmp(&b.y))
+            .then(a.x.total_cmp(&b.x))
+    });
+    let s = o.levels_per_octave as f32;
+    let mut keypoints = Vec::new();
+    let mut descriptors = Vec::new();
+    for e in &found {
+        let oct = &octaves[e.octave];
+        for angle in orientations(oct, e, o) {
+            keypoints.push(Keypoint {
+                x: e.x * oct.step + 0.5,
+                y: e.y * oct.step + 0.5,
+                scale: o.sigma0 * 2f32.powf(e.level / s) * oct.step,
+                orientation: angle,
+                response: e.response.abs(),
+            });
+            descriptors.extend_from_slice(&descriptor(oct, e, angle, o));
+        }
+    }
+    let keep = select(&keypoints, img.width, img.height, o.max_features, o.grid);
+    FeatureSet {
+        keypoints: keep.iter().map(|&i| keypoints[i]).collect(),
+        descriptor_len: DESCRIPTOR_LEN,
+        float_descriptors: keep
+            .iter()
+            .flat_map(|&i| descriptors[i * DESCRIPTOR_LEN..(i + 1) * DESCRIPTOR_LEN].iter().copied())
+            .collect(),
+        binary_descriptors: Vec::new(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn blob_image(w: usize, h: usize, blobs: &[(f32, f32, f32, f32)]) -> GrayImage {
+        let mut data = vec![0.2f32; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let (px, py) = (x as f32 + 0.5, y as f32 + 0.5);
+                for &(bx, by, s, a) in blobs {
+                    let r2 = (px - bx).powi(2) + (py - by).powi(2);
+                    data[y * w + x] += a * (-r2 / (2.0 * s * s)).exp();
+                }
+            }
+        }
+        GrayImage { width: w, height: h, data }
+    }
+
+    #[test]
+    fn a_gaussian_blob_is_found_at_its_centre_and_scale() {
+        let img = blob_image(96, 96, &[(40.3, 51.7, 4.0, 0.6)]);
+        let f = extract(&img, &SiftOptions::default());
+        let k = f
+            .keypoints
+            .iter()
+            .min_by(|a, b| ((a.x - 40.3).hypot(a.y - 51.7)).total_cmp(&(b.x - 40.3).hypot(b.y - 51.7)))
+            .unwrap();
+        assert!((k.x - 40.3).abs() < 0.15 && (k.y - 51.7).abs() < 0.15, "{k:?}");
+        // The scale-normalised DoG of a Gaussian blob of sigma s peaks near sigma = s.
+        assert!((k.scale / 4.0 - 1.0).abs() < 0.25, "{k:?}");
+    }
+
+    /// A deterministic textured image: many blobs of mixed sizes and signs.
+    pub(crate) fn texture(w: usize, h: usize, seed: u64) -> GrayImage {
+        let mut s = seed;
+        let mut r = || {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (s >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let blobs: Vec<(f32, f32, f32, f32)> = (0..(w * h / 150))
+            .map(|_| (r() * w as f32, r() * h as f32, 1.5 + 5.0 * r() * r(), 0.6 * (r() - 0.5)))
+            .collect();
+        blob_image(w, h, &blobs)
+    }
+
+    #[test]
+    fn features_survive_a_quarter_turn() {
+        let img = texture(256, 192, 3);
+        // Rotate 90 degrees clockwise: (x, y) -> (h - y, x) in continuous coordinates.
+        let (w, h) = (img.width, img.height);
+        let mut rot = GrayImage { width: h, height: w, data: vec![0.0; w * h] };
+        for y in 0..h {
+            for x in 0..w {
+                rot.data[x * h + (h - 1 - y)] = img.at(x, y);
+            }
+        }
+        let o = SiftOptions::default();
+        let a = extract(&img, &o);
+        let b = extract(&rot, &o);
+        assert!(a.keypoints.len() > 100, "{}", a.keypoints.len());
+        let mut repeated = 0;
+        let mut matched = 0;
+        for (i, k) in a.keypoints.iter().enumerate() {
+            let (tx, ty) = (h as f32 - k.y, k.x);
+            let near = b
+                .keypoints
+                .iter()
+                .enumerate()
+                .filter(|(_, q)| (q.x - tx).hypot(q.y - ty) < 0.5 && (q.scale / k.scale - 1.0).abs() < 0.2)
+                .map(|(j, _)| j)
+                .collect::<Vec<_>>();
+            if near.is_empty() {
+                continue;
+            }
+            repeated += 1;
+            // The nearest descriptor in b is one of those.
+            let da = &a.float_descriptors[i * 128..(i + 1) * 128];
+            let best = (0..b.keypoints.len())
+                .min_by(|&p, &q| {
+                    let d = |j: usize| {
+                        b.float_descriptors[j * 128..(j + 1) * 128]
+                            .iter()
+                            .zip(da)
+                            .map(|(x, y)| (x - y) * (x - y))
+                            .sum::<f32>()
+                    };
+                    d(p).total_cmp(&d(q))
+                })
+                .unwrap();
+            if near.contains(&best) {
+                matched += 1;
+            }
+        }
+        let n = a.keypoints.len() as f32;
+        eprintln!("{} keypoints, {repeated} repeated after a quarter turn, {matched} matched by descriptor", a.keypoints.len());
+        assert!(repeated as f32 > 0.6 * n, "repeatability {repeated} / {n}");
+        assert!(matched as f32 > 0.9 * repeated as f32, "descriptor matches {matched} / {repeated}");
+        for k in 0..a.keypoints.len() {
+            let norm: f32 = a.float_descriptors[k * 128..(k + 1) * 128].iter().map(|v| v * v).sum();
+            assert!((norm - 1.0).abs() < 1e-4);
+        }
+    }
+}
