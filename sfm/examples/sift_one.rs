@@ -1,9 +1,21 @@
-//! `cargo run -p sfm --example sift_one -- IMAGE.png`: SIFT on one image, with timing.
+//! `cargo run -p sfm --example sift_one -- IMAGE.png [OTHER.png]`: SIFT on one image (and
+//! matching against a second), with timing.
+use sfm::features::sift::{SiftOptions, extract};
+
+fn load(path: &str) -> sfm::image::GrayImage {
+    sfm::image::GrayImage::from_rgb8(&image::open(path).expect("readable image").to_rgb8())
+}
+
 fn main() {
-    let path = std::env::args().nth(1).expect("usage: sift_one IMAGE");
-    let img = image::open(&path).expect("readable image").to_rgb8();
-    let g = sfm::image::GrayImage::from_rgb8(&img);
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let o = SiftOptions::default();
     let t = std::time::Instant::now();
-    let f = sfm::features::sift::extract(&g, &sfm::features::sift::SiftOptions::default());
-    println!("{} features in {:.1} ms", f.len(), t.elapsed().as_secs_f64() * 1e3);
+    let a = extract(&load(&args[0]), &o);
+    println!("{} features in {:.1} ms", a.len(), t.elapsed().as_secs_f64() * 1e3);
+    if let Some(other) = args.get(1) {
+        let b = extract(&load(other), &o);
+        let t = std::time::Instant::now();
+        let m = sfm::matching::match_features(&a, &b, &Default::default());
+        println!("{} x {} features: {} matches in {:.1} ms", a.len(), b.len(), m.len(), t.elapsed().as_secs_f64() * 1e3);
+    }
 }

@@ -4,7 +4,10 @@
 //! Invariant: this crate sees only what a real user has (images, GNSS priors, GCP coordinates
 //! and observations) and never reads ground truth.
 //!
-//! Built so far (issue 5 is in progress): [`image`] (grey images) and [`features::sift`].
+//! Built so far (issue 5 is in progress): [`image`] (grey images), [`features::sift`] and
+//! [`matching`] (GEMM brute force with ratio test and cross check, binary Hamming matching,
+//! exhaustive / sequential / GNSS-spatial pair selection).
 
 pub mod features;
 pub mod image;
+pub mod matching;
