@@ -6,8 +6,10 @@
 //!
 //! Built so far (issue 5 is in progress): [`image`] (grey images), [`features::sift`] and
 //! [`matching`] (GEMM brute force with ratio test and cross check, binary Hamming matching,
-//! exhaustive / sequential / GNSS-spatial pair selection).
+//! exhaustive / sequential / GNSS-spatial pair selection), [`estimators`] (8-point F,
+//! 4-point H, LO-RANSAC).
 
+pub mod estimators;
 pub mod features;
 pub mod image;
 pub mod matching;
