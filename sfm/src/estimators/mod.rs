@@ -1,9 +1,12 @@
 //! Minimal and non-minimal solvers, kept apart from robust estimation (COLMAP's layering):
 //! each solver is an [`Estimator`]; [`ransac::lo_ransac`] drives any of them.
 //!
+//! * [`essential`]: the 5-point essential matrix (Gröbner basis / action matrix), pose
+//!   decomposition and cheirality.
 //! * [`fundamental`]: normalised 8-point fundamental matrix, Sampson error.
 //! * [`homography`]: normalised 4-point DLT homography, transfer error.
 
+pub mod essential;
 pub mod fundamental;
 pub mod homography;
 pub mod ransac;
