@@ -214,6 +214,7 @@ impl FivePoint {
 }
 
 impl Estimator for FivePoint {
+    type Sample = (DVec2, DVec2);
     type Model = Matrix3<f64>;
     const MIN_SAMPLES: usize = 5;
 

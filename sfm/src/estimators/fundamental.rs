@@ -9,6 +9,7 @@ use nalgebra::{DMatrix, Matrix3, Vector3};
 pub struct EightPoint;
 
 impl Estimator for EightPoint {
+    type Sample = (DVec2, DVec2);
     type Model = Matrix3<f64>;
     const MIN_SAMPLES: usize = 8;
 

@@ -5,25 +5,31 @@
 //!   decomposition and cheirality.
 //! * [`fundamental`]: normalised 8-point fundamental matrix, Sampson error.
 //! * [`homography`]: normalised 4-point DLT homography, transfer error.
+//! * [`p3p`]: absolute pose from three bearing-point pairs (Grunert), Kabsch.
 
 pub mod essential;
 pub mod fundamental;
 pub mod homography;
+pub mod p3p;
 pub mod ransac;
 
 use glam::DVec2;
 
-/// A solver for a model from correspondences.
+/// A solver for a model from correspondences (`Sample`: a 2D-2D pair, a bearing and a 3D point).
 pub trait Estimator {
+    type Sample: Copy;
     type Model: Clone;
     /// Correspondences a minimal sample holds.
     const MIN_SAMPLES: usize;
-    /// Models fitting `pairs` (a minimal sample, or more for least squares); empty when
+    /// Models fitting `samples` (a minimal sample, or more for least squares); empty when
     /// degenerate.
-    fn estimate(pairs: &[(DVec2, DVec2)]) -> Vec<Self::Model>;
-    /// Squared residual of each correspondence (px^2).
-    fn residuals(model: &Self::Model, pairs: &[(DVec2, DVec2)], out: &mut Vec<f64>);
+    fn estimate(samples: &[Self::Sample]) -> Vec<Self::Model>;
+    /// Squared residual of each correspondence (in the units of the inlier threshold).
+    fn residuals(model: &Self::Model, samples: &[Self::Sample], out: &mut Vec<f64>);
 }
+
+/// A 2D-2D correspondence (first image, second image).
+pub type Pair = (DVec2, DVec2);
 
 /// Hartley normalisation: the similarity taking points to centroid 0, mean distance sqrt 2.
 pub(crate) fn normalization(points: impl Iterator<Item = DVec2> + Clone) -> nalgebra::Matrix3<f64> {

@@ -4,7 +4,6 @@
 //! confidence. Seeded: the same inputs and seed give the same model.
 
 use super::Estimator;
-use glam::DVec2;
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 
@@ -43,7 +42,7 @@ pub struct RansacReport<M> {
     pub iterations: usize,
 }
 
-fn support<E: Estimator>(m: &E::Model, pairs: &[(DVec2, DVec2)], t2: f64, r: &mut Vec<f64>) -> (usize, f64) {
+fn support<E: Estimator>(m: &E::Model, pairs: &[E::Sample], t2: f64, r: &mut Vec<f64>) -> (usize, f64) {
     E::residuals(m, pairs, r);
     let (mut n, mut cost) = (0, 0.0);
     for e in r.iter() {
@@ -71,7 +70,7 @@ fn needed(inlier_ratio: f64, k: usize, p: f64) -> usize {
 }
 
 /// Robustly fits `E` to `pairs`.
-pub fn lo_ransac<E: Estimator>(pairs: &[(DVec2, DVec2)], o: &RansacOptions) -> RansacReport<E::Model> {
+pub fn lo_ransac<E: Estimator>(pairs: &[E::Sample], o: &RansacOptions) -> RansacReport<E::Model> {
     let n = pairs.len();
     let mut report = RansacReport {
         model: None,
@@ -104,7 +103,7 @@ pub fn lo_ransac<E: Estimator>(pairs: &[(DVec2, DVec2)], o: &RansacOptions) -> R
             // Local optimisation: refit on the inliers while it lowers the cost.
             let (mut m, mut k, mut cost) = (m, k, cost);
             for _ in 0..o.local_iterations {
-                let inl: Vec<(DVec2, DVec2)> =
+                let inl: Vec<E::Sample> =
                     pairs.iter().zip(&r).filter(|(_, e)| **e <= t2).map(|(p, _)| *p).collect();
                 let Some(m2) = E::estimate(&inl).into_iter().next() else { break };
                 let (k2, c2) = support::<E>(&m2, pairs, t2, &mut r);
@@ -138,6 +137,7 @@ mod tests {
     use crate::estimators::fundamental::EightPoint;
     use crate::estimators::homography::FourPoint;
     use crate::estimators::tests::two_view;
+    use glam::DVec2;
 
     /// Replaces 40 % of the correspondences by random pixels; returns the outlier mask.
     fn corrupt(pairs: &mut [(DVec2, DVec2)], seed: u64) -> Vec<bool> {
