@@ -7,10 +7,12 @@
 //! Built so far (issue 5 is in progress): [`image`] (grey images), [`features::sift`] and
 //! [`matching`] (GEMM brute force with ratio test and cross check, binary Hamming matching,
 //! exhaustive / sequential / GNSS-spatial pair selection), [`estimators`] (8-point F,
-//! 4-point H, 5-point E, P3P, LO-RANSAC) and [`two_view`] (COLMAP-like choice among E, F, H).
+//! 4-point H, 5-point E, P3P, LO-RANSAC), [`two_view`] (COLMAP-like choice among E, F, H)
+//! and [`triangulation`] (multi-view DLT with cheirality, angle and reprojection checks).
 
 pub mod estimators;
 pub mod features;
 pub mod image;
 pub mod matching;
+pub mod triangulation;
 pub mod two_view;
