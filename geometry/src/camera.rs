@@ -415,10 +415,97 @@ impl Camera {
         Ok(DVec3::new(uv.x, uv.y, 1.0).normalize())
     }
 
+    /// Projects a camera-frame point with the analytic Jacobians bundle adjustment needs:
+    /// `d(pixel)/d(p_cam)` (two rows) and `d(pixel)/d(params)` (one column per parameter, in
+    /// COLMAP's order). `None` behind the camera or outside the valid domain.
+    pub fn project_with_jacobians(&self, p_cam: DVec3) -> Option<Projection> {
+        if p_cam.z <= 0.0 {
+            return None;
+        }
+        let iz = 1.0 / p_cam.z;
+        let uv = DVec2::new(p_cam.x * iz, p_cam.y * iz);
+        let d = self.distortion();
+        let (dist, jd, _) = if self.model.has_distortion() {
+            if !self.is_in_valid_domain(uv) {
+                return None;
+            }
+            d.apply_with_jacobian(uv)
+        } else {
+            (uv, glam::DMat2::IDENTITY, 1.0)
+        };
+        let (fx, fy) = self.focal();
+        let xy = self.pixel_from_normalized(dist);
+        // d(uv)/d(p): rows (1/z, 0, -x/z^2) and (0, 1/z, -y/z^2).
+        let du = DVec3::new(iz, 0.0, -uv.x * iz);
+        let dv = DVec3::new(0.0, iz, -uv.y * iz);
+        // jd columns are d/du and d/dv; rows of d(dist)/d(p) = jd * d(uv)/d(p).
+        let ddx = du * jd.x_axis.x + dv * jd.y_axis.x;
+        let ddy = du * jd.x_axis.y + dv * jd.y_axis.y;
+        let d_xy_d_point = [ddx * fx, ddy * fy];
+        let (u, v) = (uv.x, uv.y);
+        let r2 = u * u + v * v;
+        let (r4, r6) = (r2 * r2, r2 * r2 * r2);
+        let mut cols = Vec::with_capacity(self.params.len());
+        let f1 = |c: &mut Vec<DVec2>| {
+            c.push(dist);
+            c.push(DVec2::X);
+            c.push(DVec2::Y);
+        };
+        match self.model {
+            CameraModel::SimplePinhole => f1(&mut cols),
+            CameraModel::SimpleRadial | CameraModel::Radial => {
+                f1(&mut cols);
+                cols.push(DVec2::new(u, v) * (r2 * fx));
+                if self.model == CameraModel::Radial {
+                    cols.push(DVec2::new(u, v) * (r4 * fx));
+                }
+            }
+            CameraModel::Pinhole | CameraModel::OpenCv | CameraModel::FullOpenCv => {
+                cols.push(DVec2::new(dist.x, 0.0));
+                cols.push(DVec2::new(0.0, dist.y));
+                cols.push(DVec2::X);
+                cols.push(DVec2::Y);
+                if self.model != CameraModel::Pinhole {
+                    let (num, den) = (
+                        1.0 + d.k1 * r2 + d.k2 * r4 + d.k3 * r6,
+                        1.0 + d.k4 * r2 + d.k5 * r4 + d.k6 * r6,
+                    );
+                    let s = |g: f64| DVec2::new(fx * u * g, fy * v * g);
+                    cols.push(s(r2 / den));
+                    cols.push(s(r4 / den));
+                    cols.push(DVec2::new(fx * 2.0 * u * v, fy * (r2 + 2.0 * v * v)));
+                    cols.push(DVec2::new(fx * (r2 + 2.0 * u * u), fy * 2.0 * u * v));
+                    if self.model == CameraModel::FullOpenCv {
+                        let dd = -num / (den * den);
+                        cols.push(s(r6 / den));
+                        cols.push(s(r2 * dd));
+                        cols.push(s(r4 * dd));
+                        cols.push(s(r6 * dd));
+                    }
+                }
+            }
+        }
+        Some(Projection {
+            xy,
+            d_xy_d_point,
+            d_xy_d_params: cols,
+        })
+    }
+
     /// True when pixel coordinates lie on the sensor, [0, width] x [0, height].
     pub fn contains(&self, xy: DVec2) -> bool {
         xy.x >= 0.0 && xy.y >= 0.0 && xy.x <= self.width as f64 && xy.y <= self.height as f64
     }
+}
+
+/// A projection with its Jacobians (see [`Camera::project_with_jacobians`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Projection {
+    pub xy: DVec2,
+    /// Rows: d(x)/d(p_cam) and d(y)/d(p_cam).
+    pub d_xy_d_point: [DVec3; 2],
+    /// Columns: d(x, y)/d(param k).
+    pub d_xy_d_params: Vec<DVec2>,
 }
 
 /// Focal length in pixels for a horizontal field of view over `width` pixels.
@@ -633,6 +720,32 @@ mod tests {
         // A point beyond the fold is not projected (it would fold back into the image).
         assert!(!cam.is_in_valid_domain(DVec2::new(1.0, 0.0)));
         assert_eq!(cam.img_from_cam(DVec3::new(1.0, 0.0, 1.0)), None);
+    }
+
+    #[test]
+    fn projection_jacobians_match_finite_differences() {
+        for cam in cameras() {
+            let p = DVec3::new(0.31, -0.22, 1.7);
+            let j = cam.project_with_jacobians(p).unwrap();
+            assert!((j.xy - cam.img_from_cam(p).unwrap()).length() < 1e-12);
+            let h = 1e-6;
+            for a in 0..3 {
+                let mut dp = DVec3::ZERO;
+                dp[a] = h;
+                let num = (cam.img_from_cam(p + dp).unwrap() - cam.img_from_cam(p - dp).unwrap()) / (2.0 * h);
+                let ana = DVec2::new(j.d_xy_d_point[0][a], j.d_xy_d_point[1][a]);
+                assert!((num - ana).length() < 1e-5 * (1.0 + ana.length()), "{:?} point {a}: {num} {ana}", cam.model);
+            }
+            assert_eq!(j.d_xy_d_params.len(), cam.params.len());
+            for k in 0..cam.params.len() {
+                let (mut a, mut b) = (cam.clone(), cam.clone());
+                a.params[k] += h;
+                b.params[k] -= h;
+                let num = (a.img_from_cam(p).unwrap() - b.img_from_cam(p).unwrap()) / (2.0 * h);
+                let ana = j.d_xy_d_params[k];
+                assert!((num - ana).length() < 1e-5 * (1.0 + ana.length()), "{:?} param {k}: {num} {ana}", cam.model);
+            }
+        }
     }
 
     #[test]

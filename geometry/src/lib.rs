@@ -22,7 +22,7 @@ pub mod colmap;
 pub mod ply;
 pub mod transform;
 
-pub use camera::{Camera, CameraId, CameraModel, UndistortError};
+pub use camera::{Camera, CameraId, CameraModel, Projection, UndistortError};
 pub use colmap::{Image, ImageId, Point2D, Point3D, Point3DId, Reconstruction, TrackElement};
 pub use glam::{DMat3, DQuat, DVec2, DVec3};
 pub use ply::{PlyData, PlyFormat};
