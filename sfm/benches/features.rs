@@ -48,4 +48,31 @@ fn features(c: &mut Criterion) {
 }
 
 criterion_group!(benches, features);
-criterion_main!(benches);
+
+
+fn bundle(c: &mut Criterion) {
+    let truth = sfm::bundle::synthetic_problem();
+    let mut start = truth.clone();
+    start.fixed_poses[0] = true;
+    start.fixed_translation = Some((1, 0));
+    for x in start.points.iter_mut() {
+        x.z += 0.05;
+    }
+    let o = sfm::bundle::BundleOptions {
+        max_iterations: 1,
+        intrinsics: sfm::bundle::IntrinsicsMode::FocalRadial,
+        ..Default::default()
+    };
+    let mut g = c.benchmark_group("bundle");
+    g.throughput(Throughput::Elements(start.observations.len() as u64));
+    g.bench_function(format!("one_iteration_8_images_{}_observations", start.observations.len()), |b| {
+        b.iter(|| {
+            let mut p = start.clone();
+            sfm::bundle::bundle_adjust(&mut p, &o)
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(ba, bundle);
+criterion_main!(benches, ba);

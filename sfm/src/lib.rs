@@ -8,8 +8,11 @@
 //! [`matching`] (GEMM brute force with ratio test and cross check, binary Hamming matching,
 //! exhaustive / sequential / GNSS-spatial pair selection), [`estimators`] (8-point F,
 //! 4-point H, 5-point E, P3P, LO-RANSAC), [`two_view`] (COLMAP-like choice among E, F, H)
-//! and [`triangulation`] (multi-view DLT with cheirality, angle and reprojection checks).
+//! [`triangulation`] (multi-view DLT with cheirality, angle and reprojection checks) and
+//! [`bundle`] (Levenberg-Marquardt with analytic Jacobians, Schur complement, robust losses,
+//! intrinsics modes, GNSS and GCP priors).
 
+pub mod bundle;
 pub mod estimators;
 pub mod features;
 pub mod image;
