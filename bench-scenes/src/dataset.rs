@@ -482,6 +482,7 @@ fn write_dataset(
     if def.gnss.is_some() {
         put(root, "priors/gnss.csv", gnss.as_bytes())?;
     }
+    put(root, "priors/cameras.txt", nominal_camera(def, &camera).as_bytes())?;
     let gsd_m = median(&mut depths_over_f);
     let nominal_gsd_m = match &def.flight {
         FlightDef::Grid { gsd_m, .. } => {
@@ -525,6 +526,24 @@ fn write_dataset(
     };
     put(root, "manifest.json", &json_bytes(&manifest))?;
     Ok(manifest)
+}
+
+/// What a user knows of the camera before any calibration, as EXIF would say it: the nominal
+/// focal length (mm, to 0.1 mm) over the pixel pitch, the principal point at the image centre,
+/// no distortion. A COLMAP `cameras.txt` with one PINHOLE camera.
+fn nominal_camera(def: &SceneDef, camera: &Camera) -> String {
+    let focal_mm = (def.camera.focal_mm * 10.0).round() / 10.0;
+    let f = focal_mm / (def.camera.pixel_pitch_um * 1e-3) * (camera.width as f64 / def.camera.width_px as f64);
+    format!(
+        "# Nominal camera (EXIF-like): focal {focal_mm} mm, pitch {} um; not the calibration.\n\
+         # CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]\n\
+         1 PINHOLE {} {} {f:?} {f:?} {:?} {:?}\n",
+        def.camera.pixel_pitch_um,
+        camera.width,
+        camera.height,
+        camera.width as f64 / 2.0,
+        camera.height as f64 / 2.0
+    )
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -631,6 +650,8 @@ camera model {model}, ground sampling distance about {gsd:.4} m/px.
 - `gcp/gcps.csv`: GCP id, true X Y Z (centre of the target's top face), surveyed X Y Z, role.
 - `gcp/observations.csv`: image, GCP id, pixel position (projection plus click noise).
 - `priors/gnss.csv`: camera centres as a GNSS receiver reported them (with noise).
+- `priors/cameras.txt`: the nominal camera (EXIF-like focal length, centred principal point, no
+  distortion), COLMAP text format: what a user knows before calibrating.
 - `manifest.json`: scene, version, hashes, seed, and the sha256 of every file.
 
 ## Licence

@@ -19,7 +19,7 @@ use std::path::Path;
 /// Version of the generators (terrain, textures, flight planner, degradations, writer). Bump it
 /// when a change alters what any scene renders; the committed hashes then change and every
 /// scene's version must be bumped with them.
-pub const GENERATOR_VERSION: &str = "bench-scenes/1";
+pub const GENERATOR_VERSION: &str = "bench-scenes/2";
 
 /// The presets every scene must define.
 pub const REQUIRED_PRESETS: [&str; 3] = ["ci", "standard", "full"];
