@@ -82,11 +82,15 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
-    /// Reconstruct a dataset with one method:
-    /// `bench reconstruct DATASET --method M [--settings S] --out DIR`.
+    /// Reconstruct a dataset with one method (so far: `rust`, default settings).
     Reconstruct {
-        #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
-        args: Vec<String>,
+        /// The dataset folder.
+        dataset: PathBuf,
+        #[arg(long, default_value = "rust")]
+        method: String,
+        /// The reconstruction folder to write (COLMAP model and run.json).
+        #[arg(long)]
+        out: PathBuf,
     },
     /// Score a reconstruction (a COLMAP model folder, text or binary, optional dense.ply and
     /// run.json) against a dataset's ground truth.
@@ -131,7 +135,28 @@ fn main() -> ExitCode {
             force,
             archive,
         } => bench::scenes::render(&scene, &preset, seed, &out, force, archive),
-        Command::Reconstruct { .. } => not_built("reconstruct", 5),
+        Command::Reconstruct { dataset, method, out } => {
+            if method != "rust" {
+                eprintln!("bench reconstruct: method `{method}` is not built yet (issue 6); available: rust");
+                return ExitCode::from(2);
+            }
+            let r = sfm::pipeline::run(&dataset, &out, &sfm::pipeline::Settings::default());
+            println!(
+                "{}: {}/{} images registered, {} points, {:.1} s (features {:.1}, matching {:.1}, verification {:.1}, mapping {:.1}, adjustment {:.1}){}",
+                r.status,
+                r.registered,
+                r.images,
+                r.points,
+                r.seconds.total,
+                r.seconds.features,
+                r.seconds.matching,
+                r.seconds.verification,
+                r.seconds.mapping,
+                r.seconds.adjustment,
+                r.error.as_ref().map_or(String::new(), |e| format!(": {e}"))
+            );
+            if r.status == "ok" { ExitCode::SUCCESS } else { ExitCode::from(1) }
+        }
         Command::Score {
             dataset,
             recon,

@@ -16,6 +16,8 @@ pub mod bundle;
 pub mod estimators;
 pub mod features;
 pub mod image;
+pub mod mapper;
 pub mod matching;
+pub mod pipeline;
 pub mod triangulation;
 pub mod two_view;

@@ -1,0 +1,348 @@
+//! Incremental mapping: an initial pair, then image after image registered by P3P in
+//! LO-RANSAC against the points it sees, new points triangulated from its correspondences,
+//! bundle adjustment after each registration, and observations that reproject badly removed.
+//! Images left over start further models (disconnected components).
+
+use crate::bundle::{BundleOptions, BundleReport, Observation, Problem, bundle_adjust};
+use crate::estimators::p3p::P3P;
+use crate::estimators::ransac::{RansacOptions, lo_ransac};
+use crate::features::FeatureSet;
+use crate::triangulation::{TriangulationOptions, View, triangulate};
+use crate::two_view::{Configuration, TwoViewGeometry};
+use geometry::{Camera, Rigid3};
+use glam::{DMat3, DQuat, DVec2, DVec3};
+use std::collections::{BTreeMap, BTreeSet};
+
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MapperOptions {
+    /// Fewest two-view inliers of an initial pair.
+    pub init_min_inliers: usize,
+    /// Smallest median triangulation angle of an initial pair (deg).
+    pub init_min_angle_deg: f64,
+    /// Fewest P3P inliers to register an image.
+    pub min_registration_inliers: usize,
+    /// P3P inlier threshold (px).
+    pub registration_max_error_px: f64,
+    pub triangulation: TriangulationOptions,
+    /// Observations reprojecting worse than this after adjustment are removed (px).
+    pub filter_max_error_px: f64,
+    pub bundle: BundleOptions,
+    /// Fewest images of a model worth keeping.
+    pub min_model_images: usize,
+    pub seed: u64,
+}
+
+impl Default for MapperOptions {
+    fn default() -> Self {
+        MapperOptions {
+            init_min_inliers: 100,
+            init_min_angle_deg: 2.0,
+            min_registration_inliers: 30,
+            registration_max_error_px: 4.0,
+            triangulation: TriangulationOptions::default(),
+            filter_max_error_px: 4.0,
+            bundle: BundleOptions { max_iterations: 20, ..Default::default() },
+            min_model_images: 3,
+            seed: 0,
+        }
+    }
+}
+
+/// A reconstructed point with its track of (image, feature).
+#[derive(Debug, Clone, PartialEq)]
+pub struct MapPoint {
+    pub xyz: DVec3,
+    pub track: Vec<(usize, usize)>,
+}
+
+/// One model: registered image poses (by image index), its camera, and points.
+#[derive(Debug, Clone)]
+pub struct Model {
+    pub camera: Camera,
+    pub poses: BTreeMap<usize, Rigid3>,
+    pub points: Vec<MapPoint>,
+    pub bundle_reports: Vec<BundleReport>,
+}
+
+/// What a mapping run did.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct MapperReport {
+    pub models: usize,
+    pub registered: Vec<usize>,
+    pub initial_pair: Vec<(usize, usize)>,
+    pub failed_registrations: usize,
+    pub reason: Option<String>,
+}
+
+struct Graph<'a> {
+    features: &'a [FeatureSet],
+    /// Per image, per feature: corresponding (image, feature).
+    corr: Vec<Vec<Vec<(u32, u32)>>>,
+}
+
+fn graph<'a>(features: &'a [FeatureSet], pairs: &[(usize, usize, TwoViewGeometry)]) -> Graph<'a> {
+    let mut corr: Vec<Vec<Vec<(u32, u32)>>> = features.iter().map(|f| vec![Vec::new(); f.len()]).collect();
+    for (i, j, g) in pairs {
+        if g.config == Configuration::Degenerate {
+            continue;
+        }
+        for &(a, b) in &g.inliers {
+            corr[*i][a as usize].push((*j as u32, b));
+            corr[*j][b as usize].push((*i as u32, a));
+        }
+    }
+    Graph { features, corr }
+}
+
+fn xy(f: &FeatureSet, k: usize) -> DVec2 {
+    DVec2::new(f.keypoints[k].x as f64, f.keypoints[k].y as f64)
+}
+
+fn mat_to_quat(r: &nalgebra::Matrix3<f64>) -> DQuat {
+    let m = DMat3::from_cols(
+        DVec3::new(r[(0, 0)], r[(1, 0)], r[(2, 0)]),
+        DVec3::new(r[(0, 1)], r[(1, 1)], r[(2, 1)]),
+        DVec3::new(r[(0, 2)], r[(1, 2)], r[(2, 2)]),
+    );
+    DQuat::from_mat3(&m).normalize()
+}
+
+struct State<'a> {
+    g: &'a Graph<'a>,
+    camera: Camera,
+    poses: BTreeMap<usize, Rigid3>,
+    points: Vec<MapPoint>,
+    /// (image, feature) -> point.
+    point_of: BTreeMap<(usize, usize), usize>,
+    reports: Vec<BundleReport>,
+}
+
+impl State<'_> {
+    /// Triangulates every correspondence of `image` not yet in a point, and extends the points
+    /// its features see.
+    fn triangulate_image(&mut self, image: usize, o: &MapperOptions) {
+        let f = &self.g.features[image];
+        for k in 0..f.len() {
+            if self.point_of.contains_key(&(image, k)) {
+                continue;
+            }
+            // A correspondence that already has a point: join its track if it reprojects.
+            let existing = self.g.corr[image][k]
+                .iter()
+                .find_map(|&(j, b)| self.point_of.get(&(j as usize, b as usize)).copied());
+            if let Some(pi) = existing {
+                let pose = &self.poses[&image];
+                let ok = self
+                    .camera
+                    .img_from_cam(pose.transform_point(self.points[pi].xyz))
+                    .is_some_and(|p| (p - xy(f, k)).length() <= o.triangulation.max_reprojection_px);
+                if ok && !self.points[pi].track.iter().any(|t| t.0 == image) {
+                    self.points[pi].track.push((image, k));
+                    self.point_of.insert((image, k), pi);
+                }
+                continue;
+            }
+            let mut track = vec![(image, k)];
+            for &(j, b) in &self.g.corr[image][k] {
+                let j = j as usize;
+                if self.poses.contains_key(&j) && !track.iter().any(|t| t.0 == j) {
+                    track.push((j, b as usize));
+                }
+            }
+            if track.len() < 2 {
+                continue;
+            }
+            let views: Vec<View> = track
+                .iter()
+                .map(|&(i, kk)| View {
+                    camera: &self.camera,
+                    cam_from_world: &self.poses[&i],
+                    xy: xy(&self.g.features[i], kk),
+                })
+                .collect();
+            if let Ok(x) = triangulate(&views, &o.triangulation) {
+                let pi = self.points.len();
+                for t in &track {
+                    self.point_of.insert(*t, pi);
+                }
+                self.points.push(MapPoint { xyz: x, track });
+            }
+        }
+    }
+
+    fn adjust(&mut self, o: &MapperOptions, gauge: (usize, usize, usize)) {
+        let images: Vec<usize> = self.poses.keys().copied().collect();
+        let index: BTreeMap<usize, usize> = images.iter().enumerate().map(|(a, b)| (*b, a)).collect();
+        let mut p = Problem {
+            cameras: vec![self.camera.clone()],
+            poses: images.iter().map(|i| self.poses[i]).collect(),
+            pose_camera: vec![0; images.len()],
+            points: self.points.iter().map(|m| m.xyz).collect(),
+            fixed_poses: images.iter().map(|i| *i == gauge.0).collect(),
+            fixed_translation: Some((index[&gauge.1], gauge.2)),
+            ..Default::default()
+        };
+        for (pi, m) in self.points.iter().enumerate() {
+            for &(i, k) in &m.track {
+                p.observations.push(Observation { image: index[&i], point: pi, xy: xy(&self.g.features[i], k) });
+            }
+        }
+        let r = bundle_adjust(&mut p, &o.bundle);
+        self.reports.push(r);
+        self.camera = p.cameras[0].clone();
+        for (a, i) in images.iter().enumerate() {
+            self.poses.insert(*i, p.poses[a]);
+        }
+        for (m, x) in self.points.iter_mut().zip(&p.points) {
+            m.xyz = *x;
+        }
+        self.filter(o);
+    }
+
+    /// Drops observations that reproject badly and points left with fewer than two.
+    fn filter(&mut self, o: &MapperOptions) {
+        let mut kept = Vec::with_capacity(self.points.len());
+        self.point_of.clear();
+        for mut m in std::mem::take(&mut self.points) {
+            m.track.retain(|&(i, k)| {
+                self.camera
+                    .img_from_cam(self.poses[&i].transform_point(m.xyz))
+                    .is_some_and(|p| (p - xy(&self.g.features[i], k)).length() <= o.filter_max_error_px)
+            });
+            if m.track.len() >= 2 {
+                let pi = kept.len();
+                for t in &m.track {
+                    self.point_of.insert(*t, pi);
+                }
+                kept.push(m);
+            }
+        }
+        self.points = kept;
+    }
+
+    /// Registers `image` against the points its features see; false when too few inliers.
+    fn register(&mut self, image: usize, o: &MapperOptions) -> bool {
+        let f = &self.g.features[image];
+        let mut samples = Vec::new();
+        let mut seen = BTreeSet::new();
+        for k in 0..f.len() {
+            for &(j, b) in &self.g.corr[image][k] {
+                if let Some(&pi) = self.point_of.get(&(j as usize, b as usize))
+                    && seen.insert((k, pi))
+                {
+                    let Ok(u) = self.camera.cam_from_img(xy(f, k)) else { continue };
+                    samples.push((u.extend(1.0).normalize(), self.points[pi].xyz));
+                    break;
+                }
+            }
+        }
+        if samples.len() < o.min_registration_inliers {
+            return false;
+        }
+        let (fx, _) = self.camera.focal();
+        let ro = RansacOptions {
+            max_error_px: o.registration_max_error_px / fx,
+            seed: o.seed ^ image as u64,
+            ..Default::default()
+        };
+        let rep = lo_ransac::<P3P>(&samples, &ro);
+        match rep.model {
+            Some(pose) if rep.num_inliers >= o.min_registration_inliers => {
+                self.poses.insert(image, pose);
+                true
+            }
+            _ => false,
+        }
+    }
+}
+
+/// Builds models from features, the verified pairs and the (shared) camera prior.
+pub fn reconstruct(
+    features: &[FeatureSet],
+    pairs: &[(usize, usize, TwoViewGeometry)],
+    camera: &Camera,
+    o: &MapperOptions,
+) -> (Vec<Model>, MapperReport) {
+    let g = graph(features, pairs);
+    let mut report = MapperReport::default();
+    let mut used: BTreeSet<usize> = BTreeSet::new();
+    let mut models = Vec::new();
+    loop {
+        // Initial pair: most inliers among calibrated pairs of unused images with enough angle.
+        let init = pairs
+            .iter()
+            .filter(|(i, j, t)| {
+                !used.contains(i)
+                    && !used.contains(j)
+                    && t.relative_pose.is_some()
+                    && matches!(t.config, Configuration::Calibrated | Configuration::Planar)
+                    && t.inliers.len() >= o.init_min_inliers
+                    && t.median_triangulation_angle_deg >= o.init_min_angle_deg
+            })
+            .max_by_key(|(i, j, t)| (t.inliers.len(), std::cmp::Reverse((*i, *j))));
+        let Some((a, b, tv)) = init else {
+            if models.is_empty() {
+                report.reason = Some("no initial pair: no calibrated pair with enough inliers and triangulation angle".into());
+            }
+            break;
+        };
+        let (r, t) = tv.relative_pose.expect("filtered");
+        let mut st = State {
+            g: &g,
+            camera: camera.clone(),
+            poses: BTreeMap::new(),
+            points: Vec::new(),
+            point_of: BTreeMap::new(),
+            reports: Vec::new(),
+        };
+        st.poses.insert(*a, Rigid3::IDENTITY);
+        st.poses.insert(*b, Rigid3::new(mat_to_quat(&r), DVec3::new(t.x, t.y, t.z)));
+        let axis = (0..3).max_by(|&p, &q| t[p].abs().total_cmp(&t[q].abs())).unwrap_or(0);
+        let gauge = (*a, *b, axis);
+        report.initial_pair.push((*a, *b));
+        st.triangulate_image(*b, o);
+        st.adjust(o, gauge);
+        let mut failed: BTreeSet<usize> = BTreeSet::new();
+        loop {
+            // The unregistered image seeing the most points.
+            let mut best: Option<(usize, usize)> = None;
+            for i in 0..features.len() {
+                if st.poses.contains_key(&i) || used.contains(&i) || failed.contains(&i) {
+                    continue;
+                }
+                let n = (0..features[i].len())
+                    .filter(|&k| g.corr[i][k].iter().any(|&(j, bb)| st.point_of.contains_key(&(j as usize, bb as usize))))
+                    .count();
+                if best.is_none_or(|(_, m)| n > m) {
+                    best = Some((i, n));
+                }
+            }
+            let Some((next, _)) = best else { break };
+            if st.register(next, o) {
+                st.triangulate_image(next, o);
+                st.adjust(o, gauge);
+                failed.clear();
+            } else {
+                failed.insert(next);
+                report.failed_registrations += 1;
+            }
+        }
+        used.extend(st.poses.keys().copied());
+        if st.poses.len() >= o.min_model_images {
+            report.registered.push(st.poses.len());
+            models.push(Model {
+                camera: st.camera,
+                poses: st.poses,
+                points: st.points,
+                bundle_reports: st.reports,
+            });
+        }
+        if used.len() + 1 >= features.len() {
+            break;
+        }
+    }
+    models.sort_by_key(|m| std::cmp::Reverse(m.poses.len()));
+    report.models = models.len();
+    (models, report)
+}

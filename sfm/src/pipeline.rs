@@ -1,0 +1,383 @@
+//! The whole pipeline on a dataset folder, reading only what a user has: `images/`, the nominal
+//! camera (`priors/cameras.txt`), GNSS priors (`priors/gnss.csv`) and the surveyed coordinates
+//! and image observations of the *control* GCPs (`gcp/gcps.csv` surveyed columns,
+//! `gcp/observations.csv`). It never opens `gt/`, never reads the true GCP columns and never
+//! uses check points.
+//!
+//! Stages (timed in `run.json`): features (SIFT per image, parallel), matching (pairs by GNSS
+//! proximity when priors exist, else all pairs), verification (two-view geometry per pair),
+//! mapping (incremental), adjustment (georegistration: a Sim3 from the GNSS priors, then bundle
+//! adjustment with GNSS and control-point priors). The output is a COLMAP model in the world
+//! frame when georegistered.
+
+use crate::bundle::{BundleOptions, IntrinsicsMode, Observation, Problem, bundle_adjust};
+use crate::features::FeatureSet;
+use crate::features::sift::{SiftOptions, extract};
+use crate::image::GrayImage;
+use crate::mapper::{MapperOptions, MapperReport, reconstruct};
+use crate::matching::{MatchOptions, PairSelection, match_pairs, select_pairs};
+use crate::two_view::{TwoViewOptions, estimate};
+use geometry::{Camera, CameraId, CameraModel, DVec2, DVec3, Image, ImageId, Point2D, Point3D, Point3DId, Reconstruction, Sim3, TrackElement};
+use rayon::prelude::*;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Every setting of a run; presets are data (`sfm/settings.toml`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Settings {
+    pub sift: SiftOptions,
+    /// Halve the images this many times before extracting (positions are scaled back).
+    pub downsample: u32,
+    pub matching: MatchOptions,
+    /// Nearest neighbours by GNSS prior; 0 matches all pairs.
+    pub spatial_neighbors: usize,
+    pub two_view: TwoViewOptions,
+    pub mapper: MapperOptions,
+    /// Camera model refined in the final adjustment (the prior is PINHOLE).
+    pub final_intrinsics: IntrinsicsMode,
+    /// Model to refine: PINHOLE, SIMPLE_RADIAL, RADIAL or OPENCV.
+    pub camera_model: String,
+    pub gnss_sigma_m: f64,
+    pub gcp_sigma_m: f64,
+    pub use_gcps: bool,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings {
+            sift: SiftOptions::default(),
+            downsample: 0,
+            matching: MatchOptions::default(),
+            spatial_neighbors: 12,
+            two_view: TwoViewOptions::default(),
+            mapper: MapperOptions::default(),
+            final_intrinsics: IntrinsicsMode::All,
+            camera_model: "OPENCV".into(),
+            gnss_sigma_m: 0.05,
+            gcp_sigma_m: 0.01,
+            use_gcps: true,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct StageSeconds {
+    pub features: f64,
+    pub matching: f64,
+    pub verification: f64,
+    pub mapping: f64,
+    pub adjustment: f64,
+    pub total: f64,
+}
+
+/// `run.json`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct RunReport {
+    pub method: String,
+    pub status: String,
+    pub error: Option<String>,
+    pub georegistered: bool,
+    pub seconds: StageSeconds,
+    pub images: usize,
+    pub registered: usize,
+    pub points: usize,
+    pub features_mean: f64,
+    pub pairs_matched: usize,
+    pub pairs_verified: usize,
+    pub pairs_dropped: usize,
+    pub mapper: MapperReport,
+    pub final_rms_px: Option<f64>,
+    pub settings: Settings,
+}
+
+fn read_camera_prior(dir: &Path) -> Result<Camera, String> {
+    let path = dir.join("priors/cameras.txt");
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| format!("cannot read {}: {e} (the nominal camera a user knows)", path.display()))?;
+    let line = text
+        .lines()
+        .find(|l| !l.starts_with('#') && !l.trim().is_empty())
+        .ok_or_else(|| format!("{}: no camera line", path.display()))?;
+    let f: Vec<&str> = line.split_whitespace().collect();
+    let model = CameraModel::from_name(f.get(1).copied().unwrap_or(""))
+        .ok_or_else(|| format!("{}: unknown camera model", path.display()))?;
+    let num = |s: &str| s.parse::<f64>().map_err(|_| format!("{}: bad number {s}", path.display()));
+    let params = f[4..].iter().map(|s| num(s)).collect::<Result<Vec<_>, _>>()?;
+    Camera::new(CameraId(1), model, num(f[2])? as u64, num(f[3])? as u64, params)
+        .map_err(|e| format!("{}: {e}", path.display()))
+}
+
+fn read_csv(path: &Path) -> Result<Vec<Vec<String>>, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    Ok(text.lines().skip(1).map(|l| l.split(',').map(str::to_string).collect()).collect())
+}
+
+/// Runs the pipeline on `dataset`, writing the model and `run.json` into `out`.
+pub fn run(dataset: &Path, out: &Path, settings: &Settings) -> RunReport {
+    let t0 = Instant::now();
+    let mut report = RunReport {
+        method: "rust".into(),
+        status: "failed".into(),
+        error: None,
+        georegistered: false,
+        seconds: StageSeconds::default(),
+        images: 0,
+        registered: 0,
+        points: 0,
+        features_mean: 0.0,
+        pairs_matched: 0,
+        pairs_verified: 0,
+        pairs_dropped: 0,
+        mapper: MapperReport::default(),
+        final_rms_px: None,
+        settings: settings.clone(),
+    };
+    if let Err(e) = run_inner(dataset, out, settings, &mut report) {
+        report.error = Some(e);
+    } else {
+        report.status = "ok".into();
+    }
+    report.seconds.total = t0.elapsed().as_secs_f64();
+    let _ = std::fs::create_dir_all(out);
+    let _ = geometry::colmap::write_atomic(
+        &out.join("run.json"),
+        serde_json::to_string_pretty(&report).expect("serialises").as_bytes(),
+    );
+    report
+}
+
+fn run_inner(dataset: &Path, out: &Path, s: &Settings, report: &mut RunReport) -> Result<(), String> {
+    let mut names: Vec<PathBuf> = std::fs::read_dir(dataset.join("images"))
+        .map_err(|e| format!("cannot read {}/images: {e}", dataset.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "png" || x == "jpg"))
+        .collect();
+    names.sort();
+    report.images = names.len();
+    if names.len() < 2 {
+        return Err(format!("{}/images holds fewer than two images", dataset.display()));
+    }
+    let prior = read_camera_prior(dataset)?;
+    // GNSS priors by image name.
+    let gnss_path = dataset.join("priors/gnss.csv");
+    let mut gnss: BTreeMap<String, DVec3> = BTreeMap::new();
+    if gnss_path.exists() {
+        for f in read_csv(&gnss_path)? {
+            let v: Vec<f64> = f[1..4].iter().filter_map(|x| x.parse().ok()).collect();
+            if v.len() == 3 {
+                gnss.insert(f[0].clone(), DVec3::new(v[0], v[1], v[2]));
+            }
+        }
+    }
+    let image_names: Vec<String> = names
+        .iter()
+        .map(|p| p.file_name().unwrap().to_string_lossy().to_string())
+        .collect();
+
+    // Features.
+    let t = Instant::now();
+    let features: Vec<FeatureSet> = names
+        .par_iter()
+        .map(|p| -> Result<FeatureSet, String> {
+            let img = image::open(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?.to_rgb8();
+            let mut g = GrayImage::from_rgb8(&img);
+            for _ in 0..s.downsample {
+                g = g.half();
+            }
+            let mut f = extract(&g, &s.sift);
+            if s.downsample > 0 {
+                f.scale_positions((1u32 << s.downsample) as f32);
+            }
+            Ok(f)
+        })
+        .collect::<Result<_, _>>()?;
+    report.seconds.features = t.elapsed().as_secs_f64();
+    report.features_mean = features.iter().map(|f| f.len()).sum::<usize>() as f64 / features.len() as f64;
+
+    // Matching.
+    let t = Instant::now();
+    let centres: Option<Vec<[f64; 3]>> = (gnss.len() == names.len())
+        .then(|| image_names.iter().map(|n| gnss[n].to_array()).collect());
+    let selection = match (&centres, s.spatial_neighbors) {
+        (Some(_), k) if k > 0 => PairSelection::Spatial { neighbors: k, max_distance_m: 0.0 },
+        _ => PairSelection::Exhaustive,
+    };
+    let pairs = select_pairs(names.len(), &selection, centres.as_deref());
+    let matches = match_pairs(&features, &pairs, &s.matching);
+    report.pairs_matched = matches.len();
+    report.seconds.matching = t.elapsed().as_secs_f64();
+
+    // Verification.
+    let t = Instant::now();
+    let geometries: Vec<(usize, usize, crate::two_view::TwoViewGeometry)> = matches
+        .par_iter()
+        .map(|(i, j, m)| {
+            let g = estimate(&prior, &features[*i].keypoints, &prior, &features[*j].keypoints, m, &s.two_view, (*i * 100_003 + *j) as u64);
+            (*i, *j, g)
+        })
+        .collect();
+    report.pairs_verified = geometries
+        .iter()
+        .filter(|g| g.2.config != crate::two_view::Configuration::Degenerate)
+        .count();
+    report.pairs_dropped = geometries.len() - report.pairs_verified;
+    report.seconds.verification = t.elapsed().as_secs_f64();
+
+    // Mapping.
+    let t = Instant::now();
+    let (models, mreport) = reconstruct(&features, &geometries, &prior, &s.mapper);
+    report.mapper = mreport.clone();
+    report.seconds.mapping = t.elapsed().as_secs_f64();
+    let Some(model) = models.into_iter().next() else {
+        return Err(mreport.reason.unwrap_or_else(|| "no model".into()));
+    };
+
+    // Georegistration and the final adjustment.
+    let t = Instant::now();
+    let mut camera = model.camera.clone();
+    if camera.model != CameraModel::from_name(&s.camera_model).unwrap_or(camera.model) {
+        camera = widen_camera(&camera, &s.camera_model)?;
+    }
+    let images: Vec<usize> = model.poses.keys().copied().collect();
+    let index: BTreeMap<usize, usize> = images.iter().enumerate().map(|(a, b)| (*b, a)).collect();
+    let mut p = Problem {
+        cameras: vec![camera],
+        poses: images.iter().map(|i| model.poses[i]).collect(),
+        pose_camera: vec![0; images.len()],
+        points: model.points.iter().map(|m| m.xyz).collect(),
+        fixed_poses: vec![false; images.len()],
+        ..Default::default()
+    };
+    for (pi, m) in model.points.iter().enumerate() {
+        for &(i, k) in &m.track {
+            let kp = &features[i].keypoints[k];
+            p.observations.push(Observation { image: index[&i], point: pi, xy: DVec2::new(kp.x as f64, kp.y as f64) });
+        }
+    }
+    let with_priors: Vec<(usize, DVec3)> = images
+        .iter()
+        .filter_map(|i| gnss.get(&image_names[*i]).map(|c| (index[i], *c)))
+        .collect();
+    let georegistered = with_priors.len() >= 3;
+    if georegistered {
+        let src: Vec<DVec3> = with_priors.iter().map(|(a, _)| p.poses[*a].camera_center()).collect();
+        let dst: Vec<DVec3> = with_priors.iter().map(|(_, c)| *c).collect();
+        let sim = Sim3::umeyama(&src, &dst).ok_or("GNSS priors are degenerate (collinear or coincident)")?;
+        apply_sim3(&mut p, &sim);
+        for (a, c) in &with_priors {
+            p.position_priors.insert(*a, (*c, s.gnss_sigma_m));
+        }
+        if s.use_gcps {
+            add_control_points(dataset, &image_names, &index, &mut p, s.gcp_sigma_m)?;
+        }
+    } else {
+        // No world frame: hold the first pose and the scale.
+        p.fixed_poses[0] = true;
+        p.fixed_translation = Some((1.min(images.len() - 1), 0));
+    }
+    let br = bundle_adjust(&mut p, &BundleOptions { intrinsics: s.final_intrinsics, max_iterations: 50, ..s.mapper.bundle.clone() });
+    report.final_rms_px = Some(br.final_rms_px);
+    report.seconds.adjustment = t.elapsed().as_secs_f64();
+    report.georegistered = georegistered;
+    report.registered = images.len();
+    report.points = model.points.len();
+
+    // The COLMAP model (points only from the features, not the GCPs).
+    let mut rec = Reconstruction::default();
+    rec.cameras.insert(CameraId(1), p.cameras[0].clone());
+    let mut points2d: BTreeMap<usize, Vec<Point2D>> = BTreeMap::new();
+    for (pi, m) in model.points.iter().enumerate() {
+        let mut track = Vec::new();
+        for &(i, k) in &m.track {
+            let kp = &features[i].keypoints[k];
+            let list = points2d.entry(i).or_default();
+            track.push(TrackElement { image_id: ImageId(i as u32 + 1), point2d_idx: list.len() as u32 });
+            list.push(Point2D { xy: DVec2::new(kp.x as f64, kp.y as f64), point3d_id: Some(Point3DId(pi as u64 + 1)) });
+        }
+        rec.points3d.insert(Point3DId(pi as u64 + 1), Point3D { xyz: p.points[pi], color: [128; 3], error: 0.0, track });
+    }
+    for (a, i) in images.iter().enumerate() {
+        let id = ImageId(*i as u32 + 1);
+        rec.images.insert(id, Image {
+            id,
+            camera_id: CameraId(1),
+            name: image_names[*i].clone(),
+            cam_from_world: p.poses[a],
+            points2d: points2d.remove(i).unwrap_or_default(),
+        });
+    }
+    rec.write_text(out).map_err(|e| format!("cannot write the model into {}: {e}", out.display()))?;
+    Ok(())
+}
+
+/// The same camera in a model with more distortion terms (zeros).
+fn widen_camera(c: &Camera, model: &str) -> Result<Camera, String> {
+    let m = CameraModel::from_name(model).ok_or_else(|| format!("unknown camera model {model}"))?;
+    let (fx, fy) = c.focal();
+    let pp = c.principal_point();
+    let mut params = match m.param_names()[0] {
+        "f" => vec![0.5 * (fx + fy)],
+        _ => vec![fx, fy],
+    };
+    params.extend([pp.x, pp.y]);
+    params.resize(m.num_params(), 0.0);
+    Camera::new(c.id, m, c.width, c.height, params)
+}
+
+fn apply_sim3(p: &mut Problem, s: &Sim3) {
+    for pose in p.poses.iter_mut() {
+        *pose = s.transform_pose(pose);
+    }
+    for x in p.points.iter_mut() {
+        *x = s.transform_point(*x);
+    }
+}
+
+/// Control GCPs (surveyed coordinates only) as points with priors, observed where the dataset
+/// says they were clicked; triangulated from the current cameras to start.
+fn add_control_points(
+    dataset: &Path,
+    names: &[String],
+    index: &BTreeMap<usize, usize>,
+    p: &mut Problem,
+    sigma: f64,
+) -> Result<(), String> {
+    let gcp_path = dataset.join("gcp/gcps.csv");
+    if !gcp_path.exists() {
+        return Ok(());
+    }
+    let by_name: BTreeMap<&str, usize> = names.iter().enumerate().map(|(i, n)| (n.as_str(), i)).collect();
+    let obs = read_csv(&dataset.join("gcp/observations.csv"))?;
+    for f in read_csv(&gcp_path)? {
+        // id, x, y, z (truth: never read), surveyed x, y, z, role.
+        if f.len() != 8 || f[7] != "control" {
+            continue;
+        }
+        let v: Vec<f64> = f[4..7].iter().filter_map(|x| x.parse().ok()).collect();
+        if v.len() != 3 {
+            continue;
+        }
+        let surveyed = DVec3::new(v[0], v[1], v[2]);
+        let mine: Vec<(usize, DVec2)> = obs
+            .iter()
+            .filter(|o| o.len() == 4 && o[1] == f[0])
+            .filter_map(|o| {
+                let img = *by_name.get(o[0].as_str())?;
+                let a = *index.get(&img)?;
+                Some((a, DVec2::new(o[2].parse().ok()?, o[3].parse().ok()?)))
+            })
+            .collect();
+        if mine.is_empty() {
+            continue;
+        }
+        let pi = p.points.len();
+        p.points.push(surveyed);
+        p.point_priors.insert(pi, (surveyed, sigma));
+        for (a, xy) in mine {
+            p.observations.push(Observation { image: a, point: pi, xy });
+        }
+    }
+    Ok(())
+}
