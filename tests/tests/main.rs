@@ -5,4 +5,5 @@ mod common;
 mod rendering;
 mod scenes;
 mod scoring;
+mod sfm;
 mod validation;
