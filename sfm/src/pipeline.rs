@@ -27,7 +27,10 @@ use std::time::Instant;
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Settings {
+    /// Feature family: SIFT or ORB.
+    pub features: FeatureKind,
     pub sift: SiftOptions,
+    pub orb: crate::features::orb::OrbOptions,
     /// Halve the images this many times before extracting (positions are scaled back).
     pub downsample: u32,
     pub matching: MatchOptions,
@@ -47,7 +50,9 @@ pub struct Settings {
 impl Default for Settings {
     fn default() -> Self {
         Settings {
+            features: FeatureKind::Sift,
             sift: SiftOptions::default(),
+            orb: Default::default(),
             downsample: 0,
             matching: MatchOptions::default(),
             spatial_neighbors: 12,
@@ -60,6 +65,13 @@ impl Default for Settings {
             use_gcps: true,
         }
     }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FeatureKind {
+    Sift,
+    Orb,
 }
 
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
@@ -186,7 +198,10 @@ fn run_inner(dataset: &Path, out: &Path, s: &Settings, report: &mut RunReport) -
             for _ in 0..s.downsample {
                 g = g.half();
             }
-            let mut f = extract(&g, &s.sift);
+            let mut f = match s.features {
+                FeatureKind::Sift => extract(&g, &s.sift),
+                FeatureKind::Orb => crate::features::orb::extract(&g, &s.orb),
+            };
             if s.downsample > 0 {
                 f.scale_positions((1u32 << s.downsample) as f32);
             }

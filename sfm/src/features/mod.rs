@@ -1,7 +1,10 @@
 //! Local features: keypoints and descriptors.
 //!
 //! * [`sift`]: difference-of-Gaussians SIFT with a 128-D float descriptor (RootSIFT option).
+//! * [`orb`]: FAST-9 on a pyramid, Harris ranking, intensity-centroid orientation, steered
+//!   BRIEF (256 bits).
 
+pub mod orb;
 pub mod sift;
 
 /// A detected feature, positions in input-image pixels (centre of the top-left pixel at
