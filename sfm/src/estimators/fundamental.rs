@@ -1,7 +1,7 @@
 //! The fundamental matrix by the normalised 8-point algorithm (Hartley 1997), rank 2 enforced,
 //! scored by the Sampson error.
 
-use super::{Estimator, apply, normalization, null_vector};
+use super::{Estimator, accumulate, normalized_pairs, null_vector};
 use glam::DVec2;
 use nalgebra::{DMatrix, Matrix3, Vector3};
 
@@ -17,21 +17,15 @@ impl Estimator for EightPoint {
         if pairs.len() < 8 {
             return vec![];
         }
-        let t1 = normalization(pairs.iter().map(|p| p.0));
-        let t2 = normalization(pairs.iter().map(|p| p.1));
+        let (t1, t2, normalized) = normalized_pairs(pairs);
         let mut ata = DMatrix::<f64>::zeros(9, 9);
-        for (a, b) in pairs {
-            let (p, q) = (apply(&t1, *a), apply(&t2, *b));
+        for (p, q) in &normalized {
             let row = [
                 q.x * p.x, q.x * p.y, q.x,
                 q.y * p.x, q.y * p.y, q.y,
                 p.x, p.y, 1.0,
             ];
-            for i in 0..9 {
-                for j in 0..9 {
-                    ata[(i, j)] += row[i] * row[j];
-                }
-            }
+            accumulate(&mut ata, &row);
         }
         let f = null_vector(ata);
         let fm = Matrix3::from_row_slice(f.as_slice());

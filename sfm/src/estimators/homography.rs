@@ -1,7 +1,7 @@
 //! The homography by the normalised direct linear transform (4 or more points), scored by the
 //! squared transfer error in the second image.
 
-use super::{Estimator, apply, normalization, null_vector};
+use super::{Estimator, accumulate, normalized_pairs, null_vector};
 use glam::DVec2;
 use nalgebra::{DMatrix, Matrix3, Vector3};
 
@@ -17,22 +17,11 @@ impl Estimator for FourPoint {
         if pairs.len() < 4 {
             return vec![];
         }
-        let t1 = normalization(pairs.iter().map(|p| p.0));
-        let t2 = normalization(pairs.iter().map(|p| p.1));
+        let (t1, t2, normalized) = normalized_pairs(pairs);
         let mut ata = DMatrix::<f64>::zeros(9, 9);
-        for (a, b) in pairs {
-            let (p, q) = (apply(&t1, *a), apply(&t2, *b));
-            let rows = [
-                [-p.x, -p.y, -1.0, 0.0, 0.0, 0.0, q.x * p.x, q.x * p.y, q.x],
-                [0.0, 0.0, 0.0, -p.x, -p.y, -1.0, q.y * p.x, q.y * p.y, q.y],
-            ];
-            for row in rows {
-                for i in 0..9 {
-                    for j in 0..9 {
-                        ata[(i, j)] += row[i] * row[j];
-                    }
-                }
-            }
+        for (p, q) in &normalized {
+            accumulate(&mut ata, &[-p.x, -p.y, -1.0, 0.0, 0.0, 0.0, q.x * p.x, q.x * p.y, q.x]);
+            accumulate(&mut ata, &[0.0, 0.0, 0.0, -p.x, -p.y, -1.0, q.y * p.x, q.y * p.y, q.y]);
         }
         let h = null_vector(ata);
         let hn = Matrix3::from_row_slice(h.as_slice());

@@ -44,6 +44,25 @@ pub(crate) fn apply(t: &nalgebra::Matrix3<f64>, p: DVec2) -> nalgebra::Vector3<f
     t * nalgebra::Vector3::new(p.x, p.y, 1.0)
 }
 
+/// Adds `row^T row` to a 9 x 9 normal matrix.
+pub(crate) fn accumulate(ata: &mut nalgebra::DMatrix<f64>, row: &[f64; 9]) {
+    for i in 0..9 {
+        for j in 0..9 {
+            ata[(i, j)] += row[i] * row[j];
+        }
+    }
+}
+
+/// Hartley-normalised point pairs and their two normalising transforms.
+pub(crate) fn normalized_pairs(
+    pairs: &[(DVec2, DVec2)],
+) -> (nalgebra::Matrix3<f64>, nalgebra::Matrix3<f64>, Vec<(nalgebra::Vector3<f64>, nalgebra::Vector3<f64>)>) {
+    let t1 = normalization(pairs.iter().map(|p| p.0));
+    let t2 = normalization(pairs.iter().map(|p| p.1));
+    let n = pairs.iter().map(|(a, b)| (apply(&t1, *a), apply(&t2, *b))).collect();
+    (t1, t2, n)
+}
+
 /// The unit vector minimising |A x| (A^T A's eigenvector of the smallest eigenvalue).
 pub(crate) fn null_vector(ata: nalgebra::DMatrix<f64>) -> nalgebra::DVector<f64> {
     let eig = ata.symmetric_eigen();
