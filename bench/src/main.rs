@@ -88,6 +88,10 @@ enum Command {
         dataset: PathBuf,
         #[arg(long, default_value = "rust")]
         method: String,
+        /// A settings preset of sfm/settings.toml (default, fast, accurate, orb, no-gcp,
+        /// pinhole-only, over-parameterised).
+        #[arg(long, default_value = "default")]
+        settings: String,
         /// The reconstruction folder to write (COLMAP model and run.json).
         #[arg(long)]
         out: PathBuf,
@@ -135,12 +139,19 @@ fn main() -> ExitCode {
             force,
             archive,
         } => bench::scenes::render(&scene, &preset, seed, &out, force, archive),
-        Command::Reconstruct { dataset, method, out } => {
+        Command::Reconstruct { dataset, method, settings, out } => {
             if method != "rust" {
                 eprintln!("bench reconstruct: method `{method}` is not built yet (issue 6); available: rust");
                 return ExitCode::from(2);
             }
-            let r = sfm::pipeline::run(&dataset, &out, &sfm::pipeline::Settings::default());
+            let settings = match sfm::pipeline::Settings::preset(&settings) {
+                Ok(s) => s,
+                Err(e) => {
+                    eprintln!("bench reconstruct: {e}");
+                    return ExitCode::from(2);
+                }
+            };
+            let r = sfm::pipeline::run(&dataset, &out, &settings);
             println!(
                 "{}: {}/{} images registered, {} points, {:.1} s (features {:.1}, matching {:.1}, verification {:.1}, mapping {:.1}, adjustment {:.1}){}",
                 r.status,

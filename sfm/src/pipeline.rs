@@ -67,6 +67,45 @@ impl Default for Settings {
     }
 }
 
+/// The presets file, compiled in.
+pub const PRESETS_TOML: &str = include_str!("../settings.toml");
+
+impl Settings {
+    /// The names of the presets in `sfm/settings.toml`.
+    pub fn preset_names() -> Vec<String> {
+        let t: toml::Table = toml::from_str(PRESETS_TOML).expect("sfm/settings.toml parses");
+        t.keys().cloned().collect()
+    }
+
+    /// A preset: its overrides deep-merged over the defaults, then parsed (unknown keys and
+    /// wrong types are errors naming the preset).
+    pub fn preset(name: &str) -> Result<Settings, String> {
+        let all: toml::Table = toml::from_str(PRESETS_TOML).map_err(|e| format!("sfm/settings.toml: {e}"))?;
+        let Some(toml::Value::Table(over)) = all.get(name) else {
+            return Err(format!(
+                "no settings preset `{name}`; the presets are: {}",
+                all.keys().cloned().collect::<Vec<_>>().join(", ")
+            ));
+        };
+        let mut base = toml::Table::try_from(Settings::default()).map_err(|e| e.to_string())?;
+        merge(&mut base, over);
+        toml::Value::Table(base)
+            .try_into()
+            .map_err(|e: toml::de::Error| format!("sfm/settings.toml [{name}]: {}", e.to_string().trim()))
+    }
+}
+
+fn merge(base: &mut toml::Table, over: &toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
+            _ => {
+                base.insert(k.clone(), v.clone());
+            }
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum FeatureKind {
@@ -395,4 +434,24 @@ fn add_control_points(
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_parse_and_differ_from_the_default() {
+        let names = Settings::preset_names();
+        for want in ["default", "fast", "accurate", "orb", "no-gcp", "pinhole-only", "over-parameterised"] {
+            assert!(names.iter().any(|n| n == want), "{want} missing");
+        }
+        assert_eq!(Settings::preset("default").unwrap(), Settings::default());
+        let fast = Settings::preset("fast").unwrap();
+        assert_eq!((fast.downsample, fast.sift.max_features), (1, 2048));
+        assert_eq!(Settings::preset("orb").unwrap().features, FeatureKind::Orb);
+        assert!(!Settings::preset("no-gcp").unwrap().use_gcps);
+        let e = Settings::preset("nope").unwrap_err();
+        assert!(e.contains("nope") && e.contains("accurate"), "{e}");
+    }
 }
