@@ -140,7 +140,17 @@ pub struct RunReport {
     pub pairs_dropped: usize,
     pub mapper: MapperReport,
     pub final_rms_px: Option<f64>,
+    /// Peak resident memory of the process (MiB, Linux `VmHWM`), `None` where unknown.
+    pub peak_memory_mib: Option<f64>,
     pub settings: Settings,
+}
+
+/// The process's peak resident set (Linux: `VmHWM` in /proc/self/status).
+pub fn peak_memory_mib() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
 }
 
 fn read_camera_prior(dir: &Path) -> Result<Camera, String> {
@@ -183,6 +193,7 @@ pub fn run(dataset: &Path, out: &Path, settings: &Settings) -> RunReport {
         pairs_dropped: 0,
         mapper: MapperReport::default(),
         final_rms_px: None,
+        peak_memory_mib: None,
         settings: settings.clone(),
     };
     if let Err(e) = run_inner(dataset, out, settings, &mut report) {
@@ -191,6 +202,7 @@ pub fn run(dataset: &Path, out: &Path, settings: &Settings) -> RunReport {
         report.status = "ok".into();
     }
     report.seconds.total = t0.elapsed().as_secs_f64();
+    report.peak_memory_mib = peak_memory_mib();
     let _ = std::fs::create_dir_all(out);
     let _ = geometry::colmap::write_atomic(
         &out.join("run.json"),

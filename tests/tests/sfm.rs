@@ -11,6 +11,13 @@ fn rust_pipeline_reconstructs_uas_seed_ci() {
     let run = sfm::pipeline::run(ds, &out, &sfm::pipeline::Settings::default());
     assert_eq!(run.status, "ok", "{:?}", run.error);
     assert!(run.georegistered);
+    assert!(run.peak_memory_mib.is_some_and(|m| m > 10.0), "{:?}", run.peak_memory_mib);
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
+    for stage in ["features", "matching", "verification", "mapping", "adjustment"] {
+        assert!(json["seconds"][stage].as_f64().unwrap() > 0.0, "stage {stage}");
+    }
+    assert_eq!(json["status"], "ok");
     let truth = Truth::load(ds).unwrap();
     let recon = Recon::load(&out).unwrap();
     assert!(recon.georegistered, "run.json says georegistered");
@@ -31,4 +38,28 @@ fn rust_pipeline_reconstructs_uas_seed_ci() {
     assert!(r.check_points_rmse_m.unwrap() < r.gsd_m, "check points {:?} vs GSD {}", r.check_points, r.gsd_m);
     assert!(r.tracks.as_ref().unwrap().reprojection_error_median_px < 1.0);
     assert!(r.points > 1000);
+}
+
+#[test]
+fn a_featureless_dataset_fails_with_a_reason_not_a_panic() {
+    let dir = scratch("sfm-blank");
+    std::fs::create_dir_all(dir.join("images")).unwrap();
+    std::fs::create_dir_all(dir.join("priors")).unwrap();
+    for k in 0..3 {
+        image::RgbImage::from_pixel(200, 150, image::Rgb([90, 120, 60]))
+            .save(dir.join(format!("images/IMG_{k:04}.png")))
+            .unwrap();
+    }
+    std::fs::write(dir.join("priors/cameras.txt"), "1 PINHOLE 200 150 180.0 180.0 100.0 75.0\n").unwrap();
+    let out = dir.join("recon");
+    let run = sfm::pipeline::run(&dir, &out, &sfm::pipeline::Settings::default());
+    assert_eq!(run.status, "failed");
+    let e = run.error.unwrap();
+    assert!(e.contains("no initial pair"), "{e}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
+    assert_eq!(json["status"], "failed");
+    // A folder without images: one clear error naming it.
+    let run = sfm::pipeline::run(&dir.join("nothing"), &dir.join("r2"), &Default::default());
+    assert!(run.error.unwrap().contains("nothing/images"));
 }
