@@ -7,11 +7,23 @@ use std::path::Path;
 /// (file name, text) of every committed scene, in `bench list` order.
 pub const SCENE_FILES: [(&str, &str); 7] = [
     ("uas-seed.toml", include_str!("../scenes/uas-seed.toml")),
-    ("checker-room.toml", include_str!("../scenes/checker-room.toml")),
-    ("facade-orbit.toml", include_str!("../scenes/facade-orbit.toml")),
+    (
+        "checker-room.toml",
+        include_str!("../scenes/checker-room.toml"),
+    ),
+    (
+        "facade-orbit.toml",
+        include_str!("../scenes/facade-orbit.toml"),
+    ),
     ("corridor.toml", include_str!("../scenes/corridor.toml")),
-    ("low-texture.toml", include_str!("../scenes/low-texture.toml")),
-    ("repetitive-texture.toml", include_str!("../scenes/repetitive-texture.toml")),
+    (
+        "low-texture.toml",
+        include_str!("../scenes/low-texture.toml"),
+    ),
+    (
+        "repetitive-texture.toml",
+        include_str!("../scenes/repetitive-texture.toml"),
+    ),
     ("turntable.toml", include_str!("../scenes/turntable.toml")),
 ];
 

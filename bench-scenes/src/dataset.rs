@@ -15,8 +15,7 @@ use crate::flight::{self, Sensor};
 use crate::noise::derive_seed;
 use crate::world::{self, GcpRole, World};
 use geometry::{
-    Camera, CameraId, CameraModel, DQuat, DVec3, Image, ImageId, PlyFormat, Reconstruction,
-    Rigid3,
+    Camera, CameraId, CameraModel, DQuat, DVec3, Image, ImageId, PlyFormat, Reconstruction, Rigid3,
 };
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
@@ -166,7 +165,11 @@ pub fn plan_images(def: &SceneDef, world: &World, seed: u64) -> Vec<PlannedImage
                 def.pose_noise.rotation_sigma_deg,
                 derive_seed(seed, &[i as u64, STAGE_POSE]),
             );
-            let t = if n > 1 { i as f64 / (n - 1) as f64 } else { 0.0 };
+            let t = if n > 1 {
+                i as f64 / (n - 1) as f64
+            } else {
+                0.0
+            };
             let l = &def.lighting;
             let angle = (l.sun_start_deg + (l.sun_end_deg - l.sun_start_deg) * t).to_radians();
             PlannedImage {
@@ -231,9 +234,8 @@ fn put(root: &Path, rel: &str, bytes: &[u8]) -> Result<(), DatasetError> {
 
 /// A little-endian float32 `.npy` (NumPy format 1.0), shape (height, width), row-major.
 pub fn npy_f32(width: u64, height: u64, data: &[f32]) -> Vec<u8> {
-    let mut header = format!(
-        "{{'descr': '<f4', 'fortran_order': False, 'shape': ({height}, {width}), }}"
-    );
+    let mut header =
+        format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({height}, {width}), }}");
     // Magic (6) + version (2) + length (2) + header + '\n', padded to a multiple of 64.
     let total = 10 + header.len() + 1;
     header.push_str(&" ".repeat((64 - total % 64) % 64));
@@ -253,7 +255,10 @@ pub fn render_dataset(
     req: &RenderRequest,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<Manifest, DatasetError> {
-    let def = req.scene.preset(req.preset).map_err(|e| DatasetError(e.to_string()))?;
+    let def = req
+        .scene
+        .preset(req.preset)
+        .map_err(|e| DatasetError(e.to_string()))?;
     if req.out.exists() && !req.force {
         return Err(DatasetError(format!(
             "{} already exists; choose another --out or pass --force to replace it",
@@ -360,7 +365,12 @@ fn write_dataset(
             &format!("gt/depth/{stem}.npy"),
             &npy_f32(camera.width, camera.height, &out.depth_m),
         )?;
-        let mut finite: Vec<f32> = out.depth_m.iter().copied().filter(|d| d.is_finite()).collect();
+        let mut finite: Vec<f32> = out
+            .depth_m
+            .iter()
+            .copied()
+            .filter(|d| d.is_finite())
+            .collect();
         if !finite.is_empty() {
             let mid = finite.len() / 2;
             let (_, m, _) = finite.select_nth_unstable_by(mid, f32::total_cmp);
@@ -378,7 +388,9 @@ fn write_dataset(
         let center = im.cam_from_world.camera_center();
         for g in &world.gcps {
             let p_cam = im.cam_from_world.transform_point(g.xyz);
-            let Some(xy) = camera.img_from_cam(p_cam) else { continue };
+            let Some(xy) = camera.img_from_cam(p_cam) else {
+                continue;
+            };
             if !camera.contains(xy) {
                 continue;
             }
@@ -427,11 +439,7 @@ fn write_dataset(
             degradations: record,
             invalid_samples: out.invalid_samples,
         };
-        put(
-            root,
-            &format!("images/{stem}.json"),
-            &json_bytes(&rec),
-        )?;
+        put(root, &format!("images/{stem}.json"), &json_bytes(&rec))?;
         progress(i + 1, images.len());
     }
 
@@ -454,7 +462,11 @@ fn write_dataset(
     }
     let gt = root.join("gt");
     rec.write_text(&gt).map_err(|e| io(&gt, e))?;
-    put(root, "gt/mesh.ply", &world.mesh.to_bytes(PlyFormat::BinaryLittleEndian))?;
+    put(
+        root,
+        "gt/mesh.ply",
+        &world.mesh.to_bytes(PlyFormat::BinaryLittleEndian),
+    )?;
     put(root, "gt/visibility.json", &json_bytes(&visibility))?;
     put(root, "gt/objects.json", &json_bytes(&world.objects))?;
 
@@ -482,7 +494,11 @@ fn write_dataset(
     if def.gnss.is_some() {
         put(root, "priors/gnss.csv", gnss.as_bytes())?;
     }
-    put(root, "priors/cameras.txt", nominal_camera(def, &camera).as_bytes())?;
+    put(
+        root,
+        "priors/cameras.txt",
+        nominal_camera(def, &camera).as_bytes(),
+    )?;
     let gsd_m = median(&mut depths_over_f);
     let nominal_gsd_m = match &def.flight {
         FlightDef::Grid { gsd_m, .. } => {
@@ -503,7 +519,11 @@ fn write_dataset(
         ]),
         _ => None,
     };
-    put(root, "README.md", readme(def, req, &camera, images.len(), gsd_m).as_bytes())?;
+    put(
+        root,
+        "README.md",
+        readme(def, req, &camera, images.len(), gsd_m).as_bytes(),
+    )?;
 
     let mut files = BTreeMap::new();
     hash_tree(root, root, &mut files).map_err(|e| io(root, e))?;
@@ -533,7 +553,8 @@ fn write_dataset(
 /// no distortion. A COLMAP `cameras.txt` with one PINHOLE camera.
 fn nominal_camera(def: &SceneDef, camera: &Camera) -> String {
     let focal_mm = (def.camera.focal_mm * 10.0).round() / 10.0;
-    let f = focal_mm / (def.camera.pixel_pitch_um * 1e-3) * (camera.width as f64 / def.camera.width_px as f64);
+    let f = focal_mm / (def.camera.pixel_pitch_um * 1e-3)
+        * (camera.width as f64 / def.camera.width_px as f64);
     format!(
         "# Nominal camera (EXIF-like): focal {focal_mm} mm, pitch {} um; not the calibration.\n\
          # CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]\n\
@@ -569,7 +590,11 @@ fn hash_tree(root: &Path, dir: &Path, out: &mut BTreeMap<String, String>) -> std
             hash_tree(root, &p, out)?;
         } else {
             let rel = p.strip_prefix(root).expect("under root");
-            let rel = rel.components().map(|c| c.as_os_str().to_string_lossy()).collect::<Vec<_>>().join("/");
+            let rel = rel
+                .components()
+                .map(|c| c.as_os_str().to_string_lossy())
+                .collect::<Vec<_>>()
+                .join("/");
             out.insert(rel, sha256_hex(&std::fs::read(&p)?));
         }
     }
@@ -606,7 +631,9 @@ pub fn verify(dir: &Path) -> Result<Vec<String>, DatasetError> {
 /// A reproducible .tar.gz of the folder under `leaf/`: sorted entries, zero times and owners.
 fn write_archive(dir: &Path, leaf: &str, to: &Path) -> std::io::Result<()> {
     let file = std::fs::File::create(to)?;
-    let gz = flate2::GzBuilder::new().mtime(0).write(file, flate2::Compression::default());
+    let gz = flate2::GzBuilder::new()
+        .mtime(0)
+        .write(file, flate2::Compression::default());
     let mut tar = tar::Builder::new(gz);
     let mut files = BTreeMap::new();
     hash_tree(dir, dir, &mut files)?;
@@ -675,7 +702,10 @@ Generated data, dedicated to the public domain (CC0 1.0).
 /// to generator code that alters a scene fails the hash test until the scene's version is
 /// bumped.
 pub fn fingerprint(file: &SceneFile) -> Result<String, DatasetError> {
-    let mut def = file.preset("ci").map_err(|e| DatasetError(e.to_string()))?.clone();
+    let mut def = file
+        .preset("ci")
+        .map_err(|e| DatasetError(e.to_string()))?
+        .clone();
     def.camera.scale = 64.0 / def.camera.width_px as f64;
     def.render.samples_per_pixel = 2;
     let mut world = world::build(&def);
@@ -684,7 +714,10 @@ pub fn fingerprint(file: &SceneFile) -> Result<String, DatasetError> {
     use sha2::Digest;
     h.update(world.mesh.to_bytes(PlyFormat::BinaryLittleEndian));
     for im in &images {
-        h.update(format!("{} {:?} {:?} {:?}\n", im.name, im.planned, im.cam_from_world, im.direction_to_sun));
+        h.update(format!(
+            "{} {:?} {:?} {:?}\n",
+            im.name, im.planned, im.cam_from_world, im.direction_to_sun
+        ));
     }
     let camera = camera_of(&def);
     let first = &images[0];
@@ -701,7 +734,13 @@ pub fn fingerprint(file: &SceneFile) -> Result<String, DatasetError> {
         tile_size: 32,
     };
     let out = renderer::render(&world.scene, &camera, &first.cam_from_world, &options);
-    let (img, _) = degrade(&out.radiance, &camera, def.render.exposure, &def.degradations, 1);
+    let (img, _) = degrade(
+        &out.radiance,
+        &camera,
+        def.render.exposure,
+        &def.degradations,
+        1,
+    );
     h.update(img.as_raw());
     Ok(crate::def::hex(&h.finalize()))
 }

@@ -553,17 +553,15 @@ impl SceneFile {
             }
             let mut merged = raw.clone();
             deep_merge(&mut merged, overrides);
-            let def: SceneDef = toml::Value::Table(merged)
-                .try_into()
-                .map_err(|e: toml::de::Error| {
-                    err(format!("in [presets.{name}]: {}", one_line(&e.to_string())))
-                })?;
+            let def: SceneDef =
+                toml::Value::Table(merged)
+                    .try_into()
+                    .map_err(|e: toml::de::Error| {
+                        err(format!("in [presets.{name}]: {}", one_line(&e.to_string())))
+                    })?;
             let problems = def.problems();
             if !problems.is_empty() {
-                return Err(err(format!(
-                    "in [presets.{name}]: {}",
-                    problems.join("; ")
-                )));
+                return Err(err(format!("in [presets.{name}]: {}", problems.join("; "))));
             }
             presets.insert(name.clone(), def);
         }
@@ -656,8 +654,7 @@ impl SceneDef {
             c.range(&format!("{k}.detail"), t.detail, 0.0, 1.0);
             if let Some(b) = t.base_cycles {
                 c.range(&format!("{k}.base_cycles"), b, 0.5, 4096.0);
-                if matches!(t.kind, TextureKind::Grass | TextureKind::Rock) && b.fract() != 0.0
-                {
+                if matches!(t.kind, TextureKind::Grass | TextureKind::Rock) && b.fract() != 0.0 {
                     c.fail(format!(
                         "key `{k}.base_cycles` = {b}: allowed whole numbers for a seamless tile"
                     ));
@@ -696,9 +693,16 @@ impl SceneDef {
             c.range_open(&format!("{k}.footprint_m[1]"), b.footprint_m[1], 0.0, 1e3);
             c.range_open(&format!("{k}.wall_height_m"), b.wall_height_m, 0.0, 1e3);
             c.range(&format!("{k}.roof_height_m"), b.roof_height_m, 0.0, 1e3);
-            c.range_open(&format!("{k}.facade_texels_per_m"), b.facade_texels_per_m, 0.0, 1e3);
+            c.range_open(
+                &format!("{k}.facade_texels_per_m"),
+                b.facade_texels_per_m,
+                0.0,
+                1e3,
+            );
             for (a, s) in b.footprint_m.iter().enumerate() {
-                if s * b.facade_texels_per_m > 16384.0 || b.wall_height_m * b.facade_texels_per_m > 16384.0 {
+                if s * b.facade_texels_per_m > 16384.0
+                    || b.wall_height_m * b.facade_texels_per_m > 16384.0
+                {
                     c.fail(format!(
                         "key `{k}.facade_texels_per_m` = {}: facade {a} needs more than 16384 texels; allowed at most 16384 / wall length",
                         b.facade_texels_per_m
@@ -712,7 +716,8 @@ impl SceneDef {
             c.range_open(&format!("{k}.width_m"), r.width_m, 0.0, 1e3);
             c.range_open(&format!("{k}.segment_m"), r.segment_m, 0.0, 1e3);
             c.range(&format!("{k}.lift_m"), r.lift_m, 0.0, 10.0);
-            let len = ((r.to_m[0] - r.from_m[0]).powi(2) + (r.to_m[1] - r.from_m[1]).powi(2)).sqrt();
+            let len =
+                ((r.to_m[0] - r.from_m[0]).powi(2) + (r.to_m[1] - r.from_m[1]).powi(2)).sqrt();
             if len <= 0.0 {
                 c.fail(format!("key `{k}.to_m`: allowed a point other than from_m"));
             }
@@ -736,7 +741,12 @@ impl SceneDef {
             for (a, s) in g.size_m.iter().enumerate() {
                 c.range_open(&format!("gcps.size_m[{a}]"), *s, 0.0, 100.0);
             }
-            c.range("gcps.height_above_ground_m", g.height_above_ground_m, 0.0, 100.0);
+            c.range(
+                "gcps.height_above_ground_m",
+                g.height_above_ground_m,
+                0.0,
+                100.0,
+            );
             c.range("gcps.margin", g.margin, 0.0, 0.49);
             c.range("gcps.survey_sigma_m", g.survey_sigma_m, 0.0, 10.0);
             c.range("gcps.click_sigma_px", g.click_sigma_px, 0.0, 100.0);
@@ -812,7 +822,12 @@ impl SceneDef {
                 }
                 for (i, r) in rings.iter().enumerate() {
                     c.range_open(&format!("flight.rings[{i}].radius_m"), r.radius_m, 0.0, 1e5);
-                    c.range_u(&format!("flight.rings[{i}].count"), r.count as f64, 1.0, 10000.0);
+                    c.range_u(
+                        &format!("flight.rings[{i}].count"),
+                        r.count as f64,
+                        1.0,
+                        10000.0,
+                    );
                 }
             }
             FlightDef::Room {
@@ -826,8 +841,18 @@ impl SceneDef {
                 c.range("flight.target_jitter_m", *target_jitter_m, 0.0, 1e3);
             }
         }
-        c.range("pose_noise.position_sigma_m", self.pose_noise.position_sigma_m, 0.0, 100.0);
-        c.range("pose_noise.rotation_sigma_deg", self.pose_noise.rotation_sigma_deg, 0.0, 30.0);
+        c.range(
+            "pose_noise.position_sigma_m",
+            self.pose_noise.position_sigma_m,
+            0.0,
+            100.0,
+        );
+        c.range(
+            "pose_noise.rotation_sigma_deg",
+            self.pose_noise.rotation_sigma_deg,
+            0.0,
+            30.0,
+        );
         if let Some(g) = &self.gnss {
             c.range("gnss.sigma_m", g.sigma_m, 0.0, 100.0);
         }
@@ -837,7 +862,12 @@ impl SceneDef {
         c.range("lighting.sun_intensity", l.sun_intensity, 0.0, 100.0);
         c.range("lighting.ambient", l.ambient, 0.0, 100.0);
         let r = &self.render;
-        c.range_u("render.samples_per_pixel", r.samples_per_pixel as f64, 1.0, 4096.0);
+        c.range_u(
+            "render.samples_per_pixel",
+            r.samples_per_pixel as f64,
+            1.0,
+            4096.0,
+        );
         c.range_open("render.exposure", r.exposure, 0.0, 1e3);
         for (i, b) in r.background.iter().enumerate() {
             c.range(&format!("render.background[{i}]"), *b, 0.0, 100.0);
@@ -854,8 +884,18 @@ impl SceneDef {
         for (i, v) in d.vignetting.iter().enumerate() {
             c.range(&format!("degradations.vignetting[{i}]"), *v, -1.0, 1.0);
         }
-        c.range("degradations.salt_probability", d.salt_probability, 0.0, 0.5);
-        c.range("degradations.pepper_probability", d.pepper_probability, 0.0, 0.5);
+        c.range(
+            "degradations.salt_probability",
+            d.salt_probability,
+            0.0,
+            0.5,
+        );
+        c.range(
+            "degradations.pepper_probability",
+            d.pepper_probability,
+            0.0,
+            0.5,
+        );
         c.range("degradations.noise_mean", d.noise_mean, -0.5, 0.5);
         c.range("degradations.noise_variance", d.noise_variance, 0.0, 0.25);
         c.range("degradations.blur_sigma_px", d.blur_sigma_px, 0.0, 20.0);
@@ -884,7 +924,10 @@ impl SceneDef {
             || self.room.is_some()
             || self.object.is_some();
         if !scene_has_geometry {
-            c.fail("the scene has no geometry: allowed terrain, boxes, buildings, room or object".into());
+            c.fail(
+                "the scene has no geometry: allowed terrain, boxes, buildings, room or object"
+                    .into(),
+            );
         }
         c.0
     }

@@ -53,7 +53,9 @@ pub fn degrade(
             let gain = if vignetting {
                 let (x, y) = ((k % w) as f64 + 0.5 - pp.x, (k / w) as f64 + 0.5 - pp.y);
                 let r2 = (x * x + y * y) / (half_diag * half_diag);
-                (1.0 - (d.vignetting[0] * r2 + d.vignetting[1] * r2 * r2 + d.vignetting[2] * r2 * r2 * r2))
+                (1.0 - (d.vignetting[0] * r2
+                    + d.vignetting[1] * r2 * r2
+                    + d.vignetting[2] * r2 * r2 * r2))
                     .clamp(0.0, 1.0)
             } else {
                 1.0
@@ -134,7 +136,9 @@ pub fn encode_srgb(c: f64) -> f64 {
 /// Separable Gaussian, kernel to 3 sigma, normalised, edges clamped.
 fn gaussian_blur(img: &[[f64; 3]], w: usize, h: usize, sigma: f64) -> Vec<[f64; 3]> {
     let r = (3.0 * sigma).ceil() as i64;
-    let k: Vec<f64> = (-r..=r).map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp()).collect();
+    let k: Vec<f64> = (-r..=r)
+        .map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp())
+        .collect();
     let sum: f64 = k.iter().sum();
     let k: Vec<f64> = k.iter().map(|x| x / sum).collect();
     // Rows in parallel; each output pixel is a fixed sum, so the result is thread-independent.
@@ -168,7 +172,8 @@ fn gaussian_blur(img: &[[f64; 3]], w: usize, h: usize, sigma: f64) -> Vec<[f64; 
 pub fn jpeg_round_trip(img: &image::RgbImage, quality: u8) -> image::RgbImage {
     let mut bytes = Vec::new();
     let enc = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut bytes, quality);
-    img.write_with_encoder(enc).expect("JPEG encoding to memory");
+    img.write_with_encoder(enc)
+        .expect("JPEG encoding to memory");
     image::load(Cursor::new(bytes), image::ImageFormat::Jpeg)
         .expect("decoding our own JPEG")
         .to_rgb8()
@@ -180,7 +185,14 @@ mod tests {
     use geometry::{CameraId, CameraModel};
 
     fn cam(w: u64, h: u64) -> Camera {
-        Camera::new(CameraId(1), CameraModel::Pinhole, w, h, vec![50.0, 50.0, w as f64 / 2.0, h as f64 / 2.0]).unwrap()
+        Camera::new(
+            CameraId(1),
+            CameraModel::Pinhole,
+            w,
+            h,
+            vec![50.0, 50.0, w as f64 / 2.0, h as f64 / 2.0],
+        )
+        .unwrap()
     }
 
     #[test]
@@ -210,7 +222,11 @@ mod tests {
         };
         let (img, _) = degrade(&rad, &c, 1.0, &d, 2);
         let base = encode_srgb(0.2) * 255.0;
-        let v: f64 = img.pixels().map(|p| (p.0[0] as f64 - base).powi(2)).sum::<f64>() / 20000.0;
+        let v: f64 = img
+            .pixels()
+            .map(|p| (p.0[0] as f64 - base).powi(2))
+            .sum::<f64>()
+            / 20000.0;
         let want = 0.001 * 255.0 * 255.0;
         assert!((v / want - 1.0).abs() < 0.1, "variance {v} vs {want}");
         let (again, _) = degrade(&rad, &c, 1.0, &d, 2);
@@ -242,7 +258,9 @@ mod tests {
             jpeg_quality: Some(50),
             ..Default::default()
         };
-        let rad: Vec<[f32; 3]> = (0..40000).map(|k| [((k * 7919) % 97) as f32 / 97.0; 3]).collect();
+        let rad: Vec<[f32; 3]> = (0..40000)
+            .map(|k| [((k * 7919) % 97) as f32 / 97.0; 3])
+            .collect();
         let (img, rec) = degrade(&rad, &c, 1.0, &d, 3);
         let (plain, _) = degrade(&rad, &c, 1.0, &DegradationsDef::default(), 3);
         assert_ne!(img, plain);

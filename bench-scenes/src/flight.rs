@@ -55,7 +55,14 @@ pub struct GridPlan {
 }
 
 /// The grid plan's geometry (no poses).
-pub fn grid_plan(sensor: &Sensor, gsd_m: f64, forward_overlap: f64, sidelap: f64, aoi_across_m: f64, aoi_along_m: f64) -> GridPlan {
+pub fn grid_plan(
+    sensor: &Sensor,
+    gsd_m: f64,
+    forward_overlap: f64,
+    sidelap: f64,
+    aoi_across_m: f64,
+    aoi_along_m: f64,
+) -> GridPlan {
     let flying_height_m = gsd_m * sensor.focal_mm / (sensor.pixel_pitch_um * 1e-3);
     let footprint_across_m = sensor.width_px as f64 * gsd_m;
     let footprint_along_m = sensor.height_px as f64 * gsd_m;
@@ -91,7 +98,11 @@ fn nadir_rotation(forward: DVec3, pitch_deg: f64) -> DQuat {
 /// World-from-camera rotation of a camera at `eye` looking at `target`, image top towards +z.
 pub fn look_at_rotation(eye: DVec3, target: DVec3) -> DQuat {
     let z = (target - eye).normalize();
-    let up = if z.cross(DVec3::Z).length() < 1e-9 { DVec3::Y } else { DVec3::Z };
+    let up = if z.cross(DVec3::Z).length() < 1e-9 {
+        DVec3::Y
+    } else {
+        DVec3::Z
+    };
     let x = z.cross(up).normalize();
     let y = z.cross(x);
     DQuat::from_mat3(&DMat3::from_cols(x, y, z))
@@ -125,16 +136,28 @@ pub fn stations(flight: &FlightDef, sensor: &Sensor, ground_z: f64, seed: u64) -
                 } else {
                     (aoi_size_m[0], aoi_size_m[1])
                 };
-                let p = grid_plan(sensor, *gsd_m, *forward_overlap, *sidelap, aoi_across, aoi_along);
+                let p = grid_plan(
+                    sensor,
+                    *gsd_m,
+                    *forward_overlap,
+                    *sidelap,
+                    aoi_across,
+                    aoi_along,
+                );
                 let z = ground_z + p.flying_height_m;
                 let center = DVec3::new(aoi_center_m[0], aoi_center_m[1], 0.0);
-                let line_offset = |k: u32, n: u32, step: f64| (k as f64 - (n as f64 - 1.0) / 2.0) * step;
+                let line_offset =
+                    |k: u32, n: u32, step: f64| (k as f64 - (n as f64 - 1.0) / 2.0) * step;
                 for line in 0..p.lines {
                     let forward = if line % 2 == 0 { along } else { -along };
                     let rot = nadir_rotation(forward, *gimbal_pitch_deg);
                     for k in 0..p.stations_per_line {
                         // Serpentine: odd lines are flown back.
-                        let s = if line % 2 == 0 { k } else { p.stations_per_line - 1 - k };
+                        let s = if line % 2 == 0 {
+                            k
+                        } else {
+                            p.stations_per_line - 1 - k
+                        };
                         let xy = center
                             + across * line_offset(line, p.lines, p.line_spacing_m)
                             + along * line_offset(s, p.stations_per_line, p.base_m);
@@ -156,16 +179,29 @@ pub fn stations(flight: &FlightDef, sensor: &Sensor, ground_z: f64, seed: u64) -
         } => {
             let target = DVec3::from(*center_m);
             let mut out = Vec::new();
-            for (ri, RingDef { radius_m, height_m, count }) in rings.iter().enumerate() {
+            for (
+                ri,
+                RingDef {
+                    radius_m,
+                    height_m,
+                    count,
+                },
+            ) in rings.iter().enumerate()
+            {
                 for k in 0..*count {
                     // Half a step of stagger between rings, so rings do not share azimuths.
-                    let az = (start_deg + 360.0 * (k as f64 + 0.5 * (ri % 2) as f64) / *count as f64)
+                    let az = (start_deg
+                        + 360.0 * (k as f64 + 0.5 * (ri % 2) as f64) / *count as f64)
                         .to_radians();
-                    let eye = target + DVec3::new(radius_m * az.cos(), radius_m * az.sin(), *height_m);
+                    let eye =
+                        target + DVec3::new(radius_m * az.cos(), radius_m * az.sin(), *height_m);
                     out.push(Station {
                         line: ri as u32,
                         index: k,
-                        cam_from_world: Rigid3::cam_from_world_from_center(eye, look_at_rotation(eye, target)),
+                        cam_from_world: Rigid3::cam_from_world_from_center(
+                            eye,
+                            look_at_rotation(eye, target),
+                        ),
                     });
                 }
             }
@@ -244,8 +280,14 @@ mod tests {
     #[test]
     fn nadir_camera_looks_down_with_image_top_forward() {
         let r = nadir_rotation(DVec3::Y, 0.0);
-        assert!((r * DVec3::Z - -DVec3::Z).length() < 1e-12, "optical axis down");
-        assert!((r * -DVec3::Y - DVec3::Y).length() < 1e-12, "image top forward");
+        assert!(
+            (r * DVec3::Z - -DVec3::Z).length() < 1e-12,
+            "optical axis down"
+        );
+        assert!(
+            (r * -DVec3::Y - DVec3::Y).length() < 1e-12,
+            "image top forward"
+        );
         let tilted = nadir_rotation(DVec3::Y, 30.0);
         let axis = tilted * DVec3::Z;
         assert!(axis.y > 0.0 && (axis.z + 30f64.to_radians().cos()).abs() < 1e-12);

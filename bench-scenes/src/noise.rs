@@ -62,7 +62,13 @@ pub fn fbm(seed: u64, u: f64, v: f64, base: f64, octaves: u32, gain: f64, period
     let (mut sum, mut norm, mut amp, mut freq) = (0.0, 0.0, 1.0, base);
     for k in 0..octaves {
         let period = periodic.then(|| freq.round() as i64);
-        sum += amp * value_noise(seed.wrapping_add(k as u64 * 0x51_7cc1), u * freq, v * freq, period);
+        sum += amp
+            * value_noise(
+                seed.wrapping_add(k as u64 * 0x51_7cc1),
+                u * freq,
+                v * freq,
+                period,
+            );
         norm += amp;
         amp *= gain;
         freq *= 2.0;

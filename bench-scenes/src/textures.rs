@@ -42,22 +42,24 @@ pub fn generate(def: &TextureDef) -> Vec<[u8; 3]> {
     let (w, h) = (def.texels, def.texels_v.unwrap_or(def.texels));
     let seed = mix64(def.seed ^ kind_salt(def.kind));
     let mut out = vec![[0u8; 3]; (w * h) as usize];
-    out.par_chunks_mut(w as usize).enumerate().for_each(|(j, row)| {
-        for (i, px) in row.iter_mut().enumerate() {
-            // Texel centre in texture coordinates, v up.
-            let u = (i as f64 + 0.5) / w as f64;
-            let v = 1.0 - (j as f64 + 0.5) / h as f64;
-            let c = match def.kind {
-                TextureKind::Aerial => aerial(def, seed, u, v, i as i64, j as i64),
-                TextureKind::Grass => grass(def, seed, u, v, i as i64, j as i64),
-                TextureKind::Rock => rock(def, seed, u, v, i as i64, j as i64),
-                TextureKind::Facade => facade(def, seed, u, v, w, h, i as i64, j as i64),
-                TextureKind::Asphalt => asphalt(def, seed, u, v, w, h, i as i64, j as i64),
-                TextureKind::Speckle => speckle(def, seed, u, v),
-            };
-            *px = c.map(|x| (x.clamp(0.0, 1.0) * 255.0).round() as u8);
-        }
-    });
+    out.par_chunks_mut(w as usize)
+        .enumerate()
+        .for_each(|(j, row)| {
+            for (i, px) in row.iter_mut().enumerate() {
+                // Texel centre in texture coordinates, v up.
+                let u = (i as f64 + 0.5) / w as f64;
+                let v = 1.0 - (j as f64 + 0.5) / h as f64;
+                let c = match def.kind {
+                    TextureKind::Aerial => aerial(def, seed, u, v, i as i64, j as i64),
+                    TextureKind::Grass => grass(def, seed, u, v, i as i64, j as i64),
+                    TextureKind::Rock => rock(def, seed, u, v, i as i64, j as i64),
+                    TextureKind::Facade => facade(def, seed, u, v, w, h, i as i64, j as i64),
+                    TextureKind::Asphalt => asphalt(def, seed, u, v, w, h, i as i64, j as i64),
+                    TextureKind::Speckle => speckle(def, seed, u, v),
+                };
+                *px = c.map(|x| (x.clamp(0.0, 1.0) * 255.0).round() as u8);
+            }
+        });
     out
 }
 
@@ -112,14 +114,30 @@ fn aerial(def: &TextureDef, seed: u64, u: f64, v: f64, i: i64, j: i64) -> [f64; 
     c = lerp3(c, shrub, smoothstep(-0.3, -0.5, cover));
     // Paths: narrow bands along a level set of a separate low-frequency field.
     let path = value_noise(seed ^ 2, u * base * 0.8, v * base * 0.8, None);
-    c = lerp3(c, rgb(182, 168, 140), 1.0 - smoothstep(0.0, 0.025, path.abs()));
+    c = lerp3(
+        c,
+        rgb(182, 168, 140),
+        1.0 - smoothstep(0.0, 0.025, path.abs()),
+    );
     let detail_base = base * 8.0;
     let d = if n > 3 {
-        fbm(seed ^ 3, u, v, detail_base, octaves(def, detail_base, def.texels), 0.62, false)
+        fbm(
+            seed ^ 3,
+            u,
+            v,
+            detail_base,
+            octaves(def, detail_base, def.texels),
+            0.62,
+            false,
+        )
     } else {
         0.0
     };
-    let speck = if def.detail >= 1.0 { hash01(seed ^ 4, i, j) - 0.5 } else { 0.0 };
+    let speck = if def.detail >= 1.0 {
+        hash01(seed ^ 4, i, j) - 0.5
+    } else {
+        0.0
+    };
     // Aerial photographs have strong local contrast (plants, stones, their shadows).
     let b = 1.0 + 1.1 * d + 0.3 * speck;
     let c = c.map(|x| x * b);
@@ -131,7 +149,15 @@ fn grass(def: &TextureDef, seed: u64, u: f64, v: f64, i: i64, j: i64) -> [f64; 3
     let base = def.base_cycles.unwrap_or(8.0);
     let n = octaves(def, base, def.texels);
     let clump = fbm(seed, u, v, base, 3.min(n), 0.5, true);
-    let fine = fbm(seed ^ 5, u, v, base * 8.0, octaves(def, base * 8.0, def.texels), 0.7, true);
+    let fine = fbm(
+        seed ^ 5,
+        u,
+        v,
+        base * 8.0,
+        octaves(def, base * 8.0, def.texels),
+        0.7,
+        true,
+    );
     // Blades: noise stretched along a direction that turns slowly over the tile.
     let blades = fbm(seed ^ 6, u, v * 0.25 + 0.0, base * 16.0, 3, 0.5, true);
     let mut c = lerp3(rgb(70, 104, 40), rgb(128, 150, 66), 0.5 + 0.5 * clump);
@@ -175,11 +201,19 @@ fn facade(def: &TextureDef, seed: u64, u: f64, v: f64, w: u32, h: u32, i: i64, j
     let (wx, wy) = (x_m.rem_euclid(3.0), y_m.rem_euclid(3.0));
     if (0.9..2.1).contains(&wx) && (0.9..2.4).contains(&wy) {
         let frame = wx < 0.97 || wx > 2.03 || wy < 0.97 || wy > 2.33 || (wx - 1.5).abs() < 0.03;
-        let pane = hash01(seed ^ 10, (x_m / 3.0).floor() as i64, (y_m / 3.0).floor() as i64);
+        let pane = hash01(
+            seed ^ 10,
+            (x_m / 3.0).floor() as i64,
+            (y_m / 3.0).floor() as i64,
+        );
         c = if frame {
             rgb(230, 230, 225)
         } else {
-            lerp3(rgb(40, 52, 66), rgb(92, 110, 128), pane * 0.7 + 0.3 * (wy - 0.9) / 1.5)
+            lerp3(
+                rgb(40, 52, 66),
+                rgb(92, 110, 128),
+                pane * 0.7 + 0.3 * (wy - 0.9) / 1.5,
+            )
         };
     }
     let speck = hash01(seed ^ 11, i, j) - 0.5;
@@ -189,11 +223,22 @@ fn facade(def: &TextureDef, seed: u64, u: f64, v: f64, w: u32, h: u32, i: i64, j
 
 /// Asphalt (u across, v along): fine grey grain, tyre-worn bands, a dashed centre line.
 #[allow(clippy::too_many_arguments)]
-fn asphalt(def: &TextureDef, seed: u64, u: f64, v: f64, w: u32, h: u32, i: i64, j: i64) -> [f64; 3] {
+fn asphalt(
+    def: &TextureDef,
+    seed: u64,
+    u: f64,
+    v: f64,
+    w: u32,
+    h: u32,
+    i: i64,
+    j: i64,
+) -> [f64; 3] {
     let aspect = h as f64 / w as f64;
     let grain = fbm(seed, u, v * aspect, 4.0, octaves(def, 4.0, w), 0.65, false);
     let patches = fbm(seed ^ 12, u, v * aspect, 1.0, 3, 0.5, false);
-    let wear = 1.0 - 0.12 * (-((u - 0.3).powi(2)) / 0.004).exp() - 0.12 * (-((u - 0.7).powi(2)) / 0.004).exp();
+    let wear = 1.0
+        - 0.12 * (-((u - 0.3).powi(2)) / 0.004).exp()
+        - 0.12 * (-((u - 0.7).powi(2)) / 0.004).exp();
     let g = 0.33 * (1.0 + 0.35 * grain + 0.3 * patches) * wear;
     let mut c = [g, g, g * 1.02];
     let dash = (v * aspect * 2.0).rem_euclid(1.0) < 0.5;
@@ -239,7 +284,10 @@ mod tests {
     }
 
     fn std_dev(t: &[[u8; 3]]) -> f64 {
-        let g: Vec<f64> = t.iter().map(|c| (c[0] as f64 + c[1] as f64 + c[2] as f64) / 3.0).collect();
+        let g: Vec<f64> = t
+            .iter()
+            .map(|c| (c[0] as f64 + c[1] as f64 + c[2] as f64) / 3.0)
+            .collect();
         let m = g.iter().sum::<f64>() / g.len() as f64;
         (g.iter().map(|x| (x - m).powi(2)).sum::<f64>() / g.len() as f64).sqrt()
     }
@@ -257,10 +305,17 @@ mod tests {
                 let b = t[j * n];
                 let c = t[j * n + n / 2];
                 let d = t[j * n + n / 2 + 1];
-                seam += (0..3).map(|k| (a[k] as f64 - b[k] as f64).abs()).sum::<f64>();
-                inside += (0..3).map(|k| (c[k] as f64 - d[k] as f64).abs()).sum::<f64>();
+                seam += (0..3)
+                    .map(|k| (a[k] as f64 - b[k] as f64).abs())
+                    .sum::<f64>();
+                inside += (0..3)
+                    .map(|k| (c[k] as f64 - d[k] as f64).abs())
+                    .sum::<f64>();
             }
-            assert!(seam < 1.6 * inside + 50.0, "{kind:?}: seam {seam} inside {inside}");
+            assert!(
+                seam < 1.6 * inside + 50.0,
+                "{kind:?}: seam {seam} inside {inside}"
+            );
         }
     }
 
@@ -271,7 +326,11 @@ mod tests {
         low.contrast = 0.1;
         let low = generate(&low);
         assert!(std_dev(&low) < 0.2 * std_dev(&full));
-        assert_eq!(full, generate(&def(TextureKind::Aerial, 256)), "deterministic");
+        assert_eq!(
+            full,
+            generate(&def(TextureKind::Aerial, 256)),
+            "deterministic"
+        );
         let mut other = def(TextureKind::Aerial, 256);
         other.seed = 4;
         assert_ne!(full, generate(&other));

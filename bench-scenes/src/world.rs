@@ -3,8 +3,8 @@
 //! `gt/mesh.ply`) and the GCPs.
 
 use crate::def::{
-    BuildingDef, GcpDef, LayerDef, ObjectDef, RoadDef, RoomDef, SceneDef, SurfaceDef,
-    TerrainDef, TextureDef, TextureKind,
+    BuildingDef, GcpDef, LayerDef, ObjectDef, RoadDef, RoomDef, SceneDef, SurfaceDef, TerrainDef,
+    TextureDef, TextureKind,
 };
 use crate::noise::{derive_seed, fbm};
 use crate::textures;
@@ -227,9 +227,9 @@ pub fn build(def: &SceneDef) -> World {
     }
     for (i, b) in def.boxes.iter().enumerate() {
         let corners = footprint(b.center_m, [b.size_m[0], b.size_m[1]], b.yaw_deg);
-        let base = b.base_z_m.unwrap_or_else(|| {
-            terrain.as_ref().map_or(0.0, |h| h.min_over(&corners))
-        });
+        let base = b
+            .base_z_m
+            .unwrap_or_else(|| terrain.as_ref().map_or(0.0, |h| h.min_over(&corners)));
         let mesh = box_mesh(&corners, base, base + b.size_m[2]);
         let m = w.material(&b.surface);
         w.add(format!("box {i}"), &mesh, m);
@@ -245,11 +245,14 @@ pub fn build(def: &SceneDef) -> World {
     }
     let mut gcps = Vec::new();
     let mut gcp_top_objects = Vec::new();
-    if let (Some(g), crate::def::FlightDef::Grid {
-        aoi_center_m,
-        aoi_size_m,
-        ..
-    }) = (&def.gcps, &def.flight)
+    if let (
+        Some(g),
+        crate::def::FlightDef::Grid {
+            aoi_center_m,
+            aoi_size_m,
+            ..
+        },
+    ) = (&def.gcps, &def.flight)
     {
         let top = Texture::checkerboard(2, TextureFilter::Nearest, TextureWrap::Clamp);
         let top_m = textured_material(&mut w.b, top, Shading::Lambertian);
@@ -257,7 +260,10 @@ pub fn build(def: &SceneDef) -> World {
             albedo: Albedo::Constant([0.8; 3]),
             shading: Shading::Lambertian,
         });
-        for (k, c) in gcp_layout(g, *aoi_center_m, *aoi_size_m).into_iter().enumerate() {
+        for (k, c) in gcp_layout(g, *aoi_center_m, *aoi_size_m)
+            .into_iter()
+            .enumerate()
+        {
             let id = k as u32 + 1;
             let bottom = ground(c.x, c.y) + g.height_above_ground_m;
             let top_z = bottom + g.size_m[2];
@@ -315,9 +321,17 @@ pub fn gcp_layout(g: &GcpDef, aoi_center: [f64; 2], aoi_size: [f64; 2]) -> Vec<D
     let span = DVec2::from(aoi_size) * (1.0 - 2.0 * g.margin);
     let mut out = Vec::with_capacity(n);
     for (r, &count) in per_row.iter().enumerate() {
-        let fy = if rows == 1 { 0.5 } else { r as f64 / (rows - 1) as f64 };
+        let fy = if rows == 1 {
+            0.5
+        } else {
+            r as f64 / (rows - 1) as f64
+        };
         for k in 0..count {
-            let fx = if count == 1 { 0.5 } else { k as f64 / (count - 1) as f64 };
+            let fx = if count == 1 {
+                0.5
+            } else {
+                k as f64 / (count - 1) as f64
+            };
             out.push(lo + span * DVec2::new(fx, fy));
         }
     }
@@ -566,7 +580,11 @@ mod tests {
         };
         // Every triangle's centroid lies on the interpolated surface.
         for tri in &mesh.triangles {
-            let c = tri.iter().map(|&i| mesh.positions[i as usize]).sum::<DVec3>() / 3.0;
+            let c = tri
+                .iter()
+                .map(|&i| mesh.positions[i as usize])
+                .sum::<DVec3>()
+                / 3.0;
             assert!((h.height(c.x, c.y) - c.z).abs() < 1e-12);
         }
     }

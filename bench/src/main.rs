@@ -139,9 +139,16 @@ fn main() -> ExitCode {
             force,
             archive,
         } => bench::scenes::render(&scene, &preset, seed, &out, force, archive),
-        Command::Reconstruct { dataset, method, settings, out } => {
+        Command::Reconstruct {
+            dataset,
+            method,
+            settings,
+            out,
+        } => {
             if method != "rust" {
-                eprintln!("bench reconstruct: method `{method}` is not built yet (issue 6); available: rust");
+                eprintln!(
+                    "bench reconstruct: method `{method}` is not built yet (issue 6); available: rust"
+                );
                 return ExitCode::from(2);
             }
             let settings = match sfm::pipeline::Settings::preset(&settings) {
@@ -166,7 +173,11 @@ fn main() -> ExitCode {
                 r.seconds.adjustment,
                 r.error.as_ref().map_or(String::new(), |e| format!(": {e}"))
             );
-            if r.status == "ok" { ExitCode::SUCCESS } else { ExitCode::from(1) }
+            if r.status == "ok" {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            }
         }
         Command::Score {
             dataset,

@@ -38,18 +38,34 @@ pub fn list(json: bool) -> ExitCode {
         }
     };
     if json {
-        println!("{}", serde_json::to_string_pretty(&rows).expect("serialises"));
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&rows).expect("serialises")
+        );
     } else {
         let w = rows.iter().map(|r| r.id.len()).max().unwrap_or(2);
         println!("{:w$}  version  hash          description", "id");
         for r in &rows {
-            println!("{:w$}  {:>7}  {}  {}", r.id, r.version, &r.hash[..12], r.description);
+            println!(
+                "{:w$}  {:>7}  {}  {}",
+                r.id,
+                r.version,
+                &r.hash[..12],
+                r.description
+            );
         }
     }
     ExitCode::SUCCESS
 }
 
-pub fn render(scene: &str, preset: &str, seed: u64, out: &Path, force: bool, archive: bool) -> ExitCode {
+pub fn render(
+    scene: &str,
+    preset: &str,
+    seed: u64,
+    out: &Path,
+    force: bool,
+    archive: bool,
+) -> ExitCode {
     let file = match catalog::find(scene) {
         Ok(f) => f,
         Err(e) => {
@@ -68,9 +84,11 @@ pub fn render(scene: &str, preset: &str, seed: u64, out: &Path, force: bool, arc
     let bar = if std::io::stderr().is_terminal() {
         let b = indicatif::ProgressBar::new(0);
         b.set_style(
-            indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} images {msg}")
-                .expect("valid template")
-                .progress_chars("=> "),
+            indicatif::ProgressStyle::with_template(
+                "{elapsed_precise} [{bar:30}] {pos}/{len} images {msg}",
+            )
+            .expect("valid template")
+            .progress_chars("=> "),
         );
         b
     } else {

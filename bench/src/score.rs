@@ -23,14 +23,17 @@ pub fn write_figures(
     cell: Cell,
     dir: &Path,
 ) -> Result<(), ScoreError> {
-    let io = |e: std::io::Error| ScoreError(format!("cannot write figures into {}: {e}", dir.display()));
+    let io =
+        |e: std::io::Error| ScoreError(format!("cannot write figures into {}: {e}", dir.display()));
     std::fs::create_dir_all(dir).map_err(io)?;
     let cell_m = match cell {
         Cell::Metres(m) => m,
         Cell::Gsd(g) => g * truth.gsd_m,
     };
     if !(cell_m > 0.0) {
-        return Err(ScoreError(format!("map cell size must be positive, got {cell_m} m")));
+        return Err(ScoreError(format!(
+            "map cell size must be positive, got {cell_m} m"
+        )));
     }
     // Extent: the AOI with a 10 % margin, else the cloud's own bounds.
     let extent = match truth.aoi_m {
@@ -39,16 +42,36 @@ pub fn write_figures(
             [a[0] - mx, a[1] - my, a[2] + mx, a[3] + my]
         }
         None => {
-            let mut e = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+            let mut e = [
+                f64::INFINITY,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                f64::NEG_INFINITY,
+            ];
             for p in &cloud.points {
                 e = [e[0].min(p.x), e[1].min(p.y), e[2].max(p.x), e[3].max(p.y)];
             }
-            if e[0].is_finite() { e } else { [0.0, 0.0, 1.0, 1.0] }
+            if e[0].is_finite() {
+                e
+            } else {
+                [0.0, 0.0, 1.0, 1.0]
+            }
         }
     };
     let grid = Grid::new(&cloud.points, &cloud.signed_distance_m, extent, cell_m);
-    for kind in [MapKind::Elevation, MapKind::SignedError, MapKind::PointCount, MapKind::ErrorStd] {
-        write_map(&grid, kind, truth.aoi_m, &dir.join(format!("map_{}.png", kind.name()))).map_err(io)?;
+    for kind in [
+        MapKind::Elevation,
+        MapKind::SignedError,
+        MapKind::PointCount,
+        MapKind::ErrorStd,
+    ] {
+        write_map(
+            &grid,
+            kind,
+            truth.aoi_m,
+            &dir.join(format!("map_{}.png", kind.name())),
+        )
+        .map_err(io)?;
     }
     if let Some(p) = &report.point_to_mesh {
         write_histograms(
@@ -68,8 +91,14 @@ pub fn write_figures(
             .iter()
             .map(|f| f.map(|i| DVec3::from(truth.mesh.vertices[i as usize])))
             .filter(|t| {
-                let (a, b) = (t.iter().map(|v| v.x).fold(f64::INFINITY, f64::min), t.iter().map(|v| v.x).fold(f64::NEG_INFINITY, f64::max));
-                let (ya, yb) = (t.iter().map(|v| v.y).fold(f64::INFINITY, f64::min), t.iter().map(|v| v.y).fold(f64::NEG_INFINITY, f64::max));
+                let (a, b) = (
+                    t.iter().map(|v| v.x).fold(f64::INFINITY, f64::min),
+                    t.iter().map(|v| v.x).fold(f64::NEG_INFINITY, f64::max),
+                );
+                let (ya, yb) = (
+                    t.iter().map(|v| v.y).fold(f64::INFINITY, f64::min),
+                    t.iter().map(|v| v.y).fold(f64::NEG_INFINITY, f64::max),
+                );
                 b >= x0 && a <= x1 && ya <= c.y && yb >= c.y
             })
             .collect();
@@ -90,7 +119,13 @@ pub fn write_figures(
 
 /// Scores and prints the headline numbers; the full report goes to `--json`, the pictures to
 /// `--figures`.
-pub fn run(dataset: &Path, recon: &Path, json: Option<&Path>, figures: Option<&Path>, cell: Cell) -> ExitCode {
+pub fn run(
+    dataset: &Path,
+    recon: &Path,
+    json: Option<&Path>,
+    figures: Option<&Path>,
+    cell: Cell,
+) -> ExitCode {
     let result = (|| -> Result<ScoreReport, ScoreError> {
         let truth = Truth::load(dataset)?;
         let recon = Recon::load(recon)?;
@@ -132,13 +167,18 @@ pub fn summary(r: &evaluate::ScoreReport) -> String {
         r.images,
         r.gsd_m,
         opt(r.camera_center_rmse_m, "m"),
-        r.camera_center_rmse_gsd.map_or("-".into(), |x| format!("{x:.2}")),
+        r.camera_center_rmse_gsd
+            .map_or("-".into(), |x| format!("{x:.2}")),
         opt(r.camera_center_median_m, "m"),
         opt(r.rotation_error_median_deg, "deg"),
     );
     s += &format!(
         "AUC {}\n",
-        r.auc.iter().map(|(k, v)| format!("@{k} m {v:.3}")).collect::<Vec<_>>().join(", ")
+        r.auc
+            .iter()
+            .map(|(k, v)| format!("@{k} m {v:.3}"))
+            .collect::<Vec<_>>()
+            .join(", ")
     );
     if let Some(g) = &r.georegistered {
         s += &format!(

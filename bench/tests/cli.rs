@@ -4,7 +4,10 @@
 use std::process::Command;
 
 fn bench(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_bench")).args(args).output().unwrap()
+    Command::new(env!("CARGO_BIN_EXE_bench"))
+        .args(args)
+        .output()
+        .unwrap()
 }
 
 #[test]
@@ -27,7 +30,13 @@ fn list_json_lists_every_scene_with_version_and_hash() {
     assert_eq!(ids.len(), 7);
     for r in rows.as_array().unwrap() {
         assert!(r["version"].as_u64().unwrap() >= 1);
-        assert!(r["hash"].as_str().unwrap().chars().all(|c| c.is_ascii_hexdigit()));
+        assert!(
+            r["hash"]
+                .as_str()
+                .unwrap()
+                .chars()
+                .all(|c| c.is_ascii_hexdigit())
+        );
         assert_eq!(r["presets"], serde_json::json!(["ci", "full", "standard"]));
     }
     let table = bench(&["list"]);
@@ -45,24 +54,39 @@ fn render_rejects_bad_input_with_one_line() {
     let err = String::from_utf8(out.stderr).unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert_eq!(err.lines().count(), 1, "{err}");
-    assert!(err.contains("no-such-scene") && err.contains("uas-seed"), "{err}");
+    assert!(
+        err.contains("no-such-scene") && err.contains("uas-seed"),
+        "{err}"
+    );
 
     let out = bench(&["render", "uas-seed", "--preset", "huge", "--out", &d("x")]);
     let err = String::from_utf8(out.stderr).unwrap();
     assert_eq!(out.status.code(), Some(1));
-    assert!(err.contains("no preset `huge`") && err.contains("ci, full, standard"), "{err}");
+    assert!(
+        err.contains("no preset `huge`") && err.contains("ci, full, standard"),
+        "{err}"
+    );
 
     let out = bench(&["render", "uas-seed", "--out", &d("existing")]);
     let err = String::from_utf8(out.stderr).unwrap();
     assert_eq!(out.status.code(), Some(1));
-    assert!(err.contains("already exists") && err.contains("--force"), "{err}");
+    assert!(
+        err.contains("already exists") && err.contains("--force"),
+        "{err}"
+    );
 
     std::fs::write(dir.join("bad.toml"), "id = \"x\"\nversion = 0\n").unwrap();
     let out = bench(&["render", &d("bad.toml"), "--out", &d("y")]);
     let err = String::from_utf8(out.stderr).unwrap();
     assert_eq!(out.status.code(), Some(2));
-    assert!(err.contains("bad.toml") && err.contains("missing field"), "{err}");
-    assert!(!dir.join("x").exists() && !dir.join("y").exists(), "nothing written");
+    assert!(
+        err.contains("bad.toml") && err.contains("missing field"),
+        "{err}"
+    );
+    assert!(
+        !dir.join("x").exists() && !dir.join("y").exists(),
+        "nothing written"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -72,5 +96,8 @@ fn score_rejects_missing_folders_with_one_line() {
     let err = String::from_utf8(out.stderr).unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert_eq!(err.lines().count(), 1, "{err}");
-    assert!(err.contains("/nonexistent/dataset/manifest.json") && err.contains("bench render"), "{err}");
+    assert!(
+        err.contains("/nonexistent/dataset/manifest.json") && err.contains("bench render"),
+        "{err}"
+    );
 }

@@ -20,7 +20,9 @@ fn uas_mesh() -> geometry::PlyData {
 fn points_near(mesh: &geometry::PlyData, n: usize) -> Vec<DVec3> {
     let mut s = 1u64;
     let mut r = move || {
-        s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         (s >> 11) as f64 / (1u64 << 53) as f64
     };
     (0..n)
@@ -28,7 +30,11 @@ fn points_near(mesh: &geometry::PlyData, n: usize) -> Vec<DVec3> {
             let f = mesh.faces[(r() * mesh.faces.len() as f64) as usize % mesh.faces.len()];
             let [a, b, c] = f.map(|i| DVec3::from(mesh.vertices[i as usize]));
             let (u, v) = (r(), r());
-            let (u, v) = if u + v > 1.0 { (1.0 - u, 1.0 - v) } else { (u, v) };
+            let (u, v) = if u + v > 1.0 {
+                (1.0 - u, 1.0 - v)
+            } else {
+                (u, v)
+            };
             a + (b - a) * u + (c - a) * v + DVec3::new(r() - 0.5, r() - 0.5, r() - 0.5)
         })
         .collect()
@@ -39,15 +45,27 @@ fn distance(c: &mut Criterion) {
     let md = MeshDistance::new(&mesh.vertices, &mesh.faces);
     let pts = points_near(&mesh, 1_000_000);
     if let Ok(path) = std::env::var("UAS_CLOUD") {
-        let text: String = pts.iter().map(|p| format!("{:.6} {:.6} {:.6}\n", p.x, p.y, p.z)).collect();
+        let text: String = pts
+            .iter()
+            .map(|p| format!("{:.6} {:.6} {:.6}\n", p.x, p.y, p.z))
+            .collect();
         std::fs::write(&path, text).unwrap();
-        mesh.write(std::path::Path::new(&format!("{path}.mesh.ply")), geometry::PlyFormat::BinaryLittleEndian).unwrap();
+        mesh.write(
+            std::path::Path::new(&format!("{path}.mesh.ply")),
+            geometry::PlyFormat::BinaryLittleEndian,
+        )
+        .unwrap();
     }
     let mut g = c.benchmark_group("signed_distance");
     g.sample_size(10);
     g.throughput(Throughput::Elements(pts.len() as u64));
-    g.bench_function("uas_seed_1M_points_all_threads", |b| b.iter(|| md.signed_distances(&pts)));
-    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    g.bench_function("uas_seed_1M_points_all_threads", |b| {
+        b.iter(|| md.signed_distances(&pts))
+    });
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
     g.bench_function("uas_seed_1M_points_1_thread", |b| {
         b.iter(|| one.install(|| md.signed_distances(&pts)))
     });

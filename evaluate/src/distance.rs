@@ -63,7 +63,10 @@ pub fn closest_point_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> (DVe
     }
     let va = d3 * d6 - d5 * d4;
     if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
-        return (b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6))), Feature::Edge(1));
+        return (
+            b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6))),
+            Feature::Edge(1),
+        );
     }
     let denom = 1.0 / (va + vb + vc);
     (a + ab * (vb * denom) + ac * (vc * denom), Feature::Face)
@@ -124,7 +127,10 @@ impl MeshDistance {
                 *weld.entry(key).or_insert(n)
             })
             .collect();
-        let faces_w: Vec<[u32; 3]> = faces.iter().map(|f| f.map(|i| welded[i as usize])).collect();
+        let faces_w: Vec<[u32; 3]> = faces
+            .iter()
+            .map(|f| f.map(|i| welded[i as usize]))
+            .collect();
         let pos = |i: u32| DVec3::from(vertices[i as usize]);
         let tris: Vec<[DVec3; 3]> = faces.iter().map(|f| f.map(pos)).collect();
         let normals: Vec<DVec3> = tris
@@ -391,7 +397,9 @@ mod tests {
         let md = MeshDistance::new(&v, &f);
         let mut state = 12345u64;
         let mut rnd = || {
-            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (state >> 11) as f64 / (1u64 << 53) as f64
         };
         for _ in 0..20000 {
@@ -420,7 +428,11 @@ mod tests {
         let pts: Vec<DVec3> = (0..5000)
             .map(|k| {
                 let t = k as f64 * 0.618034;
-                DVec3::new((t * 7.1).sin() * 2.0, (t * 3.3).cos() * 2.0, (t * 1.7).sin() * 2.0)
+                DVec3::new(
+                    (t * 7.1).sin() * 2.0,
+                    (t * 3.3).cos() * 2.0,
+                    (t * 1.7).sin() * 2.0,
+                )
             })
             .collect();
         let batch = md.signed_distances(&pts);
@@ -437,7 +449,9 @@ mod tests {
     fn bvh_nearest_equals_brute_force_on_a_random_soup() {
         let mut state = 99u64;
         let mut rnd = || {
-            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (state >> 11) as f64 / (1u64 << 53) as f64
         };
         let mut v = Vec::new();

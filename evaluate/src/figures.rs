@@ -114,8 +114,16 @@ fn viridis(t: f64) -> [u8; 3] {
 /// Blue - white - red for signed values (`t` in [0, 1], 0.5 is zero).
 fn diverging(t: f64) -> [u8; 3] {
     let t = t.clamp(0.0, 1.0);
-    let (blue, white, red) = ([33.0, 102.0, 172.0], [247.0, 247.0, 247.0], [178.0, 24.0, 43.0]);
-    let (a, b, f) = if t < 0.5 { (blue, white, t * 2.0) } else { (white, red, t * 2.0 - 1.0) };
+    let (blue, white, red) = (
+        [33.0, 102.0, 172.0],
+        [247.0, 247.0, 247.0],
+        [178.0, 24.0, 43.0],
+    );
+    let (a, b, f) = if t < 0.5 {
+        (blue, white, t * 2.0)
+    } else {
+        (white, red, t * 2.0 - 1.0)
+    };
     [0, 1, 2].map(|k| (a[k] + (b[k] - a[k]) * f).round() as u8)
 }
 
@@ -172,14 +180,24 @@ fn label(v: f64) -> String {
 
 /// Renders one map to PNG: cells north up, empty cells light grey, the AOI outlined in black,
 /// a colour bar on the right labelled with its range (m, or points for counts).
-pub fn write_map(grid: &Grid, kind: MapKind, aoi: Option<[f64; 4]>, path: &Path) -> std::io::Result<()> {
+pub fn write_map(
+    grid: &Grid,
+    kind: MapKind,
+    aoi: Option<[f64; 4]>,
+    path: &Path,
+) -> std::io::Result<()> {
     let values: Vec<Option<f64>> = (0..grid.ny)
         .flat_map(|j| (0..grid.nx).map(move |i| (i, j)))
         .map(|(i, j)| grid.value(kind, i, j))
         .collect();
     let mut finite: Vec<f64> = values.iter().flatten().copied().collect();
     finite.sort_by(f64::total_cmp);
-    let q = |f: f64| finite.get(((finite.len().max(1) - 1) as f64 * f).round() as usize).copied().unwrap_or(0.0);
+    let q = |f: f64| {
+        finite
+            .get(((finite.len().max(1) - 1) as f64 * f).round() as usize)
+            .copied()
+            .unwrap_or(0.0)
+    };
     // Robust ranges: 2nd-98th percentile, symmetric about zero for signed error.
     let (lo, hi) = match kind {
         MapKind::SignedError => {
@@ -195,7 +213,13 @@ pub fn write_map(grid: &Grid, kind: MapKind, aoi: Option<[f64; 4]>, path: &Path)
     let width = bar_x + 20 + 8 + 60;
     let height = map_h.max(120) + 20;
     let mut img = image::RgbImage::from_pixel(width, height, image::Rgb([255, 255, 255]));
-    let colour = |t: f64| if kind == MapKind::SignedError { diverging(t) } else { viridis(t) };
+    let colour = |t: f64| {
+        if kind == MapKind::SignedError {
+            diverging(t)
+        } else {
+            viridis(t)
+        }
+    };
     for j in 0..grid.ny {
         for i in 0..grid.nx {
             let c = match values[j * grid.nx + i] {
@@ -242,14 +266,23 @@ pub fn write_map(grid: &Grid, kind: MapKind, aoi: Option<[f64; 4]>, path: &Path)
         }
     }
     draw_text(&mut img, bar_x + 24, 18, &label(hi), 2);
-    draw_text(&mut img, bar_x + 24, 20 + bar_h / 2 - 5, &label((lo + hi) / 2.0), 2);
+    draw_text(
+        &mut img,
+        bar_x + 24,
+        20 + bar_h / 2 - 5,
+        &label((lo + hi) / 2.0),
+        2,
+    );
     draw_text(&mut img, bar_x + 24, 20 + bar_h - 10, &label(lo), 2);
     if kind != MapKind::PointCount {
         draw_text(&mut img, bar_x + 24, 4, "m", 2);
     }
     let mut bytes = Vec::new();
-    img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)
-        .map_err(std::io::Error::other)?;
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .map_err(std::io::Error::other)?;
     geometry::colmap::write_atomic(path, &bytes)
 }
 
@@ -268,12 +301,19 @@ const SERIES_COLOURS: [RGBColor; 6] = [
 
 /// Signed-error histograms as fractions of each cloud's points, one line per reconstruction
 /// (a single one is drawn as bars), error in millimetres.
-pub fn write_histograms(series: &[(String, Histogram)], title: &str, path: &Path) -> std::io::Result<()> {
+pub fn write_histograms(
+    series: &[(String, Histogram)],
+    title: &str,
+    path: &Path,
+) -> std::io::Result<()> {
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (800, 480)).into_drawing_area();
         root.fill(&WHITE).map_err(svg_err)?;
-        let edges = &series.first().map(|s| s.1.edges_m.clone()).unwrap_or_else(|| vec![-1.0, 1.0]);
+        let edges = &series
+            .first()
+            .map(|s| s.1.edges_m.clone())
+            .unwrap_or_else(|| vec![-1.0, 1.0]);
         let (x0, x1) = (edges[0] * 1e3, edges[edges.len() - 1] * 1e3);
         let frac = |h: &Histogram| -> Vec<f64> {
             let total = (h.counts.iter().sum::<u64>() + h.below + h.above).max(1) as f64;
@@ -311,7 +351,9 @@ pub fn write_histograms(series: &[(String, Histogram)], title: &str, path: &Path
                     }))
                     .map_err(svg_err)?
                     .label(name.as_str())
-                    .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], colour.filled()));
+                    .legend(move |(x, y)| {
+                        Rectangle::new([(x, y - 5), (x + 12, y + 5)], colour.filled())
+                    });
             } else {
                 chart
                     .draw_series(LineSeries::new(
@@ -322,7 +364,9 @@ pub fn write_histograms(series: &[(String, Histogram)], title: &str, path: &Path
                     ))
                     .map_err(svg_err)?
                     .label(name.as_str())
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], colour.stroke_width(2)));
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 16, y)], colour.stroke_width(2))
+                    });
             }
         }
         chart
@@ -359,8 +403,14 @@ pub fn write_profile(
         })
         .collect();
     let zs = near.iter().chain(&line).map(|p| p.1);
-    let (zlo, zhi) = zs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), z| (a.min(z), b.max(z)));
-    let (zlo, zhi) = if zlo.is_finite() { (zlo - 0.5, zhi + 0.5) } else { (0.0, 1.0) };
+    let (zlo, zhi) = zs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), z| {
+        (a.min(z), b.max(z))
+    });
+    let (zlo, zhi) = if zlo.is_finite() {
+        (zlo - 0.5, zhi + 0.5)
+    } else {
+        (0.0, 1.0)
+    };
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (800, 400)).into_drawing_area();
@@ -425,7 +475,11 @@ mod tests {
 
     #[test]
     fn grid_statistics() {
-        let pts = [DVec3::new(0.1, 0.1, 1.0), DVec3::new(0.2, 0.3, 3.0), DVec3::new(1.2, 0.1, 5.0)];
+        let pts = [
+            DVec3::new(0.1, 0.1, 1.0),
+            DVec3::new(0.2, 0.3, 3.0),
+            DVec3::new(1.2, 0.1, 5.0),
+        ];
         let d = [0.1, 0.3, -1.0];
         let g = Grid::new(&pts, &d, [0.0, 0.0, 2.0, 1.0], 1.0);
         assert_eq!((g.nx, g.ny), (2, 1));
@@ -433,14 +487,26 @@ mod tests {
         assert_eq!(g.value(MapKind::Elevation, 0, 0), Some(2.0));
         assert!((g.value(MapKind::SignedError, 0, 0).unwrap() - 0.2).abs() < 1e-12);
         assert!((g.value(MapKind::ErrorStd, 0, 0).unwrap() - 0.1).abs() < 1e-12);
-        assert_eq!(g.value(MapKind::ErrorStd, 1, 0), None, "one point has no spread");
+        assert_eq!(
+            g.value(MapKind::ErrorStd, 1, 0),
+            None,
+            "one point has no spread"
+        );
     }
 
     #[test]
     fn mesh_height_finds_the_top() {
         let tris = [
-            [DVec3::new(0.0, 0.0, 0.0), DVec3::new(2.0, 0.0, 0.0), DVec3::new(0.0, 2.0, 0.0)],
-            [DVec3::new(0.0, 0.0, 1.0), DVec3::new(2.0, 0.0, 1.0), DVec3::new(0.0, 2.0, 3.0)],
+            [
+                DVec3::new(0.0, 0.0, 0.0),
+                DVec3::new(2.0, 0.0, 0.0),
+                DVec3::new(0.0, 2.0, 0.0),
+            ],
+            [
+                DVec3::new(0.0, 0.0, 1.0),
+                DVec3::new(2.0, 0.0, 1.0),
+                DVec3::new(0.0, 2.0, 3.0),
+            ],
         ];
         assert!((mesh_height(&tris, 0.5, 0.5).unwrap() - 1.5).abs() < 1e-12);
         assert_eq!(mesh_height(&tris, 3.0, 3.0), None);

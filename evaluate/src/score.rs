@@ -67,13 +67,14 @@ impl Recon {
         }
         let model = Reconstruction::read(dir).map_err(|e| ScoreError(e.to_string()))?;
         let dense_path = dir.join("dense.ply");
-        let dense = if dense_path.exists() {
-            Some(PlyData::read(&dense_path).map_err(|e| {
-                ScoreError(format!("cannot read {}: {e}", dense_path.display()))
-            })?)
-        } else {
-            None
-        };
+        let dense =
+            if dense_path.exists() {
+                Some(PlyData::read(&dense_path).map_err(|e| {
+                    ScoreError(format!("cannot read {}: {e}", dense_path.display()))
+                })?)
+            } else {
+                None
+            };
         let run_path = dir.join("run.json");
         let run: Option<serde_json::Value> = if run_path.exists() {
             let text = std::fs::read_to_string(&run_path)
@@ -251,7 +252,11 @@ pub struct ScoredCloud {
 fn median(v: &mut [f64]) -> f64 {
     v.sort_by(f64::total_cmp);
     let n = v.len();
-    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
 }
 
 pub fn distance_stats(d: &[f64]) -> Option<DistanceStats> {
@@ -318,10 +323,7 @@ pub fn auc(errors: &[f64], threshold: f64) -> f64 {
 }
 
 /// Pose errors of estimated poses (already in the truth's frame) against the truth, by name.
-fn pose_errors(
-    truth: &Truth,
-    est: &BTreeMap<String, Rigid3>,
-) -> PoseErrors {
+fn pose_errors(truth: &Truth, est: &BTreeMap<String, Rigid3>) -> PoseErrors {
     let mut per_image = Vec::new();
     let mut all = Vec::new();
     for im in truth.model.images.values() {
@@ -341,7 +343,8 @@ fn pose_errors(
     }
     let mut c: Vec<f64> = per_image.iter().map(|i| i.center_error_m).collect();
     let mut r: Vec<f64> = per_image.iter().map(|i| i.rotation_error_deg).collect();
-    let rmse = (!c.is_empty()).then(|| (c.iter().map(|x| x * x).sum::<f64>() / c.len() as f64).sqrt());
+    let rmse =
+        (!c.is_empty()).then(|| (c.iter().map(|x| x * x).sum::<f64>() / c.len() as f64).sqrt());
     let med = (!c.is_empty()).then(|| median(&mut c));
     PoseErrors {
         camera_center_rmse_m: rmse,
@@ -379,8 +382,12 @@ fn intrinsics_error(truth: &Camera, est: &Camera) -> IntrinsicsError {
             let (Some(dt), Some(de)) = (displacement(truth, x), displacement(est, x / s)) else {
                 continue;
             };
-            let Ok(u) = truth.cam_from_img(x) else { continue };
-            let Some(xe) = est.img_from_cam(u.extend(1.0)) else { continue };
+            let Ok(u) = truth.cam_from_img(x) else {
+                continue;
+            };
+            let Some(xe) = est.img_from_cam(u.extend(1.0)) else {
+                continue;
+            };
             d2 += (de * s - dt).length_squared();
             i2 += (xe * s - x).length_squared();
             n += 1;
@@ -404,11 +411,16 @@ pub fn completeness_samples(truth: &Truth, spacing_m: f64) -> Vec<DVec3> {
             *seen.entry(*f).or_default() += 1;
         }
     }
-    let faces: Vec<u32> = seen.into_iter().filter(|(_, n)| *n >= 2).map(|(f, _)| f).collect();
+    let faces: Vec<u32> = seen
+        .into_iter()
+        .filter(|(_, n)| *n >= 2)
+        .map(|(f, _)| f)
+        .collect();
     faces
         .par_iter()
         .flat_map_iter(|&f| {
-            let [a, b, c] = truth.mesh.faces[f as usize].map(|i| DVec3::from(truth.mesh.vertices[i as usize]));
+            let [a, b, c] =
+                truth.mesh.faces[f as usize].map(|i| DVec3::from(truth.mesh.vertices[i as usize]));
             let area = 0.5 * (b - a).cross(c - a).length();
             let k = ((area.sqrt() / spacing_m).ceil() as usize).max(1);
             let mut out = Vec::with_capacity(k * k);
@@ -531,7 +543,11 @@ pub fn triangulate_rays(rays: &[(DVec3, DVec3)]) -> Option<DVec3> {
 }
 
 fn rmse_of(points: &[CheckPoint], role: GcpRole) -> Option<CheckPoints> {
-    let e: Vec<[f64; 3]> = points.iter().filter(|p| p.role == role).map(|p| p.error_m).collect();
+    let e: Vec<[f64; 3]> = points
+        .iter()
+        .filter(|p| p.role == role)
+        .map(|p| p.error_m)
+        .collect();
     if e.is_empty() {
         return None;
     }
@@ -554,15 +570,22 @@ pub fn score(
     distance: &MeshDistance,
     opts: &ScoreOptions,
 ) -> Result<(ScoreReport, ScoredCloud), ScoreError> {
-    let true_by_name: BTreeMap<&str, &geometry::Image> =
-        truth.model.images.values().map(|i| (i.name.as_str(), i)).collect();
+    let true_by_name: BTreeMap<&str, &geometry::Image> = truth
+        .model
+        .images
+        .values()
+        .map(|i| (i.name.as_str(), i))
+        .collect();
     let registered: Vec<&geometry::Image> = recon
         .model
         .images
         .values()
         .filter(|i| true_by_name.contains_key(i.name.as_str()))
         .collect();
-    let src: Vec<DVec3> = registered.iter().map(|i| i.cam_from_world.camera_center()).collect();
+    let src: Vec<DVec3> = registered
+        .iter()
+        .map(|i| i.cam_from_world.camera_center())
+        .collect();
     let dst: Vec<DVec3> = registered
         .iter()
         .map(|i| true_by_name[i.name.as_str()].cam_from_world.camera_center())
@@ -583,7 +606,11 @@ pub fn score(
     let georegistered = recon.georegistered.then(|| pose_errors(truth, &as_is));
 
     // The scoring frame for points and check points.
-    let to_frame = if recon.georegistered { Some(Sim3::IDENTITY) } else { sim };
+    let to_frame = if recon.georegistered {
+        Some(Sim3::IDENTITY)
+    } else {
+        sim
+    };
     let intrinsics = recon
         .model
         .cameras
@@ -597,21 +624,34 @@ pub fn score(
 
     let samples = completeness_samples(truth, opts.completeness_spacing_gsd * truth.gsd_m);
     let sparse: Vec<DVec3> = match &to_frame {
-        Some(s) => recon.model.points3d.values().map(|p| s.transform_point(p.xyz)).collect(),
+        Some(s) => recon
+            .model
+            .points3d
+            .values()
+            .map(|p| s.transform_point(p.xyz))
+            .collect(),
         None => Vec::new(),
     };
     let (sparse_score, sparse_d) = cloud_score(truth, &sparse, distance, &samples, opts);
     let dense = match (&recon.dense, &to_frame) {
         (Some(ply), Some(s)) => {
-            let pts: Vec<DVec3> = ply.vertices.iter().map(|v| s.transform_point(DVec3::from(*v))).collect();
+            let pts: Vec<DVec3> = ply
+                .vertices
+                .iter()
+                .map(|v| s.transform_point(DVec3::from(*v)))
+                .collect();
             Some(cloud_score(truth, &pts, distance, &samples, opts).0)
         }
         _ => None,
     };
 
     // GCPs: triangulated from their observations with the estimated cameras in the frame.
-    let est_by_name: BTreeMap<&str, &geometry::Image> =
-        recon.model.images.values().map(|i| (i.name.as_str(), i)).collect();
+    let est_by_name: BTreeMap<&str, &geometry::Image> = recon
+        .model
+        .images
+        .values()
+        .map(|i| (i.name.as_str(), i))
+        .collect();
     let mut gcp_points = Vec::new();
     if let Some(frame) = &to_frame {
         for g in &truth.gcps {
@@ -665,7 +705,12 @@ pub fn score(
         }),
         georegistered,
         intrinsics,
-        surface_frame: if recon.georegistered { "world" } else { "sim3-aligned" }.into(),
+        surface_frame: if recon.georegistered {
+            "world"
+        } else {
+            "sim3-aligned"
+        }
+        .into(),
         points: sparse.len(),
         point_to_mesh: sparse_score.point_to_mesh,
         surface: sparse_score.surface,
@@ -695,8 +740,12 @@ fn track_diagnostics(
     if recon.model.points3d.is_empty() {
         return Ok(None);
     }
-    let true_by_name: BTreeMap<&str, &geometry::Image> =
-        truth.model.images.values().map(|i| (i.name.as_str(), i)).collect();
+    let true_by_name: BTreeMap<&str, &geometry::Image> = truth
+        .model
+        .images
+        .values()
+        .map(|i| (i.name.as_str(), i))
+        .collect();
     // Depth maps of the images that observe something.
     let mut depth: BTreeMap<ImageId, (usize, usize, Vec<f32>)> = BTreeMap::new();
     for im in recon.model.images.values() {
@@ -715,18 +764,25 @@ fn track_diagnostics(
             let mut surface = Vec::new();
             let mut reproj = Vec::new();
             for t in &p.track {
-                let Some(im) = recon.model.images.get(&t.image_id) else { continue };
-                let Some(obs) = im.points2d.get(t.point2d_idx as usize) else { continue };
+                let Some(im) = recon.model.images.get(&t.image_id) else {
+                    continue;
+                };
+                let Some(obs) = im.points2d.get(t.point2d_idx as usize) else {
+                    continue;
+                };
                 if let Some(cam) = recon.model.cameras.get(&im.camera_id)
                     && let Some(xy) = cam.img_from_cam(im.cam_from_world.transform_point(p.xyz))
                 {
                     reproj.push((xy - obs.xy).length());
                 }
-                let (Some(ti), Some((w, h, d))) = (true_by_name.get(im.name.as_str()), depth.get(&im.id)) else {
+                let (Some(ti), Some((w, h, d))) =
+                    (true_by_name.get(im.name.as_str()), depth.get(&im.id))
+                else {
                     continue;
                 };
                 let tc = &truth.model.cameras[&ti.camera_id];
-                let xy = obs.xy * (tc.width as f64 / recon.model.cameras[&im.camera_id].width as f64);
+                let xy =
+                    obs.xy * (tc.width as f64 / recon.model.cameras[&im.camera_id].width as f64);
                 let (px, py) = (xy.x.floor(), xy.y.floor());
                 if px < 0.0 || py < 0.0 || px >= *w as f64 || py >= *h as f64 {
                     continue;
@@ -736,7 +792,11 @@ fn track_diagnostics(
                 if !z.is_finite() {
                     continue;
                 }
-                surface.push(ti.cam_from_world.inverse().transform_point(u.extend(1.0) * z));
+                surface.push(
+                    ti.cam_from_world
+                        .inverse()
+                        .transform_point(u.extend(1.0) * z),
+                );
             }
             let consistent = (surface.len() >= 2).then(|| {
                 let c = surface.iter().copied().sum::<DVec3>() / surface.len() as f64;
@@ -750,7 +810,12 @@ fn track_diagnostics(
     let n = reproj.len().max(1) as f64;
     let mean = reproj.iter().sum::<f64>() / n;
     reproj.sort_by(f64::total_cmp);
-    let pick = |q: f64| reproj.get(((reproj.len() as f64 - 1.0) * q).round() as usize).copied().unwrap_or(0.0);
+    let pick = |q: f64| {
+        reproj
+            .get(((reproj.len() as f64 - 1.0) * q).round() as usize)
+            .copied()
+            .unwrap_or(0.0)
+    };
     Ok(Some(Tracks {
         tracks: judged.len(),
         consistent_fraction: if judged.is_empty() {
@@ -774,7 +839,12 @@ mod tests {
     /// A 10 m x 10 m square (two faces) seen by two images, GSD 0.1 m.
     fn square_truth() -> Truth {
         let mesh = PlyData {
-            vertices: vec![[0.0, 0.0, 0.0], [10.0, 0.0, 0.0], [10.0, 10.0, 0.0], [0.0, 10.0, 0.0]],
+            vertices: vec![
+                [0.0, 0.0, 0.0],
+                [10.0, 0.0, 0.0],
+                [10.0, 10.0, 0.0],
+                [0.0, 10.0, 0.0],
+            ],
             normals: None,
             colors: None,
             faces: vec![[0, 1, 2], [0, 2, 3]],
@@ -788,7 +858,9 @@ mod tests {
             mesh,
             gcps: vec![],
             observations: vec![],
-            visibility: [("a".to_string(), seen.clone()), ("b".to_string(), seen)].into_iter().collect(),
+            visibility: [("a".to_string(), seen.clone()), ("b".to_string(), seen)]
+                .into_iter()
+                .collect(),
             objects: vec![],
         }
     }
@@ -807,7 +879,10 @@ mod tests {
         let d = nearest_cloud_distance(&cloud, &samples);
         // Brute force on every sample.
         for (s, x) in samples.iter().zip(&d).step_by(37) {
-            let b = cloud.iter().map(|c| (*c - *s).length()).fold(f64::INFINITY, f64::min);
+            let b = cloud
+                .iter()
+                .map(|c| (*c - *s).length())
+                .fold(f64::INFINITY, f64::min);
             assert!((b - x).abs() < 1e-12);
         }
         let within = d.iter().filter(|x| **x <= 0.1).count() as f64 / n as f64;
@@ -825,7 +900,10 @@ mod tests {
         // One image at half the threshold: recall 1 over the second half.
         assert!((auc(&[0.05], 0.1) - 0.5).abs() < 1e-12);
         let h = histogram(&[-3.0, -0.5, 0.2, 0.7, 5.0], 1.0, 2.0);
-        assert_eq!((h.below, h.above, h.counts.clone()), (1, 1, vec![0, 1, 2, 0]));
+        assert_eq!(
+            (h.below, h.above, h.counts.clone()),
+            (1, 1, vec![0, 1, 2, 0])
+        );
         let s = distance_stats(&[1.0, -1.0, 3.0]).unwrap();
         assert!((s.mean_m - 1.0).abs() < 1e-12 && (s.median_abs_m - 1.0).abs() < 1e-12);
     }

@@ -73,9 +73,9 @@ impl Truth {
         let manifest_path = dir.join("manifest.json");
         let manifest: serde_json::Value = serde_json::from_str(&read(&manifest_path)?)
             .map_err(|e| ScoreError(format!("{}: {e}", manifest_path.display())))?;
-        let gsd_m = manifest["gsd_m"].as_f64().ok_or_else(|| {
-            ScoreError(format!("{}: no number `gsd_m`", manifest_path.display()))
-        })?;
+        let gsd_m = manifest["gsd_m"]
+            .as_f64()
+            .ok_or_else(|| ScoreError(format!("{}: no number `gsd_m`", manifest_path.display())))?;
         let aoi_m = manifest["aoi_m"].as_array().and_then(|a| {
             let v: Vec<f64> = a.iter().filter_map(|x| x.as_f64()).collect();
             (v.len() == 4).then(|| [v[0], v[1], v[2], v[3]])
@@ -85,7 +85,10 @@ impl Truth {
         let mesh = PlyData::read(&mesh_path)
             .map_err(|e| ScoreError(format!("cannot read {}: {e}", mesh_path.display())))?;
         if mesh.faces.is_empty() {
-            return Err(ScoreError(format!("{}: the mesh has no faces", mesh_path.display())));
+            return Err(ScoreError(format!(
+                "{}: the mesh has no faces",
+                mesh_path.display()
+            )));
         }
         let mut gcps = Vec::new();
         let mut observations = Vec::new();
@@ -166,7 +169,8 @@ impl Truth {
         let path = self.dir.join(format!("gt/depth/{stem}.npy"));
         let b = std::fs::read(&path)
             .map_err(|e| ScoreError(format!("cannot read {}: {e}", path.display())))?;
-        read_npy_f32(&b).ok_or_else(|| ScoreError(format!("{}: not a float32 .npy", path.display())))
+        read_npy_f32(&b)
+            .ok_or_else(|| ScoreError(format!("{}: not a float32 .npy", path.display())))
     }
 
     /// Bounding box (min, max) of a named object's faces.

@@ -732,9 +732,14 @@ mod tests {
             for a in 0..3 {
                 let mut dp = DVec3::ZERO;
                 dp[a] = h;
-                let num = (cam.img_from_cam(p + dp).unwrap() - cam.img_from_cam(p - dp).unwrap()) / (2.0 * h);
+                let num = (cam.img_from_cam(p + dp).unwrap() - cam.img_from_cam(p - dp).unwrap())
+                    / (2.0 * h);
                 let ana = DVec2::new(j.d_xy_d_point[0][a], j.d_xy_d_point[1][a]);
-                assert!((num - ana).length() < 1e-5 * (1.0 + ana.length()), "{:?} point {a}: {num} {ana}", cam.model);
+                assert!(
+                    (num - ana).length() < 1e-5 * (1.0 + ana.length()),
+                    "{:?} point {a}: {num} {ana}",
+                    cam.model
+                );
             }
             assert_eq!(j.d_xy_d_params.len(), cam.params.len());
             for k in 0..cam.params.len() {
@@ -743,7 +748,11 @@ mod tests {
                 b.params[k] -= h;
                 let num = (a.img_from_cam(p).unwrap() - b.img_from_cam(p).unwrap()) / (2.0 * h);
                 let ana = j.d_xy_d_params[k];
-                assert!((num - ana).length() < 1e-5 * (1.0 + ana.length()), "{:?} param {k}: {num} {ana}", cam.model);
+                assert!(
+                    (num - ana).length() < 1e-5 * (1.0 + ana.length()),
+                    "{:?} param {k}: {num} {ana}",
+                    cam.model
+                );
             }
         }
     }

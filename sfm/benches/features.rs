@@ -22,7 +22,10 @@ fn two_images() -> (GrayImage, GrayImage) {
             intensity: 1.0,
             color: [1.0; 3],
         });
-        let opts = renderer::RenderOptions { samples_per_pixel: 4, ..Default::default() };
+        let opts = renderer::RenderOptions {
+            samples_per_pixel: 4,
+            ..Default::default()
+        };
         let r = renderer::render(&world.scene, &camera, &im.cam_from_world, &opts);
         out.push(GrayImage::from_rgb8(&r.to_srgb8(1.0)));
     }
@@ -49,7 +52,6 @@ fn features(c: &mut Criterion) {
 
 criterion_group!(benches, features);
 
-
 fn bundle(c: &mut Criterion) {
     let truth = sfm::bundle::synthetic_problem();
     let mut start = truth.clone();
@@ -65,12 +67,18 @@ fn bundle(c: &mut Criterion) {
     };
     let mut g = c.benchmark_group("bundle");
     g.throughput(Throughput::Elements(start.observations.len() as u64));
-    g.bench_function(format!("one_iteration_8_images_{}_observations", start.observations.len()), |b| {
-        b.iter(|| {
-            let mut p = start.clone();
-            sfm::bundle::bundle_adjust(&mut p, &o)
-        })
-    });
+    g.bench_function(
+        format!(
+            "one_iteration_8_images_{}_observations",
+            start.observations.len()
+        ),
+        |b| {
+            b.iter(|| {
+                let mut p = start.clone();
+                sfm::bundle::bundle_adjust(&mut p, &o)
+            })
+        },
+    );
     g.finish();
 }
 

@@ -8,5 +8,8 @@ fn main() {
         s.matching.max_distance = 64.0;
     }
     let r = sfm::pipeline::run(std::path::Path::new(&a[0]), std::path::Path::new(&a[1]), &s);
-    println!("{} {}/{} points {} {:.1} s {:?}", r.status, r.registered, r.images, r.points, r.seconds.total, r.error);
+    println!(
+        "{} {}/{} points {} {:.1} s {:?}",
+        r.status, r.registered, r.images, r.points, r.seconds.total, r.error
+    );
 }

@@ -11,11 +11,21 @@ fn main() {
     let o = SiftOptions::default();
     let t = std::time::Instant::now();
     let a = extract(&load(&args[0]), &o);
-    println!("{} features in {:.1} ms", a.len(), t.elapsed().as_secs_f64() * 1e3);
+    println!(
+        "{} features in {:.1} ms",
+        a.len(),
+        t.elapsed().as_secs_f64() * 1e3
+    );
     if let Some(other) = args.get(1) {
         let b = extract(&load(other), &o);
         let t = std::time::Instant::now();
         let m = sfm::matching::match_features(&a, &b, &Default::default());
-        println!("{} x {} features: {} matches in {:.1} ms", a.len(), b.len(), m.len(), t.elapsed().as_secs_f64() * 1e3);
+        println!(
+            "{} x {} features: {} matches in {:.1} ms",
+            a.len(),
+            b.len(),
+            m.len(),
+            t.elapsed().as_secs_f64() * 1e3
+        );
     }
 }

@@ -42,7 +42,11 @@ impl Loss {
             Loss::Trivial => (s, 1.0),
             Loss::Huber { delta } => {
                 let d2 = delta * delta;
-                if s <= d2 { (s, 1.0) } else { (2.0 * delta * s.sqrt() - d2, delta / s.sqrt()) }
+                if s <= d2 {
+                    (s, 1.0)
+                } else {
+                    (2.0 * delta * s.sqrt() - d2, delta / s.sqrt())
+                }
             }
             Loss::Cauchy { delta } => {
                 let d2 = delta * delta;
@@ -137,7 +141,9 @@ fn refined_params(c: &Camera, mode: IntrinsicsMode) -> Vec<usize> {
         .filter(|(_, n)| match mode {
             IntrinsicsMode::Fixed => false,
             IntrinsicsMode::Focal => n.starts_with('f'),
-            IntrinsicsMode::FocalRadial => n.starts_with('f') || **n == "k" || **n == "k1" || **n == "k2",
+            IntrinsicsMode::FocalRadial => {
+                n.starts_with('f') || **n == "k" || **n == "k1" || **n == "k2"
+            }
             IntrinsicsMode::All => !n.starts_with('c'),
         })
         .map(|(i, _)| i)
@@ -163,7 +169,8 @@ fn layout(p: &Problem, mode: IntrinsicsMode) -> Layout {
             })
         })
         .collect();
-    let camera_params: Vec<Vec<usize>> = p.cameras.iter().map(|c| refined_params(c, mode)).collect();
+    let camera_params: Vec<Vec<usize>> =
+        p.cameras.iter().map(|c| refined_params(c, mode)).collect();
     let camera_offset = camera_params
         .iter()
         .map(|k| {
@@ -192,7 +199,10 @@ fn cost(p: &Problem, o: &BundleOptions) -> (f64, f64, usize) {
                 let e2 = (xy - ob.xy).length_squared();
                 sq += e2;
                 n += 1;
-                c += 0.5 * o.loss.eval(e2 / (o.observation_sigma_px * o.observation_sigma_px)).0;
+                c += 0.5
+                    * o.loss
+                        .eval(e2 / (o.observation_sigma_px * o.observation_sigma_px))
+                        .0;
             }
             // A point behind a camera costs like a large outlier.
             None => c += 0.5 * o.loss.eval(1e6).0,
@@ -244,12 +254,18 @@ pub fn bundle_adjust(p: &mut Problem, o: &BundleOptions) -> BundleReport {
             let pose = &p.poses[ob.image];
             let x = p.points[ob.point];
             let pc = pose.transform_point(x);
-            let Some(pr) = cam.project_with_jacobians(pc) else { continue };
+            let Some(pr) = cam.project_with_jacobians(pc) else {
+                continue;
+            };
             let r = (pr.xy - ob.xy) * inv_sigma;
             let (_, wgt) = o.loss.eval(r.length_squared());
             let dp = nalgebra::Matrix2x3::new(
-                pr.d_xy_d_point[0].x, pr.d_xy_d_point[0].y, pr.d_xy_d_point[0].z,
-                pr.d_xy_d_point[1].x, pr.d_xy_d_point[1].y, pr.d_xy_d_point[1].z,
+                pr.d_xy_d_point[0].x,
+                pr.d_xy_d_point[0].y,
+                pr.d_xy_d_point[0].z,
+                pr.d_xy_d_point[1].x,
+                pr.d_xy_d_point[1].y,
+                pr.d_xy_d_point[1].z,
             ) * inv_sigma;
             let rv = nalgebra::Vector2::new(r.x, r.y);
             let jpt = dp * m3(pose.rotation_matrix());
@@ -276,7 +292,8 @@ pub fn bundle_adjust(p: &mut Problem, o: &BundleOptions) -> BundleReport {
                 blocks.push((off, j));
             }
             for (a, ja) in &blocks {
-                gc.rows_mut(*a, ja.ncols()).axpy(wgt, &(ja.transpose() * rv), 1.0);
+                gc.rows_mut(*a, ja.ncols())
+                    .axpy(wgt, &(ja.transpose() * rv), 1.0);
                 for (b, jb) in &blocks {
                     let mut v = hcc.view_mut((*a, *b), (ja.ncols(), jb.ncols()));
                     v += ja.transpose() * jb * wgt;
@@ -291,7 +308,9 @@ pub fn bundle_adjust(p: &mut Problem, o: &BundleOptions) -> BundleReport {
             gp[ob.point] += jpt.transpose() * rv * wgt;
         }
         for (i, (c0p, s)) in &p.position_priors {
-            let Some(off) = lay.pose_offset[*i] else { continue };
+            let Some(off) = lay.pose_offset[*i] else {
+                continue;
+            };
             let pose = &p.poses[*i];
             let rt = m3(pose.rotation_matrix()).transpose();
             let r = v3((pose.camera_center() - *c0p) / *s);
@@ -384,7 +403,8 @@ pub fn bundle_adjust(p: &mut Problem, o: &BundleOptions) -> BundleReport {
                 lambda = (lambda / 3.0).max(1e-12);
                 accepted = true;
                 // Relative progress stalled, or the residuals are at rounding level.
-                if decrease < o.function_tolerance || current < 1e-18 * p.observations.len() as f64 {
+                if decrease < o.function_tolerance || current < 1e-18 * p.observations.len() as f64
+                {
                     report.converged = true;
                 }
                 break;
@@ -416,13 +436,19 @@ pub fn synthetic_problem() -> Problem {
     .unwrap();
     let mut s = 1u64;
     let lcg = |s: &mut u64| {
-        *s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        *s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         (*s >> 11) as f64 / (1u64 << 53) as f64
     };
-    let mut p = Problem { cameras: vec![cam.clone()], ..Default::default() };
+    let mut p = Problem {
+        cameras: vec![cam.clone()],
+        ..Default::default()
+    };
     for k in 0..8 {
         let c = DVec3::new((k % 4) as f64 * 4.0, (k / 4) as f64 * 5.0, 20.0);
-        let rot = DQuat::from_rotation_x(std::f64::consts::PI) * DQuat::from_rotation_z(0.1 * k as f64);
+        let rot =
+            DQuat::from_rotation_x(std::f64::consts::PI) * DQuat::from_rotation_z(0.1 * k as f64);
         p.poses.push(Rigid3::cam_from_world_from_center(c, rot));
         p.pose_camera.push(0);
     }
@@ -436,7 +462,11 @@ pub fn synthetic_problem() -> Problem {
             if let Some(xy) = cam.img_from_cam(pose.transform_point(*x))
                 && cam.contains(xy)
             {
-                p.observations.push(Observation { image: i, point: j, xy });
+                p.observations.push(Observation {
+                    image: i,
+                    point: j,
+                    xy,
+                });
             }
         }
     }
@@ -444,13 +474,14 @@ pub fn synthetic_problem() -> Problem {
     p
 }
 
-
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
 
     pub fn lcg(s: &mut u64) -> f64 {
-        *s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        *s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         (*s >> 11) as f64 / (1u64 << 53) as f64
     }
 
@@ -459,7 +490,8 @@ pub(crate) mod tests {
         for pose in p.poses.iter_mut() {
             let dw = DVec3::new(lcg(&mut s) - 0.5, lcg(&mut s) - 0.5, lcg(&mut s) - 0.5) * 0.01;
             pose.rotation = (DQuat::from_scaled_axis(dw) * pose.rotation).normalize();
-            pose.translation += DVec3::new(lcg(&mut s) - 0.5, lcg(&mut s) - 0.5, lcg(&mut s) - 0.5) * 0.3;
+            pose.translation +=
+                DVec3::new(lcg(&mut s) - 0.5, lcg(&mut s) - 0.5, lcg(&mut s) - 0.5) * 0.3;
         }
         for x in p.points.iter_mut() {
             *x += DVec3::new(lcg(&mut s) - 0.5, lcg(&mut s) - 0.5, lcg(&mut s) - 0.5) * 0.2;
@@ -479,7 +511,14 @@ pub(crate) mod tests {
         p.cameras[0].params[0] *= 1.01;
         p.cameras[0].params[1] *= 1.01;
         p.cameras[0].params[4] = 0.0;
-        let r = bundle_adjust(&mut p, &BundleOptions { intrinsics: IntrinsicsMode::FocalRadial, loss: Loss::Trivial, ..Default::default() });
+        let r = bundle_adjust(
+            &mut p,
+            &BundleOptions {
+                intrinsics: IntrinsicsMode::FocalRadial,
+                loss: Loss::Trivial,
+                ..Default::default()
+            },
+        );
         assert!(r.initial_rms_px > 5.0, "{r:?}");
         assert!(r.final_rms_px < 1e-6, "{r:?}");
         for (a, b) in p.poses.iter().zip(&truth.poses) {
@@ -487,7 +526,11 @@ pub(crate) mod tests {
         }
         // Focal length and flying height trade off over nearly flat ground: looser, but exact
         // to 1e-7 relative.
-        assert!((p.cameras[0].params[0] / 900.0 - 1.0).abs() < 1e-6, "{:?} {r:?}", p.cameras[0].params);
+        assert!(
+            (p.cameras[0].params[0] / 900.0 - 1.0).abs() < 1e-6,
+            "{:?} {r:?}",
+            p.cameras[0].params
+        );
         assert!((p.cameras[0].params[4] + 0.03).abs() < 1e-6);
         assert!(r.converged && r.iterations < 50, "{r:?}");
     }
@@ -521,11 +564,32 @@ pub(crate) mod tests {
             }
         }
         let mut plain = p.clone();
-        bundle_adjust(&mut p, &BundleOptions { loss: Loss::Cauchy { delta: 1.0 }, ..Default::default() });
-        bundle_adjust(&mut plain, &BundleOptions { loss: Loss::Trivial, ..Default::default() });
+        bundle_adjust(
+            &mut p,
+            &BundleOptions {
+                loss: Loss::Cauchy { delta: 1.0 },
+                ..Default::default()
+            },
+        );
+        bundle_adjust(
+            &mut plain,
+            &BundleOptions {
+                loss: Loss::Trivial,
+                ..Default::default()
+            },
+        );
         let err = |q: &Problem| {
-            q.poses.iter().zip(&truth.poses).map(|(a, b)| (a.camera_center() - b.camera_center()).length()).fold(0.0, f64::max)
+            q.poses
+                .iter()
+                .zip(&truth.poses)
+                .map(|(a, b)| (a.camera_center() - b.camera_center()).length())
+                .fold(0.0, f64::max)
         };
-        assert!(err(&p) < 0.2 * err(&plain), "robust {} vs plain {}", err(&p), err(&plain));
+        assert!(
+            err(&p) < 0.2 * err(&plain),
+            "robust {} vs plain {}",
+            err(&p),
+            err(&plain)
+        );
     }
 }

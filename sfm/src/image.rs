@@ -19,7 +19,9 @@ impl GrayImage {
     pub fn from_rgb8(img: &image::RgbImage) -> GrayImage {
         let data = img
             .pixels()
-            .map(|p| (0.299 * p.0[0] as f32 + 0.587 * p.0[1] as f32 + 0.114 * p.0[2] as f32) / 255.0)
+            .map(|p| {
+                (0.299 * p.0[0] as f32 + 0.587 * p.0[1] as f32 + 0.114 * p.0[2] as f32) / 255.0
+            })
             .collect();
         GrayImage {
             width: img.width() as usize,
@@ -42,6 +44,10 @@ impl GrayImage {
                 data.push(0.25 * s);
             }
         }
-        GrayImage { width: w, height: h, data }
+        GrayImage {
+            width: w,
+            height: h,
+            data,
+        }
     }
 }

@@ -42,7 +42,10 @@ impl Default for MapperOptions {
             registration_max_error_px: 4.0,
             triangulation: TriangulationOptions::default(),
             filter_max_error_px: 4.0,
-            bundle: BundleOptions { max_iterations: 20, ..Default::default() },
+            bundle: BundleOptions {
+                max_iterations: 20,
+                ..Default::default()
+            },
             min_model_images: 3,
             seed: 0,
         }
@@ -82,7 +85,8 @@ struct Graph<'a> {
 }
 
 fn graph<'a>(features: &'a [FeatureSet], pairs: &[(usize, usize, TwoViewGeometry)]) -> Graph<'a> {
-    let mut corr: Vec<Vec<Vec<(u32, u32)>>> = features.iter().map(|f| vec![Vec::new(); f.len()]).collect();
+    let mut corr: Vec<Vec<Vec<(u32, u32)>>> =
+        features.iter().map(|f| vec![Vec::new(); f.len()]).collect();
     for (i, j, g) in pairs {
         if g.config == Configuration::Degenerate {
             continue;
@@ -136,7 +140,9 @@ impl State<'_> {
                 let ok = self
                     .camera
                     .img_from_cam(pose.transform_point(self.points[pi].xyz))
-                    .is_some_and(|p| (p - xy(f, k)).length() <= o.triangulation.max_reprojection_px);
+                    .is_some_and(|p| {
+                        (p - xy(f, k)).length() <= o.triangulation.max_reprojection_px
+                    });
                 if ok && !self.points[pi].track.iter().any(|t| t.0 == image) {
                     self.points[pi].track.push((image, k));
                     self.point_of.insert((image, k), pi);
@@ -173,7 +179,8 @@ impl State<'_> {
 
     fn adjust(&mut self, o: &MapperOptions, gauge: (usize, usize, usize)) {
         let images: Vec<usize> = self.poses.keys().copied().collect();
-        let index: BTreeMap<usize, usize> = images.iter().enumerate().map(|(a, b)| (*b, a)).collect();
+        let index: BTreeMap<usize, usize> =
+            images.iter().enumerate().map(|(a, b)| (*b, a)).collect();
         let mut p = Problem {
             cameras: vec![self.camera.clone()],
             poses: images.iter().map(|i| self.poses[i]).collect(),
@@ -185,7 +192,11 @@ impl State<'_> {
         };
         for (pi, m) in self.points.iter().enumerate() {
             for &(i, k) in &m.track {
-                p.observations.push(Observation { image: index[&i], point: pi, xy: xy(&self.g.features[i], k) });
+                p.observations.push(Observation {
+                    image: index[&i],
+                    point: pi,
+                    xy: xy(&self.g.features[i], k),
+                });
             }
         }
         let r = bundle_adjust(&mut p, &o.bundle);
@@ -208,7 +219,9 @@ impl State<'_> {
             m.track.retain(|&(i, k)| {
                 self.camera
                     .img_from_cam(self.poses[&i].transform_point(m.xyz))
-                    .is_some_and(|p| (p - xy(&self.g.features[i], k)).length() <= o.filter_max_error_px)
+                    .is_some_and(|p| {
+                        (p - xy(&self.g.features[i], k)).length() <= o.filter_max_error_px
+                    })
             });
             if m.track.len() >= 2 {
                 let pi = kept.len();
@@ -231,7 +244,9 @@ impl State<'_> {
                 if let Some(&pi) = self.point_of.get(&(j as usize, b as usize))
                     && seen.insert((k, pi))
                 {
-                    let Ok(u) = self.camera.cam_from_img(xy(f, k)) else { continue };
+                    let Ok(u) = self.camera.cam_from_img(xy(f, k)) else {
+                        continue;
+                    };
                     samples.push((u.extend(1.0).normalize(), self.points[pi].xyz));
                     break;
                 }
@@ -297,8 +312,11 @@ pub fn reconstruct(
             reports: Vec::new(),
         };
         st.poses.insert(*a, Rigid3::IDENTITY);
-        st.poses.insert(*b, Rigid3::new(mat_to_quat(&r), DVec3::new(t.x, t.y, t.z)));
-        let axis = (0..3).max_by(|&p, &q| t[p].abs().total_cmp(&t[q].abs())).unwrap_or(0);
+        st.poses
+            .insert(*b, Rigid3::new(mat_to_quat(&r), DVec3::new(t.x, t.y, t.z)));
+        let axis = (0..3)
+            .max_by(|&p, &q| t[p].abs().total_cmp(&t[q].abs()))
+            .unwrap_or(0);
         let gauge = (*a, *b, axis);
         report.initial_pair.push((*a, *b));
         st.triangulate_image(*b, o);
@@ -312,7 +330,11 @@ pub fn reconstruct(
                     continue;
                 }
                 let n = (0..features[i].len())
-                    .filter(|&k| g.corr[i][k].iter().any(|&(j, bb)| st.point_of.contains_key(&(j as usize, bb as usize))))
+                    .filter(|&k| {
+                        g.corr[i][k]
+                            .iter()
+                            .any(|&(j, bb)| st.point_of.contains_key(&(j as usize, bb as usize)))
+                    })
                     .count();
                 if best.is_none_or(|(_, m)| n > m) {
                     best = Some((i, n));

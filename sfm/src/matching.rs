@@ -91,10 +91,18 @@ pub fn match_float(a: &FeatureSet, b: &FeatureSet, o: &MatchOptions) -> Vec<Matc
     // Squared distance of unit vectors; clamped at 0 against rounding.
     let d2 = |i: usize, j: usize| (2.0 - 2.0 * s[(i, j)]).max(0.0);
     let forward = best_two(na, nb, d2);
-    let backward = o
-        .cross_check
-        .then(|| best_two(nb, na, |j, i| d2(i, j)).into_iter().map(|b| b.2).collect::<Vec<_>>());
-    filter(&forward, backward.as_deref(), o, o.max_distance * o.max_distance)
+    let backward = o.cross_check.then(|| {
+        best_two(nb, na, |j, i| d2(i, j))
+            .into_iter()
+            .map(|b| b.2)
+            .collect::<Vec<_>>()
+    });
+    filter(
+        &forward,
+        backward.as_deref(),
+        o,
+        o.max_distance * o.max_distance,
+    )
 }
 
 /// Matches binary descriptors by Hamming distance (`max_distance` in bits).
@@ -121,10 +129,18 @@ pub fn match_binary(a: &FeatureSet, b: &FeatureSet, o: &MatchOptions) -> Vec<Mat
         (d * d) as f32
     };
     let forward = best_two(na, nb, ham);
-    let backward = o
-        .cross_check
-        .then(|| best_two(nb, na, |j, i| ham(i, j)).into_iter().map(|b| b.2).collect::<Vec<_>>());
-    filter(&forward, backward.as_deref(), o, o.max_distance * o.max_distance)
+    let backward = o.cross_check.then(|| {
+        best_two(nb, na, |j, i| ham(i, j))
+            .into_iter()
+            .map(|b| b.2)
+            .collect::<Vec<_>>()
+    });
+    filter(
+        &forward,
+        backward.as_deref(),
+        o,
+        o.max_distance * o.max_distance,
+    )
 }
 
 /// Matches two feature sets by their descriptor kind.
@@ -146,11 +162,18 @@ pub enum PairSelection {
     Sequential { overlap: usize },
     /// Each image with its `neighbors` nearest by GNSS camera-centre prior (a k-d tree), and
     /// any others within `max_distance_m` (0: no radius).
-    Spatial { neighbors: usize, max_distance_m: f64 },
+    Spatial {
+        neighbors: usize,
+        max_distance_m: f64,
+    },
 }
 
 /// The pairs `(i, j)`, `i < j`, sorted, for images `0..n` (`centres` for spatial selection).
-pub fn select_pairs(n: usize, selection: &PairSelection, centres: Option<&[[f64; 3]]>) -> Vec<(usize, usize)> {
+pub fn select_pairs(
+    n: usize,
+    selection: &PairSelection,
+    centres: Option<&[[f64; 3]]>,
+) -> Vec<(usize, usize)> {
     let mut pairs = std::collections::BTreeSet::new();
     match selection {
         PairSelection::Exhaustive => {
@@ -178,7 +201,11 @@ pub fn select_pairs(n: usize, selection: &PairSelection, centres: Option<&[[f64;
             let k = (*neighbors + 1).min(n);
             for (i, p) in c.iter().enumerate() {
                 let k = std::num::NonZero::new(k).expect("k >= 1");
-                for nn in tree.query(p).nearest_n::<kiddo::SquaredEuclidean<f64>>(k).execute() {
+                for nn in tree
+                    .query(p)
+                    .nearest_n::<kiddo::SquaredEuclidean<f64>>(k)
+                    .execute()
+                {
                     let j = nn.item as usize;
                     if j != i {
                         pairs.insert((i.min(j), i.max(j)));
@@ -219,7 +246,13 @@ mod tests {
         FeatureSet {
             keypoints: desc
                 .iter()
-                .map(|_| Keypoint { x: 0.0, y: 0.0, scale: 1.0, orientation: 0.0, response: 1.0 })
+                .map(|_| Keypoint {
+                    x: 0.0,
+                    y: 0.0,
+                    scale: 1.0,
+                    orientation: 0.0,
+                    response: 1.0,
+                })
                 .collect(),
             descriptor_len: 4,
             float_descriptors: desc
@@ -235,29 +268,63 @@ mod tests {
 
     #[test]
     fn ratio_and_cross_check() {
-        let a = set(&[[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.05]]);
+        let a = set(&[
+            [1.0, 0.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0, 0.0],
+            [0.0, 0.0, 1.0, 0.05],
+        ]);
         // b0 ~ a0; b1 and b2 both near a1 (ambiguous); b3 ~ a2.
-        let b = set(&[[1.0, 0.05, 0.0, 0.0], [0.0, 1.0, 0.02, 0.0], [0.0, 1.0, 0.0, 0.021], [0.0, 0.0, 1.0, 0.0]]);
+        let b = set(&[
+            [1.0, 0.05, 0.0, 0.0],
+            [0.0, 1.0, 0.02, 0.0],
+            [0.0, 1.0, 0.0, 0.021],
+            [0.0, 0.0, 1.0, 0.0],
+        ]);
         let o = MatchOptions::default();
-        assert_eq!(match_float(&a, &b, &o), vec![(0, 0), (2, 3)], "a1 is ambiguous");
-        let loose = MatchOptions { max_ratio: 1.0, ..o.clone() };
+        assert_eq!(
+            match_float(&a, &b, &o),
+            vec![(0, 0), (2, 3)],
+            "a1 is ambiguous"
+        );
+        let loose = MatchOptions {
+            max_ratio: 1.0,
+            ..o.clone()
+        };
         assert_eq!(match_float(&a, &b, &loose).len(), 3);
         // Brute force agrees with the GEMM distances.
-        let s: f32 = (0..4).map(|k| a.float_descriptors[k] * b.float_descriptors[k]).sum();
+        let s: f32 = (0..4)
+            .map(|k| a.float_descriptors[k] * b.float_descriptors[k])
+            .sum();
         assert!(s > 0.99);
     }
 
     #[test]
     fn binary_matching_by_hamming_distance() {
         let mk = |words: &[u64]| FeatureSet {
-            keypoints: words.iter().map(|_| Keypoint { x: 0.0, y: 0.0, scale: 1.0, orientation: 0.0, response: 1.0 }).collect(),
+            keypoints: words
+                .iter()
+                .map(|_| Keypoint {
+                    x: 0.0,
+                    y: 0.0,
+                    scale: 1.0,
+                    orientation: 0.0,
+                    response: 1.0,
+                })
+                .collect(),
             descriptor_len: 64,
             float_descriptors: vec![],
             binary_descriptors: words.iter().flat_map(|w| w.to_le_bytes()).collect(),
         };
         let a = mk(&[0x0000_0000_0000_00ff, 0xffff_0000_0000_0000]);
-        let b = mk(&[0xffff_0000_0000_0001, 0x0000_0000_0000_01ff, 0x1234_5678_9abc_def0]);
-        let o = MatchOptions { max_distance: 16.0, ..Default::default() };
+        let b = mk(&[
+            0xffff_0000_0000_0001,
+            0x0000_0000_0000_01ff,
+            0x1234_5678_9abc_def0,
+        ]);
+        let o = MatchOptions {
+            max_distance: 16.0,
+            ..Default::default()
+        };
         assert_eq!(match_binary(&a, &b, &o), vec![(0, 1), (1, 0)]);
     }
 
@@ -268,10 +335,29 @@ mod tests {
             select_pairs(4, &PairSelection::Sequential { overlap: 2 }, None),
             vec![(0, 1), (0, 2), (1, 2), (1, 3), (2, 3)]
         );
-        let c = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [10.0, 0.0, 0.0], [11.0, 0.0, 0.0]];
-        let p = select_pairs(4, &PairSelection::Spatial { neighbors: 1, max_distance_m: 0.0 }, Some(&c));
+        let c = [
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [10.0, 0.0, 0.0],
+            [11.0, 0.0, 0.0],
+        ];
+        let p = select_pairs(
+            4,
+            &PairSelection::Spatial {
+                neighbors: 1,
+                max_distance_m: 0.0,
+            },
+            Some(&c),
+        );
         assert_eq!(p, vec![(0, 1), (2, 3)]);
-        let p = select_pairs(4, &PairSelection::Spatial { neighbors: 1, max_distance_m: 9.5 }, Some(&c));
+        let p = select_pairs(
+            4,
+            &PairSelection::Spatial {
+                neighbors: 1,
+                max_distance_m: 9.5,
+            },
+            Some(&c),
+        );
         assert_eq!(p, vec![(0, 1), (1, 2), (2, 3)]);
     }
 }

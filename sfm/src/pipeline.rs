@@ -17,7 +17,10 @@ use crate::image::GrayImage;
 use crate::mapper::{MapperOptions, MapperReport, reconstruct};
 use crate::matching::{MatchOptions, PairSelection, match_pairs, select_pairs};
 use crate::two_view::{TwoViewOptions, estimate};
-use geometry::{Camera, CameraId, CameraModel, DVec2, DVec3, Image, ImageId, Point2D, Point3D, Point3DId, Reconstruction, Sim3, TrackElement};
+use geometry::{
+    Camera, CameraId, CameraModel, DVec2, DVec3, Image, ImageId, Point2D, Point3D, Point3DId,
+    Reconstruction, Sim3, TrackElement,
+};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -80,7 +83,8 @@ impl Settings {
     /// A preset: its overrides deep-merged over the defaults, then parsed (unknown keys and
     /// wrong types are errors naming the preset).
     pub fn preset(name: &str) -> Result<Settings, String> {
-        let all: toml::Table = toml::from_str(PRESETS_TOML).map_err(|e| format!("sfm/settings.toml: {e}"))?;
+        let all: toml::Table =
+            toml::from_str(PRESETS_TOML).map_err(|e| format!("sfm/settings.toml: {e}"))?;
         let Some(toml::Value::Table(over)) = all.get(name) else {
             return Err(format!(
                 "no settings preset `{name}`; the presets are: {}",
@@ -91,7 +95,9 @@ impl Settings {
         merge(&mut base, over);
         toml::Value::Table(base)
             .try_into()
-            .map_err(|e: toml::de::Error| format!("sfm/settings.toml [{name}]: {}", e.to_string().trim()))
+            .map_err(|e: toml::de::Error| {
+                format!("sfm/settings.toml [{name}]: {}", e.to_string().trim())
+            })
     }
 }
 
@@ -155,8 +161,12 @@ pub fn peak_memory_mib() -> Option<f64> {
 
 fn read_camera_prior(dir: &Path) -> Result<Camera, String> {
     let path = dir.join("priors/cameras.txt");
-    let text = std::fs::read_to_string(&path)
-        .map_err(|e| format!("cannot read {}: {e} (the nominal camera a user knows)", path.display()))?;
+    let text = std::fs::read_to_string(&path).map_err(|e| {
+        format!(
+            "cannot read {}: {e} (the nominal camera a user knows)",
+            path.display()
+        )
+    })?;
     let line = text
         .lines()
         .find(|l| !l.starts_with('#') && !l.trim().is_empty())
@@ -164,15 +174,32 @@ fn read_camera_prior(dir: &Path) -> Result<Camera, String> {
     let f: Vec<&str> = line.split_whitespace().collect();
     let model = CameraModel::from_name(f.get(1).copied().unwrap_or(""))
         .ok_or_else(|| format!("{}: unknown camera model", path.display()))?;
-    let num = |s: &str| s.parse::<f64>().map_err(|_| format!("{}: bad number {s}", path.display()));
-    let params = f[4..].iter().map(|s| num(s)).collect::<Result<Vec<_>, _>>()?;
-    Camera::new(CameraId(1), model, num(f[2])? as u64, num(f[3])? as u64, params)
-        .map_err(|e| format!("{}: {e}", path.display()))
+    let num = |s: &str| {
+        s.parse::<f64>()
+            .map_err(|_| format!("{}: bad number {s}", path.display()))
+    };
+    let params = f[4..]
+        .iter()
+        .map(|s| num(s))
+        .collect::<Result<Vec<_>, _>>()?;
+    Camera::new(
+        CameraId(1),
+        model,
+        num(f[2])? as u64,
+        num(f[3])? as u64,
+        params,
+    )
+    .map_err(|e| format!("{}: {e}", path.display()))
 }
 
 fn read_csv(path: &Path) -> Result<Vec<Vec<String>>, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-    Ok(text.lines().skip(1).map(|l| l.split(',').map(str::to_string).collect()).collect())
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    Ok(text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(str::to_string).collect())
+        .collect())
 }
 
 /// Runs the pipeline on `dataset`, writing the model and `run.json` into `out`.
@@ -206,12 +233,19 @@ pub fn run(dataset: &Path, out: &Path, settings: &Settings) -> RunReport {
     let _ = std::fs::create_dir_all(out);
     let _ = geometry::colmap::write_atomic(
         &out.join("run.json"),
-        serde_json::to_string_pretty(&report).expect("serialises").as_bytes(),
+        serde_json::to_string_pretty(&report)
+            .expect("serialises")
+            .as_bytes(),
     );
     report
 }
 
-fn run_inner(dataset: &Path, out: &Path, s: &Settings, report: &mut RunReport) -> Result<(), String> {
+fn run_inner(
+    dataset: &Path,
+    out: &Path,
+    s: &Settings,
+    report: &mut RunReport,
+) -> Result<(), String> {
     let mut names: Vec<PathBuf> = std::fs::read_dir(dataset.join("images"))
         .map_err(|e| format!("cannot read {}/images: {e}", dataset.display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))
@@ -220,7 +254,10 @@ fn run_inner(dataset: &Path, out: &Path, s: &Settings, report: &mut RunReport) -
     names.sort();
     report.images = names.len();
     if names.len() < 2 {
-        return Err(format!("{}/images holds fewer than two images", dataset.display()));
+        return Err(format!(
+            "{}/images holds fewer than two images",
+            dataset.display()
+        ));
     }
     let prior = read_camera_prior(dataset)?;
     // GNSS priors by image name.
@@ -244,7 +281,9 @@ fn run_inner(dataset: &Path, out: &Path, s: &Settings, report: &mut RunReport) -
     let features: Vec<FeatureSet> = names
         .par_iter()
         .map(|p| -> Result<FeatureSet, String> {
-            let img = image::open(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?.to_rgb8();
+            let img = image::open(p)
+                .map_err(|e| format!("cannot read {}: {e}", p.display()))?
+                .to_rgb8();
             let mut g = GrayImage::from_rgb8(&img);
             for _ in 0..s.downsample {
                 g = g.half();
@@ -260,14 +299,18 @@ fn run_inner(dataset: &Path, out: &Path, s: &Settings, report: &mut RunReport) -
         })
         .collect::<Result<_, _>>()?;
     report.seconds.features = t.elapsed().as_secs_f64();
-    report.features_mean = features.iter().map(|f| f.len()).sum::<usize>() as f64 / features.len() as f64;
+    report.features_mean =
+        features.iter().map(|f| f.len()).sum::<usize>() as f64 / features.len() as f64;
 
     // Matching.
     let t = Instant::now();
     let centres: Option<Vec<[f64; 3]>> = (gnss.len() == names.len())
         .then(|| image_names.iter().map(|n| gnss[n].to_array()).collect());
     let selection = match (&centres, s.spatial_neighbors) {
-        (Some(_), k) if k > 0 => PairSelection::Spatial { neighbors: k, max_distance_m: 0.0 },
+        (Some(_), k) if k > 0 => PairSelection::Spatial {
+            neighbors: k,
+            max_distance_m: 0.0,
+        },
         _ => PairSelection::Exhaustive,
     };
     let pairs = select_pairs(names.len(), &selection, centres.as_deref());
@@ -280,7 +323,15 @@ fn run_inner(dataset: &Path, out: &Path, s: &Settings, report: &mut RunReport) -
     let geometries: Vec<(usize, usize, crate::two_view::TwoViewGeometry)> = matches
         .par_iter()
         .map(|(i, j, m)| {
-            let g = estimate(&prior, &features[*i].keypoints, &prior, &features[*j].keypoints, m, &s.two_view, (*i * 100_003 + *j) as u64);
+            let g = estimate(
+                &prior,
+                &features[*i].keypoints,
+                &prior,
+                &features[*j].keypoints,
+                m,
+                &s.two_view,
+                (*i * 100_003 + *j) as u64,
+            );
             (*i, *j, g)
         })
         .collect();
@@ -319,7 +370,11 @@ fn run_inner(dataset: &Path, out: &Path, s: &Settings, report: &mut RunReport) -
     for (pi, m) in model.points.iter().enumerate() {
         for &(i, k) in &m.track {
             let kp = &features[i].keypoints[k];
-            p.observations.push(Observation { image: index[&i], point: pi, xy: DVec2::new(kp.x as f64, kp.y as f64) });
+            p.observations.push(Observation {
+                image: index[&i],
+                point: pi,
+                xy: DVec2::new(kp.x as f64, kp.y as f64),
+            });
         }
     }
     let with_priors: Vec<(usize, DVec3)> = images
@@ -328,9 +383,13 @@ fn run_inner(dataset: &Path, out: &Path, s: &Settings, report: &mut RunReport) -
         .collect();
     let georegistered = with_priors.len() >= 3;
     if georegistered {
-        let src: Vec<DVec3> = with_priors.iter().map(|(a, _)| p.poses[*a].camera_center()).collect();
+        let src: Vec<DVec3> = with_priors
+            .iter()
+            .map(|(a, _)| p.poses[*a].camera_center())
+            .collect();
         let dst: Vec<DVec3> = with_priors.iter().map(|(_, c)| *c).collect();
-        let sim = Sim3::umeyama(&src, &dst).ok_or("GNSS priors are degenerate (collinear or coincident)")?;
+        let sim = Sim3::umeyama(&src, &dst)
+            .ok_or("GNSS priors are degenerate (collinear or coincident)")?;
         apply_sim3(&mut p, &sim);
         for (a, c) in &with_priors {
             p.position_priors.insert(*a, (*c, s.gnss_sigma_m));
@@ -343,7 +402,14 @@ fn run_inner(dataset: &Path, out: &Path, s: &Settings, report: &mut RunReport) -
         p.fixed_poses[0] = true;
         p.fixed_translation = Some((1.min(images.len() - 1), 0));
     }
-    let br = bundle_adjust(&mut p, &BundleOptions { intrinsics: s.final_intrinsics, max_iterations: 50, ..s.mapper.bundle.clone() });
+    let br = bundle_adjust(
+        &mut p,
+        &BundleOptions {
+            intrinsics: s.final_intrinsics,
+            max_iterations: 50,
+            ..s.mapper.bundle.clone()
+        },
+    );
     report.final_rms_px = Some(br.final_rms_px);
     report.seconds.adjustment = t.elapsed().as_secs_f64();
     report.georegistered = georegistered;
@@ -359,22 +425,40 @@ fn run_inner(dataset: &Path, out: &Path, s: &Settings, report: &mut RunReport) -
         for &(i, k) in &m.track {
             let kp = &features[i].keypoints[k];
             let list = points2d.entry(i).or_default();
-            track.push(TrackElement { image_id: ImageId(i as u32 + 1), point2d_idx: list.len() as u32 });
-            list.push(Point2D { xy: DVec2::new(kp.x as f64, kp.y as f64), point3d_id: Some(Point3DId(pi as u64 + 1)) });
+            track.push(TrackElement {
+                image_id: ImageId(i as u32 + 1),
+                point2d_idx: list.len() as u32,
+            });
+            list.push(Point2D {
+                xy: DVec2::new(kp.x as f64, kp.y as f64),
+                point3d_id: Some(Point3DId(pi as u64 + 1)),
+            });
         }
-        rec.points3d.insert(Point3DId(pi as u64 + 1), Point3D { xyz: p.points[pi], color: [128; 3], error: 0.0, track });
+        rec.points3d.insert(
+            Point3DId(pi as u64 + 1),
+            Point3D {
+                xyz: p.points[pi],
+                color: [128; 3],
+                error: 0.0,
+                track,
+            },
+        );
     }
     for (a, i) in images.iter().enumerate() {
         let id = ImageId(*i as u32 + 1);
-        rec.images.insert(id, Image {
+        rec.images.insert(
             id,
-            camera_id: CameraId(1),
-            name: image_names[*i].clone(),
-            cam_from_world: p.poses[a],
-            points2d: points2d.remove(i).unwrap_or_default(),
-        });
+            Image {
+                id,
+                camera_id: CameraId(1),
+                name: image_names[*i].clone(),
+                cam_from_world: p.poses[a],
+                points2d: points2d.remove(i).unwrap_or_default(),
+            },
+        );
     }
-    rec.write_text(out).map_err(|e| format!("cannot write the model into {}: {e}", out.display()))?;
+    rec.write_text(out)
+        .map_err(|e| format!("cannot write the model into {}: {e}", out.display()))?;
     Ok(())
 }
 
@@ -414,7 +498,11 @@ fn add_control_points(
     if !gcp_path.exists() {
         return Ok(());
     }
-    let by_name: BTreeMap<&str, usize> = names.iter().enumerate().map(|(i, n)| (n.as_str(), i)).collect();
+    let by_name: BTreeMap<&str, usize> = names
+        .iter()
+        .enumerate()
+        .map(|(i, n)| (n.as_str(), i))
+        .collect();
     let obs = read_csv(&dataset.join("gcp/observations.csv"))?;
     for f in read_csv(&gcp_path)? {
         // id, x, y, z (truth: never read), surveyed x, y, z, role.
@@ -442,7 +530,11 @@ fn add_control_points(
         p.points.push(surveyed);
         p.point_priors.insert(pi, (surveyed, sigma));
         for (a, xy) in mine {
-            p.observations.push(Observation { image: a, point: pi, xy });
+            p.observations.push(Observation {
+                image: a,
+                point: pi,
+                xy,
+            });
         }
     }
     Ok(())
@@ -455,7 +547,15 @@ mod tests {
     #[test]
     fn presets_parse_and_differ_from_the_default() {
         let names = Settings::preset_names();
-        for want in ["default", "fast", "accurate", "orb", "no-gcp", "pinhole-only", "over-parameterised"] {
+        for want in [
+            "default",
+            "fast",
+            "accurate",
+            "orb",
+            "no-gcp",
+            "pinhole-only",
+            "over-parameterised",
+        ] {
             assert!(names.iter().any(|n| n == want), "{want} missing");
         }
         assert_eq!(Settings::preset("default").unwrap(), Settings::default());

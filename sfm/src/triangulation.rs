@@ -90,7 +90,9 @@ pub fn triangulate(views: &[View], o: &TriangulationOptions) -> Result<DVec3, Re
         if pc.z <= 0.0 {
             return Err(Rejection::BehindCamera);
         }
-        let Some(xy) = v.camera.img_from_cam(pc) else { return Err(Rejection::BehindCamera) };
+        let Some(xy) = v.camera.img_from_cam(pc) else {
+            return Err(Rejection::BehindCamera);
+        };
         if (xy - v.xy).length() > o.max_reprojection_px {
             return Err(Rejection::LargeReprojection);
         }
@@ -133,7 +135,11 @@ mod tests {
         let x = DVec3::new(2.0, 0.5, 12.0);
         let views: Vec<View> = poses
             .iter()
-            .map(|p| View { camera: &cam, cam_from_world: p, xy: cam.img_from_cam(p.transform_point(x)).unwrap() })
+            .map(|p| View {
+                camera: &cam,
+                cam_from_world: p,
+                xy: cam.img_from_cam(p.transform_point(x)).unwrap(),
+            })
             .collect();
         let o = TriangulationOptions::default();
         let y = triangulate(&views, &o).unwrap();
@@ -145,7 +151,14 @@ mod tests {
         assert_eq!(triangulate(&bad, &o), Err(Rejection::LargeReprojection));
         // Two views from (almost) the same place: no depth.
         let near = Rigid3::cam_from_world_from_center(DVec3::new(0.01, 0.0, 0.0), DQuat::IDENTITY);
-        let v2 = [views[0], View { camera: &cam, cam_from_world: &near, xy: cam.img_from_cam(near.transform_point(x)).unwrap() }];
+        let v2 = [
+            views[0],
+            View {
+                camera: &cam,
+                cam_from_world: &near,
+                xy: cam.img_from_cam(near.transform_point(x)).unwrap(),
+            },
+        ];
         assert_eq!(triangulate(&v2, &o), Err(Rejection::SmallAngle));
     }
 }

@@ -112,7 +112,10 @@ pub fn estimate(
     // Normalised (undistorted) coordinates; a point outside a camera's valid domain is kept
     // with a far value so it can only be an outlier.
     let norm = |c: &Camera, p: DVec2| c.cam_from_img(p).unwrap_or(DVec2::splat(1e6));
-    let normalized: Vec<Pair> = pixel_pairs.iter().map(|(a, b)| (norm(cam1, *a), norm(cam2, *b))).collect();
+    let normalized: Vec<Pair> = pixel_pairs
+        .iter()
+        .map(|(a, b)| (norm(cam1, *a), norm(cam2, *b)))
+        .collect();
     let f_mean = 0.25 * (cam1.focal().0 + cam1.focal().1 + cam2.focal().0 + cam2.focal().1);
     let ro = |scale: f64, salt: u64| RansacOptions {
         max_error_px: o.max_error_px * scale,
@@ -122,22 +125,39 @@ pub fn estimate(
     let e = lo_ransac::<FivePoint>(&normalized, &ro(1.0 / f_mean, 1));
     let f = lo_ransac::<EightPoint>(&pixel_pairs, &ro(1.0, 2));
     let h = lo_ransac::<FourPoint>(&pixel_pairs, &ro(1.0, 3));
-    (g.num_e_inliers, g.num_f_inliers, g.num_h_inliers) = (e.num_inliers, f.num_inliers, h.num_inliers);
+    (g.num_e_inliers, g.num_f_inliers, g.num_h_inliers) =
+        (e.num_inliers, f.num_inliers, h.num_inliers);
     (g.e, g.f, g.h) = (e.model, f.model, h.model);
-    let (ne, nf, nh) = (e.num_inliers as f64, f.num_inliers as f64, h.num_inliers as f64);
+    let (ne, nf, nh) = (
+        e.num_inliers as f64,
+        f.num_inliers as f64,
+        h.num_inliers as f64,
+    );
     let min = o.min_inliers;
     let pick = |mask: &[bool]| -> Vec<Match> {
-        matches.iter().zip(mask).filter(|(_, m)| **m).map(|(m, _)| *m).collect()
+        matches
+            .iter()
+            .zip(mask)
+            .filter(|(_, m)| **m)
+            .map(|(m, _)| *m)
+            .collect()
     };
     if e.num_inliers < min && f.num_inliers < min && h.num_inliers < min {
         return g;
     }
     if e.num_inliers >= min && ne >= o.min_e_f_inlier_ratio * nf {
         g.inliers = pick(&e.inliers);
-        let inl: Vec<Pair> = normalized.iter().zip(&e.inliers).filter(|(_, m)| **m).map(|(p, _)| *p).collect();
+        let inl: Vec<Pair> = normalized
+            .iter()
+            .zip(&e.inliers)
+            .filter(|(_, m)| **m)
+            .map(|(p, _)| *p)
+            .collect();
         if let Some((r, t, _)) = g.e.as_ref().and_then(|em| recover_pose(em, &inl)) {
-            let mut angles: Vec<f64> =
-                inl.iter().filter_map(|(a, b)| triangulation_angle_deg(&r, &t, *a, *b)).collect();
+            let mut angles: Vec<f64> = inl
+                .iter()
+                .filter_map(|(a, b)| triangulation_angle_deg(&r, &t, *a, *b))
+                .collect();
             angles.sort_by(f64::total_cmp);
             g.median_triangulation_angle_deg = angles.get(angles.len() / 2).copied().unwrap_or(0.0);
             g.relative_pose = Some((r, t));
@@ -172,25 +192,49 @@ mod tests {
     use glam::{DQuat, DVec3};
 
     fn kp(p: DVec2) -> Keypoint {
-        Keypoint { x: p.x as f32, y: p.y as f32, scale: 2.0, orientation: 0.0, response: 1.0 }
+        Keypoint {
+            x: p.x as f32,
+            y: p.y as f32,
+            scale: 2.0,
+            orientation: 0.0,
+            response: 1.0,
+        }
     }
 
     /// Two cameras looking at random 3-D points (or a plane), with 30 % wrong matches.
-    fn pair(planar: bool, baseline: f64) -> (Camera, Vec<Keypoint>, Vec<Keypoint>, Vec<Match>, usize) {
-        let cam = Camera::new(CameraId(1), CameraModel::Pinhole, 1000, 800, vec![900.0, 900.0, 500.0, 400.0]).unwrap();
+    fn pair(
+        planar: bool,
+        baseline: f64,
+    ) -> (Camera, Vec<Keypoint>, Vec<Keypoint>, Vec<Match>, usize) {
+        let cam = Camera::new(
+            CameraId(1),
+            CameraModel::Pinhole,
+            1000,
+            800,
+            vec![900.0, 900.0, 500.0, 400.0],
+        )
+        .unwrap();
         let rot = DQuat::from_rotation_y(0.05);
         let t = DVec3::new(-baseline, 0.0, 0.0);
         let mut s = 3u64;
         let mut r = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
         };
         let (mut k1, mut k2, mut m) = (vec![], vec![], vec![]);
         let mut good = 0;
         for i in 0..300u32 {
-            let x = DVec3::new(r() * 8.0 - 4.0, r() * 6.0 - 3.0, if planar { 10.0 } else { 7.0 + 6.0 * r() });
+            let x = DVec3::new(
+                r() * 8.0 - 4.0,
+                r() * 6.0 - 3.0,
+                if planar { 10.0 } else { 7.0 + 6.0 * r() },
+            );
             let y = rot * x + t;
-            let (Some(a), Some(b)) = (cam.img_from_cam(x), cam.img_from_cam(y)) else { continue };
+            let (Some(a), Some(b)) = (cam.img_from_cam(x), cam.img_from_cam(y)) else {
+                continue;
+            };
             k1.push(kp(a));
             if r() < 0.3 {
                 k2.push(kp(DVec2::new(r() * 1000.0, r() * 800.0)));
@@ -206,11 +250,29 @@ mod tests {
     #[test]
     fn a_general_scene_is_calibrated_with_the_true_relative_pose() {
         let (cam, k1, k2, m, good) = pair(false, 1.0);
-        let g = estimate(&cam, &k1, &cam, &k2, &m, &TwoViewOptions { max_error_px: 1.0, ..Default::default() }, 1);
-        assert_eq!(g.config, Configuration::Calibrated, "{:?}", (g.num_e_inliers, g.num_f_inliers, g.num_h_inliers));
+        let g = estimate(
+            &cam,
+            &k1,
+            &cam,
+            &k2,
+            &m,
+            &TwoViewOptions {
+                max_error_px: 1.0,
+                ..Default::default()
+            },
+            1,
+        );
+        assert_eq!(
+            g.config,
+            Configuration::Calibrated,
+            "{:?}",
+            (g.num_e_inliers, g.num_f_inliers, g.num_h_inliers)
+        );
         assert!(g.inliers.len() >= good && g.inliers.len() <= good + 3);
         let (r, t) = g.relative_pose.unwrap();
-        let rt = Matrix3::from_column_slice(&glam::DMat3::from_quat(DQuat::from_rotation_y(0.05)).to_cols_array());
+        let rt = Matrix3::from_column_slice(
+            &glam::DMat3::from_quat(DQuat::from_rotation_y(0.05)).to_cols_array(),
+        );
         assert!((r - rt).norm() < 1e-6);
         assert!((t - Vector3::new(-1.0, 0.0, 0.0)).norm() < 1e-6);
         assert!(g.median_triangulation_angle_deg > 1.0);
@@ -219,13 +281,42 @@ mod tests {
     #[test]
     fn a_plane_is_planar_and_too_few_matches_are_degenerate() {
         let (cam, k1, k2, m, _) = pair(true, 1.0);
-        let g = estimate(&cam, &k1, &cam, &k2, &m, &TwoViewOptions { max_error_px: 1.0, ..Default::default() }, 1);
+        let g = estimate(
+            &cam,
+            &k1,
+            &cam,
+            &k2,
+            &m,
+            &TwoViewOptions {
+                max_error_px: 1.0,
+                ..Default::default()
+            },
+            1,
+        );
         assert_eq!(g.config, Configuration::Planar);
         let g = estimate(&cam, &k1, &cam, &k2, &m[..10], &Default::default(), 1);
         assert_eq!(g.config, Configuration::Degenerate);
         // A pure rotation: panoramic.
         let (cam, k1, k2, m, _) = pair(false, 0.0);
-        let g = estimate(&cam, &k1, &cam, &k2, &m, &TwoViewOptions { max_error_px: 1.0, ..Default::default() }, 1);
-        assert!(matches!(g.config, Configuration::Panoramic | Configuration::PlanarOrPanoramic), "{:?}", g.config);
+        let g = estimate(
+            &cam,
+            &k1,
+            &cam,
+            &k2,
+            &m,
+            &TwoViewOptions {
+                max_error_px: 1.0,
+                ..Default::default()
+            },
+            1,
+        );
+        assert!(
+            matches!(
+                g.config,
+                Configuration::Panoramic | Configuration::PlanarOrPanoramic
+            ),
+            "{:?}",
+            g.config
+        );
     }
 }

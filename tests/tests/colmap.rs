@@ -16,7 +16,9 @@ fn colmap(args: &[&str], log: &Path) {
         .env("QT_QPA_PLATFORM", "offscreen")
         .output()
         .unwrap_or_else(|e| {
-            panic!("cannot run `colmap` ({e}): install it (`apt-get install -y colmap`; .ci/run does)")
+            panic!(
+                "cannot run `colmap` ({e}): install it (`apt-get install -y colmap`; .ci/run does)"
+            )
         });
     std::fs::write(log, [&out.stdout[..], &out.stderr[..]].concat()).unwrap();
     assert!(
@@ -59,7 +61,10 @@ fn model_converter_reads_the_ground_truth() {
     assert_eq!(ours.images.len(), theirs.images.len());
     for (id, a) in &ours.images {
         let b = &theirs.images[id];
-        assert_eq!((a.name.as_str(), a.camera_id), (b.name.as_str(), b.camera_id));
+        assert_eq!(
+            (a.name.as_str(), a.camera_id),
+            (b.name.as_str(), b.camera_id)
+        );
         let dq = (a.cam_from_world.rotation - b.cam_from_world.rotation).length();
         let dt = (a.cam_from_world.translation - b.cam_from_world.translation).length();
         assert!(dq < 1e-14 && dt == 0.0, "image {}: {dq} {dt}", a.name);
@@ -77,7 +82,11 @@ fn database_image_ids(db: &Path) -> BTreeMap<String, u32> {
         ])
         .output()
         .expect("python3 (for its sqlite3 module) must be installed");
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     String::from_utf8(out.stdout)
         .unwrap()
         .lines()

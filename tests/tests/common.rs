@@ -120,7 +120,13 @@ impl MeshDistance {
                 }
             }
         }
-        MeshDistance { tris, lo, cell, n, buckets }
+        MeshDistance {
+            tris,
+            lo,
+            cell,
+            n,
+            buckets,
+        }
     }
 
     pub fn distance(&self, p: DVec3) -> f64 {

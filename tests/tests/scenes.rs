@@ -44,11 +44,23 @@ fn paper_flight_plan_gives_77_images_on_7_lines() {
         }
         // The paper's pose noise: 1 m and 2 deg (1 sigma) per axis.
         let n = images.len() as f64;
-        let pos: f64 = images.iter().map(|i| i.pose_noise[..3].iter().map(|d| d * d).sum::<f64>()).sum();
-        let rot: f64 = images.iter().map(|i| i.pose_noise[3..].iter().map(|d| d * d).sum::<f64>()).sum();
+        let pos: f64 = images
+            .iter()
+            .map(|i| i.pose_noise[..3].iter().map(|d| d * d).sum::<f64>())
+            .sum();
+        let rot: f64 = images
+            .iter()
+            .map(|i| i.pose_noise[3..].iter().map(|d| d * d).sum::<f64>())
+            .sum();
         let (pos_sigma, rot_sigma) = ((pos / (3.0 * n)).sqrt(), (rot / (3.0 * n)).sqrt());
-        assert!((0.8..1.2).contains(&pos_sigma), "position sigma {pos_sigma}");
-        assert!((1.6..2.4).contains(&rot_sigma), "rotation sigma {rot_sigma}");
+        assert!(
+            (0.8..1.2).contains(&pos_sigma),
+            "position sigma {pos_sigma}"
+        );
+        assert!(
+            (1.6..2.4).contains(&rot_sigma),
+            "rotation sigma {rot_sigma}"
+        );
         for im in &images {
             let moved = (im.cam_from_world.camera_center() - im.planned.camera_center()).length();
             let want = DVec3::from_slice(&im.pose_noise[..3]).length();
@@ -78,7 +90,10 @@ fn oblique_crosshatch_and_orbit_plans() {
     assert_eq!(s.len(), 2 * 77, "a cross-hatch flies the grid twice");
     for st in &s {
         let axis = st.cam_from_world.inverse().rotation * DVec3::Z;
-        assert!((axis.z + 30f64.to_radians().cos()).abs() < 1e-12, "30 deg off nadir");
+        assert!(
+            (axis.z + 30f64.to_radians().cos()).abs() < 1e-12,
+            "30 deg off nadir"
+        );
     }
     let orbit = FlightDef::Orbit {
         center_m: [1.0, 2.0, 3.0],
@@ -96,7 +111,10 @@ fn oblique_crosshatch_and_orbit_plans() {
         let target = DVec3::new(1.0, 2.0, 3.0);
         assert!(((c - target).truncate().length() - 10.0).abs() < 1e-9);
         let axis = st.cam_from_world.inverse().rotation * DVec3::Z;
-        assert!((axis - (target - c).normalize()).length() < 1e-12, "looks at the centre");
+        assert!(
+            (axis - (target - c).normalize()).length() < 1e-12,
+            "looks at the centre"
+        );
     }
 }
 
@@ -125,7 +143,13 @@ fn every_scene_has_presets_and_a_small_ci_preset() {
         let n = plan_images(&def, &w, 1).len();
         let cam = bench_scenes::dataset::camera_of(&def);
         assert!((8..=25).contains(&n), "{}: {n} images at ci", s.id());
-        assert!(cam.width * cam.height <= 300_000, "{}: {} x {}", s.id(), cam.width, cam.height);
+        assert!(
+            cam.width * cam.height <= 300_000,
+            "{}: {} x {}",
+            s.id(),
+            cam.width,
+            cam.height
+        );
         // The full preset is the paper's sensor.
         let full = bench_scenes::dataset::camera_of(s.preset("full").unwrap());
         assert_eq!((full.width, full.height), (5456, 3632), "{}", s.id());
@@ -157,7 +181,10 @@ fn committed_hashes_match() {
         );
         let r = &record["scenes"][s.id()];
         if r.is_null() {
-            problems.push(format!("{}: not recorded in bench-scenes/scenes/hashes.json", s.id()));
+            problems.push(format!(
+                "{}: not recorded in bench-scenes/scenes/hashes.json",
+                s.id()
+            ));
             continue;
         }
         let same = r["hash"] == hash.as_str() && r["fingerprint"] == fp.as_str();
@@ -203,33 +230,61 @@ fn bad_scene_files_are_rejected_naming_file_key_and_range() {
     SceneFile::parse("x.toml", &good).unwrap();
 
     let e = parse_err(&good.replace("[terrain]\n", "[terrain]\nrelif_m = 3.0\n"));
-    assert!(e.starts_with("scene file x.toml:") && e.contains("relif_m") && e.contains("line"), "{e}");
+    assert!(
+        e.starts_with("scene file x.toml:") && e.contains("relif_m") && e.contains("line"),
+        "{e}"
+    );
 
     let e = parse_err(&good.replace("sidelap = 0.75", "sidelap = 1.2"));
-    assert!(e.contains("`flight.sidelap` = 1.2") && e.contains("[0, 0.95]"), "{e}");
+    assert!(
+        e.contains("`flight.sidelap` = 1.2") && e.contains("[0, 0.95]"),
+        "{e}"
+    );
 
-    let e = parse_err(&good.replace("camera.scale = 0.11", "camera.scale = 0.11\ncamera.focus = 1"));
+    let e = parse_err(&good.replace(
+        "camera.scale = 0.11",
+        "camera.scale = 0.11\ncamera.focus = 1",
+    ));
     assert!(e.contains("[presets.ci]") && e.contains("focus"), "{e}");
 
     let e = parse_err(&good.replace("camera.scale = 0.25", "camera.scale = 3.0"));
-    assert!(e.contains("[presets.standard]") && e.contains("`camera.scale` = 3") && e.contains("(0, 1]"), "{e}");
+    assert!(
+        e.contains("[presets.standard]")
+            && e.contains("`camera.scale` = 3")
+            && e.contains("(0, 1]"),
+        "{e}"
+    );
 
     let e = parse_err(&good.replace("[presets.full]", "[presets.other]"));
     assert!(e.contains("missing preset `[presets.full]`"), "{e}");
 
     let e = parse_err(&good.replace("texture = \"rock\"", "texture = \"rocks\""));
-    assert!(e.contains("boxes[0].surface.layers[0].texture") && e.contains("rock"), "{e}");
+    assert!(
+        e.contains("boxes[0].surface.layers[0].texture") && e.contains("rock"),
+        "{e}"
+    );
 
-    let e = parse_err(&good.replace("distortion = [-0.04, 0.008, 0.0002, -0.0001]", "distortion = [-0.04]"));
-    assert!(e.contains("camera.distortion") && e.contains("exactly 4") && e.contains("k1, k2, p1, p2"), "{e}");
+    let e = parse_err(&good.replace(
+        "distortion = [-0.04, 0.008, 0.0002, -0.0001]",
+        "distortion = [-0.04]",
+    ));
+    assert!(
+        e.contains("camera.distortion") && e.contains("exactly 4") && e.contains("k1, k2, p1, p2"),
+        "{e}"
+    );
 
     let e = parse_err(&good.replace("check = [2, 5, 6, 9]", "check = [2, 11]"));
     assert!(e.contains("gcps.check") && e.contains("1..=10"), "{e}");
 
     let e = catalog::find("no-such-scene").unwrap_err().to_string();
     assert!(e.contains("no-such-scene") && e.contains("uas-seed"), "{e}");
-    let e = catalog::find("/nonexistent/scene.toml").unwrap_err().to_string();
-    assert!(e.contains("/nonexistent/scene.toml") && e.contains("cannot read"), "{e}");
+    let e = catalog::find("/nonexistent/scene.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("/nonexistent/scene.toml") && e.contains("cannot read"),
+        "{e}"
+    );
 }
 
 /// uas-seed with an extra `tiny` preset: 4 images of 64 x 43 px, for writer tests.
@@ -263,7 +318,10 @@ fn rendering_is_byte_identical_twice_and_at_one_and_two_threads() {
         assert!(m.files.contains_key("gt/depth/IMG_0004.npy"));
     }
     let other = render(&scene, "tiny", 8, &dir.join("d"));
-    assert_ne!(a.files["images/IMG_0001.png"], other.files["images/IMG_0001.png"], "seed matters");
+    assert_ne!(
+        a.files["images/IMG_0001.png"], other.files["images/IMG_0001.png"],
+        "seed matters"
+    );
 }
 
 #[test]
@@ -281,17 +339,30 @@ fn writer_is_atomic_refuses_existing_folders_and_archives() {
         force,
         archive,
     };
-    let e = render_dataset(&req(false, false), &mut |_, _| {}).unwrap_err().to_string();
+    let e = render_dataset(&req(false, false), &mut |_, _| {})
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("already exists") && e.contains("--force"), "{e}");
-    assert_eq!(std::fs::read_to_string(out.join("keep.txt")).unwrap(), "mine");
+    assert_eq!(
+        std::fs::read_to_string(out.join("keep.txt")).unwrap(),
+        "mine"
+    );
     // A bad preset fails before anything is written.
-    let bad = RenderRequest { preset: "huge", ..req(true, false) };
-    let e = render_dataset(&bad, &mut |_, _| {}).unwrap_err().to_string();
+    let bad = RenderRequest {
+        preset: "huge",
+        ..req(true, false)
+    };
+    let e = render_dataset(&bad, &mut |_, _| {})
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("no preset `huge`") && e.contains("tiny"), "{e}");
     assert!(out.join("keep.txt").exists());
 
     let m = render_dataset(&req(true, true), &mut |_, _| {}).unwrap();
-    assert!(!out.join("keep.txt").exists(), "--force replaced the folder");
+    assert!(
+        !out.join("keep.txt").exists(),
+        "--force replaced the folder"
+    );
     let leftovers: Vec<_> = std::fs::read_dir(&dir)
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
@@ -314,7 +385,11 @@ fn writer_is_atomic_refuses_existing_folders_and_archives() {
         let mut bytes = Vec::new();
         std::io::Read::read_to_end(&mut entry, &mut bytes).unwrap();
         if rel != "manifest.json" {
-            assert_eq!(m.files[&rel], bench_scenes::def::sha256_hex(&bytes), "{rel}");
+            assert_eq!(
+                m.files[&rel],
+                bench_scenes::def::sha256_hex(&bytes),
+                "{rel}"
+            );
         }
         seen.insert(rel);
     }
@@ -324,7 +399,10 @@ fn writer_is_atomic_refuses_existing_folders_and_archives() {
     // A changed file is caught by the manifest.
     std::fs::write(out.join("gcp/gcps.csv"), "tampered").unwrap();
     let problems = verify(&out).unwrap();
-    assert_eq!(problems, vec!["gcp/gcps.csv: sha256 differs from the manifest".to_string()]);
+    assert_eq!(
+        problems,
+        vec!["gcp/gcps.csv: sha256 differs from the manifest".to_string()]
+    );
 }
 
 /// Reads a float32 `.npy` written by the dataset writer.
@@ -335,8 +413,17 @@ fn read_npy(path: &std::path::Path) -> (usize, usize, Vec<f32>) {
     assert_eq!((10 + hl) % 64, 0, "header aligned");
     let header = std::str::from_utf8(&b[10..10 + hl]).unwrap();
     assert!(header.contains("'descr': '<f4'"));
-    let shape = header.split("'shape': (").nth(1).unwrap().split(')').next().unwrap();
-    let dims: Vec<usize> = shape.split(',').map(|s| s.trim().parse().unwrap()).collect();
+    let shape = header
+        .split("'shape': (")
+        .nth(1)
+        .unwrap()
+        .split(')')
+        .next()
+        .unwrap();
+    let dims: Vec<usize> = shape
+        .split(',')
+        .map(|s| s.trim().parse().unwrap())
+        .collect();
     let data = b[10 + hl..]
         .chunks_exact(4)
         .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
@@ -352,15 +439,23 @@ fn gcp_observations_agree_with_the_depth_maps_and_true_cameras() {
     let camera = gt.cameras.values().next().unwrap();
     let by_name: std::collections::BTreeMap<&str, &geometry::Image> =
         gt.images.values().map(|i| (i.name.as_str(), i)).collect();
-    let gcps: std::collections::BTreeMap<u32, DVec3> = std::fs::read_to_string(ds.join("gcp/gcps.csv"))
-        .unwrap()
-        .lines()
-        .skip(1)
-        .map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            (f[0].parse().unwrap(), DVec3::new(f[1].parse().unwrap(), f[2].parse().unwrap(), f[3].parse().unwrap()))
-        })
-        .collect();
+    let gcps: std::collections::BTreeMap<u32, DVec3> =
+        std::fs::read_to_string(ds.join("gcp/gcps.csv"))
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| {
+                let f: Vec<&str> = l.split(',').collect();
+                (
+                    f[0].parse().unwrap(),
+                    DVec3::new(
+                        f[1].parse().unwrap(),
+                        f[2].parse().unwrap(),
+                        f[3].parse().unwrap(),
+                    ),
+                )
+            })
+            .collect();
     assert_eq!(gcps.len(), 10);
     let obs = std::fs::read_to_string(ds.join("gcp/observations.csv")).unwrap();
     let mut per_gcp = std::collections::BTreeMap::<u32, usize>::new();
@@ -371,19 +466,29 @@ fn gcp_observations_agree_with_the_depth_maps_and_true_cameras() {
         let (u, v): (f64, f64) = (f[2].parse().unwrap(), f[3].parse().unwrap());
         *per_gcp.entry(id).or_default() += 1;
         // The depth through the pixel holding the observation is the GCP's camera-frame z.
-        let (h, w, depth) = read_npy(&ds.join(format!("gt/depth/{}", f[0].replace(".png", ".npy"))));
+        let (h, w, depth) =
+            read_npy(&ds.join(format!("gt/depth/{}", f[0].replace(".png", ".npy"))));
         assert_eq!((w as u64, h as u64), (camera.width, camera.height));
         let p_cam = im.cam_from_world.transform_point(gcps[&id]);
         let (px, py) = (u.floor() as usize, v.floor() as usize);
         let d = depth[py * w + px] as f64;
         // Within the pixel the top face is flat and level, the camera nearly nadir.
-        assert!((d - p_cam.z).abs() < 0.05, "{}: gcp {id} depth {d} vs {}", f[0], p_cam.z);
+        assert!(
+            (d - p_cam.z).abs() < 0.05,
+            "{}: gcp {id} depth {d} vs {}",
+            f[0],
+            p_cam.z
+        );
     }
     // Every GCP of the ci flight is seen from several images.
     for id in 1..=10 {
-        assert!(per_gcp.get(&id).copied().unwrap_or(0) >= 2, "gcp {id}: {per_gcp:?}");
+        assert!(
+            per_gcp.get(&id).copied().unwrap_or(0) >= 2,
+            "gcp {id}: {per_gcp:?}"
+        );
     }
-    let manifest: Manifest = serde_json::from_str(&std::fs::read_to_string(ds.join("manifest.json")).unwrap()).unwrap();
+    let manifest: Manifest =
+        serde_json::from_str(&std::fs::read_to_string(ds.join("manifest.json")).unwrap()).unwrap();
     assert_eq!(manifest.images, 24);
     assert!((manifest.gsd_m / manifest.nominal_gsd_m.unwrap() - 1.0).abs() < 0.05);
     assert!(verify(ds).unwrap().is_empty());

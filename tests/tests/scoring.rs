@@ -5,7 +5,7 @@
 use crate::common::{closest_on_triangle, dataset, scratch};
 use evaluate::distance::MeshDistance;
 use evaluate::{Recon, ScoreOptions, Truth};
-use geometry::{DQuat, DVec3, Point3D, Point3DId, PlyData, PlyFormat, Reconstruction, Sim3};
+use geometry::{DQuat, DVec3, PlyData, PlyFormat, Point3D, Point3DId, Reconstruction, Sim3};
 use std::process::Command;
 
 fn truth() -> Truth {
@@ -45,16 +45,35 @@ fn recon(model: Reconstruction, georegistered: bool) -> Recon {
 fn the_truth_scores_perfectly() {
     let t = truth();
     let md = MeshDistance::new(&t.mesh.vertices, &t.mesh.faces);
-    let (r, _) = evaluate::score(&t, &recon(truth_with_points(&t), true), &md, &ScoreOptions::default()).unwrap();
+    let (r, _) = evaluate::score(
+        &t,
+        &recon(truth_with_points(&t), true),
+        &md,
+        &ScoreOptions::default(),
+    )
+    .unwrap();
     assert_eq!((r.registered, r.images), (24, 24));
     assert!(r.camera_center_rmse_m.unwrap() < 1e-9);
     assert!(r.rotation_error_median_deg.unwrap() < 1e-6);
-    assert!(r.auc.values().all(|a| (*a - 1.0).abs() < 1e-9), "{:?}", r.auc);
+    assert!(
+        r.auc.values().all(|a| (*a - 1.0).abs() < 1e-9),
+        "{:?}",
+        r.auc
+    );
     let g = r.georegistered.as_ref().unwrap();
     assert_eq!(g.camera_center_rmse_m, Some(0.0));
     let p = r.point_to_mesh.as_ref().unwrap();
-    assert!(r.points > 50 && p.all.rmse_m < 1e-9, "{} {:?}", r.points, p.all);
-    assert!(r.intrinsics.iter().all(|i| i.focal_error_pct == 0.0 && i.intrinsics_rms_px < 1e-9));
+    assert!(
+        r.points > 50 && p.all.rmse_m < 1e-9,
+        "{} {:?}",
+        r.points,
+        p.all
+    );
+    assert!(
+        r.intrinsics
+            .iter()
+            .all(|i| i.focal_error_pct == 0.0 && i.intrinsics_rms_px < 1e-9)
+    );
     // Check points triangulate onto themselves (uas-seed has no click noise).
     let c = r.check_points.as_ref().unwrap();
     assert_eq!(c.count, 4);
@@ -76,7 +95,10 @@ fn the_truth_scores_perfectly() {
         assert!(!json[key].is_null(), "key {key} missing");
     }
     for key in ["mean_m", "std_m", "rmse_m", "median_abs_m"] {
-        assert!(json["point_to_mesh"][key].is_number(), "point_to_mesh.{key}");
+        assert!(
+            json["point_to_mesh"][key].is_number(),
+            "point_to_mesh.{key}"
+        );
     }
 }
 
@@ -119,8 +141,10 @@ fn a_known_perturbation_gives_its_error_and_unregistered_images_count() {
     im.cam_from_world = geometry::Rigid3::cam_from_world_from_center(c, world_from_cam);
     let moved_name = im.name.clone();
     let im = m.images.values_mut().nth(8).unwrap();
-    im.cam_from_world.rotation = DQuat::from_rotation_z(2f64.to_radians()) * im.cam_from_world.rotation;
-    im.cam_from_world.translation = DQuat::from_rotation_z(2f64.to_radians()) * im.cam_from_world.translation;
+    im.cam_from_world.rotation =
+        DQuat::from_rotation_z(2f64.to_radians()) * im.cam_from_world.rotation;
+    im.cam_from_world.translation =
+        DQuat::from_rotation_z(2f64.to_radians()) * im.cam_from_world.translation;
     let turned_name = im.name.clone();
     // Four images not registered.
     let drop: Vec<_> = m.images.keys().rev().take(4).copied().collect();
@@ -145,7 +169,11 @@ fn a_known_perturbation_gives_its_error_and_unregistered_images_count() {
     assert!((g.camera_center_rmse_m.unwrap() - (0.09f64 / 20.0).sqrt()).abs() < 1e-9);
     // 19 of 24 images at zero error, one at 0.3 m, four infinite.
     assert!((g.auc["0.2"] - 19.0 / 24.0).abs() < 1e-9, "{:?}", g.auc);
-    assert!((g.auc["0.5"] - (19.0 / 24.0 + (1.0 / 24.0) * 0.2 / 0.5)).abs() < 1e-9, "{:?}", g.auc);
+    assert!(
+        (g.auc["0.5"] - (19.0 / 24.0 + (1.0 / 24.0) * 0.2 / 0.5)).abs() < 1e-9,
+        "{:?}",
+        g.auc
+    );
 }
 
 /// Quads as separate triangles pairs, each quad with its own vertices (welded by position).
@@ -173,7 +201,9 @@ fn box_sides_and_top() -> Vec<[[f64; 3]; 4]> {
 }
 
 fn lcg(state: &mut u64) -> f64 {
-    *state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+    *state = state
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
     (*state >> 11) as f64 / (1u64 << 53) as f64
 }
 
@@ -197,7 +227,11 @@ fn signs_are_right_at_edges_and_corners_of_a_closed_box() {
     let mut s = 11u64;
     let (mut at_features, mut n) = (0, 0);
     for _ in 0..20000 {
-        let p = DVec3::new(lcg(&mut s) * 6.0 - 3.0, lcg(&mut s) * 6.0 - 3.0, lcg(&mut s) * 6.0 - 1.0);
+        let p = DVec3::new(
+            lcg(&mut s) * 6.0 - 3.0,
+            lcg(&mut s) * 6.0 - 3.0,
+            lcg(&mut s) * 6.0 - 1.0,
+        );
         let near = md.nearest(p);
         let brute = brute_distance(&mesh, p);
         assert!((near.signed_distance.abs() - brute).abs() < 1e-12, "{p}");
@@ -219,13 +253,24 @@ fn signs_are_right_at_edges_and_corners_of_a_closed_box() {
 #[test]
 fn signed_distance_agrees_with_cloudcompare_c2m_away_from_edges() {
     // A 4 m box standing on a 20 m square of ground.
-    let mut faces = vec![[[-10., -10., 0.], [10., -10., 0.], [10., 10., 0.], [-10., 10., 0.]]];
+    let mut faces = vec![[
+        [-10., -10., 0.],
+        [10., -10., 0.],
+        [10., 10., 0.],
+        [-10., 10., 0.],
+    ]];
     faces.extend(box_sides_and_top());
     let mesh = quads(&faces);
     let md = MeshDistance::new(&mesh.vertices, &mesh.faces);
     let mut s = 7u64;
     let pts: Vec<DVec3> = (0..5000)
-        .map(|_| DVec3::new(lcg(&mut s) * 16.0 - 8.0, lcg(&mut s) * 16.0 - 8.0, lcg(&mut s) * 7.0 - 1.0))
+        .map(|_| {
+            DVec3::new(
+                lcg(&mut s) * 16.0 - 8.0,
+                lcg(&mut s) * 16.0 - 8.0,
+                lcg(&mut s) * 7.0 - 1.0,
+            )
+        })
         .collect();
     let ours = md.signed_distances(&pts);
     let dir = scratch("cloudcompare");
@@ -239,8 +284,12 @@ fn signed_distance_agrees_with_cloudcompare_c2m_away_from_edges() {
         let away = margin(q.x, &[-10.0, -2.0, 2.0, 10.0])
             && margin(q.y, &[-10.0, -2.0, 2.0, 10.0])
             && margin(q.z, &[0.0, 4.0])
-            || (q.z.abs() < 1e-12 && margin(q.x, &[-10.0, -2.0, 2.0, 10.0]) && margin(q.y, &[-10.0, -2.0, 2.0, 10.0]))
-            || ((q.z - 4.0).abs() < 1e-12 && margin(q.x, &[-2.0, 2.0]) && margin(q.y, &[-2.0, 2.0]));
+            || (q.z.abs() < 1e-12
+                && margin(q.x, &[-10.0, -2.0, 2.0, 10.0])
+                && margin(q.y, &[-10.0, -2.0, 2.0, 10.0]))
+            || ((q.z - 4.0).abs() < 1e-12
+                && margin(q.x, &[-2.0, 2.0])
+                && margin(q.y, &[-2.0, 2.0]));
         if away {
             worst = worst.max((a - b).abs());
             compared += 1;
@@ -263,8 +312,14 @@ fn signed_distance_agrees_with_cloudcompare_c2m_away_from_edges() {
             let f = t.mesh.faces[(lcg(&mut s) * t.mesh.faces.len() as f64) as usize];
             let [a, b, c] = f.map(|i| DVec3::from(t.mesh.vertices[i as usize]));
             let (u, v) = (lcg(&mut s), lcg(&mut s));
-            let (u, v) = if u + v > 1.0 { (1.0 - u, 1.0 - v) } else { (u, v) };
-            a + (b - a) * u + (c - a) * v + DVec3::new(lcg(&mut s) - 0.5, lcg(&mut s) - 0.5, lcg(&mut s) - 0.5)
+            let (u, v) = if u + v > 1.0 {
+                (1.0 - u, 1.0 - v)
+            } else {
+                (u, v)
+            };
+            a + (b - a) * u
+                + (c - a) * v
+                + DVec3::new(lcg(&mut s) - 0.5, lcg(&mut s) - 0.5, lcg(&mut s) - 0.5)
         })
         .collect();
     let theirs = cloudcompare_c2m(&t.mesh, &pts, &dir.join("uas"));
@@ -276,24 +331,53 @@ fn signed_distance_agrees_with_cloudcompare_c2m_away_from_edges() {
             compared += 1;
         }
     }
-    eprintln!("CloudCompare C2M on the uas-seed mesh: {compared} points inside faces, worst difference {worst:.2e} m");
+    eprintln!(
+        "CloudCompare C2M on the uas-seed mesh: {compared} points inside faces, worst difference {worst:.2e} m"
+    );
     assert!(worst < 1e-5, "worst difference {worst} m");
 }
 
 /// CloudCompare's signed C2M distances of `pts` to `mesh`, in `dir`.
 fn cloudcompare_c2m(mesh: &PlyData, pts: &[DVec3], dir: &std::path::Path) -> Vec<f64> {
     std::fs::create_dir_all(dir).unwrap();
-    mesh.write(&dir.join("mesh.ply"), PlyFormat::BinaryLittleEndian).unwrap();
-    let cloud: String = pts.iter().map(|p| format!("{:.9} {:.9} {:.9}\n", p.x, p.y, p.z)).collect();
+    mesh.write(&dir.join("mesh.ply"), PlyFormat::BinaryLittleEndian)
+        .unwrap();
+    let cloud: String = pts
+        .iter()
+        .map(|p| format!("{:.9} {:.9} {:.9}\n", p.x, p.y, p.z))
+        .collect();
     std::fs::write(dir.join("cloud.xyz"), cloud).unwrap();
     let out = Command::new("CloudCompare")
         .current_dir(dir)
         .env("QT_QPA_PLATFORM", "offscreen")
-        .args(["-SILENT", "-AUTO_SAVE", "OFF", "-C_EXPORT_FMT", "ASC", "-PREC", "12"])
-        .args(["-O", "cloud.xyz", "-O", "mesh.ply", "-C2M_DIST", "-SAVE_CLOUDS", "FILE", "c2m.asc"])
+        .args([
+            "-SILENT",
+            "-AUTO_SAVE",
+            "OFF",
+            "-C_EXPORT_FMT",
+            "ASC",
+            "-PREC",
+            "12",
+        ])
+        .args([
+            "-O",
+            "cloud.xyz",
+            "-O",
+            "mesh.ply",
+            "-C2M_DIST",
+            "-SAVE_CLOUDS",
+            "FILE",
+            "c2m.asc",
+        ])
         .output()
-        .unwrap_or_else(|e| panic!("cannot run CloudCompare ({e}): apt-get install -y cloudcompare (.ci/run does)"));
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stdout));
+        .unwrap_or_else(|e| {
+            panic!("cannot run CloudCompare ({e}): apt-get install -y cloudcompare (.ci/run does)")
+        });
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
     let text = std::fs::read_to_string(dir.join("c2m.asc")).unwrap();
     let d: Vec<f64> = text
         .lines()
@@ -319,7 +403,8 @@ fn completeness_samples_cover_seen_faces_and_nearest_matches_brute_force() {
         .iter()
         .filter(|(_, n)| **n >= 2)
         .map(|(f, _)| {
-            let [a, b, c] = t.mesh.faces[*f as usize].map(|i| DVec3::from(t.mesh.vertices[i as usize]));
+            let [a, b, c] =
+                t.mesh.faces[*f as usize].map(|i| DVec3::from(t.mesh.vertices[i as usize]));
             0.5 * (b - a).cross(c - a).length()
         })
         .sum();
@@ -328,12 +413,21 @@ fn completeness_samples_cover_seen_faces_and_nearest_matches_brute_force() {
     // Nearest cloud distance equals brute force.
     let mut s = 3u64;
     let cloud: Vec<DVec3> = (0..400)
-        .map(|_| DVec3::new(lcg(&mut s) * 40.0 - 20.0, lcg(&mut s) * 40.0 - 20.0, lcg(&mut s) * 4.0 - 2.0))
+        .map(|_| {
+            DVec3::new(
+                lcg(&mut s) * 40.0 - 20.0,
+                lcg(&mut s) * 40.0 - 20.0,
+                lcg(&mut s) * 4.0 - 2.0,
+            )
+        })
         .collect();
     let probe = &samples[..2000.min(samples.len())];
     let fast = evaluate::score::nearest_cloud_distance(&cloud, probe);
     for (q, d) in probe.iter().zip(&fast) {
-        let brute = cloud.iter().map(|c| (*c - *q).length()).fold(f64::INFINITY, f64::min);
+        let brute = cloud
+            .iter()
+            .map(|c| (*c - *q).length())
+            .fold(f64::INFINITY, f64::min);
         assert!((brute - d).abs() < 1e-9);
     }
 }
@@ -371,7 +465,10 @@ fn figures_are_written_for_a_scored_cloud() {
     )
     .unwrap();
     let svg = std::fs::read_to_string(dir.join("overlay.svg")).unwrap();
-    assert!(svg.matches("<polyline").count() >= 2, "one line per reconstruction");
+    assert!(
+        svg.matches("<polyline").count() >= 2,
+        "one line per reconstruction"
+    );
 }
 
 #[test]
@@ -396,7 +493,9 @@ fn track_diagnostics_and_intrinsics_errors_are_what_was_put_in() {
         let mut track = Vec::new();
         for im in m.images.values_mut() {
             let pc = im.cam_from_world.transform_point(p);
-            let Some(xy) = camera.img_from_cam(pc) else { continue };
+            let Some(xy) = camera.img_from_cam(pc) else {
+                continue;
+            };
             if !camera.contains(xy) {
                 continue;
             }
@@ -405,15 +504,30 @@ fn track_diagnostics_and_intrinsics_errors_are_what_was_put_in() {
             if (z - pc.z).abs() > 0.05 {
                 continue;
             }
-            im.points2d.push(geometry::Point2D { xy, point3d_id: Some(Point3DId(next)) });
-            track.push(geometry::TrackElement { image_id: im.id, point2d_idx: im.points2d.len() as u32 - 1 });
+            im.points2d.push(geometry::Point2D {
+                xy,
+                point3d_id: Some(Point3DId(next)),
+            });
+            track.push(geometry::TrackElement {
+                image_id: im.id,
+                point2d_idx: im.points2d.len() as u32 - 1,
+            });
         }
         if track.len() >= 2 {
-            m.points3d.insert(Point3DId(next), Point3D { xyz: p, color: [0; 3], error: 0.0, track });
+            m.points3d.insert(
+                Point3DId(next),
+                Point3D {
+                    xyz: p,
+                    color: [0; 3],
+                    error: 0.0,
+                    track,
+                },
+            );
             next += 1;
         }
     }
-    let (r, _) = evaluate::score(&t, &recon(m.clone(), true), &md, &ScoreOptions::default()).unwrap();
+    let (r, _) =
+        evaluate::score(&t, &recon(m.clone(), true), &md, &ScoreOptions::default()).unwrap();
     let tr = r.tracks.as_ref().unwrap();
     assert!(tr.tracks > 100, "{tr:?}");
     assert_eq!(tr.consistent_fraction, 1.0, "{tr:?}");
@@ -424,17 +538,25 @@ fn track_diagnostics_and_intrinsics_errors_are_what_was_put_in() {
     let mut bad = 0;
     for (k, id) in ids.iter().enumerate().step_by(4) {
         let p = m.points3d[id].xyz;
-        let far = ids.iter().find(|o| (m.points3d[*o].xyz - p).length() > 10.0).copied();
+        let far = ids
+            .iter()
+            .find(|o| (m.points3d[*o].xyz - p).length() > 10.0)
+            .copied();
         let Some(far) = far else { continue };
         let te = m.points3d[&far].track[0];
         m.points3d.get_mut(id).unwrap().track[0] = te;
         bad += 1;
         let _ = k;
     }
-    let (r, _) = evaluate::score(&t, &recon(m.clone(), true), &md, &ScoreOptions::default()).unwrap();
+    let (r, _) =
+        evaluate::score(&t, &recon(m.clone(), true), &md, &ScoreOptions::default()).unwrap();
     let tr = r.tracks.as_ref().unwrap();
     let want = 1.0 - bad as f64 / tr.tracks as f64;
-    assert!((tr.consistent_fraction - want).abs() < 1e-9, "{} vs {want}", tr.consistent_fraction);
+    assert!(
+        (tr.consistent_fraction - want).abs() < 1e-9,
+        "{} vs {want}",
+        tr.consistent_fraction
+    );
 
     // A focal length 1 % long: 1 % focal error, the same principal point.
     let c = m.cameras.values_mut().next().unwrap();
@@ -445,5 +567,8 @@ fn track_diagnostics_and_intrinsics_errors_are_what_was_put_in() {
     assert!((i.focal_error_pct - 1.0).abs() < 1e-9, "{i:?}");
     assert!(i.principal_point_error_px < 1e-12);
     // The field moves by up to 1 % of the distance from the centre (at most ~3.6 px here).
-    assert!(i.intrinsics_rms_px > 0.5 && i.intrinsics_rms_px < 3.6, "{i:?}");
+    assert!(
+        i.intrinsics_rms_px > 0.5 && i.intrinsics_rms_px < 3.6,
+        "{i:?}"
+    );
 }

@@ -11,11 +11,24 @@ fn rust_pipeline_reconstructs_uas_seed_ci() {
     let run = sfm::pipeline::run(ds, &out, &sfm::pipeline::Settings::default());
     assert_eq!(run.status, "ok", "{:?}", run.error);
     assert!(run.georegistered);
-    assert!(run.peak_memory_mib.is_some_and(|m| m > 10.0), "{:?}", run.peak_memory_mib);
+    assert!(
+        run.peak_memory_mib.is_some_and(|m| m > 10.0),
+        "{:?}",
+        run.peak_memory_mib
+    );
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
-    for stage in ["features", "matching", "verification", "mapping", "adjustment"] {
-        assert!(json["seconds"][stage].as_f64().unwrap() > 0.0, "stage {stage}");
+    for stage in [
+        "features",
+        "matching",
+        "verification",
+        "mapping",
+        "adjustment",
+    ] {
+        assert!(
+            json["seconds"][stage].as_f64().unwrap() > 0.0,
+            "stage {stage}"
+        );
     }
     assert_eq!(json["status"], "ok");
     let truth = Truth::load(ds).unwrap();
@@ -34,8 +47,17 @@ fn rust_pipeline_reconstructs_uas_seed_ci() {
         run.seconds.total
     );
     assert_eq!(r.registered, r.images);
-    assert!(r.camera_center_rmse_gsd.unwrap() < 0.5, "{:?}", r.camera_center_rmse_gsd);
-    assert!(r.check_points_rmse_m.unwrap() < r.gsd_m, "check points {:?} vs GSD {}", r.check_points, r.gsd_m);
+    assert!(
+        r.camera_center_rmse_gsd.unwrap() < 0.5,
+        "{:?}",
+        r.camera_center_rmse_gsd
+    );
+    assert!(
+        r.check_points_rmse_m.unwrap() < r.gsd_m,
+        "check points {:?} vs GSD {}",
+        r.check_points,
+        r.gsd_m
+    );
     assert!(r.tracks.as_ref().unwrap().reprojection_error_median_px < 1.0);
     assert!(r.points > 1000);
 }
@@ -50,7 +72,11 @@ fn a_featureless_dataset_fails_with_a_reason_not_a_panic() {
             .save(dir.join(format!("images/IMG_{k:04}.png")))
             .unwrap();
     }
-    std::fs::write(dir.join("priors/cameras.txt"), "1 PINHOLE 200 150 180.0 180.0 100.0 75.0\n").unwrap();
+    std::fs::write(
+        dir.join("priors/cameras.txt"),
+        "1 PINHOLE 200 150 180.0 180.0 100.0 75.0\n",
+    )
+    .unwrap();
     let out = dir.join("recon");
     let run = sfm::pipeline::run(&dir, &out, &sfm::pipeline::Settings::default());
     assert_eq!(run.status, "failed");

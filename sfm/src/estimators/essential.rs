@@ -17,10 +17,26 @@ use nalgebra::{DMatrix, Matrix3, SMatrix, Vector3};
 /// Monomials of degree <= 3 in (x, y, z), cubic first, in the order the elimination needs:
 /// the six cubics with x, the four without, then degree 2, 1, 0 (the basis B).
 const MONOMIALS: [(u8, u8, u8); 20] = [
-    (3, 0, 0), (2, 1, 0), (2, 0, 1), (1, 2, 0), (1, 1, 1), (1, 0, 2),
-    (0, 3, 0), (0, 2, 1), (0, 1, 2), (0, 0, 3),
-    (2, 0, 0), (1, 1, 0), (1, 0, 1), (0, 2, 0), (0, 1, 1), (0, 0, 2),
-    (1, 0, 0), (0, 1, 0), (0, 0, 1), (0, 0, 0),
+    (3, 0, 0),
+    (2, 1, 0),
+    (2, 0, 1),
+    (1, 2, 0),
+    (1, 1, 1),
+    (1, 0, 2),
+    (0, 3, 0),
+    (0, 2, 1),
+    (0, 1, 2),
+    (0, 0, 3),
+    (2, 0, 0),
+    (1, 1, 0),
+    (1, 0, 1),
+    (0, 2, 0),
+    (0, 1, 1),
+    (0, 0, 2),
+    (1, 0, 0),
+    (0, 1, 0),
+    (0, 0, 1),
+    (0, 0, 0),
 ];
 
 fn index(e: (u8, u8, u8)) -> usize {
@@ -100,9 +116,26 @@ impl FivePoint {
         let zero = Poly([0.0; 20]);
         let mut eqs: Vec<Poly> = Vec::with_capacity(10);
         // det E.
-        let det = e[0][0].mul(&e[1][1].mul(&e[2][2]).add(&e[1][2].mul(&e[2][1]).scale(-1.0)))
-            .add(&e[0][1].mul(&e[1][2].mul(&e[2][0]).add(&e[1][0].mul(&e[2][2]).scale(-1.0))))
-            .add(&e[0][2].mul(&e[1][0].mul(&e[2][1]).add(&e[1][1].mul(&e[2][0]).scale(-1.0))));
+        let det = e[0][0]
+            .mul(
+                &e[1][1]
+                    .mul(&e[2][2])
+                    .add(&e[1][2].mul(&e[2][1]).scale(-1.0)),
+            )
+            .add(
+                &e[0][1].mul(
+                    &e[1][2]
+                        .mul(&e[2][0])
+                        .add(&e[1][0].mul(&e[2][2]).scale(-1.0)),
+                ),
+            )
+            .add(
+                &e[0][2].mul(
+                    &e[1][0]
+                        .mul(&e[2][1])
+                        .add(&e[1][1].mul(&e[2][0]).scale(-1.0)),
+                ),
+            );
         eqs.push(det);
         // E E^T is quadratic; the trace constraint cubic.
         let mut eet = [[zero; 3]; 3];
@@ -227,11 +260,16 @@ impl Estimator for FivePoint {
         }
         // Non-minimal (local optimisation): the least-squares E of the 8-point system, projected
         // onto the essential manifold (two equal singular values, one zero).
-        let Some(f) = super::fundamental::EightPoint::estimate(pairs).into_iter().next() else {
+        let Some(f) = super::fundamental::EightPoint::estimate(pairs)
+            .into_iter()
+            .next()
+        else {
             return Self::solve(&pairs[..5]);
         };
         let svd = f.svd(true, true);
-        let (Some(u), Some(vt)) = (svd.u, svd.v_t) else { return vec![] };
+        let (Some(u), Some(vt)) = (svd.u, svd.v_t) else {
+            return vec![];
+        };
         let e = u * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, 0.0)) * vt;
         vec![e / e.norm()]
     }
@@ -244,7 +282,9 @@ impl Estimator for FivePoint {
 /// The four (R, t) an essential matrix factors into, `x2 ~ R x1 + t`, |t| = 1.
 pub fn decompose(e: &Matrix3<f64>) -> Vec<(Matrix3<f64>, Vector3<f64>)> {
     let svd = e.svd(true, true);
-    let (Some(mut u), Some(mut vt)) = (svd.u, svd.v_t) else { return vec![] };
+    let (Some(mut u), Some(mut vt)) = (svd.u, svd.v_t) else {
+        return vec![];
+    };
     if u.determinant() < 0.0 {
         u = -u;
     }
@@ -260,7 +300,12 @@ pub fn decompose(e: &Matrix3<f64>) -> Vec<(Matrix3<f64>, Vector3<f64>)> {
 
 /// Triangulates a normalised correspondence for cameras `[I | 0]` and `[R | t]` (midpoint of
 /// the two rays); returns the point in camera 1's frame.
-pub fn triangulate_midpoint(r: &Matrix3<f64>, t: &Vector3<f64>, a: DVec2, b: DVec2) -> Option<Vector3<f64>> {
+pub fn triangulate_midpoint(
+    r: &Matrix3<f64>,
+    t: &Vector3<f64>,
+    a: DVec2,
+    b: DVec2,
+) -> Option<Vector3<f64>> {
     let d1 = Vector3::new(a.x, a.y, 1.0);
     // Camera 2's centre and ray in camera 1's frame.
     let c2 = -(r.transpose() * t);
@@ -276,14 +321,18 @@ pub fn triangulate_midpoint(r: &Matrix3<f64>, t: &Vector3<f64>, a: DVec2, b: DVe
 
 /// The pose among `decompose(e)` with the most correspondences in front of both cameras, and
 /// that count.
-pub fn recover_pose(e: &Matrix3<f64>, pairs: &[(DVec2, DVec2)]) -> Option<(Matrix3<f64>, Vector3<f64>, usize)> {
+pub fn recover_pose(
+    e: &Matrix3<f64>,
+    pairs: &[(DVec2, DVec2)],
+) -> Option<(Matrix3<f64>, Vector3<f64>, usize)> {
     decompose(e)
         .into_iter()
         .map(|(r, t)| {
             let n = pairs
                 .iter()
                 .filter(|(a, b)| {
-                    triangulate_midpoint(&r, &t, *a, *b).is_some_and(|p| p.z > 0.0 && (r * p + t).z > 0.0)
+                    triangulate_midpoint(&r, &t, *a, *b)
+                        .is_some_and(|p| p.z > 0.0 && (r * p + t).z > 0.0)
                 })
                 .count();
             (r, t, n)
@@ -300,16 +349,26 @@ mod tests {
     fn calibrated(n: usize, seed: u64) -> (Vec<(DVec2, DVec2)>, Matrix3<f64>, Vector3<f64>) {
         let mut s = seed;
         let mut r = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
         };
-        let q = DQuat::from_euler(glam::EulerRot::XYZ, 0.1 * r() - 0.05, 0.3 * r() - 0.15, 0.2 * r() - 0.1);
+        let q = DQuat::from_euler(
+            glam::EulerRot::XYZ,
+            0.1 * r() - 0.05,
+            0.3 * r() - 0.15,
+            0.2 * r() - 0.1,
+        );
         let t = DVec3::new(r() - 0.5, r() - 0.5, 0.3 * (r() - 0.5)).normalize();
         let pairs = (0..n)
             .map(|_| {
                 let x = DVec3::new(r() * 4.0 - 2.0, r() * 3.0 - 1.5, 4.0 + r() * 6.0);
                 let y = q * x + t;
-                (DVec2::new(x.x / x.z, x.y / x.z), DVec2::new(y.x / y.z, y.y / y.z))
+                (
+                    DVec2::new(x.x / x.z, x.y / x.z),
+                    DVec2::new(y.x / y.z, y.y / y.z),
+                )
             })
             .collect();
         let rm = Matrix3::from_column_slice(&glam::DMat3::from_quat(q).to_cols_array());
@@ -320,11 +379,17 @@ mod tests {
     fn five_points_recover_the_true_essential_matrix_and_pose() {
         for seed in 0..20 {
             let (pairs, r_true, t_true) = calibrated(30, seed);
-            let tx = Matrix3::new(0.0, -t_true.z, t_true.y, t_true.z, 0.0, -t_true.x, -t_true.y, t_true.x, 0.0);
+            let tx = Matrix3::new(
+                0.0, -t_true.z, t_true.y, t_true.z, 0.0, -t_true.x, -t_true.y, t_true.x, 0.0,
+            );
             let e_true = tx * r_true;
             let e_true = e_true / e_true.norm();
             let sols = FivePoint::estimate(&pairs[..5]);
-            assert!(!sols.is_empty() && sols.len() <= 10, "seed {seed}: {} solutions", sols.len());
+            assert!(
+                !sols.is_empty() && sols.len() <= 10,
+                "seed {seed}: {} solutions",
+                sols.len()
+            );
             let best = sols
                 .iter()
                 .map(|e| (e - e_true).norm().min((e + e_true).norm()))
@@ -350,7 +415,9 @@ mod tests {
         let (mut pairs, r_true, t_true) = calibrated(200, 77);
         let mut s = 5u64;
         let mut rnd = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
         };
         let outlier: Vec<bool> = pairs
@@ -365,7 +432,10 @@ mod tests {
             })
             .collect();
         // 1 px at a focal length of 1000 px.
-        let o = super::super::ransac::RansacOptions { max_error_px: 1e-3, ..Default::default() };
+        let o = super::super::ransac::RansacOptions {
+            max_error_px: 1e-3,
+            ..Default::default()
+        };
         let rep = super::super::ransac::lo_ransac::<FivePoint>(&pairs, &o);
         let e = rep.model.unwrap();
         for (inl, out) in rep.inliers.iter().zip(&outlier) {
@@ -373,9 +443,19 @@ mod tests {
                 assert!(inl);
             }
         }
-        let wrong = rep.inliers.iter().zip(&outlier).filter(|(i, o)| **i && **o).count();
+        let wrong = rep
+            .inliers
+            .iter()
+            .zip(&outlier)
+            .filter(|(i, o)| **i && **o)
+            .count();
         assert!(wrong <= 3, "{wrong}");
-        let inl: Vec<(DVec2, DVec2)> = pairs.iter().zip(&rep.inliers).filter(|(_, i)| **i).map(|(p, _)| *p).collect();
+        let inl: Vec<(DVec2, DVec2)> = pairs
+            .iter()
+            .zip(&rep.inliers)
+            .filter(|(_, i)| **i)
+            .map(|(p, _)| *p)
+            .collect();
         let (r, t, _) = recover_pose(&e, &inl).unwrap();
         assert!((r - r_true).norm() < 1e-6 && (t - t_true).norm() < 1e-6);
     }

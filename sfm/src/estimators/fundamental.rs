@@ -21,9 +21,15 @@ impl Estimator for EightPoint {
         let mut ata = DMatrix::<f64>::zeros(9, 9);
         for (p, q) in &normalized {
             let row = [
-                q.x * p.x, q.x * p.y, q.x,
-                q.y * p.x, q.y * p.y, q.y,
-                p.x, p.y, 1.0,
+                q.x * p.x,
+                q.x * p.y,
+                q.x,
+                q.y * p.x,
+                q.y * p.y,
+                q.y,
+                p.x,
+                p.y,
+                1.0,
             ];
             accumulate(&mut ata, &row);
         }
@@ -31,7 +37,9 @@ impl Estimator for EightPoint {
         let fm = Matrix3::from_row_slice(f.as_slice());
         // Closest rank-2 matrix.
         let svd = fm.svd(true, true);
-        let (Some(u), Some(vt)) = (svd.u, svd.v_t) else { return vec![] };
+        let (Some(u), Some(vt)) = (svd.u, svd.v_t) else {
+            return vec![];
+        };
         let mut s = svd.singular_values;
         s[2] = 0.0;
         let f2 = u * Matrix3::from_diagonal(&s) * vt;
@@ -72,7 +80,11 @@ mod tests {
         // Every correspondence (not just the 8 used) satisfies it.
         let mut r = Vec::new();
         EightPoint::residuals(f, &pairs, &mut r);
-        assert!(r.iter().all(|e| *e < 1e-12), "{:?}", r.iter().cloned().fold(0.0, f64::max));
+        assert!(
+            r.iter().all(|e| *e < 1e-12),
+            "{:?}",
+            r.iter().cloned().fold(0.0, f64::max)
+        );
         // Equal to the true F up to sign.
         let ft = f_true / f_true.norm();
         assert!((f - ft).norm().min((f + ft).norm()) < 1e-6);

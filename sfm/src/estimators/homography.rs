@@ -20,12 +20,20 @@ impl Estimator for FourPoint {
         let (t1, t2, normalized) = normalized_pairs(pairs);
         let mut ata = DMatrix::<f64>::zeros(9, 9);
         for (p, q) in &normalized {
-            accumulate(&mut ata, &[-p.x, -p.y, -1.0, 0.0, 0.0, 0.0, q.x * p.x, q.x * p.y, q.x]);
-            accumulate(&mut ata, &[0.0, 0.0, 0.0, -p.x, -p.y, -1.0, q.y * p.x, q.y * p.y, q.y]);
+            accumulate(
+                &mut ata,
+                &[-p.x, -p.y, -1.0, 0.0, 0.0, 0.0, q.x * p.x, q.x * p.y, q.x],
+            );
+            accumulate(
+                &mut ata,
+                &[0.0, 0.0, 0.0, -p.x, -p.y, -1.0, q.y * p.x, q.y * p.y, q.y],
+            );
         }
         let h = null_vector(ata);
         let hn = Matrix3::from_row_slice(h.as_slice());
-        let Some(t2_inv) = t2.try_inverse() else { return vec![] };
+        let Some(t2_inv) = t2.try_inverse() else {
+            return vec![];
+        };
         let h = t2_inv * hn * t1;
         if !h[(2, 2)].is_finite() || h.norm() == 0.0 {
             return vec![];

@@ -36,7 +36,11 @@ pub(crate) fn normalization(points: impl Iterator<Item = DVec2> + Clone) -> nalg
     let n = points.clone().count().max(1) as f64;
     let c = points.clone().fold(DVec2::ZERO, |a, p| a + p) / n;
     let mean_dist = points.map(|p| (p - c).length()).sum::<f64>() / n;
-    let s = if mean_dist > 0.0 { std::f64::consts::SQRT_2 / mean_dist } else { 1.0 };
+    let s = if mean_dist > 0.0 {
+        std::f64::consts::SQRT_2 / mean_dist
+    } else {
+        1.0
+    };
     nalgebra::Matrix3::new(s, 0.0, -s * c.x, 0.0, s, -s * c.y, 0.0, 0.0, 1.0)
 }
 
@@ -56,10 +60,17 @@ pub(crate) fn accumulate(ata: &mut nalgebra::DMatrix<f64>, row: &[f64; 9]) {
 /// Hartley-normalised point pairs and their two normalising transforms.
 pub(crate) fn normalized_pairs(
     pairs: &[(DVec2, DVec2)],
-) -> (nalgebra::Matrix3<f64>, nalgebra::Matrix3<f64>, Vec<(nalgebra::Vector3<f64>, nalgebra::Vector3<f64>)>) {
+) -> (
+    nalgebra::Matrix3<f64>,
+    nalgebra::Matrix3<f64>,
+    Vec<(nalgebra::Vector3<f64>, nalgebra::Vector3<f64>)>,
+) {
     let t1 = normalization(pairs.iter().map(|p| p.0));
     let t2 = normalization(pairs.iter().map(|p| p.1));
-    let n = pairs.iter().map(|(a, b)| (apply(&t1, *a), apply(&t2, *b))).collect();
+    let n = pairs
+        .iter()
+        .map(|(a, b)| (apply(&t1, *a), apply(&t2, *b)))
+        .collect();
     (t1, t2, n)
 }
 
@@ -90,7 +101,9 @@ pub(crate) mod tests {
     pub fn two_view(n: usize, seed: u64) -> (Vec<(DVec2, DVec2)>, Matrix3<f64>) {
         let mut s = seed;
         let mut r = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
         };
         let k = DMat3::from_cols(

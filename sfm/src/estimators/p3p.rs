@@ -4,8 +4,8 @@
 //! picks by support. Residuals are squared angular-free image errors on the normalised plane.
 
 use super::Estimator;
-use glam::{DMat3, DQuat, DVec2, DVec3};
 use geometry::Rigid3;
+use glam::{DMat3, DQuat, DVec2, DVec3};
 
 /// (unit bearing in the camera frame, world point).
 pub type BearingPoint = (DVec3, DVec3);
@@ -21,10 +21,22 @@ pub fn quartic_roots(c: [f64; 5]) -> Vec<f64> {
     }
     // Companion matrix of the monic polynomial.
     let m = nalgebra::Matrix4::new(
-        -a3 / a4, -a2 / a4, -a1 / a4, -a0 / a4,
-        1.0, 0.0, 0.0, 0.0,
-        0.0, 1.0, 0.0, 0.0,
-        0.0, 0.0, 1.0, 0.0,
+        -a3 / a4,
+        -a2 / a4,
+        -a1 / a4,
+        -a0 / a4,
+        1.0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        1.0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        1.0,
+        0.0,
     );
     let p = |x: f64| (((a4 * x + a3) * x + a2) * x + a1) * x + a0;
     let dp = |x: f64| ((4.0 * a4 * x + 3.0 * a3) * x + 2.0 * a2) * x + a1;
@@ -54,7 +66,8 @@ pub fn rigid_from_points(a: &[DVec3], b: &[DVec3]) -> Option<Rigid3> {
     let mut h = nalgebra::Matrix3::<f64>::zeros();
     for (p, q) in a.iter().zip(b) {
         let (p, q) = (*p - ca, *q - cb);
-        h += nalgebra::Vector3::new(q.x, q.y, q.z) * nalgebra::Vector3::new(p.x, p.y, p.z).transpose();
+        h += nalgebra::Vector3::new(q.x, q.y, q.z)
+            * nalgebra::Vector3::new(p.x, p.y, p.z).transpose();
     }
     let svd = h.svd(true, true);
     let (u, vt) = (svd.u?, svd.v_t?);
@@ -147,7 +160,9 @@ mod tests {
     fn scene(n: usize, seed: u64) -> (Vec<BearingPoint>, Rigid3) {
         let mut s = seed;
         let mut r = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
         };
         let pose = Rigid3::new(
@@ -188,7 +203,11 @@ mod tests {
                         + geometry::transform::rotation_angle_deg(s.rotation, pose.rotation)
                 })
                 .fold(f64::INFINITY, f64::min);
-            assert!(best < 1e-6, "seed {seed}: {} solutions, best off by {best}", sols.len());
+            assert!(
+                best < 1e-6,
+                "seed {seed}: {} solutions, best off by {best}",
+                sols.len()
+            );
         }
     }
 
@@ -197,7 +216,9 @@ mod tests {
         let (mut pts, pose) = scene(150, 3);
         let mut s = 8u64;
         let mut r = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
         };
         let outlier: Vec<bool> = pts
@@ -211,7 +232,13 @@ mod tests {
                 }
             })
             .collect();
-        let rep = lo_ransac::<P3P>(&pts, &RansacOptions { max_error_px: 1e-3, ..Default::default() });
+        let rep = lo_ransac::<P3P>(
+            &pts,
+            &RansacOptions {
+                max_error_px: 1e-3,
+                ..Default::default()
+            },
+        );
         assert_eq!(rep.inliers, outlier.iter().map(|o| !o).collect::<Vec<_>>());
         let m = rep.model.unwrap();
         assert!((m.translation - pose.translation).length() < 1e-6);

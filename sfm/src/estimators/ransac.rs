@@ -42,7 +42,12 @@ pub struct RansacReport<M> {
     pub iterations: usize,
 }
 
-fn support<E: Estimator>(m: &E::Model, pairs: &[E::Sample], t2: f64, r: &mut Vec<f64>) -> (usize, f64) {
+fn support<E: Estimator>(
+    m: &E::Model,
+    pairs: &[E::Sample],
+    t2: f64,
+    r: &mut Vec<f64>,
+) -> (usize, f64) {
     E::residuals(m, pairs, r);
     let (mut n, mut cost) = (0, 0.0);
     for e in r.iter() {
@@ -103,9 +108,15 @@ pub fn lo_ransac<E: Estimator>(pairs: &[E::Sample], o: &RansacOptions) -> Ransac
             // Local optimisation: refit on the inliers while it lowers the cost.
             let (mut m, mut k, mut cost) = (m, k, cost);
             for _ in 0..o.local_iterations {
-                let inl: Vec<E::Sample> =
-                    pairs.iter().zip(&r).filter(|(_, e)| **e <= t2).map(|(p, _)| *p).collect();
-                let Some(m2) = E::estimate(&inl).into_iter().next() else { break };
+                let inl: Vec<E::Sample> = pairs
+                    .iter()
+                    .zip(&r)
+                    .filter(|(_, e)| **e <= t2)
+                    .map(|(p, _)| *p)
+                    .collect();
+                let Some(m2) = E::estimate(&inl).into_iter().next() else {
+                    break;
+                };
                 let (k2, c2) = support::<E>(&m2, pairs, t2, &mut r);
                 if c2 >= cost {
                     // Restore the residuals of the kept model.
@@ -143,7 +154,9 @@ mod tests {
     fn corrupt(pairs: &mut [(DVec2, DVec2)], seed: u64) -> Vec<bool> {
         let mut s = seed;
         let mut r = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
         };
         pairs
@@ -163,7 +176,13 @@ mod tests {
     fn ransac_finds_the_fundamental_matrix_among_40_percent_outliers() {
         let (mut pairs, f_true) = two_view(200, 5);
         let outlier = corrupt(&mut pairs, 9);
-        let rep = lo_ransac::<EightPoint>(&pairs, &RansacOptions { max_error_px: 1.0, ..Default::default() });
+        let rep = lo_ransac::<EightPoint>(
+            &pairs,
+            &RansacOptions {
+                max_error_px: 1.0,
+                ..Default::default()
+            },
+        );
         let f = rep.model.unwrap();
         let ft = f_true / f_true.norm();
         assert!((f - ft).norm().min((f + ft).norm()) < 1e-6, "{f} vs {ft}");
@@ -173,10 +192,21 @@ mod tests {
                 assert!(inl, "inlier {i} rejected");
             }
         }
-        let wrong = rep.inliers.iter().zip(&outlier).filter(|(i, o)| **i && **o).count();
+        let wrong = rep
+            .inliers
+            .iter()
+            .zip(&outlier)
+            .filter(|(i, o)| **i && **o)
+            .count();
         assert!(wrong <= 3, "{wrong} outliers accepted");
         // Seeded: the same again.
-        let again = lo_ransac::<EightPoint>(&pairs, &RansacOptions { max_error_px: 1.0, ..Default::default() });
+        let again = lo_ransac::<EightPoint>(
+            &pairs,
+            &RansacOptions {
+                max_error_px: 1.0,
+                ..Default::default()
+            },
+        );
         assert_eq!(again, rep);
     }
 
@@ -191,7 +221,13 @@ mod tests {
             })
             .collect();
         let outlier = corrupt(&mut pairs, 4);
-        let rep = lo_ransac::<FourPoint>(&pairs, &RansacOptions { max_error_px: 1.0, ..Default::default() });
+        let rep = lo_ransac::<FourPoint>(
+            &pairs,
+            &RansacOptions {
+                max_error_px: 1.0,
+                ..Default::default()
+            },
+        );
         assert_eq!(rep.inliers, outlier.iter().map(|o| !o).collect::<Vec<_>>());
         let h = rep.model.unwrap();
         let ht = h_true / h_true.norm();

@@ -54,7 +54,13 @@ impl FeatureSet {
 /// Indices of the keypoints to keep (in the given order, which is strongest first): at most
 /// `max` in all; with `grid > 1`, first up to `max / grid^2` per cell of a `grid x grid`
 /// partition, then the strongest of the rest, so features spread over the image.
-pub fn select(keypoints: &[Keypoint], width: usize, height: usize, max: usize, grid: usize) -> Vec<usize> {
+pub fn select(
+    keypoints: &[Keypoint],
+    width: usize,
+    height: usize,
+    max: usize,
+    grid: usize,
+) -> Vec<usize> {
     if grid <= 1 {
         return (0..keypoints.len().min(max)).collect();
     }

@@ -39,8 +39,22 @@ pub const DESCRIPTOR_BITS: usize = 256;
 
 /// The Bresenham circle of radius 3 (16 pixels), clockwise from the top.
 const CIRCLE: [(i32, i32); 16] = [
-    (0, -3), (1, -3), (2, -2), (3, -1), (3, 0), (3, 1), (2, 2), (1, 3),
-    (0, 3), (-1, 3), (-2, 2), (-3, 1), (-3, 0), (-3, -1), (-2, -2), (-1, -3),
+    (0, -3),
+    (1, -3),
+    (2, -2),
+    (3, -1),
+    (3, 0),
+    (3, 1),
+    (2, 2),
+    (1, 3),
+    (0, 3),
+    (-1, 3),
+    (-2, 2),
+    (-3, 1),
+    (-3, 0),
+    (-3, -1),
+    (-2, -2),
+    (-1, -3),
 ];
 
 /// 256 point pairs in the patch, Gaussian, clipped to the patch radius.
@@ -49,7 +63,9 @@ fn pattern() -> &'static [[(f32, f32); 2]; DESCRIPTOR_BITS] {
     P.get_or_init(|| {
         let mut s = 0x0_0b_0b_u64;
         let mut uniform = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((s >> 11) as f64 / (1u64 << 53) as f64).max(1e-12)
         };
         let sigma = 31.0 / 5.0;
@@ -81,7 +97,11 @@ fn resize(img: &GrayImage, w: usize, h: usize) -> GrayImage {
             data.push(a + (b - a) * ty);
         }
     }
-    GrayImage { width: w, height: h, data }
+    GrayImage {
+        width: w,
+        height: h,
+        data,
+    }
 }
 
 fn box_blur5(img: &GrayImage) -> GrayImage {
@@ -106,7 +126,11 @@ fn box_blur5(img: &GrayImage) -> GrayImage {
             out[y * w + x] = s / 5.0;
         }
     }
-    GrayImage { width: w, height: h, data: out }
+    GrayImage {
+        width: w,
+        height: h,
+        data: out,
+    }
 }
 
 /// FAST-9: nine contiguous circle pixels all brighter than centre + t or all darker than
@@ -114,7 +138,10 @@ fn box_blur5(img: &GrayImage) -> GrayImage {
 fn is_fast_corner(img: &GrayImage, x: usize, y: usize, t: f32) -> bool {
     let c = img.at(x, y);
     let ring: [f32; 16] = std::array::from_fn(|k| {
-        img.at((x as i32 + CIRCLE[k].0) as usize, (y as i32 + CIRCLE[k].1) as usize)
+        img.at(
+            (x as i32 + CIRCLE[k].0) as usize,
+            (y as i32 + CIRCLE[k].1) as usize,
+        )
     });
     for sign in [1.0f32, -1.0] {
         let mut run = 0;
@@ -186,11 +213,18 @@ pub fn extract(img: &GrayImage, o: &OrbOptions) -> FeatureSet {
     let mut cand: Vec<(f32, usize, usize, usize)> = Vec::new();
     for l in 0..o.levels {
         let scale = o.scale_factor.powi(l as i32);
-        let (w, h) = ((img.width as f32 / scale).round() as usize, (img.height as f32 / scale).round() as usize);
+        let (w, h) = (
+            (img.width as f32 / scale).round() as usize,
+            (img.height as f32 / scale).round() as usize,
+        );
         if w < 2 * BORDER + 4 || h < 2 * BORDER + 4 {
             break;
         }
-        let level = if l == 0 { img.clone() } else { resize(img, w, h) };
+        let level = if l == 0 {
+            img.clone()
+        } else {
+            resize(img, w, h)
+        };
         for y in BORDER..h - BORDER {
             for x in BORDER..w - BORDER {
                 if is_fast_corner(&level, x, y, o.fast_threshold) {
@@ -214,13 +248,18 @@ pub fn extract(img: &GrayImage, o: &OrbOptions) -> FeatureSet {
                         return true;
                     }
                     let key = (c.1, (c.2 as i64 + dx) as usize, (c.3 as i64 + dy) as usize);
-                    by_pos.get(&key).is_none_or(|&j| cand[j].0 < c.0 || (cand[j].0 == c.0 && key > (c.1, c.2, c.3)))
+                    by_pos.get(&key).is_none_or(|&j| {
+                        cand[j].0 < c.0 || (cand[j].0 == c.0 && key > (c.1, c.2, c.3))
+                    })
                 })
             })
         })
         .collect();
     let mut kept: Vec<&(f32, usize, usize, usize)> = kept;
-    kept.sort_by(|a, b| b.0.total_cmp(&a.0).then((a.1, a.3, a.2).cmp(&(b.1, b.3, b.2))));
+    kept.sort_by(|a, b| {
+        b.0.total_cmp(&a.0)
+            .then((a.1, a.3, a.2).cmp(&(b.1, b.3, b.2)))
+    });
     let mut keypoints = Vec::with_capacity(kept.len());
     let mut desc = Vec::with_capacity(kept.len() * 32);
     for &&(resp, l, x, y) in &kept {
@@ -253,7 +292,9 @@ mod tests {
     fn rectangles(w: usize, h: usize, seed: u64) -> GrayImage {
         let mut s = seed;
         let mut r = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (s >> 40) as f32 / (1u64 << 24) as f32
         };
         let mut data = vec![0.5f32; w * h];
@@ -267,14 +308,22 @@ mod tests {
                 }
             }
         }
-        GrayImage { width: w, height: h, data }
+        GrayImage {
+            width: w,
+            height: h,
+            data,
+        }
     }
 
     #[test]
     fn orb_matches_survive_a_quarter_turn() {
         let img = rectangles(320, 240, 5);
         let (w, h) = (img.width, img.height);
-        let mut rot = GrayImage { width: h, height: w, data: vec![0.0; w * h] };
+        let mut rot = GrayImage {
+            width: h,
+            height: w,
+            data: vec![0.0; w * h],
+        };
         for y in 0..h {
             for x in 0..w {
                 rot.data[x * h + (h - 1 - y)] = img.at(x, y);
@@ -284,7 +333,14 @@ mod tests {
         let a = extract(&img, &o);
         let b = extract(&rot, &o);
         assert!(a.len() > 200, "{}", a.len());
-        let m = match_binary(&a, &b, &MatchOptions { max_distance: 64.0, ..Default::default() });
+        let m = match_binary(
+            &a,
+            &b,
+            &MatchOptions {
+                max_distance: 64.0,
+                ..Default::default()
+            },
+        );
         let good = m
             .iter()
             .filter(|(i, j)| {
@@ -292,7 +348,15 @@ mod tests {
                 (q.x - (h as f32 - p.y)).hypot(q.y - p.x) < 3.0
             })
             .count();
-        eprintln!("ORB: {} features, {} matches after a quarter turn, {good} correct", a.len(), m.len());
-        assert!(m.len() > 50 && good as f32 > 0.9 * m.len() as f32, "{good} of {}", m.len());
+        eprintln!(
+            "ORB: {} features, {} matches after a quarter turn, {good} correct",
+            a.len(),
+            m.len()
+        );
+        assert!(
+            m.len() > 50 && good as f32 > 0.9 * m.len() as f32,
+            "{good} of {}",
+            m.len()
+        );
     }
 }

@@ -62,7 +62,9 @@ fn blur(img: &GrayImage, sigma: f32) -> GrayImage {
         return img.clone();
     }
     let r = (4.0 * sigma).ceil() as i64;
-    let mut k: Vec<f32> = (-r..=r).map(|i| (-(i * i) as f32 / (2.0 * sigma * sigma)).exp()).collect();
+    let mut k: Vec<f32> = (-r..=r)
+        .map(|i| (-(i * i) as f32 / (2.0 * sigma * sigma)).exp())
+        .collect();
     let s: f32 = k.iter().sum();
     k.iter_mut().for_each(|v| *v /= s);
     let (w, h) = (img.width, img.height);
@@ -89,7 +91,11 @@ fn blur(img: &GrayImage, sigma: f32) -> GrayImage {
             }
         }
     }
-    GrayImage { width: w, height: h, data: out }
+    GrayImage {
+        width: w,
+        height: h,
+        data: out,
+    }
 }
 
 fn upsample2(img: &GrayImage) -> GrayImage {
@@ -111,7 +117,11 @@ fn upsample2(img: &GrayImage) -> GrayImage {
             data[y * w + x] = a + (b - a) * ty;
         }
     }
-    GrayImage { width: w, height: h, data }
+    GrayImage {
+        width: w,
+        height: h,
+        data,
+    }
 }
 
 fn downsample2(img: &GrayImage) -> GrayImage {
@@ -122,7 +132,11 @@ fn downsample2(img: &GrayImage) -> GrayImage {
             data.push(img.at(2 * x, 2 * y));
         }
     }
-    GrayImage { width: w, height: h, data }
+    GrayImage {
+        width: w,
+        height: h,
+        data,
+    }
 }
 
 struct Octave {
@@ -139,7 +153,12 @@ fn scale_space(img: &GrayImage, o: &SiftOptions) -> Vec<Octave> {
     } else {
         (img.clone(), 1.0f32, INPUT_SIGMA)
     };
-    base = blur(&base, (o.sigma0 * o.sigma0 - input_sigma * input_sigma).max(0.0).sqrt());
+    base = blur(
+        &base,
+        (o.sigma0 * o.sigma0 - input_sigma * input_sigma)
+            .max(0.0)
+            .sqrt(),
+    );
     let k = 2f32.powf(1.0 / s as f32);
     let mut octaves = Vec::new();
     while base.width >= 16 && base.height >= 16 {
@@ -154,7 +173,12 @@ fn scale_space(img: &GrayImage, o: &SiftOptions) -> Vec<Octave> {
             .map(|l| GrayImage {
                 width: gauss[l].width,
                 height: gauss[l].height,
-                data: gauss[l + 1].data.iter().zip(&gauss[l].data).map(|(a, b)| a - b).collect(),
+                data: gauss[l + 1]
+                    .data
+                    .iter()
+                    .zip(&gauss[l].data)
+                    .map(|(a, b)| a - b)
+                    .collect(),
             })
             .collect();
         let next_base = downsample2(&gauss[s]);
@@ -196,7 +220,14 @@ fn is_extremum(dog: &[GrayImage], l: usize, x: usize, y: usize) -> bool {
     is_max || is_min
 }
 
-fn refine(oct: &Octave, oi: usize, l0: usize, x0: usize, y0: usize, o: &SiftOptions) -> Option<Extremum> {
+fn refine(
+    oct: &Octave,
+    oi: usize,
+    l0: usize,
+    x0: usize,
+    y0: usize,
+    o: &SiftOptions,
+) -> Option<Extremum> {
     let dog = &oct.dog;
     let (w, h) = (dog[0].width, dog[0].height);
     let (mut x, mut y, mut l) = (x0, y0, l0);
@@ -217,12 +248,18 @@ fn refine(oct: &Octave, oi: usize, l0: usize, x0: usize, y0: usize, o: &SiftOpti
         let hxs = 0.25 * (d(1, 1, 0) - d(1, -1, 0) - d(-1, 1, 0) + d(-1, -1, 0));
         let hys = 0.25 * (d(1, 0, 1) - d(1, 0, -1) - d(-1, 0, 1) + d(-1, 0, -1));
         let hm = nalgebra::Matrix3::new(hxx, hxy, hxs, hxy, hyy, hys, hxs, hys, hss);
-        let off = hm.lu().solve(&nalgebra::Vector3::new(-g[0], -g[1], -g[2]))?;
+        let off = hm
+            .lu()
+            .solve(&nalgebra::Vector3::new(-g[0], -g[1], -g[2]))?;
         if !off.iter().all(|c| c.is_finite()) {
             return None;
         }
         // Move to the neighbouring sample when the extremum lies closer to it.
-        let (mx, my, ml) = (off[0].round() as i32, off[1].round() as i32, off[2].round() as i32);
+        let (mx, my, ml) = (
+            off[0].round() as i32,
+            off[1].round() as i32,
+            off[2].round() as i32,
+        );
         if mx == 0 && my == 0 && ml == 0 {
             let response = v + 0.5 * (g[0] * off[0] + g[1] * off[1] + g[2] * off[2]);
             if response.abs() < o.peak_threshold {
@@ -242,7 +279,13 @@ fn refine(oct: &Octave, oi: usize, l0: usize, x0: usize, y0: usize, o: &SiftOpti
             });
         }
         let (nx, ny, nl) = (x as i32 + mx, y as i32 + my, l as i32 + ml);
-        if nx < 1 || ny < 1 || nx >= w as i32 - 1 || ny >= h as i32 - 1 || nl < 1 || nl > dog.len() as i32 - 2 {
+        if nx < 1
+            || ny < 1
+            || nx >= w as i32 - 1
+            || ny >= h as i32 - 1
+            || nl < 1
+            || nl > dog.len() as i32 - 2
+        {
             return None;
         }
         (x, y, l) = (nx as usize, ny as usize, nl as usize);
@@ -295,12 +338,17 @@ fn orientations(oct: &Octave, e: &Extremum, o: &SiftOptions) -> Vec<f32> {
         let (l, c, rr) = (hist[(b + 35) % 36], hist[b], hist[(b + 1) % 36]);
         if c > l && c > rr && c >= 0.8 * max {
             let off = 0.5 * (l - rr) / (l - 2.0 * c + rr);
-            let angle = (b as f32 + 0.5 + off) / 36.0 * std::f32::consts::TAU - std::f32::consts::PI;
+            let angle =
+                (b as f32 + 0.5 + off) / 36.0 * std::f32::consts::TAU - std::f32::consts::PI;
             peaks.push((c, angle));
         }
     }
     peaks.sort_by(|a, b| b.0.total_cmp(&a.0));
-    peaks.into_iter().take(o.max_orientations).map(|p| p.1).collect()
+    peaks
+        .into_iter()
+        .take(o.max_orientations)
+        .map(|p| p.1)
+        .collect()
 }
 
 fn descriptor(oct: &Octave, e: &Extremum, angle: f32, o: &SiftOptions) -> [f32; DESCRIPTOR_LEN] {
@@ -330,7 +378,8 @@ fn descriptor(oct: &Octave, e: &Extremum, angle: f32, o: &SiftOptions) -> [f32; 
             }
             let (m, a) = gradient(g, x as usize, y as usize);
             let wgt = (-(u * u + v * v) / (2.0 * win * win)).exp() * m;
-            let rel = (a - angle).rem_euclid(std::f32::consts::TAU) / std::f32::consts::TAU * ORIENTATION_BINS as f32;
+            let rel = (a - angle).rem_euclid(std::f32::consts::TAU) / std::f32::consts::TAU
+                * ORIENTATION_BINS as f32;
             let (iu, iv, io) = (bu.floor(), bv.floor(), rel.floor());
             let (tu, tv, to) = (bu - iu, bv - iv, rel - io);
             for (du, wu) in [(0, 1.0 - tu), (1, tu)] {
@@ -345,7 +394,8 @@ fn descriptor(oct: &Octave, e: &Extremum, angle: f32, o: &SiftOptions) -> [f32; 
                     }
                     for (dor, wo) in [(0, 1.0 - to), (1, to)] {
                         let co = (io as i64 + dor).rem_euclid(ORIENTATION_BINS as i64);
-                        let k = (cv as usize * DESCRIPTOR_CELLS + cu as usize) * ORIENTATION_BINS + co as usize;
+                        let k = (cv as usize * DESCRIPTOR_CELLS + cu as usize) * ORIENTATION_BINS
+                            + co as usize;
                         d[k] += wgt * wu * wv * wo;
                     }
                 }
@@ -421,7 +471,11 @@ pub fn extract(img: &GrayImage, o: &SiftOptions) -> FeatureSet {
         descriptor_len: DESCRIPTOR_LEN,
         float_descriptors: keep
             .iter()
-            .flat_map(|&i| descriptors[i * DESCRIPTOR_LEN..(i + 1) * DESCRIPTOR_LEN].iter().copied())
+            .flat_map(|&i| {
+                descriptors[i * DESCRIPTOR_LEN..(i + 1) * DESCRIPTOR_LEN]
+                    .iter()
+                    .copied()
+            })
             .collect(),
         binary_descriptors: Vec::new(),
     }
@@ -442,7 +496,11 @@ mod tests {
                 }
             }
         }
-        GrayImage { width: w, height: h, data }
+        GrayImage {
+            width: w,
+            height: h,
+            data,
+        }
     }
 
     #[test]
@@ -452,9 +510,14 @@ mod tests {
         let k = f
             .keypoints
             .iter()
-            .min_by(|a, b| ((a.x - 40.3).hypot(a.y - 51.7)).total_cmp(&(b.x - 40.3).hypot(b.y - 51.7)))
+            .min_by(|a, b| {
+                ((a.x - 40.3).hypot(a.y - 51.7)).total_cmp(&(b.x - 40.3).hypot(b.y - 51.7))
+            })
             .unwrap();
-        assert!((k.x - 40.3).abs() < 0.15 && (k.y - 51.7).abs() < 0.15, "{k:?}");
+        assert!(
+            (k.x - 40.3).abs() < 0.15 && (k.y - 51.7).abs() < 0.15,
+            "{k:?}"
+        );
         // The scale-normalised DoG of a Gaussian blob of sigma s peaks near sigma = s.
         assert!((k.scale / 4.0 - 1.0).abs() < 0.25, "{k:?}");
     }
@@ -463,11 +526,20 @@ mod tests {
     pub(crate) fn texture(w: usize, h: usize, seed: u64) -> GrayImage {
         let mut s = seed;
         let mut r = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (s >> 40) as f32 / (1u64 << 24) as f32
         };
         let blobs: Vec<(f32, f32, f32, f32)> = (0..(w * h / 150))
-            .map(|_| (r() * w as f32, r() * h as f32, 1.5 + 5.0 * r() * r(), 0.6 * (r() - 0.5)))
+            .map(|_| {
+                (
+                    r() * w as f32,
+                    r() * h as f32,
+                    1.5 + 5.0 * r() * r(),
+                    0.6 * (r() - 0.5),
+                )
+            })
             .collect();
         blob_image(w, h, &blobs)
     }
@@ -477,7 +549,11 @@ mod tests {
         let img = texture(256, 192, 3);
         // Rotate 90 degrees clockwise: (x, y) -> (h - y, x) in continuous coordinates.
         let (w, h) = (img.width, img.height);
-        let mut rot = GrayImage { width: h, height: w, data: vec![0.0; w * h] };
+        let mut rot = GrayImage {
+            width: h,
+            height: w,
+            data: vec![0.0; w * h],
+        };
         for y in 0..h {
             for x in 0..w {
                 rot.data[x * h + (h - 1 - y)] = img.at(x, y);
@@ -495,7 +571,9 @@ mod tests {
                 .keypoints
                 .iter()
                 .enumerate()
-                .filter(|(_, q)| (q.x - tx).hypot(q.y - ty) < 0.5 && (q.scale / k.scale - 1.0).abs() < 0.2)
+                .filter(|(_, q)| {
+                    (q.x - tx).hypot(q.y - ty) < 0.5 && (q.scale / k.scale - 1.0).abs() < 0.2
+                })
                 .map(|(j, _)| j)
                 .collect::<Vec<_>>();
             if near.is_empty() {
@@ -521,11 +599,20 @@ mod tests {
             }
         }
         let n = a.keypoints.len() as f32;
-        eprintln!("{} keypoints, {repeated} repeated after a quarter turn, {matched} matched by descriptor", a.keypoints.len());
+        eprintln!(
+            "{} keypoints, {repeated} repeated after a quarter turn, {matched} matched by descriptor",
+            a.keypoints.len()
+        );
         assert!(repeated as f32 > 0.6 * n, "repeatability {repeated} / {n}");
-        assert!(matched as f32 > 0.9 * repeated as f32, "descriptor matches {matched} / {repeated}");
+        assert!(
+            matched as f32 > 0.9 * repeated as f32,
+            "descriptor matches {matched} / {repeated}"
+        );
         for k in 0..a.keypoints.len() {
-            let norm: f32 = a.float_descriptors[k * 128..(k + 1) * 128].iter().map(|v| v * v).sum();
+            let norm: f32 = a.float_descriptors[k * 128..(k + 1) * 128]
+                .iter()
+                .map(|v| v * v)
+                .sum();
             assert!((norm - 1.0).abs() < 1e-4);
         }
     }
