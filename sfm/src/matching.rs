@@ -78,19 +78,14 @@ fn filter(
         .collect()
 }
 
-/// Matches the float descriptors of two feature sets.
-pub fn match_float(a: &FeatureSet, b: &FeatureSet, o: &MatchOptions) -> Vec<Match> {
-    let (na, nb, d) = (a.len(), b.len(), a.descriptor_len);
-    if na == 0 || nb == 0 {
-        return Vec::new();
-    }
-    assert_eq!(d, b.descriptor_len, "descriptor lengths differ");
-    let ma = nalgebra::DMatrix::<f32>::from_row_slice(na, d, &a.float_descriptors);
-    let mb = nalgebra::DMatrix::<f32>::from_row_slice(nb, d, &b.float_descriptors);
-    let s = &ma * mb.transpose();
-    // Squared distance of unit vectors; clamped at 0 against rounding.
-    let d2 = |i: usize, j: usize| (2.0 - 2.0 * s[(i, j)]).max(0.0);
-    let forward = best_two(na, nb, d2);
+/// Ratio-tested (and, if asked, mutually nearest) matches from a squared-distance function.
+fn nearest_matches(
+    na: usize,
+    nb: usize,
+    d2: impl Fn(usize, usize) -> f32,
+    o: &MatchOptions,
+) -> Vec<Match> {
+    let forward = best_two(na, nb, &d2);
     let backward = o.cross_check.then(|| {
         best_two(nb, na, |j, i| d2(i, j))
             .into_iter()
@@ -103,6 +98,21 @@ pub fn match_float(a: &FeatureSet, b: &FeatureSet, o: &MatchOptions) -> Vec<Matc
         o,
         o.max_distance * o.max_distance,
     )
+}
+
+/// Matches the float descriptors of two feature sets.
+pub fn match_float(a: &FeatureSet, b: &FeatureSet, o: &MatchOptions) -> Vec<Match> {
+    let (na, nb, d) = (a.len(), b.len(), a.descriptor_len);
+    if na == 0 || nb == 0 {
+        return Vec::new();
+    }
+    assert_eq!(d, b.descriptor_len, "descriptor lengths differ");
+    let ma = nalgebra::DMatrix::<f32>::from_row_slice(na, d, &a.float_descriptors);
+    let mb = nalgebra::DMatrix::<f32>::from_row_slice(nb, d, &b.float_descriptors);
+    let s = &ma * mb.transpose();
+    // Squared distance of unit vectors; clamped at 0 against rounding.
+    let d2 = |i: usize, j: usize| (2.0 - 2.0 * s[(i, j)]).max(0.0);
+    nearest_matches(na, nb, d2, o)
 }
 
 /// Matches binary descriptors by Hamming distance (`max_distance` in bits).
@@ -128,19 +138,7 @@ pub fn match_binary(a: &FeatureSet, b: &FeatureSet, o: &MatchOptions) -> Vec<Mat
         // Compared as "squared" distances by the shared filter: square the bit count.
         (d * d) as f32
     };
-    let forward = best_two(na, nb, ham);
-    let backward = o.cross_check.then(|| {
-        best_two(nb, na, |j, i| ham(i, j))
-            .into_iter()
-            .map(|b| b.2)
-            .collect::<Vec<_>>()
-    });
-    filter(
-        &forward,
-        backward.as_deref(),
-        o,
-        o.max_distance * o.max_distance,
-    )
+    nearest_matches(na, nb, ham, o)
 }
 
 /// Matches two feature sets by their descriptor kind.

@@ -247,21 +247,24 @@ mod tests {
         (cam, k1, k2, m, good)
     }
 
+    /// Both views share the camera; 1 px threshold, seed 1.
+    fn estimate_1px(
+        cam: &Camera,
+        k1: &[Keypoint],
+        k2: &[Keypoint],
+        m: &[Match],
+    ) -> TwoViewGeometry {
+        let o = TwoViewOptions {
+            max_error_px: 1.0,
+            ..Default::default()
+        };
+        estimate(cam, k1, cam, k2, m, &o, 1)
+    }
+
     #[test]
     fn a_general_scene_is_calibrated_with_the_true_relative_pose() {
         let (cam, k1, k2, m, good) = pair(false, 1.0);
-        let g = estimate(
-            &cam,
-            &k1,
-            &cam,
-            &k2,
-            &m,
-            &TwoViewOptions {
-                max_error_px: 1.0,
-                ..Default::default()
-            },
-            1,
-        );
+        let g = estimate_1px(&cam, &k1, &k2, &m);
         assert_eq!(
             g.config,
             Configuration::Calibrated,
@@ -281,35 +284,13 @@ mod tests {
     #[test]
     fn a_plane_is_planar_and_too_few_matches_are_degenerate() {
         let (cam, k1, k2, m, _) = pair(true, 1.0);
-        let g = estimate(
-            &cam,
-            &k1,
-            &cam,
-            &k2,
-            &m,
-            &TwoViewOptions {
-                max_error_px: 1.0,
-                ..Default::default()
-            },
-            1,
-        );
+        let g = estimate_1px(&cam, &k1, &k2, &m);
         assert_eq!(g.config, Configuration::Planar);
         let g = estimate(&cam, &k1, &cam, &k2, &m[..10], &Default::default(), 1);
         assert_eq!(g.config, Configuration::Degenerate);
         // A pure rotation: panoramic.
         let (cam, k1, k2, m, _) = pair(false, 0.0);
-        let g = estimate(
-            &cam,
-            &k1,
-            &cam,
-            &k2,
-            &m,
-            &TwoViewOptions {
-                max_error_px: 1.0,
-                ..Default::default()
-            },
-            1,
-        );
+        let g = estimate_1px(&cam, &k1, &k2, &m);
         assert!(
             matches!(
                 g.config,
