@@ -3,13 +3,14 @@
 //! * [`validate`]: the renderer validation experiments of the paper's section 3
 //!   (`bench validate`), with the Harris detector ([`validate::harris`]) and the statistics
 //!   ([`validate::stats`]) they use.
-//!
 //! * [`scenes`]: `bench list` and `bench render` over the bench-scenes crate.
 //! * [`score`]: `bench score` over the evaluate crate.
-//!
-//! Still to come (see the open issues): reconstruction adapters (`bench reconstruct`) and the leaderboard
-//! (`bench run`).
+//! * [`run`]: the leaderboard (`bench run`, `bench merge`): suites as data, the method adapters
+//!   (rust, colmap, pycolmap) in child processes with time limits, outputs, charts, the HTML
+//!   page and regression baselines; [`commands`] is its command-line face.
 
+pub mod commands;
+pub mod run;
 pub mod scenes;
 pub mod score;
 pub mod validate;

@@ -15,13 +15,59 @@ struct Cli {
     command: Option<Command>,
 }
 
+#[derive(clap::Args, Default)]
+struct RunCli {
+    /// A suite of bench/suites.toml (ci, standard, full, paper) or of --suite-file.
+    #[arg(long, default_value = "standard")]
+    suite: String,
+    /// Read the suites from this file (the format of bench/suites.toml) instead.
+    #[arg(long)]
+    suite_file: Option<PathBuf>,
+    /// Only these methods: families (rust, colmap, pycolmap) or METHOD:PRESET rows; a
+    /// METHOD:PRESET the suite lacks is added.
+    #[arg(long, value_delimiter = ',')]
+    methods: Vec<String>,
+    /// Repeat every job over render and method seeds 1..=N (mean and bootstrap 95 % interval).
+    #[arg(long)]
+    seeds: Option<u64>,
+    /// Run only slice I of N of the job matrix (1-based), for a job array; join with `bench merge`.
+    #[arg(long)]
+    shard: Option<String>,
+    /// Compare with a baseline; exit 1 naming each row that failed or worsened past tolerance.
+    #[arg(long)]
+    check: Option<PathBuf>,
+    /// Write this run's rows as a new baseline to this file.
+    #[arg(long)]
+    update_baseline: Option<PathBuf>,
+    /// Results folder (default results/SUITE, or results/SUITE-shard-I-of-N).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Dataset and job cache (default $BENCH_CACHE or .bench-cache).
+    #[arg(long)]
+    cache: Option<PathBuf>,
+    /// Run every job again, ignoring finished ones in the cache.
+    #[arg(long)]
+    fresh: bool,
+    /// Per-job time limit in seconds (overrides the suite's).
+    #[arg(long)]
+    time_limit: Option<f64>,
+}
+
 #[derive(Subcommand)]
 enum Command {
-    /// Run a suite and write the leaderboard (the default when no subcommand is given):
-    /// `bench run [--suite ci|standard|full] [--methods ...] [--seeds N] [--shard I/N] [--check BASELINE]`.
-    Run {
-        #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
-        args: Vec<String>,
+    /// Run a suite and write the leaderboard (the default: the standard suite).
+    Run(RunCli),
+    /// Join the outputs of `bench run --shard I/N` into one leaderboard.
+    Merge {
+        /// The shards' output folders.
+        #[arg(required = true)]
+        shards: Vec<PathBuf>,
+        /// The merged results folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Check the merged rows against a baseline (exit 1 on a regression).
+        #[arg(long)]
+        check: Option<PathBuf>,
     },
     /// List the benchmark scenes: id, version, content hash, description.
     List {
@@ -82,19 +128,26 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
-    /// Reconstruct a dataset with one method (so far: `rust`, default settings).
+    /// Reconstruct a dataset with one method: rust, colmap or pycolmap.
     Reconstruct {
         /// The dataset folder.
         dataset: PathBuf,
+        /// rust, colmap (COLMAP 3.8 command line) or pycolmap (COLMAP 4.x).
         #[arg(long, default_value = "rust")]
         method: String,
-        /// A settings preset of sfm/settings.toml (default, fast, accurate, orb, no-gcp,
-        /// pinhole-only, over-parameterised).
+        /// A preset: sfm/settings.toml for rust (default, fast, accurate, orb, no-gcp,
+        /// pinhole-only, over-parameterised, ...), bench/methods.toml for the others.
         #[arg(long, default_value = "default")]
         settings: String,
+        /// Seed of the method's random draws (RANSAC, registration).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
         /// The reconstruction folder to write (COLMAP model and run.json).
         #[arg(long)]
         out: PathBuf,
+        /// External methods: kill the method after this many seconds.
+        #[arg(long, default_value_t = 3600.0)]
+        time_limit: f64,
     },
     /// Score a reconstruction (a COLMAP model folder, text or binary, optional dense.ply and
     /// run.json) against a dataset's ground truth.
@@ -119,17 +172,28 @@ enum Command {
     },
 }
 
-fn not_built(what: &str, issue: u32) -> ExitCode {
-    eprintln!(
-        "bench {what}: not built yet (tracked in issue {issue}); `bench validate` is available now"
-    );
-    ExitCode::from(2)
-}
-
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    match cli.command.unwrap_or(Command::Run { args: vec![] }) {
-        Command::Run { .. } => not_built("run (the leaderboard)", 6),
+    match cli.command.unwrap_or(Command::Run(RunCli {
+        suite: "standard".into(),
+        ..Default::default()
+    })) {
+        Command::Run(r) => bench::commands::run(&bench::commands::RunArgs {
+            suite: r.suite,
+            suite_file: r.suite_file,
+            methods: r.methods,
+            seeds: r.seeds,
+            shard: r.shard,
+            check: r.check,
+            update_baseline: r.update_baseline,
+            out: r.out,
+            cache: r.cache,
+            fresh: r.fresh,
+            time_limit_s: r.time_limit,
+        }),
+        Command::Merge { shards, out, check } => {
+            bench::commands::merge(&out, &shards, check.as_deref())
+        }
         Command::List { json } => bench::scenes::list(json),
         Command::Render {
             scene,
@@ -143,42 +207,10 @@ fn main() -> ExitCode {
             dataset,
             method,
             settings,
+            seed,
             out,
-        } => {
-            if method != "rust" {
-                eprintln!(
-                    "bench reconstruct: method `{method}` is not built yet (issue 6); available: rust"
-                );
-                return ExitCode::from(2);
-            }
-            let settings = match sfm::pipeline::Settings::preset(&settings) {
-                Ok(s) => s,
-                Err(e) => {
-                    eprintln!("bench reconstruct: {e}");
-                    return ExitCode::from(2);
-                }
-            };
-            let r = sfm::pipeline::run(&dataset, &out, &settings);
-            println!(
-                "{}: {}/{} images registered, {} points, {:.1} s (features {:.1}, matching {:.1}, verification {:.1}, mapping {:.1}, adjustment {:.1}){}",
-                r.status,
-                r.registered,
-                r.images,
-                r.points,
-                r.seconds.total,
-                r.seconds.features,
-                r.seconds.matching,
-                r.seconds.verification,
-                r.seconds.mapping,
-                r.seconds.adjustment,
-                r.error.as_ref().map_or(String::new(), |e| format!(": {e}"))
-            );
-            if r.status == "ok" {
-                ExitCode::SUCCESS
-            } else {
-                ExitCode::from(1)
-            }
-        }
+            time_limit,
+        } => bench::commands::reconstruct(&dataset, &method, &settings, seed, &out, time_limit),
         Command::Score {
             dataset,
             recon,

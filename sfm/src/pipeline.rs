@@ -48,6 +48,8 @@ pub struct Settings {
     pub gnss_sigma_m: f64,
     pub gcp_sigma_m: f64,
     pub use_gcps: bool,
+    /// Seed of every random draw (RANSAC per pair, registration); `bench run --seeds N` varies it.
+    pub seed: u64,
 }
 
 impl Default for Settings {
@@ -66,6 +68,7 @@ impl Default for Settings {
             gnss_sigma_m: 0.05,
             gcp_sigma_m: 0.01,
             use_gcps: true,
+            seed: 0,
         }
     }
 }
@@ -159,7 +162,9 @@ pub fn peak_memory_mib() -> Option<f64> {
     Some(kib / 1024.0)
 }
 
-fn read_camera_prior(dir: &Path) -> Result<Camera, String> {
+/// The nominal camera a user knows (`priors/cameras.txt`: PINHOLE from the focal length and
+/// pixel pitch of the camera's specification).
+pub fn nominal_camera(dir: &Path) -> Result<Camera, String> {
     let path = dir.join("priors/cameras.txt");
     let text = std::fs::read_to_string(&path).map_err(|e| {
         format!(
@@ -259,7 +264,7 @@ fn run_inner(
             dataset.display()
         ));
     }
-    let prior = read_camera_prior(dataset)?;
+    let prior = nominal_camera(dataset)?;
     // GNSS priors by image name.
     let gnss_path = dataset.join("priors/gnss.csv");
     let mut gnss: BTreeMap<String, DVec3> = BTreeMap::new();
@@ -330,7 +335,7 @@ fn run_inner(
                 &features[*j].keypoints,
                 m,
                 &s.two_view,
-                (*i * 100_003 + *j) as u64,
+                (*i * 100_003 + *j) as u64 ^ s.seed.wrapping_mul(0x2545_f491_4f6c_dd1d),
             );
             (*i, *j, g)
         })
@@ -344,7 +349,11 @@ fn run_inner(
 
     // Mapping.
     let t = Instant::now();
-    let (models, mreport) = reconstruct(&features, &geometries, &prior, &s.mapper);
+    let mapper_options = MapperOptions {
+        seed: s.mapper.seed ^ s.seed,
+        ..s.mapper.clone()
+    };
+    let (models, mreport) = reconstruct(&features, &geometries, &prior, &mapper_options);
     report.mapper = mreport.clone();
     report.seconds.mapping = t.elapsed().as_secs_f64();
     let Some(model) = models.into_iter().next() else {
@@ -463,7 +472,9 @@ fn run_inner(
 }
 
 /// The same camera in a model with more distortion terms (zeros).
-fn widen_camera(c: &Camera, model: &str) -> Result<Camera, String> {
+/// `c` as another model: the same focal length(s) and principal point, zero distortion (the
+/// start of a self-calibration).
+pub fn widen_camera(c: &Camera, model: &str) -> Result<Camera, String> {
     let m = CameraModel::from_name(model).ok_or_else(|| format!("unknown camera model {model}"))?;
     let (fx, fy) = c.focal();
     let pp = c.principal_point();

@@ -1,0 +1,140 @@
+"""pycolmap (COLMAP 4.x) adapter of the benchmark: one dataset folder in, one COLMAP model out.
+
+Called by `bench` (bench/src/run/methods.rs) as `python pycolmap_adapter.py CONFIG.json`; the config
+names the dataset, the work and output folders and the settings. It writes the model (binary, in
+the world frame after alignment to the GNSS priors) into `out`, and `stages.json` (wall seconds per
+stage, counts) into `work`. Every failure is an exception with a message, which bench turns into a
+failure row.
+"""
+
+import csv
+import json
+import os
+import sys
+import time
+
+import numpy as np
+import pycolmap
+
+
+def main(config_path):
+    cfg = json.load(open(config_path))
+    dataset, work, out = cfg["dataset"], cfg["work"], cfg["out"]
+    images = os.path.join(dataset, "images")
+    db_path = os.path.join(work, "database.db")
+    stages = {"seconds": {}, "pycolmap_version": pycolmap.__version__}
+    pycolmap.set_random_seed(int(cfg["seed"]))
+
+    def timed(name, f):
+        t = time.perf_counter()
+        r = f()
+        stages["seconds"][name] = stages["seconds"].get(name, 0.0) + time.perf_counter() - t
+        return r
+
+    reader = pycolmap.ImageReaderOptions()
+    reader.camera_model = cfg["camera_model"]
+    reader.camera_params = cfg["camera_params"]
+    extraction = pycolmap.FeatureExtractionOptions()
+    extraction.use_gpu = False
+    extraction.max_image_size = int(cfg["max_image_size"])
+    extraction.sift.max_num_features = int(cfg["max_num_features"])
+    timed(
+        "features",
+        lambda: pycolmap.extract_features(
+            db_path,
+            images,
+            camera_mode=pycolmap.CameraMode.SINGLE,
+            reader_options=reader,
+            extraction_options=extraction,
+            device=pycolmap.Device.cpu,
+        ),
+    )
+
+    # GNSS priors as COLMAP pose priors (local Cartesian frame, metres).
+    gnss = {}
+    with open(os.path.join(dataset, "priors", "gnss.csv")) as f:
+        for row in csv.DictReader(f):
+            gnss[row["image"]] = [float(row["x_m"]), float(row["y_m"]), float(row["z_m"])]
+
+    def write_priors():
+        with pycolmap.Database.open(db_path) as db:
+            for image in db.read_all_images():
+                if image.name in gnss:
+                    prior = pycolmap.PosePrior()
+                    prior.position = np.array(gnss[image.name], dtype=np.float64)
+                    prior.coordinate_system = pycolmap.PosePriorCoordinateSystem.CARTESIAN
+                    prior.corr_data_id = image.data_id
+                    db.write_pose_prior(prior)
+
+    timed("matching", write_priors)
+
+    matching = pycolmap.FeatureMatchingOptions()
+    matching.use_gpu = False
+    if cfg["matcher"] == "exhaustive":
+        timed(
+            "matching",
+            lambda: pycolmap.match_exhaustive(
+                db_path, matching_options=matching, device=pycolmap.Device.cpu
+            ),
+        )
+    else:
+        pairing = pycolmap.SpatialPairingOptions()
+        pairing.max_num_neighbors = int(cfg["spatial_neighbors"])
+        pairing.max_distance = 1e9
+        pairing.ignore_z = False
+        timed(
+            "matching",
+            lambda: pycolmap.match_spatial(
+                db_path,
+                matching_options=matching,
+                pairing_options=pairing,
+                device=pycolmap.Device.cpu,
+            ),
+        )
+
+    sparse = os.path.join(work, "sparse")
+    os.makedirs(sparse, exist_ok=True)
+    if cfg["mapper"] == "global":
+        options = pycolmap.GlobalPipelineOptions()
+        options.random_seed = int(cfg["seed"])
+        models = timed(
+            "mapping", lambda: pycolmap.global_mapping(db_path, images, sparse, options)
+        )
+    else:
+        options = pycolmap.IncrementalPipelineOptions()
+        options.random_seed = int(cfg["seed"])
+        models = timed(
+            "mapping", lambda: pycolmap.incremental_mapping(db_path, images, sparse, options)
+        )
+    if not models:
+        raise RuntimeError("the mapper made no model (too few verified matches or no initial pair)")
+    sizes = sorted((m.num_reg_images() for m in models.values()), reverse=True)
+    stages["models"] = sizes
+    model = max(models.values(), key=lambda m: (m.num_reg_images(), m.num_points3D()))
+
+    # Georegistration: Sim3 from the model's camera centres to the GNSS priors, robustly.
+    def align():
+        names = [im.name for im in model.images.values() if im.name in gnss]
+        ransac = pycolmap.RANSACOptions()
+        ransac.max_error = float(cfg["alignment_max_error_m"])
+        sim3 = pycolmap.align_reconstruction_to_locations(
+            model, names, np.array([gnss[n] for n in names]), 3, ransac
+        )
+        if sim3 is None:
+            return False
+        model.transform(sim3)
+        return True
+
+    stages["georegistered"] = bool(timed("adjustment", align))
+    stages["registered"] = model.num_reg_images()
+    stages["points"] = model.num_points3D()
+    os.makedirs(out, exist_ok=True)
+    model.write_binary(out)
+    with open(os.path.join(work, "stages.json"), "w") as f:
+        json.dump(stages, f, indent=1)
+
+
+if __name__ == "__main__":
+    if len(sys.argv) != 2:
+        sys.exit("usage: pycolmap_adapter.py CONFIG.json")
+    main(sys.argv[1])

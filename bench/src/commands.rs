@@ -1,0 +1,323 @@
+//! `bench run`, `bench merge` and `bench reconstruct`: argument handling, progress, exit codes.
+
+use crate::run::check::{self, Baseline};
+use crate::run::leaderboard::Row;
+use crate::run::methods::{self, MethodSpec, Status};
+use crate::run::output::{self, Leaderboard};
+use crate::run::{self as runner, RunOptions, suite};
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+/// Options of `bench run`.
+#[derive(Debug, Clone, Default)]
+pub struct RunArgs {
+    pub suite: String,
+    pub suite_file: Option<PathBuf>,
+    pub methods: Vec<String>,
+    pub seeds: Option<u64>,
+    pub shard: Option<String>,
+    pub check: Option<PathBuf>,
+    pub update_baseline: Option<PathBuf>,
+    pub out: Option<PathBuf>,
+    pub cache: Option<PathBuf>,
+    pub fresh: bool,
+    pub time_limit_s: Option<f64>,
+}
+
+fn fail(what: &str, e: impl std::fmt::Display) -> ExitCode {
+    eprintln!("bench {what}: {e}");
+    ExitCode::from(2)
+}
+
+/// The cache folder: `--cache`, else `BENCH_CACHE`, else `.bench-cache` here.
+pub fn cache_dir(arg: Option<&Path>) -> PathBuf {
+    arg.map(Path::to_path_buf)
+        .or_else(|| std::env::var_os("BENCH_CACHE").map(PathBuf::from))
+        .unwrap_or_else(|| PathBuf::from(".bench-cache"))
+}
+
+fn progress_printer() -> (indicatif::ProgressBar, bool) {
+    let tty = std::io::stderr().is_terminal();
+    let bar = if tty {
+        let b = indicatif::ProgressBar::new(0);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{elapsed_precise} [{bar:30}] {pos}/{len} jobs {msg}",
+            )
+            .expect("valid template")
+            .progress_chars("=> "),
+        );
+        b
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    (bar, tty)
+}
+
+fn report_check(baseline: &Path, rows: &[Row], expected: &[String]) -> Result<bool, String> {
+    let b = Baseline::load(baseline)?;
+    let r = check::check(&b, rows, expected);
+    if r.passed() {
+        println!(
+            "check against {}: passed ({} rows judged{})",
+            baseline.display(),
+            r.checked,
+            if r.new_rows.is_empty() {
+                String::new()
+            } else {
+                format!(", {} new rows not in the baseline", r.new_rows.len())
+            }
+        );
+        Ok(true)
+    } else {
+        eprintln!(
+            "check against {}: {} regression(s):",
+            baseline.display(),
+            r.regressions.len()
+        );
+        for line in &r.regressions {
+            eprintln!("  {line}");
+        }
+        Ok(false)
+    }
+}
+
+fn write_baseline(path: &Path, suite: &suite::Suite, rows: &[Row]) -> Result<(), String> {
+    let mut tol = check::default_tolerances();
+    tol.extend(suite.def.tolerances.clone());
+    let b = Baseline::from_rows(&suite.name, tol, rows);
+    let text = serde_json::to_string_pretty(&b).expect("baseline serialises");
+    geometry::colmap::write_atomic(path, text.as_bytes())
+        .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    println!("baseline written: {} ({} rows)", path.display(), rows.len());
+    Ok(())
+}
+
+/// `bench run`.
+pub fn run(a: &RunArgs) -> ExitCode {
+    let loaded = match &a.suite_file {
+        Some(f) => std::fs::read_to_string(f)
+            .map_err(|e| format!("cannot read suite file {}: {e}", f.display()))
+            .and_then(|t| suite::load(&f.display().to_string(), &t, &a.suite)),
+        None => suite::load("bench/suites.toml", suite::SUITES_TOML, &a.suite),
+    };
+    let mut s = match loaded {
+        Ok(s) => s,
+        Err(e) => return fail("run", e),
+    };
+    if !a.methods.is_empty() {
+        if let Err(e) = runner::filter_methods(&mut s, &a.methods) {
+            return fail("run", e);
+        }
+    }
+    if let Some(n) = a.seeds {
+        if n == 0 {
+            return fail("run", "--seeds must be at least 1");
+        }
+        s.def.seeds = n;
+    }
+    if let Some(t) = a.time_limit_s {
+        if !(t > 0.0) {
+            return fail("run", "--time-limit must be positive (seconds)");
+        }
+        s.def.time_limit_s = t;
+    }
+    let shard = match a.shard.as_deref().map(suite::parse_shard).transpose() {
+        Ok(x) => x,
+        Err(e) => return fail("run", e),
+    };
+    if let Some(b) = &a.check {
+        if let Err(e) = Baseline::load(b) {
+            return fail("run", e);
+        }
+    }
+    let out = a.out.clone().unwrap_or_else(|| match shard {
+        Some((i, n)) => PathBuf::from(format!("results/{}-shard-{i}-of-{n}", s.name)),
+        None => PathBuf::from(format!("results/{}", s.name)),
+    });
+    let o = RunOptions {
+        suite: s.clone(),
+        out: out.clone(),
+        cache: cache_dir(a.cache.as_deref()),
+        shard,
+        fresh: a.fresh,
+    };
+    let (bar, tty) = progress_printer();
+    let start = Instant::now();
+    let result = runner::run(&o, &mut |done, total, line| {
+        // (k, n, job name) as job k+1 starts; (k+1, n, result line) as it ends.
+        bar.set_length(total as u64);
+        if done as u64 > bar.position() {
+            bar.set_position(done as u64);
+            if tty {
+                bar.println(line);
+            } else {
+                eprintln!("{line}");
+            }
+        } else {
+            bar.set_message(line.to_string());
+        }
+    });
+    bar.finish_and_clear();
+    let mut board = Leaderboard {
+        suite: s.name.clone(),
+        description: s.def.description.clone(),
+        shard: shard.map(|(i, n)| format!("{i}/{n}")),
+        matrix: result.matrix.clone(),
+        notes: result.notes.clone(),
+        rows: result.rows.clone(),
+        aggregates: Vec::new(),
+    };
+    let cache = o.cache.clone();
+    if let Err(e) = output::write(&out, &mut board, &|r| runner::figures_source(&cache, r)) {
+        return fail("run", e);
+    }
+    match std::fs::read_to_string(out.join("leaderboard.md")) {
+        Ok(md) => print!("{md}"),
+        Err(e) => return fail("run", e),
+    }
+    println!(
+        "{} jobs in {:.0} s -> {}/ (leaderboard.md, .json, .csv, charts/, figures/, index.html)",
+        result.rows.len(),
+        start.elapsed().as_secs_f64(),
+        out.display()
+    );
+    if let Some(p) = &a.update_baseline {
+        if let Err(e) = write_baseline(p, &s, &result.rows) {
+            return fail("run", e);
+        }
+    }
+    if let Some(b) = &a.check {
+        match report_check(b, &result.rows, &result.expected) {
+            Ok(true) => {}
+            Ok(false) => return ExitCode::from(1),
+            Err(e) => return fail("run", e),
+        }
+    }
+    ExitCode::SUCCESS
+}
+
+/// `bench merge --out DIR SHARD...`.
+pub fn merge(out: &Path, shards: &[PathBuf], check_against: Option<&Path>) -> ExitCode {
+    let (mut board, figures, missing) = match output::merge(shards) {
+        Ok(x) => x,
+        Err(e) => return fail("merge", e),
+    };
+    let figures_of = |r: &Row| {
+        figures
+            .iter()
+            .find(|(n, _)| n == &r.name)
+            .map(|(_, p)| p.clone())
+    };
+    if let Err(e) = output::write(out, &mut board, &figures_of) {
+        return fail("merge", e);
+    }
+    match std::fs::read_to_string(out.join("leaderboard.md")) {
+        Ok(md) => print!("{md}"),
+        Err(e) => return fail("merge", e),
+    }
+    println!(
+        "{} rows from {} shard(s) -> {}/",
+        board.rows.len(),
+        shards.len(),
+        out.display()
+    );
+    if !missing.is_empty() {
+        eprintln!(
+            "bench merge: {} job(s) of the matrix are in no shard (is a shard missing?): {}",
+            missing.len(),
+            missing.join(", ")
+        );
+        return ExitCode::from(1);
+    }
+    if let Some(b) = check_against {
+        match report_check(b, &board.rows, &board.matrix) {
+            Ok(true) => {}
+            Ok(false) => return ExitCode::from(1),
+            Err(e) => return fail("merge", e),
+        }
+    }
+    ExitCode::SUCCESS
+}
+
+/// `bench reconstruct DATASET --method M [--settings S] [--seed N] --out DIR`.
+pub fn reconstruct(
+    dataset: &Path,
+    method: &str,
+    settings: &str,
+    seed: u64,
+    out: &Path,
+    time_limit_s: f64,
+) -> ExitCode {
+    if method == "rust" {
+        let mut s = match sfm::pipeline::Settings::preset(settings) {
+            Ok(s) => s,
+            Err(e) => return fail("reconstruct", e),
+        };
+        s.seed = seed;
+        let r = sfm::pipeline::run(dataset, out, &s);
+        println!(
+            "{}: {}/{} images registered, {} points, {:.1} s (features {:.1}, matching {:.1}, verification {:.1}, mapping {:.1}, adjustment {:.1}){}",
+            r.status,
+            r.registered,
+            r.images,
+            r.points,
+            r.seconds.total,
+            r.seconds.features,
+            r.seconds.matching,
+            r.seconds.verification,
+            r.seconds.mapping,
+            r.seconds.adjustment,
+            r.error.as_ref().map_or(String::new(), |e| format!(": {e}"))
+        );
+        return if r.status == "ok" {
+            ExitCode::SUCCESS
+        } else {
+            ExitCode::from(1)
+        };
+    }
+    let spec = match MethodSpec::parse(&format!("{method}:{settings}")) {
+        Ok(s) => s,
+        Err(e) => return fail("reconstruct", e),
+    };
+    if !dataset.join("manifest.json").exists() {
+        return fail(
+            "reconstruct",
+            format!(
+                "{} is not a dataset folder (no manifest.json); make one with `bench render`",
+                dataset.display()
+            ),
+        );
+    }
+    let work = out.with_extension("work");
+    let r = methods::reconstruct(
+        &spec,
+        &methods::Job {
+            dataset,
+            out,
+            work: &work,
+            seed,
+            deadline: Instant::now() + Duration::from_secs_f64(time_limit_s),
+        },
+    );
+    let s = &r.seconds;
+    println!(
+        "{}: {:.1} s (features {:.1}, matching {:.1}, mapping {:.1}, adjustment {:.1}), peak memory {} MiB{}; logs in {}",
+        r.status.name(),
+        s.total,
+        s.features,
+        s.matching,
+        s.mapping,
+        s.adjustment,
+        r.peak_memory_mib.map_or("-".into(), |m| format!("{m:.0}")),
+        r.error.as_ref().map_or(String::new(), |e| format!(": {e}")),
+        work.display()
+    );
+    match r.status {
+        Status::Ok => ExitCode::SUCCESS,
+        Status::Skipped => ExitCode::from(2),
+        _ => ExitCode::from(1),
+    }
+}

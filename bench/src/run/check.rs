@@ -1,0 +1,236 @@
+//! Regression baselines: `bench run --check BASELINE` and `--update-baseline FILE`.
+//!
+//! A baseline holds, per row, its status and metrics, and the tolerances it is judged with. A
+//! check fails, naming the row, when a row that was ok is now not ok (failed, timed out,
+//! skipped or missing), or a metric is worse than `baseline + max(absolute, relative x
+//! |baseline|)` in its bad direction. Rows new since the baseline pass (and are listed).
+
+use super::leaderboard::{METRICS, Row};
+use super::methods::Status;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// How much worse a metric may get.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Tolerance {
+    /// Fraction of the baseline value.
+    #[serde(default)]
+    pub relative: f64,
+    /// In the metric's unit.
+    #[serde(default)]
+    pub absolute: f64,
+}
+
+/// The tolerances a baseline gets unless its suite says otherwise. Accuracy metrics allow the
+/// run-to-run spread of a non-deterministic method (COLMAP's threads) plus a margin; time and
+/// memory allow for a shared, noisy machine.
+pub fn default_tolerances() -> BTreeMap<String, Tolerance> {
+    let t = |relative, absolute| Tolerance { relative, absolute };
+    [
+        ("time_s", t(2.0, 5.0)),
+        ("peak_memory_mib", t(1.0, 100.0)),
+        ("registered_fraction", t(0.0, 0.0)),
+        ("centre_rmse_gsd", t(0.5, 0.05)),
+        ("surface_rmse_m", t(0.5, 0.02)),
+        ("check_rmse_gsd", t(0.5, 0.1)),
+        ("reprojection_mean_px", t(0.5, 0.1)),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect()
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BaselineRow {
+    pub name: String,
+    pub status: Status,
+    pub metrics: BTreeMap<String, f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Baseline {
+    pub suite: String,
+    /// Metric key -> tolerance; only these metrics are checked.
+    pub tolerances: BTreeMap<String, Tolerance>,
+    pub rows: Vec<BaselineRow>,
+}
+
+impl Baseline {
+    pub fn from_rows(suite: &str, tolerances: BTreeMap<String, Tolerance>, rows: &[Row]) -> Self {
+        Baseline {
+            suite: suite.to_string(),
+            rows: rows
+                .iter()
+                .map(|r| BaselineRow {
+                    name: r.name.clone(),
+                    status: r.status,
+                    metrics: tolerances
+                        .keys()
+                        .filter_map(|k| Some((k.clone(), r.metric(k)?)))
+                        .collect(),
+                })
+                .collect(),
+            tolerances,
+        }
+    }
+
+    pub fn load(path: &std::path::Path) -> Result<Baseline, String> {
+        let text = std::fs::read_to_string(path).map_err(|e| {
+            format!(
+                "cannot read baseline {}: {e} (write one with --update-baseline)",
+                path.display()
+            )
+        })?;
+        let b: Baseline =
+            serde_json::from_str(&text).map_err(|e| format!("baseline {}: {e}", path.display()))?;
+        for k in b.tolerances.keys() {
+            if !METRICS.iter().any(|m| m.key == k) {
+                return Err(format!(
+                    "baseline {}: tolerance for unknown metric `{k}`",
+                    path.display()
+                ));
+            }
+        }
+        Ok(b)
+    }
+}
+
+/// The outcome of a check.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct CheckReport {
+    /// One line per regression, naming the row.
+    pub regressions: Vec<String>,
+    /// Rows in this run the baseline does not know.
+    pub new_rows: Vec<String>,
+    pub checked: usize,
+}
+
+impl CheckReport {
+    pub fn passed(&self) -> bool {
+        self.regressions.is_empty()
+    }
+}
+
+/// Compares a run's rows with a baseline. Only the rows this run was asked for are judged, so a
+/// shard can be checked against the whole baseline: pass `expected` = the run's job names.
+pub fn check(baseline: &Baseline, rows: &[Row], expected: &[String]) -> CheckReport {
+    let mut report = CheckReport::default();
+    let by_name: BTreeMap<&str, &Row> = rows.iter().map(|r| (r.name.as_str(), r)).collect();
+    for b in &baseline.rows {
+        if !expected.contains(&b.name) {
+            continue;
+        }
+        report.checked += 1;
+        let Some(r) = by_name.get(b.name.as_str()) else {
+            report
+                .regressions
+                .push(format!("{}: in the baseline but not run", b.name));
+            continue;
+        };
+        if b.status == Status::Ok && r.status != Status::Ok {
+            report.regressions.push(format!(
+                "{}: was ok, now {}: {}",
+                b.name,
+                r.status.name(),
+                r.error.as_deref().unwrap_or("")
+            ));
+            continue;
+        }
+        if r.status != Status::Ok {
+            continue;
+        }
+        for (key, tol) in &baseline.tolerances {
+            let Some(&was) = b.metrics.get(key) else {
+                continue;
+            };
+            let metric = METRICS
+                .iter()
+                .find(|m| m.key == key)
+                .expect("checked on load");
+            let Some(now) = (metric.get)(r) else {
+                report.regressions.push(format!(
+                    "{}: {} was {was:.4}, now missing",
+                    b.name, metric.label
+                ));
+                continue;
+            };
+            let allowed = tol.absolute.max(tol.relative * was.abs());
+            let worse = if metric.lower_is_better {
+                now - was
+            } else {
+                was - now
+            };
+            if worse > allowed + 1e-12 {
+                report.regressions.push(format!(
+                    "{}: {} worsened from {was:.4} to {now:.4} (tolerance {allowed:.4})",
+                    b.name, metric.label
+                ));
+            }
+        }
+    }
+    for r in rows {
+        if !baseline.rows.iter().any(|b| b.name == r.name) {
+            report.new_rows.push(r.name.clone());
+        }
+    }
+    report
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::run::methods::MethodSpec;
+    use crate::run::suite::JobKey;
+
+    fn row(label: &str, err: f64, status: Status) -> Row {
+        let job = JobKey {
+            scene: "uas-seed".into(),
+            preset: "ci".into(),
+            seed: 1,
+            method: MethodSpec::parse(label).unwrap(),
+        };
+        let mut r = Row::new(&job, 3, status, None);
+        r.centre_rmse_gsd = Some(err);
+        r.time_s = Some(10.0);
+        r.images = Some(24);
+        r.registered = Some(24);
+        r
+    }
+
+    #[test]
+    fn passes_on_itself_and_fails_on_a_regression_naming_the_row() {
+        let rows = vec![
+            row("rust:default", 0.2, Status::Ok),
+            row("colmap:fast", 2.0, Status::Ok),
+        ];
+        let names: Vec<String> = rows.iter().map(|r| r.name.clone()).collect();
+        let b = Baseline::from_rows("ci", default_tolerances(), &rows);
+        assert!(check(&b, &rows, &names).passed());
+
+        let mut worse = rows.clone();
+        worse[0].centre_rmse_gsd = Some(0.5);
+        let r = check(&b, &worse, &names);
+        assert_eq!(r.regressions.len(), 1, "{:?}", r.regressions);
+        assert!(r.regressions[0].starts_with("uas-seed/ci/s1/rust:default: centre RMSE (GSD)"));
+
+        // Within tolerance (0.2 + max(0.05, 0.5 x 0.2) = 0.3).
+        let mut slightly = rows.clone();
+        slightly[0].centre_rmse_gsd = Some(0.29);
+        assert!(check(&b, &slightly, &names).passed());
+
+        let mut failed = rows.clone();
+        failed[1].status = Status::Failed;
+        failed[1].error = Some("mapper made no model".into());
+        let r = check(&b, &failed, &names);
+        assert!(r.regressions[0].contains("colmap:fast: was ok, now failed: mapper made no model"));
+
+        let mut partial = rows.clone();
+        partial[0].registered = Some(20);
+        assert!(!check(&b, &partial, &names).passed());
+
+        // A missing row fails; a row outside the expected set (another shard's) is not judged.
+        assert!(!check(&b, &rows[..1], &names).passed());
+        assert!(check(&b, &rows[..1], &names[..1]).passed());
+    }
+}

@@ -1,0 +1,675 @@
+//! Leaderboard rows, their metrics, aggregation over seeds and the ranked tables.
+//!
+//! Ranking (per scene): rows that registered every image first, then by the headline error:
+//! the check-point RMSE where the scene has check points (what a surveyor is judged by), else
+//! the Sim3-aligned camera-centre RMSE; failures last. Time is not part of the rank: it is the
+//! other axis of the speed-against-accuracy chart.
+
+use super::methods::Status;
+use super::suite::JobKey;
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// One job's result: every metric, flat (one CSV column each).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Row {
+    /// `scene/preset/sSEED/method:settings`.
+    pub name: String,
+    pub scene: String,
+    pub scene_version: u32,
+    pub preset: String,
+    pub seed: u64,
+    pub method: String,
+    pub settings: String,
+    pub status: Status,
+    pub error: Option<String>,
+    /// What ran: `COLMAP 3.8 ...`, `pycolmap 4.2.1`, `rust (bench 0.1.0)`.
+    pub tool: Option<String>,
+    /// Wall seconds, whole job (the method's processes, not rendering or scoring).
+    pub time_s: Option<f64>,
+    pub features_s: Option<f64>,
+    pub matching_s: Option<f64>,
+    pub verification_s: Option<f64>,
+    pub mapping_s: Option<f64>,
+    pub adjustment_s: Option<f64>,
+    /// Peak resident memory of the method's largest process (MiB).
+    pub peak_memory_mib: Option<f64>,
+    pub images: Option<usize>,
+    pub registered: Option<usize>,
+    pub points: Option<usize>,
+    pub gsd_m: Option<f64>,
+    pub centre_rmse_m: Option<f64>,
+    pub centre_rmse_gsd: Option<f64>,
+    pub centre_median_m: Option<f64>,
+    pub rotation_median_deg: Option<f64>,
+    /// Camera centres in the method's own world frame (georegistered methods only).
+    pub georegistered_centre_rmse_m: Option<f64>,
+    pub auc_5cm: Option<f64>,
+    pub auc_20cm: Option<f64>,
+    pub focal_error_pct: Option<f64>,
+    pub surface_rmse_m: Option<f64>,
+    pub surface_mean_m: Option<f64>,
+    pub surface_std_m: Option<f64>,
+    pub surface_median_abs_m: Option<f64>,
+    /// Accuracy, completeness and F-score at a tolerance of 2 GSD.
+    pub accuracy_2gsd: Option<f64>,
+    pub completeness_2gsd: Option<f64>,
+    pub f_score_2gsd: Option<f64>,
+    pub check_rmse_m: Option<f64>,
+    pub check_rmse_gsd: Option<f64>,
+    pub check_rmse_z_m: Option<f64>,
+    pub reprojection_median_px: Option<f64>,
+    pub reprojection_mean_px: Option<f64>,
+    /// Folder of this row's figures, relative to the output folder.
+    pub figures: Option<String>,
+}
+
+impl Row {
+    /// A row with the job's identity and nothing measured.
+    pub fn new(job: &JobKey, scene_version: u32, status: Status, error: Option<String>) -> Row {
+        Row {
+            name: job.name(),
+            scene: job.scene.clone(),
+            scene_version,
+            preset: job.preset.clone(),
+            seed: job.seed,
+            method: job.method.method.clone(),
+            settings: job.method.settings.clone(),
+            status,
+            error,
+            tool: None,
+            time_s: None,
+            features_s: None,
+            matching_s: None,
+            verification_s: None,
+            mapping_s: None,
+            adjustment_s: None,
+            peak_memory_mib: None,
+            images: None,
+            registered: None,
+            points: None,
+            gsd_m: None,
+            centre_rmse_m: None,
+            centre_rmse_gsd: None,
+            centre_median_m: None,
+            rotation_median_deg: None,
+            georegistered_centre_rmse_m: None,
+            auc_5cm: None,
+            auc_20cm: None,
+            focal_error_pct: None,
+            surface_rmse_m: None,
+            surface_mean_m: None,
+            surface_std_m: None,
+            surface_median_abs_m: None,
+            accuracy_2gsd: None,
+            completeness_2gsd: None,
+            f_score_2gsd: None,
+            check_rmse_m: None,
+            check_rmse_gsd: None,
+            check_rmse_z_m: None,
+            reprojection_median_px: None,
+            reprojection_mean_px: None,
+            figures: None,
+        }
+    }
+
+    /// `method:settings`.
+    pub fn label(&self) -> String {
+        format!("{}:{}", self.method, self.settings)
+    }
+
+    /// Fills the accuracy columns from a score report.
+    pub fn set_scores(&mut self, r: &evaluate::ScoreReport) {
+        self.images = Some(r.images);
+        self.registered = Some(r.registered);
+        self.points = Some(r.points);
+        self.gsd_m = Some(r.gsd_m);
+        self.centre_rmse_m = r.camera_center_rmse_m;
+        self.centre_rmse_gsd = r.camera_center_rmse_gsd;
+        self.centre_median_m = r.camera_center_median_m;
+        self.rotation_median_deg = r.rotation_error_median_deg;
+        self.georegistered_centre_rmse_m = r
+            .georegistered
+            .as_ref()
+            .and_then(|g| g.camera_center_rmse_m);
+        self.auc_5cm = r.auc.get("0.05").copied();
+        self.auc_20cm = r.auc.get("0.2").copied();
+        self.focal_error_pct = r.intrinsics.first().map(|i| i.focal_error_pct);
+        if let Some(p) = &r.point_to_mesh {
+            self.surface_rmse_m = Some(p.all.rmse_m);
+            self.surface_mean_m = Some(p.all.mean_m);
+            self.surface_std_m = Some(p.all.std_m);
+            self.surface_median_abs_m = Some(p.all.median_abs_m);
+        }
+        if let Some(s) = r.surface.iter().find(|s| s.tolerance_gsd == 2.0) {
+            self.accuracy_2gsd = Some(s.accuracy);
+            self.completeness_2gsd = Some(s.completeness);
+            self.f_score_2gsd = Some(s.f_score);
+        }
+        if let Some(c) = &r.check_points {
+            self.check_rmse_m = Some(c.rmse_m);
+            self.check_rmse_gsd = Some(c.rmse_m / r.gsd_m);
+            self.check_rmse_z_m = Some(c.rmse_z_m);
+        }
+        if let Some(t) = &r.tracks {
+            self.reprojection_median_px = Some(t.reprojection_error_median_px);
+            self.reprojection_mean_px = Some(t.reprojection_error_mean_px);
+        }
+    }
+
+    /// Every image registered.
+    pub fn complete(&self) -> bool {
+        self.status == Status::Ok
+            && matches!((self.registered, self.images), (Some(r), Some(i)) if i > 0 && r == i)
+    }
+
+    /// The error a row is ranked by (m): check points where there are any, else camera centres.
+    pub fn headline_error_m(&self) -> Option<f64> {
+        self.check_rmse_m.or(self.centre_rmse_m)
+    }
+
+    /// The row as a key -> value map of its numeric metrics.
+    pub fn metric(&self, key: &str) -> Option<f64> {
+        METRICS
+            .iter()
+            .find(|m| m.key == key)
+            .and_then(|m| (m.get)(self))
+    }
+}
+
+/// A numeric column: its key, how to print it, which way is better.
+pub struct Metric {
+    pub key: &'static str,
+    pub label: &'static str,
+    pub lower_is_better: bool,
+    pub get: fn(&Row) -> Option<f64>,
+}
+
+macro_rules! m {
+    ($key:literal, $label:literal, $lower:expr, $f:expr) => {
+        Metric {
+            key: $key,
+            label: $label,
+            lower_is_better: $lower,
+            get: $f,
+        }
+    };
+}
+
+/// Every numeric column, in table order.
+pub const METRICS: &[Metric] = &[
+    m!("time_s", "time (s)", true, |r| r.time_s),
+    m!("peak_memory_mib", "peak memory (MiB)", true, |r| r
+        .peak_memory_mib),
+    m!(
+        "registered_fraction",
+        "registered",
+        false,
+        |r| match (r.registered, r.images) {
+            (Some(a), Some(b)) if b > 0 => Some(a as f64 / b as f64),
+            _ => None,
+        }
+    ),
+    m!("points", "points", false, |r| r.points.map(|p| p as f64)),
+    m!("centre_rmse_m", "centre RMSE (m)", true, |r| r
+        .centre_rmse_m),
+    m!("centre_rmse_gsd", "centre RMSE (GSD)", true, |r| r
+        .centre_rmse_gsd),
+    m!("rotation_median_deg", "rotation median (deg)", true, |r| r
+        .rotation_median_deg),
+    m!(
+        "georegistered_centre_rmse_m",
+        "georeferenced centre RMSE (m)",
+        true,
+        |r| r.georegistered_centre_rmse_m
+    ),
+    m!("focal_error_pct", "focal error (%)", true, |r| r
+        .focal_error_pct
+        .map(f64::abs)),
+    m!("surface_rmse_m", "surface RMSE (m)", true, |r| r
+        .surface_rmse_m),
+    m!("surface_mean_m", "surface mean (m)", true, |r| r
+        .surface_mean_m
+        .map(f64::abs)),
+    m!("surface_std_m", "surface std (m)", true, |r| r
+        .surface_std_m),
+    m!("f_score_2gsd", "F @ 2 GSD", false, |r| r.f_score_2gsd),
+    m!("check_rmse_m", "check-point RMSE (m)", true, |r| r
+        .check_rmse_m),
+    m!("check_rmse_gsd", "check-point RMSE (GSD)", true, |r| r
+        .check_rmse_gsd),
+    m!(
+        "reprojection_mean_px",
+        "reprojection mean (px)",
+        true,
+        |r| r.reprojection_mean_px
+    ),
+];
+
+/// The rows of one scene and one method:settings over seeds.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Aggregate {
+    pub scene: String,
+    pub preset: String,
+    pub label: String,
+    pub runs: usize,
+    pub failures: usize,
+    pub failure_rate: f64,
+    /// Every image registered in every run.
+    pub complete: bool,
+    /// Statuses of the runs ("ok", "failed: reason", ...), one per seed.
+    pub statuses: Vec<String>,
+    /// Per metric: mean over the successful runs and, with two or more, a bootstrap 95 %
+    /// interval of that mean.
+    pub metrics: BTreeMap<String, Estimate>,
+    pub rank: usize,
+    /// Not slower *and* less accurate than another row of the scene.
+    pub pareto: bool,
+    pub figures: Option<String>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Estimate {
+    pub mean: f64,
+    pub ci95: Option<[f64; 2]>,
+    pub n: usize,
+}
+
+/// Percentile bootstrap of the mean (2000 resamples, seeded: the interval is reproducible).
+pub fn bootstrap_ci(values: &[f64], seed: u64) -> Option<[f64; 2]> {
+    let n = values.len();
+    if n < 2 {
+        return None;
+    }
+    let mut rng = StdRng::seed_from_u64(seed);
+    let mut means: Vec<f64> = (0..2000)
+        .map(|_| (0..n).map(|_| values[rng.random_range(0..n)]).sum::<f64>() / n as f64)
+        .collect();
+    means.sort_by(f64::total_cmp);
+    Some([means[49], means[1949]])
+}
+
+impl Aggregate {
+    pub fn get(&self, key: &str) -> Option<f64> {
+        self.metrics.get(key).map(|e| e.mean)
+    }
+
+    pub fn headline_error_m(&self) -> Option<f64> {
+        self.get("check_rmse_m").or(self.get("centre_rmse_m"))
+    }
+}
+
+/// Groups rows by (scene, preset, method:settings), in first-seen order, and ranks each scene.
+pub fn aggregate(rows: &[Row]) -> Vec<Aggregate> {
+    let mut groups: Vec<(String, String, String, Vec<&Row>)> = Vec::new();
+    for r in rows {
+        let label = r.label();
+        match groups
+            .iter_mut()
+            .find(|g| g.0 == r.scene && g.1 == r.preset && g.2 == label)
+        {
+            Some(g) => g.3.push(r),
+            None => groups.push((r.scene.clone(), r.preset.clone(), label, vec![r])),
+        }
+    }
+    let mut out: Vec<Aggregate> = groups
+        .into_iter()
+        .map(|(scene, preset, label, rs)| {
+            let ok: Vec<&&Row> = rs.iter().filter(|r| r.status == Status::Ok).collect();
+            let mut metrics = BTreeMap::new();
+            for (k, m) in METRICS.iter().enumerate() {
+                let v: Vec<f64> = ok.iter().filter_map(|r| (m.get)(r)).collect();
+                if v.is_empty() {
+                    continue;
+                }
+                let mean = v.iter().sum::<f64>() / v.len() as f64;
+                metrics.insert(
+                    m.key.to_string(),
+                    Estimate {
+                        mean,
+                        ci95: bootstrap_ci(&v, k as u64),
+                        n: v.len(),
+                    },
+                );
+            }
+            let failures = rs.len() - ok.len();
+            Aggregate {
+                statuses: rs
+                    .iter()
+                    .map(|r| match &r.error {
+                        Some(e) if r.status != Status::Ok => {
+                            format!("{}: {e}", r.status.name())
+                        }
+                        _ => r.status.name().to_string(),
+                    })
+                    .collect(),
+                complete: !rs.is_empty() && rs.iter().all(|r| r.complete()),
+                runs: rs.len(),
+                failures,
+                failure_rate: failures as f64 / rs.len() as f64,
+                figures: rs.iter().find_map(|r| r.figures.clone()),
+                scene,
+                preset,
+                label,
+                metrics,
+                rank: 0,
+                pareto: false,
+            }
+        })
+        .collect();
+    rank(&mut out);
+    out
+}
+
+fn rank(aggs: &mut [Aggregate]) {
+    let scenes: Vec<String> = {
+        let mut s: Vec<String> = Vec::new();
+        for a in aggs.iter() {
+            if !s.contains(&a.scene) {
+                s.push(a.scene.clone());
+            }
+        }
+        s
+    };
+    for scene in scenes {
+        let mut idx: Vec<usize> = (0..aggs.len())
+            .filter(|&i| aggs[i].scene == scene)
+            .collect();
+        let key = |a: &Aggregate| {
+            let ok = a.failures < a.runs;
+            (
+                !ok,
+                !a.complete,
+                a.headline_error_m().unwrap_or(f64::INFINITY),
+            )
+        };
+        idx.sort_by(|&i, &j| {
+            let (a, b) = (key(&aggs[i]), key(&aggs[j]));
+            a.0.cmp(&b.0)
+                .then(a.1.cmp(&b.1))
+                .then(a.2.total_cmp(&b.2))
+                .then(aggs[i].label.cmp(&aggs[j].label))
+        });
+        for (r, &i) in idx.iter().enumerate() {
+            aggs[i].rank = r + 1;
+        }
+        // Pareto front over (time, headline error) among the rows that registered every image.
+        let pts: Vec<(usize, f64, f64)> = idx
+            .iter()
+            .filter(|&&i| aggs[i].complete)
+            .filter_map(|&i| Some((i, aggs[i].get("time_s")?, aggs[i].headline_error_m()?)))
+            .collect();
+        for &(i, t, e) in &pts {
+            aggs[i].pareto = !pts
+                .iter()
+                .any(|&(j, t2, e2)| j != i && t2 <= t && e2 <= e && (t2 < t || e2 < e));
+        }
+    }
+}
+
+fn fmt(v: Option<f64>, digits: usize) -> String {
+    v.map_or("-".into(), |x| format!("{x:.digits$}"))
+}
+
+fn fmt_est(a: &Aggregate, key: &str, digits: usize) -> String {
+    match a.metrics.get(key) {
+        None => "-".into(),
+        Some(e) => match e.ci95 {
+            Some([lo, hi]) => format!("{:.digits$} [{lo:.digits$}, {hi:.digits$}]", e.mean),
+            None => format!("{:.digits$}", e.mean),
+        },
+    }
+}
+
+/// `leaderboard.md`: one ranked table per scene.
+pub fn markdown(suite: &str, rows: &[Row], aggs: &[Aggregate], notes: &[String]) -> String {
+    let mut s = format!(
+        "# Leaderboard: suite `{suite}`\n\n\
+         Ranked per scene: rows that registered every image first, then by the headline error \
+         (check-point RMSE where the scene has check points, else the Sim3-aligned camera-centre \
+         RMSE). Time is wall seconds of the method alone on this machine; compare times within \
+         one run only. `*` marks the Pareto front of time against headline error. Brackets: \
+         bootstrap 95 % interval over seeds.\n\n"
+    );
+    for n in notes {
+        s += &format!("- {n}\n");
+    }
+    if !notes.is_empty() {
+        s += "\n";
+    }
+    let mut scenes: Vec<&str> = Vec::new();
+    for a in aggs {
+        if !scenes.contains(&a.scene.as_str()) {
+            scenes.push(&a.scene);
+        }
+    }
+    for scene in scenes {
+        let mut these: Vec<&Aggregate> = aggs.iter().filter(|a| a.scene == scene).collect();
+        these.sort_by_key(|a| a.rank);
+        let gsd = rows
+            .iter()
+            .find(|r| r.scene == scene && r.gsd_m.is_some())
+            .and_then(|r| r.gsd_m);
+        s += &format!(
+            "## {scene} ({}{})\n\n",
+            these[0].preset,
+            gsd.map_or(String::new(), |g| format!(", GSD {g:.4} m"))
+        );
+        s += "| rank | method | time (s) | registered | centre RMSE (m) | centre RMSE (GSD) | surface RMSE (m) | check-point RMSE (m) | reproj. mean (px) | status |\n";
+        s += "|---:|---|---:|---:|---:|---:|---:|---:|---:|---|\n";
+        for a in these {
+            let reg = match (
+                a.get("registered_fraction"),
+                rows.iter()
+                    .find(|r| r.scene == a.scene && r.label() == a.label && r.images.is_some()),
+            ) {
+                (Some(f), Some(r)) => format!(
+                    "{:.0}/{}",
+                    f * r.images.unwrap_or(0) as f64,
+                    r.images.unwrap_or(0)
+                ),
+                _ => "-".into(),
+            };
+            let status = if a.failures == 0 {
+                "ok".to_string()
+            } else {
+                let first = a
+                    .statuses
+                    .iter()
+                    .find(|s| s.as_str() != "ok")
+                    .cloned()
+                    .unwrap_or_default();
+                let first = first.replace('|', "/");
+                let first: String = first.chars().take(160).collect();
+                if a.runs > 1 {
+                    format!("{}/{} failed; {first}", a.failures, a.runs)
+                } else {
+                    first
+                }
+            };
+            s += &format!(
+                "| {}{} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+                a.rank,
+                if a.pareto { " *" } else { "" },
+                a.label,
+                fmt_est(a, "time_s", 1),
+                reg,
+                fmt_est(a, "centre_rmse_m", 4),
+                fmt_est(a, "centre_rmse_gsd", 2),
+                fmt_est(a, "surface_rmse_m", 3),
+                fmt_est(a, "check_rmse_m", 4),
+                fmt_est(a, "reprojection_mean_px", 2),
+                status
+            );
+        }
+        s += "\n";
+    }
+    s
+}
+
+/// `leaderboard.csv`: every row, every column (RFC 4180 quoting).
+pub fn csv(rows: &[Row]) -> String {
+    let values: Vec<serde_json::Map<String, serde_json::Value>> = rows
+        .iter()
+        .map(|r| match serde_json::to_value(r).expect("row serialises") {
+            serde_json::Value::Object(m) => m,
+            _ => unreachable!("a row is an object"),
+        })
+        .collect();
+    // Column order: the struct's field order (serde_json's map is sorted, so take it from a
+    // row serialised field by field).
+    let columns = row_columns();
+    let quote = |s: &str| {
+        if s.contains([',', '"', '\n']) {
+            format!("\"{}\"", s.replace('"', "\"\""))
+        } else {
+            s.to_string()
+        }
+    };
+    let mut out = columns.join(",") + "\n";
+    for v in values {
+        let line: Vec<String> = columns
+            .iter()
+            .map(|c| match v.get(*c) {
+                None | Some(serde_json::Value::Null) => String::new(),
+                Some(serde_json::Value::String(s)) => quote(s),
+                Some(x) => quote(&x.to_string()),
+            })
+            .collect();
+        out += &(line.join(",") + "\n");
+    }
+    out
+}
+
+/// The CSV columns, in `Row`'s field order.
+pub fn row_columns() -> Vec<&'static str> {
+    vec![
+        "name",
+        "scene",
+        "scene_version",
+        "preset",
+        "seed",
+        "method",
+        "settings",
+        "status",
+        "error",
+        "tool",
+        "time_s",
+        "features_s",
+        "matching_s",
+        "verification_s",
+        "mapping_s",
+        "adjustment_s",
+        "peak_memory_mib",
+        "images",
+        "registered",
+        "points",
+        "gsd_m",
+        "centre_rmse_m",
+        "centre_rmse_gsd",
+        "centre_median_m",
+        "rotation_median_deg",
+        "georegistered_centre_rmse_m",
+        "auc_5cm",
+        "auc_20cm",
+        "focal_error_pct",
+        "surface_rmse_m",
+        "surface_mean_m",
+        "surface_std_m",
+        "surface_median_abs_m",
+        "accuracy_2gsd",
+        "completeness_2gsd",
+        "f_score_2gsd",
+        "check_rmse_m",
+        "check_rmse_gsd",
+        "check_rmse_z_m",
+        "reprojection_median_px",
+        "reprojection_mean_px",
+        "figures",
+    ]
+}
+
+/// A number with `digits` decimals, or `-`.
+pub fn fmt_opt(v: Option<f64>, digits: usize) -> String {
+    fmt(v, digits)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::run::methods::MethodSpec;
+
+    fn row(scene: &str, label: &str, seed: u64, time: f64, err: f64, reg: usize) -> Row {
+        let job = JobKey {
+            scene: scene.into(),
+            preset: "ci".into(),
+            seed,
+            method: MethodSpec::parse(label).unwrap(),
+        };
+        let mut r = Row::new(&job, 1, Status::Ok, None);
+        r.time_s = Some(time);
+        r.centre_rmse_m = Some(err);
+        r.images = Some(10);
+        r.registered = Some(reg);
+        r
+    }
+
+    #[test]
+    fn ranks_complete_rows_by_error_and_marks_the_pareto_front() {
+        let rows = vec![
+            row("a", "rust:default", 1, 10.0, 0.02, 10),
+            row("a", "rust:fast", 1, 5.0, 0.03, 10),
+            row("a", "colmap:fast", 1, 20.0, 0.05, 10),
+            row("a", "colmap:default", 1, 1.0, 0.001, 7),
+        ];
+        let aggs = aggregate(&rows);
+        let by = |l: &str| aggs.iter().find(|a| a.label == l).unwrap();
+        assert_eq!(by("rust:default").rank, 1);
+        assert_eq!(by("rust:fast").rank, 2);
+        assert_eq!(by("colmap:fast").rank, 3);
+        // Partial registration ranks after every complete row, however small its error.
+        assert_eq!(by("colmap:default").rank, 4);
+        assert!(by("rust:default").pareto && by("rust:fast").pareto);
+        assert!(!by("colmap:fast").pareto && !by("colmap:default").pareto);
+    }
+
+    #[test]
+    fn seeds_aggregate_to_a_mean_with_an_interval_and_a_failure_rate() {
+        let mut rows: Vec<Row> = (1..=4)
+            .map(|s| row("a", "rust:default", s, 10.0, 0.01 * s as f64, 10))
+            .collect();
+        rows[3].status = Status::Failed;
+        rows[3].error = Some("no initial pair".into());
+        let aggs = aggregate(&rows);
+        assert_eq!(aggs.len(), 1);
+        let a = &aggs[0];
+        assert_eq!((a.runs, a.failures), (4, 1));
+        assert!((a.failure_rate - 0.25).abs() < 1e-12);
+        let e = &a.metrics["centre_rmse_m"];
+        assert!((e.mean - 0.02).abs() < 1e-12 && e.n == 3);
+        let [lo, hi] = e.ci95.unwrap();
+        assert!(lo >= 0.01 - 1e-12 && hi <= 0.03 + 1e-12 && lo < hi);
+        assert!(!a.complete);
+        let md = markdown("t", &rows, &aggs, &[]);
+        assert!(md.contains("1/4 failed; failed: no initial pair"), "{md}");
+    }
+
+    #[test]
+    fn csv_has_every_field_and_quotes() {
+        let mut r = row("a", "rust:default", 1, 1.0, 0.1, 10);
+        r.error = Some("a, \"quoted\" reason".into());
+        let text = csv(&[r.clone()]);
+        let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+        let keys = match serde_json::to_value(&r).unwrap() {
+            serde_json::Value::Object(m) => m.keys().cloned().collect::<Vec<_>>(),
+            _ => unreachable!(),
+        };
+        assert_eq!(header.len(), keys.len());
+        for k in keys {
+            assert!(header.contains(&k.as_str()), "{k} missing from the CSV");
+        }
+        assert!(text.contains("\"a, \"\"quoted\"\" reason\""));
+    }
+}

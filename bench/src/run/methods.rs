@@ -1,0 +1,812 @@
+//! Methods as peers: each adapter takes a dataset folder and writes a reconstruction folder (a
+//! COLMAP model and `run.json`), runs as child processes under a deadline, and never panics:
+//! every failure is a status and a reason.
+//!
+//! - `rust:PRESET`: this workspace's pipeline (`bench reconstruct` in a child process, so a crash
+//!   or a timeout is a row, and its peak memory is its own). Presets: `sfm/settings.toml`.
+//! - `colmap:PRESET`: the COLMAP command line (3.8 on Debian, CPU): feature_extractor, the GNSS
+//!   priors written into the database, exhaustive or spatial matcher, mapper, model_aligner.
+//! - `pycolmap:PRESET`: COLMAP 4.x from PyPI through `bench/adapters/pycolmap_adapter.py` in a
+//!   virtual environment (`scripts/setup.sh` makes it), with its incremental or global mapper.
+//!
+//! Presets of the external methods: `bench/methods.toml`.
+
+use super::process::{self, Exit, Outcome};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Instant;
+
+/// The external methods' presets, compiled in.
+pub const METHODS_TOML: &str = include_str!("../../methods.toml");
+const PYCOLMAP_ADAPTER: &str = include_str!("../../adapters/pycolmap_adapter.py");
+
+/// The method families.
+pub const METHODS: [&str; 3] = ["rust", "colmap", "pycolmap"];
+
+/// `METHOD:PRESET`, for example `rust:default` or `colmap:fast`.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub struct MethodSpec {
+    pub method: String,
+    pub settings: String,
+}
+
+impl MethodSpec {
+    /// Parses and checks that the preset exists; errors list what does.
+    pub fn parse(s: &str) -> Result<MethodSpec, String> {
+        let (method, settings) = s.split_once(':').unwrap_or((s, "default"));
+        let spec = MethodSpec {
+            method: method.to_string(),
+            settings: settings.to_string(),
+        };
+        match method {
+            "rust" => {
+                sfm::pipeline::Settings::preset(settings)?;
+            }
+            "colmap" | "pycolmap" => {
+                ExternalPreset::load(method, settings)?;
+            }
+            _ => {
+                return Err(format!(
+                    "unknown method `{method}` in `{s}`; the methods are {} (write METHOD:PRESET)",
+                    METHODS.join(", ")
+                ));
+            }
+        }
+        Ok(spec)
+    }
+
+    pub fn label(&self) -> String {
+        format!("{}:{}", self.method, self.settings)
+    }
+}
+
+impl std::fmt::Display for MethodSpec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}:{}", self.method, self.settings)
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Matcher {
+    Auto,
+    Exhaustive,
+    Spatial,
+}
+
+/// One preset of an external method (`bench/methods.toml`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ExternalPreset {
+    pub max_num_features: usize,
+    pub downsample: u32,
+    pub matcher: Matcher,
+    pub exhaustive_max_images: usize,
+    pub spatial_neighbors: usize,
+    pub alignment_max_error_m: f64,
+    /// pycolmap only: `incremental` or `global`.
+    pub mapper: Option<String>,
+}
+
+impl Default for ExternalPreset {
+    fn default() -> Self {
+        ExternalPreset {
+            max_num_features: 8192,
+            downsample: 0,
+            matcher: Matcher::Auto,
+            exhaustive_max_images: 50,
+            spatial_neighbors: 20,
+            alignment_max_error_m: 1.0,
+            mapper: None,
+        }
+    }
+}
+
+impl ExternalPreset {
+    /// The presets of one method, in file order... sorted by name.
+    pub fn names(method: &str) -> Vec<String> {
+        let t: toml::Table = toml::from_str(METHODS_TOML).expect("bench/methods.toml parses");
+        t.get(method)
+            .and_then(|v| v.as_table())
+            .map(|t| t.keys().cloned().collect())
+            .unwrap_or_default()
+    }
+
+    pub fn load(method: &str, name: &str) -> Result<ExternalPreset, String> {
+        let t: toml::Table =
+            toml::from_str(METHODS_TOML).map_err(|e| format!("bench/methods.toml: {e}"))?;
+        let Some(v) = t.get(method).and_then(|m| m.get(name)) else {
+            return Err(format!(
+                "no preset `{name}` for method `{method}` in bench/methods.toml; it has: {}",
+                Self::names(method).join(", ")
+            ));
+        };
+        let p: ExternalPreset = v
+            .clone()
+            .try_into()
+            .map_err(|e: toml::de::Error| format!("bench/methods.toml [{method}.{name}]: {e}"))?;
+        if method == "pycolmap" && !matches!(p.mapper.as_deref(), Some("incremental" | "global")) {
+            return Err(format!(
+                "bench/methods.toml [{method}.{name}]: mapper must be \"incremental\" or \"global\""
+            ));
+        }
+        if method == "colmap" && p.mapper.is_some() {
+            return Err(format!(
+                "bench/methods.toml [{method}.{name}]: `mapper` is a pycolmap key"
+            ));
+        }
+        Ok(p)
+    }
+}
+
+/// How a job ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Status {
+    Ok,
+    Failed,
+    Timeout,
+    /// The method is not installed here.
+    Skipped,
+}
+
+impl Status {
+    pub fn name(self) -> &'static str {
+        match self {
+            Status::Ok => "ok",
+            Status::Failed => "failed",
+            Status::Timeout => "timeout",
+            Status::Skipped => "skipped",
+        }
+    }
+}
+
+/// Wall seconds per stage, as every method reports them. COLMAP verifies inside its matcher, so
+/// its `verification` is 0 and `matching` holds both; its `adjustment` is the georegistration
+/// (model_aligner), its bundle adjustments being inside `mapping`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct StageSeconds {
+    pub features: f64,
+    pub matching: f64,
+    pub verification: f64,
+    pub mapping: f64,
+    pub adjustment: f64,
+    pub total: f64,
+}
+
+/// `run.json` as every method writes it (the Rust pipeline writes more keys; they are kept in
+/// its file and not needed here).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct RunJson {
+    pub method: String,
+    pub settings_name: String,
+    pub seed: u64,
+    pub status: String,
+    pub error: Option<String>,
+    pub georegistered: bool,
+    pub seconds: StageSeconds,
+    pub images: usize,
+    pub registered: usize,
+    pub points: usize,
+    /// Registered images of every model the mapper made, largest first (the largest is scored).
+    pub models: Vec<usize>,
+    pub peak_memory_mib: Option<f64>,
+    pub tool_version: Option<String>,
+}
+
+/// What the runner needs from one reconstruction.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MethodRun {
+    pub status: Status,
+    pub error: Option<String>,
+    pub seconds: StageSeconds,
+    pub peak_memory_mib: Option<f64>,
+}
+
+/// Where one job runs.
+pub struct Job<'a> {
+    pub dataset: &'a Path,
+    /// The reconstruction folder to write.
+    pub out: &'a Path,
+    /// Scratch (databases, logs); kept for inspection.
+    pub work: &'a Path,
+    pub seed: u64,
+    pub deadline: Instant,
+}
+
+/// Whether a method can run here, and if not, how to install it.
+pub fn availability(method: &str) -> Result<String, String> {
+    match method {
+        "rust" => Ok(format!("rust (bench {})", env!("CARGO_PKG_VERSION"))),
+        "colmap" => match process::which("colmap") {
+            Some(p) => Ok(colmap_version(&p).unwrap_or_else(|| "COLMAP".into())),
+            None => Err(
+                "not installed: `apt-get install colmap` (or scripts/setup.sh) puts COLMAP on PATH"
+                    .into(),
+            ),
+        },
+        "pycolmap" => pycolmap_python()
+            .map(|(_, v)| format!("pycolmap {v}"))
+            .ok_or_else(|| {
+                "not installed: scripts/setup.sh makes the virtual environment .venv-pycolmap \
+                 (pip install pycolmap), or set BENCH_PYCOLMAP_PYTHON to a python that imports it"
+                    .into()
+            }),
+        _ => Err(format!("unknown method `{method}`")),
+    }
+}
+
+fn colmap_version(exe: &Path) -> Option<String> {
+    let out = Command::new(exe)
+        .arg("-h")
+        .env("QT_QPA_PLATFORM", "offscreen")
+        .output()
+        .ok()?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    // "COLMAP 3.8 -- Structure-from-Motion and Multi-View Stereo" -> "COLMAP 3.8".
+    text.lines()
+        .find(|l| l.trim_start().starts_with("COLMAP"))
+        .map(|l| l.split(" -- ").next().unwrap_or(l).trim().to_string())
+}
+
+/// The python of the pycolmap environment and pycolmap's version: `BENCH_PYCOLMAP_PYTHON`, else
+/// `.venv-pycolmap/bin/python` in the current folder or in the workspace this binary was built in.
+pub fn pycolmap_python() -> Option<(PathBuf, String)> {
+    let mut candidates: Vec<PathBuf> = Vec::new();
+    if let Some(p) = std::env::var_os("BENCH_PYCOLMAP_PYTHON") {
+        candidates.push(p.into());
+    }
+    candidates.push(PathBuf::from(".venv-pycolmap/bin/python"));
+    candidates.push(Path::new(env!("CARGO_MANIFEST_DIR")).join("../.venv-pycolmap/bin/python"));
+    for c in candidates {
+        if !c.exists() {
+            continue;
+        }
+        let Ok(out) = Command::new(&c)
+            .args(["-c", "import pycolmap; print(pycolmap.__version__)"])
+            .output()
+        else {
+            continue;
+        };
+        if out.status.success() {
+            return Some((c, String::from_utf8_lossy(&out.stdout).trim().to_string()));
+        }
+    }
+    None
+}
+
+/// Runs one method on one job. Writes `job.out/run.json` whatever happens (a failure's too).
+pub fn reconstruct(spec: &MethodSpec, job: &Job) -> MethodRun {
+    let _ = std::fs::create_dir_all(job.work);
+    let tool = availability(&spec.method);
+    let result = match (&tool, spec.method.as_str()) {
+        (Err(why), _) => Err((Status::Skipped, why.clone(), StageSeconds::default(), None)),
+        (Ok(_), "rust") => run_rust(spec, job),
+        (Ok(_), "colmap") => run_colmap(spec, job),
+        (Ok(_), "pycolmap") => run_pycolmap(spec, job),
+        _ => unreachable!("MethodSpec::parse admits only known methods"),
+    };
+    let (run, mut json) = match result {
+        Ok((seconds, peak, json)) => (
+            MethodRun {
+                status: Status::Ok,
+                error: None,
+                seconds,
+                peak_memory_mib: peak,
+            },
+            json,
+        ),
+        Err((status, error, seconds, peak)) => (
+            MethodRun {
+                status,
+                error: Some(error),
+                seconds,
+                peak_memory_mib: peak,
+            },
+            RunJson::default(),
+        ),
+    };
+    if spec.method != "rust" || run.status != Status::Ok {
+        // The Rust pipeline writes its own (richer) run.json; the others get this one.
+        json.method = spec.method.clone();
+        json.settings_name = spec.settings.clone();
+        json.seed = job.seed;
+        json.status = run.status.name().into();
+        json.error = run.error.clone();
+        json.seconds = run.seconds.clone();
+        json.peak_memory_mib = run.peak_memory_mib;
+        json.tool_version = tool.ok();
+        let _ = std::fs::create_dir_all(job.out);
+        let text = serde_json::to_string_pretty(&json).expect("run.json serialises");
+        let _ = geometry::colmap::write_atomic(&job.out.join("run.json"), text.as_bytes());
+    }
+    run
+}
+
+type Failure = (Status, String, StageSeconds, Option<f64>);
+type Success = (StageSeconds, Option<f64>, RunJson);
+
+fn failure_status(o: &Outcome) -> Status {
+    if o.exit == Exit::TimedOut {
+        Status::Timeout
+    } else {
+        Status::Failed
+    }
+}
+
+fn max_opt(a: Option<f64>, b: Option<f64>) -> Option<f64> {
+    match (a, b) {
+        (Some(x), Some(y)) => Some(x.max(y)),
+        (x, None) => x,
+        (None, y) => y,
+    }
+}
+
+fn run_rust(spec: &MethodSpec, job: &Job) -> Result<Success, Failure> {
+    let exe = std::env::current_exe().map_err(|e| {
+        (
+            Status::Failed,
+            format!("cannot find the bench executable: {e}"),
+            StageSeconds::default(),
+            None,
+        )
+    })?;
+    let mut cmd = Command::new(exe);
+    cmd.arg("reconstruct")
+        .arg(job.dataset)
+        .args(["--method", "rust", "--settings", &spec.settings])
+        .args(["--seed", &job.seed.to_string()])
+        .arg("--out")
+        .arg(job.out);
+    let log = job.work.join("rust.log");
+    let o = process::run(cmd, &log, job.deadline);
+    let json: Option<RunJson> = std::fs::read_to_string(job.out.join("run.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok());
+    let seconds = json
+        .as_ref()
+        .map(|j| j.seconds.clone())
+        .unwrap_or_else(|| StageSeconds {
+            total: o.seconds,
+            ..Default::default()
+        });
+    match json {
+        Some(j) if o.ok() && j.status == "ok" => Ok((seconds, o.peak_memory_mib, j)),
+        Some(j) if j.status != "ok" && matches!(o.exit, Exit::Code(_)) => Err((
+            Status::Failed,
+            j.error.unwrap_or_else(|| "the pipeline failed".into()),
+            seconds,
+            o.peak_memory_mib,
+        )),
+        _ => Err((
+            failure_status(&o),
+            o.describe("bench reconstruct --method rust", &log),
+            seconds,
+            o.peak_memory_mib,
+        )),
+    }
+}
+
+/// The manifest keys an external method needs.
+struct DatasetInfo {
+    camera_model: String,
+    width: u64,
+    height: u64,
+    images: usize,
+    camera_params: String,
+    gnss: Vec<(String, [f64; 3])>,
+}
+
+fn dataset_info(dataset: &Path) -> Result<DatasetInfo, String> {
+    let path = dataset.join("manifest.json");
+    let text = std::fs::read_to_string(&path).map_err(|e| {
+        format!(
+            "cannot read {}: {e} (a dataset folder from `bench render`)",
+            path.display()
+        )
+    })?;
+    let m: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+    let camera_model = m["camera_model"].as_str().unwrap_or("OPENCV").to_string();
+    let nominal = sfm::pipeline::nominal_camera(dataset)?;
+    let camera = sfm::pipeline::widen_camera(&nominal, &camera_model)?;
+    let camera_params = camera
+        .params
+        .iter()
+        .map(|p| format!("{p}"))
+        .collect::<Vec<_>>()
+        .join(",");
+    let mut gnss = Vec::new();
+    if let Ok(text) = std::fs::read_to_string(dataset.join("priors/gnss.csv")) {
+        for line in text.lines().skip(1) {
+            let f: Vec<&str> = line.split(',').collect();
+            if f.len() >= 4 {
+                let v: Vec<f64> = f[1..4].iter().filter_map(|x| x.parse().ok()).collect();
+                if v.len() == 3 {
+                    gnss.push((f[0].to_string(), [v[0], v[1], v[2]]));
+                }
+            }
+        }
+    }
+    Ok(DatasetInfo {
+        camera_model,
+        width: camera.width,
+        height: camera.height,
+        images: m["images"].as_u64().unwrap_or(0) as usize,
+        camera_params,
+        gnss,
+    })
+}
+
+fn max_image_size(info: &DatasetInfo, p: &ExternalPreset) -> u64 {
+    (info.width.max(info.height) >> p.downsample).max(16)
+}
+
+fn use_spatial(info: &DatasetInfo, p: &ExternalPreset) -> bool {
+    !info.gnss.is_empty()
+        && match p.matcher {
+            Matcher::Spatial => true,
+            Matcher::Exhaustive => false,
+            Matcher::Auto => info.images > p.exhaustive_max_images,
+        }
+}
+
+/// The largest model under `sparse/` (COLMAP writes `0`, `1`, ... per component), with the
+/// registered-image counts of all of them, largest first.
+fn largest_model(sparse: &Path) -> Option<(PathBuf, geometry::colmap::Reconstruction, Vec<usize>)> {
+    let mut models: Vec<(PathBuf, geometry::colmap::Reconstruction)> = std::fs::read_dir(sparse)
+        .ok()?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_dir())
+        .filter_map(|p| {
+            geometry::colmap::Reconstruction::read(&p)
+                .ok()
+                .map(|r| (p, r))
+        })
+        .collect();
+    models.sort_by(|a, b| {
+        (b.1.images.len(), b.1.points3d.len(), &a.0).cmp(&(
+            a.1.images.len(),
+            a.1.points3d.len(),
+            &b.0,
+        ))
+    });
+    let sizes = models.iter().map(|m| m.1.images.len()).collect();
+    let (p, r) = models.into_iter().next()?;
+    Some((p, r, sizes))
+}
+
+fn run_colmap(spec: &MethodSpec, job: &Job) -> Result<Success, Failure> {
+    let p = ExternalPreset::load("colmap", &spec.settings)
+        .map_err(|e| (Status::Failed, e, StageSeconds::default(), None))?;
+    let info = dataset_info(job.dataset)
+        .map_err(|e| (Status::Failed, e, StageSeconds::default(), None))?;
+    let db = job.work.join("database.db");
+    let sparse = job.work.join("sparse");
+    let aligned = job.work.join("aligned");
+    for d in [&sparse, &aligned] {
+        let _ = std::fs::remove_dir_all(d);
+        let _ = std::fs::create_dir_all(d);
+    }
+    let _ = std::fs::remove_file(&db);
+    let mut seconds = StageSeconds::default();
+    let mut peak = None;
+    let seed = job.seed.to_string();
+    let colmap = |args: &[&str], extra: &[(&str, &Path)]| {
+        let mut c = Command::new("colmap");
+        c.args(args);
+        for (k, v) in extra {
+            c.arg(k).arg(v);
+        }
+        c.args(["--random_seed", &seed])
+            .env("QT_QPA_PLATFORM", "offscreen");
+        c
+    };
+    let stage = |name: &str,
+                 cmd: Command,
+                 seconds: &mut StageSeconds,
+                 peak: &mut Option<f64>|
+     -> Result<(), Failure> {
+        let log = job.work.join(format!("{name}.log"));
+        let o = process::run(cmd, &log, job.deadline);
+        *peak = max_opt(*peak, o.peak_memory_mib);
+        seconds.total += o.seconds;
+        match name {
+            "feature_extractor" => seconds.features += o.seconds,
+            "priors" | "exhaustive_matcher" | "spatial_matcher" => seconds.matching += o.seconds,
+            "mapper" => seconds.mapping += o.seconds,
+            _ => seconds.adjustment += o.seconds,
+        }
+        if o.ok() {
+            Ok(())
+        } else {
+            Err((
+                failure_status(&o),
+                o.describe(&format!("colmap {name}"), &log),
+                seconds.clone(),
+                *peak,
+            ))
+        }
+    };
+    let size = max_image_size(&info, &p).to_string();
+    let features = p.max_num_features.to_string();
+    stage(
+        "feature_extractor",
+        {
+            let mut c = colmap(
+                &["feature_extractor"],
+                &[
+                    ("--database_path", &db),
+                    ("--image_path", &job.dataset.join("images")),
+                ],
+            );
+            c.args(["--ImageReader.camera_model", &info.camera_model])
+                .args(["--ImageReader.single_camera", "1"])
+                .args(["--ImageReader.camera_params", &info.camera_params])
+                .args(["--SiftExtraction.use_gpu", "0"])
+                .args(["--SiftExtraction.max_image_size", &size])
+                .args(["--SiftExtraction.max_num_features", &features]);
+            c
+        },
+        &mut seconds,
+        &mut peak,
+    )?;
+    let spatial = use_spatial(&info, &p);
+    if !info.gnss.is_empty() {
+        // COLMAP 3.8 reads position priors from the database's images table (spatial matcher).
+        let priors = job.work.join("priors.csv");
+        let text: String = info
+            .gnss
+            .iter()
+            .map(|(n, x)| format!("{n},{},{},{}\n", x[0], x[1], x[2]))
+            .collect();
+        let _ = std::fs::write(&priors, text);
+        let mut c = Command::new("python3");
+        c.args([
+            "-c",
+            "import csv,sqlite3,sys\n\
+             db=sqlite3.connect(sys.argv[1])\n\
+             for n,x,y,z in csv.reader(open(sys.argv[2])):\n\
+             \x20   db.execute('UPDATE images SET prior_tx=?, prior_ty=?, prior_tz=? WHERE name=?',(float(x),float(y),float(z),n))\n\
+             db.commit()\n",
+        ])
+        .arg(&db)
+        .arg(&priors);
+        stage("priors", c, &mut seconds, &mut peak)?;
+    }
+    let neighbors = p.spatial_neighbors.to_string();
+    let matcher = if spatial {
+        let mut c = colmap(&["spatial_matcher"], &[("--database_path", &db)]);
+        c.args(["--SiftMatching.use_gpu", "0"])
+            .args(["--SpatialMatching.is_gps", "0"])
+            .args(["--SpatialMatching.ignore_z", "0"])
+            .args(["--SpatialMatching.max_num_neighbors", &neighbors])
+            .args(["--SpatialMatching.max_distance", "1e9"]);
+        ("spatial_matcher", c)
+    } else {
+        let mut c = colmap(&["exhaustive_matcher"], &[("--database_path", &db)]);
+        c.args(["--SiftMatching.use_gpu", "0"]);
+        ("exhaustive_matcher", c)
+    };
+    stage(matcher.0, matcher.1, &mut seconds, &mut peak)?;
+    stage(
+        "mapper",
+        colmap(
+            &["mapper"],
+            &[
+                ("--database_path", &db),
+                ("--image_path", &job.dataset.join("images")),
+                ("--output_path", &sparse),
+            ],
+        ),
+        &mut seconds,
+        &mut peak,
+    )?;
+    let Some((model_dir, model, sizes)) = largest_model(&sparse) else {
+        return Err((
+            Status::Failed,
+            "colmap mapper made no model (too few verified matches or no initial pair)".into(),
+            seconds,
+            peak,
+        ));
+    };
+    // Georegistration from the GNSS priors.
+    let mut georegistered = false;
+    let mut final_dir = model_dir.clone();
+    if !info.gnss.is_empty() {
+        let refs = job.work.join("gnss_ref.txt");
+        let text: String = info
+            .gnss
+            .iter()
+            .map(|(n, x)| format!("{n} {} {} {}\n", x[0], x[1], x[2]))
+            .collect();
+        let _ = std::fs::write(&refs, text);
+        let max_error = p.alignment_max_error_m.to_string();
+        let mut c = colmap(
+            &["model_aligner"],
+            &[
+                ("--input_path", &model_dir),
+                ("--output_path", &aligned),
+                ("--ref_images_path", &refs),
+            ],
+        );
+        c.args(["--ref_is_gps", "0"])
+            .args(["--alignment_type", "custom"])
+            .args(["--robust_alignment", "1"])
+            .args(["--robust_alignment_max_error", &max_error]);
+        stage("model_aligner", c, &mut seconds, &mut peak)?;
+        if aligned.join("images.bin").exists() || aligned.join("images.txt").exists() {
+            georegistered = true;
+            final_dir = aligned.clone();
+        }
+    }
+    let copy = (|| -> std::io::Result<()> {
+        std::fs::create_dir_all(job.out)?;
+        for f in ["cameras", "images", "points3D"] {
+            for ext in ["bin", "txt"] {
+                let src = final_dir.join(format!("{f}.{ext}"));
+                if src.exists() {
+                    std::fs::copy(&src, job.out.join(format!("{f}.{ext}")))?;
+                }
+            }
+        }
+        Ok(())
+    })();
+    if let Err(e) = copy {
+        return Err((
+            Status::Failed,
+            format!("cannot copy the model into {}: {e}", job.out.display()),
+            seconds,
+            peak,
+        ));
+    }
+    let json = RunJson {
+        georegistered,
+        images: info.images,
+        registered: model.images.len(),
+        points: model.points3d.len(),
+        models: sizes,
+        ..Default::default()
+    };
+    Ok((seconds, peak, json))
+}
+
+fn run_pycolmap(spec: &MethodSpec, job: &Job) -> Result<Success, Failure> {
+    let p = ExternalPreset::load("pycolmap", &spec.settings)
+        .map_err(|e| (Status::Failed, e, StageSeconds::default(), None))?;
+    let info = dataset_info(job.dataset)
+        .map_err(|e| (Status::Failed, e, StageSeconds::default(), None))?;
+    let (python, _) = pycolmap_python().ok_or((
+        Status::Skipped,
+        "pycolmap is not installed".to_string(),
+        StageSeconds::default(),
+        None,
+    ))?;
+    let script = job.work.join("pycolmap_adapter.py");
+    let config = job.work.join("config.json");
+    let model_out = job.work.join("model");
+    let _ = std::fs::remove_dir_all(&model_out);
+    let _ = std::fs::remove_dir_all(job.work.join("sparse"));
+    let _ = std::fs::remove_file(job.work.join("database.db"));
+    let _ = std::fs::remove_file(job.work.join("stages.json"));
+    let cfg = serde_json::json!({
+        "dataset": job.dataset,
+        "work": job.work,
+        "out": model_out,
+        "seed": job.seed,
+        "camera_model": info.camera_model,
+        "camera_params": info.camera_params,
+        "max_image_size": max_image_size(&info, &p),
+        "max_num_features": p.max_num_features,
+        "matcher": if use_spatial(&info, &p) { "spatial" } else { "exhaustive" },
+        "spatial_neighbors": p.spatial_neighbors,
+        "mapper": p.mapper,
+        "alignment_max_error_m": p.alignment_max_error_m,
+    });
+    let written = std::fs::write(&script, PYCOLMAP_ADAPTER).and_then(|_| {
+        std::fs::write(
+            &config,
+            serde_json::to_string_pretty(&cfg).expect("config serialises"),
+        )
+    });
+    if let Err(e) = written {
+        return Err((
+            Status::Failed,
+            format!("cannot write into {}: {e}", job.work.display()),
+            StageSeconds::default(),
+            None,
+        ));
+    }
+    let mut cmd = Command::new(python);
+    cmd.arg(&script).arg(&config);
+    let log = job.work.join("pycolmap.log");
+    let o = process::run(cmd, &log, job.deadline);
+    #[derive(Deserialize, Default)]
+    #[serde(default)]
+    struct Stages {
+        seconds: BTreeMap<String, f64>,
+        models: Vec<usize>,
+        georegistered: bool,
+        registered: usize,
+        points: usize,
+    }
+    let stages: Stages = std::fs::read_to_string(job.work.join("stages.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or_default();
+    let get = |k: &str| stages.seconds.get(k).copied().unwrap_or(0.0);
+    let seconds = StageSeconds {
+        features: get("features"),
+        matching: get("matching"),
+        verification: 0.0,
+        mapping: get("mapping"),
+        adjustment: get("adjustment"),
+        // The process's wall time: Python's start-up and imports are part of the method's cost.
+        total: o.seconds,
+    };
+    if !o.ok() {
+        return Err((
+            failure_status(&o),
+            o.describe("pycolmap adapter", &log),
+            seconds,
+            o.peak_memory_mib,
+        ));
+    }
+    let copy = (|| -> std::io::Result<()> {
+        std::fs::create_dir_all(job.out)?;
+        for f in ["cameras.bin", "images.bin", "points3D.bin"] {
+            std::fs::copy(model_out.join(f), job.out.join(f))?;
+        }
+        Ok(())
+    })();
+    if let Err(e) = copy {
+        return Err((
+            Status::Failed,
+            format!("the pycolmap adapter wrote no model: {e}"),
+            seconds,
+            o.peak_memory_mib,
+        ));
+    }
+    let json = RunJson {
+        georegistered: stages.georegistered,
+        images: info.images,
+        registered: stages.registered,
+        points: stages.points,
+        models: stages.models,
+        ..Default::default()
+    };
+    Ok((seconds, o.peak_memory_mib, json))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn specs_parse_and_unknown_ones_name_what_exists() {
+        let s = MethodSpec::parse("colmap:fast").unwrap();
+        assert_eq!(s.label(), "colmap:fast");
+        assert_eq!(MethodSpec::parse("rust").unwrap().settings, "default");
+        let e = MethodSpec::parse("meshroom:default").unwrap_err();
+        assert!(e.contains("rust, colmap, pycolmap"), "{e}");
+        let e = MethodSpec::parse("colmap:turbo").unwrap_err();
+        assert!(e.contains("default") && e.contains("fast"), "{e}");
+        let e = MethodSpec::parse("rust:turbo").unwrap_err();
+        assert!(e.contains("accurate"), "{e}");
+    }
+
+    #[test]
+    fn every_external_preset_loads() {
+        for m in ["colmap", "pycolmap"] {
+            let names = ExternalPreset::names(m);
+            assert!(!names.is_empty());
+            for n in names {
+                ExternalPreset::load(m, &n).unwrap();
+            }
+        }
+    }
+}

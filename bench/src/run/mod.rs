@@ -1,0 +1,332 @@
+//! `bench run`: a suite's job matrix (scenes x methods x seeds) -> the leaderboard.
+//!
+//! Each job: the dataset (rendered once into the cache, keyed by the scene preset's content hash
+//! and the seed), the method in child processes under the suite's time limit, the score against
+//! the truth, the figures. A finished job's row is kept in the cache under a key of everything
+//! that determines it (this bench build, the dataset, the method, its tool version, the seed), so
+//! an interrupted run resumes where it stopped and a rebuilt binary runs everything afresh.
+//! Outputs: see [`output`].
+
+pub mod charts;
+pub mod check;
+pub mod html;
+pub mod leaderboard;
+pub mod methods;
+pub mod output;
+pub mod process;
+pub mod suite;
+
+use bench_scenes::catalog;
+use bench_scenes::dataset::{Manifest, RenderRequest, render_dataset};
+use evaluate::distance::MeshDistance;
+use evaluate::{Recon, ScoreOptions, Truth};
+use leaderboard::Row;
+use methods::{MethodSpec, Status};
+use sha2::{Digest, Sha256};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+use suite::{JobKey, Suite};
+
+/// What `bench run` was asked to do.
+pub struct RunOptions {
+    pub suite: Suite,
+    /// Results folder.
+    pub out: PathBuf,
+    /// Datasets and finished jobs.
+    pub cache: PathBuf,
+    pub shard: Option<(usize, usize)>,
+    /// Ignore finished jobs in the cache and run everything again.
+    pub fresh: bool,
+}
+
+/// A finished run.
+pub struct RunResult {
+    pub rows: Vec<Row>,
+    /// Names of the jobs this run (or shard) was responsible for.
+    pub expected: Vec<String>,
+    /// Names of the whole matrix (all shards).
+    pub matrix: Vec<String>,
+    pub notes: Vec<String>,
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// sha256 of this executable: any rebuild (code, settings, adapters) invalidates cached rows.
+fn build_fingerprint() -> String {
+    std::env::current_exe()
+        .and_then(std::fs::read)
+        .map(|b| hex(&Sha256::digest(&b)))
+        .unwrap_or_else(|_| "unknown-build".into())
+}
+
+/// Renders (or finds) the dataset of one scene preset and seed in the cache.
+pub fn dataset_for(cache: &Path, scene: &str, preset: &str, seed: u64) -> Result<PathBuf, String> {
+    let file = catalog::find(scene).map_err(|e| e.to_string())?;
+    let def = file.preset(preset).map_err(|e| e.to_string())?;
+    let hash = def.preset_hash();
+    let dir = cache
+        .join("datasets")
+        .join(format!("{scene}-{preset}-s{seed}-{}", &hash[..12]));
+    let valid = |d: &Path| -> bool {
+        std::fs::read_to_string(d.join("manifest.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str::<Manifest>(&t).ok())
+            .is_some_and(|m| m.preset_hash == hash && m.seed == seed)
+    };
+    if valid(&dir) {
+        return Ok(dir);
+    }
+    let req = RenderRequest {
+        scene: &file,
+        preset,
+        seed,
+        out: &dir,
+        force: true,
+        archive: false,
+    };
+    match render_dataset(&req, &mut |_, _| {}) {
+        Ok(_) => Ok(dir),
+        // Another shard on the same cache may have finished it first.
+        Err(_) if valid(&dir) => Ok(dir),
+        Err(e) => Err(format!("rendering {scene} {preset} seed {seed}: {e}")),
+    }
+}
+
+/// Truth and its distance structure, kept while consecutive jobs share a dataset.
+struct TruthCache {
+    dir: PathBuf,
+    truth: Truth,
+    distance: MeshDistance,
+}
+
+fn job_key(build: &str, dataset: &Path, job: &JobKey, tool: &str) -> String {
+    let manifest = std::fs::read(dataset.join("manifest.json")).unwrap_or_default();
+    let mut h = Sha256::new();
+    for part in [
+        build.as_bytes(),
+        &Sha256::digest(&manifest)[..],
+        job.name().as_bytes(),
+        tool.as_bytes(),
+    ] {
+        h.update(part);
+        h.update(b"\0");
+    }
+    hex(&h.finalize())
+}
+
+/// Runs the jobs of `o` (all, or one shard), reusing finished ones; `progress` gets one line per
+/// job.
+pub fn run(o: &RunOptions, progress: &mut dyn FnMut(usize, usize, &str)) -> RunResult {
+    let matrix = o.suite.jobs();
+    let jobs = match o.shard {
+        Some((i, n)) => suite::shard(&matrix, i, n),
+        None => matrix.clone(),
+    };
+    let build = build_fingerprint();
+    let mut tools: BTreeMap<String, Result<String, String>> = BTreeMap::new();
+    for m in &o.suite.methods {
+        tools
+            .entry(m.method.clone())
+            .or_insert_with(|| methods::availability(&m.method));
+    }
+    let mut notes = Vec::new();
+    for (m, t) in &tools {
+        match t {
+            Ok(v) => notes.push(format!("{m}: {v}")),
+            Err(why) => notes.push(format!("{m}: skipped, {why}")),
+        }
+    }
+    let mut truth: Option<TruthCache> = None;
+    let mut rows = Vec::new();
+    for (k, job) in jobs.iter().enumerate() {
+        progress(k, jobs.len(), &job.name());
+        let tool = tools[&job.method.method].clone();
+        let row = run_job(o, &build, job, &tool, &mut truth);
+        let line = match row.status {
+            Status::Ok => format!(
+                "{}: ok, {}/{} registered, {:.1} s, centre RMSE {} m, check points {} m",
+                row.name,
+                row.registered.unwrap_or(0),
+                row.images.unwrap_or(0),
+                row.time_s.unwrap_or(0.0),
+                leaderboard::fmt_opt(row.centre_rmse_m, 4),
+                leaderboard::fmt_opt(row.check_rmse_m, 4),
+            ),
+            s => format!(
+                "{}: {}: {}",
+                row.name,
+                s.name(),
+                row.error.as_deref().unwrap_or("")
+            ),
+        };
+        progress(k + 1, jobs.len(), &line);
+        rows.push(row);
+    }
+    RunResult {
+        expected: jobs.iter().map(JobKey::name).collect(),
+        matrix: matrix.iter().map(JobKey::name).collect(),
+        rows,
+        notes,
+    }
+}
+
+fn scene_version(scene: &str) -> u32 {
+    catalog::find(scene).map(|f| f.base.version).unwrap_or(0)
+}
+
+fn run_job(
+    o: &RunOptions,
+    build: &str,
+    job: &JobKey,
+    tool: &Result<String, String>,
+    truth: &mut Option<TruthCache>,
+) -> Row {
+    let version = scene_version(&job.scene);
+    let dataset = match dataset_for(&o.cache, &job.scene, &job.preset, job.seed) {
+        Ok(d) => d,
+        Err(e) => return Row::new(job, version, Status::Failed, Some(e)),
+    };
+    let tool_name = match tool {
+        Ok(v) => v.clone(),
+        Err(_) => "not installed".into(),
+    };
+    let key = job_key(build, &dataset, job, &tool_name);
+    let dir = o
+        .cache
+        .join("runs")
+        .join(format!("{}-{}", job.slug(), &key[..12]));
+    let row_path = dir.join("row.json");
+    if !o.fresh {
+        if let Some(row) = std::fs::read_to_string(&row_path)
+            .ok()
+            .and_then(|t| serde_json::from_str::<Row>(&t).ok())
+        {
+            return row;
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    let work = dir.join("work");
+    let recon_tmp = dir.join("recon.partial");
+    let recon = dir.join("recon");
+    if let Err(e) = std::fs::create_dir_all(&work) {
+        return Row::new(
+            job,
+            version,
+            Status::Failed,
+            Some(format!("cannot create {}: {e}", work.display())),
+        );
+    }
+    let deadline = Instant::now() + Duration::from_secs_f64(o.suite.def.time_limit_s);
+    let r = methods::reconstruct(
+        &job.method,
+        &methods::Job {
+            dataset: &dataset,
+            out: &recon_tmp,
+            work: &work,
+            seed: job.seed,
+            deadline,
+        },
+    );
+    let _ = std::fs::rename(&recon_tmp, &recon);
+    let mut row = Row::new(job, version, r.status, r.error.clone());
+    row.tool = tool.as_ref().ok().cloned();
+    if r.status != Status::Skipped {
+        row.time_s = Some(r.seconds.total);
+        row.features_s = Some(r.seconds.features);
+        row.matching_s = Some(r.seconds.matching);
+        row.verification_s = Some(r.seconds.verification);
+        row.mapping_s = Some(r.seconds.mapping);
+        row.adjustment_s = Some(r.seconds.adjustment);
+        row.peak_memory_mib = r.peak_memory_mib;
+    }
+    if r.status == Status::Ok {
+        if let Err(e) = score_into(&mut row, &dataset, &recon, &dir, truth) {
+            row.status = Status::Failed;
+            row.error = Some(format!("scoring the reconstruction: {e}"));
+        }
+    }
+    let text = serde_json::to_string_pretty(&row).expect("row serialises");
+    let _ = geometry::colmap::write_atomic(&row_path, text.as_bytes());
+    row
+}
+
+fn score_into(
+    row: &mut Row,
+    dataset: &Path,
+    recon: &Path,
+    dir: &Path,
+    cache: &mut Option<TruthCache>,
+) -> Result<(), String> {
+    if cache.as_ref().is_none_or(|c| c.dir != dataset) {
+        let truth = Truth::load(dataset).map_err(|e| e.to_string())?;
+        let distance = MeshDistance::new(&truth.mesh.vertices, &truth.mesh.faces);
+        *cache = Some(TruthCache {
+            dir: dataset.to_path_buf(),
+            truth,
+            distance,
+        });
+    }
+    let c = cache.as_ref().expect("just filled");
+    let recon = Recon::load(recon).map_err(|e| e.to_string())?;
+    let (report, cloud) = evaluate::score(&c.truth, &recon, &c.distance, &ScoreOptions::default())
+        .map_err(|e| e.to_string())?;
+    let text = serde_json::to_string_pretty(&report).expect("report serialises");
+    let _ = geometry::colmap::write_atomic(&dir.join("score.json"), text.as_bytes());
+    row.set_scores(&report);
+    let figures = dir.join("figures");
+    let _ = std::fs::remove_dir_all(&figures);
+    crate::score::write_figures(
+        &c.truth,
+        &report,
+        &cloud,
+        crate::score::Cell::Gsd(10.0),
+        &figures,
+    )
+    .map_err(|e| e.to_string())?;
+    row.figures = Some(format!(
+        "figures/{}",
+        dir.file_name().unwrap().to_string_lossy()
+    ));
+    Ok(())
+}
+
+/// Where a row's figures are in the cache (its run folder's `figures/`).
+pub fn figures_source(cache: &Path, row: &Row) -> Option<PathBuf> {
+    let rel = row.figures.as_ref()?;
+    let leaf = Path::new(rel).file_name()?;
+    Some(cache.join("runs").join(leaf).join("figures"))
+}
+
+/// `--methods rust,colmap:fast`: keeps the suite's methods whose family or full label is listed.
+pub fn filter_methods(suite: &mut Suite, filter: &[String]) -> Result<(), String> {
+    for f in filter {
+        if !suite
+            .methods
+            .iter()
+            .any(|m| &m.method == f || &m.label() == f)
+        {
+            // A method not in the suite may be added as a full label.
+            let spec = MethodSpec::parse(f).map_err(|e| format!("--methods: {e}"))?;
+            if !f.contains(':') {
+                return Err(format!(
+                    "--methods: suite `{}` has no {f} rows (it has {}); name a preset as {f}:PRESET to add one",
+                    suite.name,
+                    suite
+                        .methods
+                        .iter()
+                        .map(|m| m.label())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ));
+            }
+            suite.methods.push(spec);
+        }
+    }
+    suite
+        .methods
+        .retain(|m| filter.iter().any(|f| f == &m.method || f == &m.label()));
+    Ok(())
+}

@@ -1,0 +1,278 @@
+//! `bench run` and `bench merge` as a user runs them, on a small suite of our own (one scene, two
+//! Rust presets, so the rows are deterministic): the outputs, resuming, `--check` passing on its
+//! own baseline and failing on one it should fail on, shards merged equal to one run, the
+//! results page loading in headless Chromium with its charts, and a timeout as a row.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+const SUITE: &str = r#"
+[tiny]
+description = "one scene, two Rust presets"
+preset = "ci"
+scenes = ["uas-seed"]
+methods = ["rust:fast", "rust:default"]
+time_limit_s = 600
+tolerances = { centre_rmse_gsd = { relative = 0.1, absolute = 0.01 } }
+"#;
+
+fn bench(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_bench"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+struct Dirs {
+    root: PathBuf,
+}
+
+impl Dirs {
+    fn new() -> Dirs {
+        let root = std::env::temp_dir().join(format!("bench-run-test-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        std::fs::create_dir_all(&root).unwrap();
+        std::fs::write(root.join("suite.toml"), SUITE).unwrap();
+        Dirs { root }
+    }
+    fn p(&self, s: &str) -> String {
+        self.root.join(s).to_string_lossy().to_string()
+    }
+    fn run(&self, out: &str, extra: &[&str]) -> Output {
+        let (suite, cache, out) = (self.p("suite.toml"), self.p("cache"), self.p(out));
+        let mut args = vec![
+            "run",
+            "--suite",
+            "tiny",
+            "--suite-file",
+            &suite,
+            "--cache",
+            &cache,
+            "--out",
+            &out,
+        ];
+        args.extend_from_slice(extra);
+        bench(&args)
+    }
+}
+
+fn board(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("leaderboard.json")).unwrap()).unwrap()
+}
+
+/// The rows without what legitimately differs between two runs: times and memory.
+fn comparable(rows: &serde_json::Value) -> Vec<serde_json::Value> {
+    rows.as_array()
+        .unwrap()
+        .iter()
+        .map(|r| {
+            let mut r = r.clone();
+            let m = r.as_object_mut().unwrap();
+            m.retain(|k, _| !k.ends_with("_s") && k != "peak_memory_mib");
+            r
+        })
+        .collect()
+}
+
+#[test]
+fn run_check_shard_merge_and_page() {
+    let d = Dirs::new();
+    let out = d.run("a", &["--update-baseline", &d.p("baseline.json")]);
+    assert!(out.status.success(), "{}", text(&out));
+    let a = d.root.join("a");
+    for f in [
+        "leaderboard.md",
+        "leaderboard.json",
+        "leaderboard.csv",
+        "index.html",
+        "charts/uas-seed.svg",
+    ] {
+        assert!(a.join(f).is_file(), "{f} missing");
+    }
+    let b = board(&a);
+    let rows = b["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 2);
+    for r in rows {
+        assert_eq!(r["status"], "ok", "{r}");
+        assert_eq!(r["registered"], r["images"], "{r}");
+        assert!(r["time_s"].as_f64().unwrap() > 0.0);
+        assert!(r["peak_memory_mib"].as_f64().unwrap() > 10.0);
+        let figs = a.join(r["figures"].as_str().unwrap());
+        assert!(
+            figs.join("map_signed_error.png").is_file(),
+            "{}",
+            figs.display()
+        );
+    }
+    let csv = std::fs::read_to_string(a.join("leaderboard.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 3);
+    let md = std::fs::read_to_string(a.join("leaderboard.md")).unwrap();
+    assert!(md.contains("## uas-seed") && md.contains("rust:fast") && md.contains("rust:default"));
+
+    // Resumed from the cache: the same rows, times included, and the check passes on its own
+    // baseline.
+    let again = d.run("a2", &["--check", &d.p("baseline.json")]);
+    assert!(again.status.success(), "{}", text(&again));
+    assert!(
+        text(&again).contains("passed (2 rows judged"),
+        "{}",
+        text(&again)
+    );
+    assert_eq!(board(&d.root.join("a2"))["rows"], b["rows"]);
+
+    // A baseline it must fail on: rust:default's centre error recorded as a tenth of what it is.
+    let mut base: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.p("baseline.json")).unwrap()).unwrap();
+    assert_eq!(
+        base["tolerances"]["centre_rmse_gsd"]["relative"], 0.1,
+        "the suite's tolerance overrides the default"
+    );
+    let row = base["rows"]
+        .as_array_mut()
+        .unwrap()
+        .iter_mut()
+        .find(|r| r["name"] == "uas-seed/ci/s1/rust:default")
+        .unwrap();
+    let was = row["metrics"]["centre_rmse_gsd"].as_f64().unwrap();
+    row["metrics"]["centre_rmse_gsd"] = serde_json::json!(was / 10.0);
+    std::fs::write(d.p("strict.json"), base.to_string()).unwrap();
+    let strict = d.run("a3", &["--check", &d.p("strict.json")]);
+    assert_eq!(strict.status.code(), Some(1), "{}", text(&strict));
+    let err = String::from_utf8_lossy(&strict.stderr).to_string();
+    let regressions: Vec<&str> = err.lines().filter(|l| l.starts_with("  ")).collect();
+    assert!(err.contains("1 regression(s)"), "{err}");
+    assert!(
+        regressions.len() == 1
+            && regressions[0].contains("uas-seed/ci/s1/rust:default: centre RMSE (GSD) worsened"),
+        "{err}"
+    );
+
+    // Two shards run afresh and merged: the same leaderboard as one run, times aside.
+    for (i, name) in [(1, "s1"), (2, "s2")] {
+        let shard = format!("{i}/2");
+        let o = d.run(name, &["--shard", &shard, "--fresh"]);
+        assert!(o.status.success(), "{}", text(&o));
+        assert_eq!(
+            board(&d.root.join(name))["rows"].as_array().unwrap().len(),
+            1
+        );
+    }
+    let merged = bench(&[
+        "merge",
+        "--out",
+        &d.p("m"),
+        &d.p("s1"),
+        &d.p("s2"),
+        "--check",
+        &d.p("baseline.json"),
+    ]);
+    assert!(merged.status.success(), "{}", text(&merged));
+    let m = board(&d.root.join("m"));
+    assert_eq!(comparable(&m["rows"]), comparable(&b["rows"]));
+    assert!(m["shard"].is_null());
+    // One shard alone is an incomplete merge, said so with a non-zero exit.
+    let half = bench(&["merge", "--out", &d.p("m1"), &d.p("s1")]);
+    assert_eq!(half.status.code(), Some(1));
+    assert!(text(&half).contains("in no shard"), "{}", text(&half));
+
+    // The page: every chart loads and nothing errs, in headless Chromium.
+    let page = a.join("index.html");
+    let profile = d.root.join("chromium-profile");
+    let chromium = Command::new("chromium")
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--allow-file-access-from-files",
+            "--virtual-time-budget=5000",
+        ])
+        .arg(format!("--user-data-dir={}", profile.display()))
+        .arg("--dump-dom")
+        .arg(format!("file://{}", page.display()))
+        .output()
+        .expect("chromium runs (Debian package chromium; .ci/run installs it)");
+    let dom = String::from_utf8_lossy(&chromium.stdout);
+    assert!(
+        dom.contains("data-charts=\"1\"") && dom.contains("data-charts-loaded=\"1\""),
+        "charts not loaded: {}",
+        &dom[..dom.len().min(400)]
+    );
+    assert!(
+        dom.contains("data-errors=\"0\""),
+        "{}",
+        &dom[..dom.len().min(400)]
+    );
+
+    // A method past its time limit is a row, not an abort.
+    let out = d.run(
+        "t",
+        &["--methods", "rust:fast", "--time-limit", "0.05", "--fresh"],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    let t = board(&d.root.join("t"));
+    let rows = t["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 1);
+    assert_eq!(rows[0]["status"], "timeout", "{}", rows[0]);
+    assert!(
+        rows[0]["error"]
+            .as_str()
+            .unwrap()
+            .contains("past the time limit")
+    );
+    let md = std::fs::read_to_string(d.root.join("t/leaderboard.md")).unwrap();
+    assert!(md.contains("timeout"), "{md}");
+    let _ = std::fs::remove_dir_all(&d.root);
+}
+
+#[test]
+fn bad_run_input_gets_one_line_and_exit_2() {
+    for (args, expect) in [
+        (vec!["run", "--suite", "nope"], "no suite `nope`"),
+        (
+            vec!["run", "--suite", "ci", "--shard", "3/2"],
+            "--shard 3/2",
+        ),
+        (
+            vec!["run", "--suite", "ci", "--methods", "meshroom"],
+            "unknown method",
+        ),
+        (
+            vec!["run", "--suite", "ci", "--check", "/nonexistent/b.json"],
+            "cannot read baseline",
+        ),
+        (
+            vec!["merge", "--out", "/tmp/x", "/nonexistent/shard"],
+            "cannot read",
+        ),
+        (
+            vec![
+                "reconstruct",
+                "/nonexistent",
+                "--method",
+                "colmap",
+                "--out",
+                "/tmp/x",
+            ],
+            "not a dataset folder",
+        ),
+    ] {
+        let o = bench(&args);
+        let err = String::from_utf8_lossy(&o.stderr).to_string();
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert_eq!(err.lines().count(), 1, "{args:?}: {err}");
+        assert!(err.contains(expect), "{args:?}: {err}");
+    }
+}

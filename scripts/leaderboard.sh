@@ -1,0 +1,7 @@
+#!/usr/bin/env bash
+# The full leaderboard on a fresh machine: installs COLMAP and pycolmap (scripts/setup.sh), then
+# runs `bench run` with any arguments given (default: the standard suite into results/standard).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+scripts/setup.sh
+exec cargo run --release -p bench -- run "$@"
