@@ -4,4 +4,4 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
-exec cargo run --release -p bench -- run "$@"
+exec cargo run -p bench -- run "$@"

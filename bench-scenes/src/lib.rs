@@ -16,6 +16,7 @@ pub mod def;
 pub mod degrade;
 pub mod flight;
 pub mod noise;
+pub mod sweep;
 pub mod textures;
 pub mod world;
 

@@ -51,10 +51,15 @@ def main(config_path):
     )
 
     # GNSS priors as COLMAP pose priors (local Cartesian frame, metres).
+    # A scene without GNSS (a turntable) has no priors file: matched exhaustively, not aligned.
     gnss = {}
-    with open(os.path.join(dataset, "priors", "gnss.csv")) as f:
-        for row in csv.DictReader(f):
-            gnss[row["image"]] = [float(row["x_m"]), float(row["y_m"]), float(row["z_m"])]
+    gnss_path = os.path.join(dataset, "priors", "gnss.csv")
+    if os.path.exists(gnss_path):
+        with open(gnss_path) as f:
+            for row in csv.DictReader(f):
+                gnss[row["image"]] = [float(row["x_m"]), float(row["y_m"]), float(row["z_m"])]
+
+    sigma = cfg.get("prior_position_sigma_m")
 
     def write_priors():
         with pycolmap.Database.open(db_path) as db:
@@ -63,6 +68,8 @@ def main(config_path):
                     prior = pycolmap.PosePrior()
                     prior.position = np.array(gnss[image.name], dtype=np.float64)
                     prior.coordinate_system = pycolmap.PosePriorCoordinateSystem.CARTESIAN
+                    if sigma:
+                        prior.position_covariance = np.eye(3) * sigma**2
                     prior.corr_data_id = image.data_id
                     db.write_pose_prior(prior)
 
@@ -70,7 +77,7 @@ def main(config_path):
 
     matching = pycolmap.FeatureMatchingOptions()
     matching.use_gpu = False
-    if cfg["matcher"] == "exhaustive":
+    if cfg["matcher"] == "exhaustive" or not gnss:
         timed(
             "matching",
             lambda: pycolmap.match_exhaustive(
@@ -103,6 +110,8 @@ def main(config_path):
     else:
         options = pycolmap.IncrementalPipelineOptions()
         options.random_seed = int(cfg["seed"])
+        # GNSS positions as priors in the bundle adjustments (COLMAP 4's pose-prior mapping).
+        options.use_prior_position = bool(sigma) and bool(gnss)
         models = timed(
             "mapping", lambda: pycolmap.incremental_mapping(db_path, images, sparse, options)
         )
@@ -115,6 +124,8 @@ def main(config_path):
     # Georegistration: Sim3 from the model's camera centres to the GNSS priors, robustly.
     def align():
         names = [im.name for im in model.images.values() if im.name in gnss]
+        if len(names) < 3:
+            return False
         ransac = pycolmap.RANSACOptions()
         ransac.max_error = float(cfg["alignment_max_error_m"])
         sim3 = pycolmap.align_reconstruction_to_locations(

@@ -138,6 +138,7 @@ pub fn run(a: &RunArgs) -> ExitCode {
         None => PathBuf::from(format!("results/{}", s.name)),
     });
     let o = RunOptions {
+        matrix: s.jobs(),
         suite: s.clone(),
         out: out.clone(),
         cache: cache_dir(a.cache.as_deref()),
@@ -167,6 +168,7 @@ pub fn run(a: &RunArgs) -> ExitCode {
         shard: shard.map(|(i, n)| format!("{i}/{n}")),
         matrix: result.matrix.clone(),
         notes: result.notes.clone(),
+        tables: s.def.tables.clone(),
         rows: result.rows.clone(),
         aggregates: Vec::new(),
     };
@@ -320,4 +322,119 @@ pub fn reconstruct(
         Status::Skipped => ExitCode::from(2),
         _ => ExitCode::from(1),
     }
+}
+
+/// Options of `bench sweep`.
+#[derive(Debug, Clone, Default)]
+pub struct SweepArgs {
+    pub scene: String,
+    pub factor: String,
+    pub values: Vec<f64>,
+    pub preset: String,
+    pub methods: Vec<String>,
+    pub seeds: u64,
+    pub tolerance_gsd: f64,
+    pub out: Option<PathBuf>,
+    pub cache: Option<PathBuf>,
+    pub fresh: bool,
+    pub time_limit_s: f64,
+}
+
+/// `bench sweep SCENE --factor F --values ...`.
+pub fn sweep(a: &SweepArgs) -> ExitCode {
+    let file = match bench_scenes::catalog::find(&a.scene) {
+        Ok(f) => f,
+        Err(e) => return fail("sweep", e),
+    };
+    if a.values.is_empty() {
+        return fail(
+            "sweep",
+            "--values: give at least one value, for example --values 0,0.05,0.1",
+        );
+    }
+    // Every variant must be a valid scene before anything runs.
+    for &v in &a.values {
+        if let Err(e) = bench_scenes::sweep::variant(&file, &a.preset, &a.factor, v) {
+            return fail("sweep", e);
+        }
+    }
+    if a.seeds == 0 || !(a.tolerance_gsd > 0.0) || !(a.time_limit_s > 0.0) {
+        return fail(
+            "sweep",
+            "--seeds, --tolerance-gsd and --time-limit must be positive",
+        );
+    }
+    let methods: Vec<MethodSpec> = if a.methods.is_empty() {
+        match suite::load("bench/suites.toml", suite::SUITES_TOML, "ci") {
+            Ok(s) => s.methods,
+            Err(e) => return fail("sweep", e),
+        }
+    } else {
+        match a.methods.iter().map(|m| MethodSpec::parse(m)).collect() {
+            Ok(m) => m,
+            Err(e) => return fail("sweep", format!("--methods: {e}")),
+        }
+    };
+    let name = format!("sweep-{}-{}", a.scene, a.factor);
+    let def = suite::SuiteDef {
+        description: format!("{} at {}, {} varied", a.scene, a.preset, a.factor),
+        preset: a.preset.clone(),
+        scenes: vec![a.scene.clone()],
+        methods: methods.iter().map(MethodSpec::label).collect(),
+        seeds: a.seeds,
+        time_limit_s: a.time_limit_s,
+        tolerances: Default::default(),
+        tables: vec!["ranking".into()],
+    };
+    let s = suite::Suite {
+        name: name.clone(),
+        def,
+        scenes: vec![a.scene.clone()],
+        methods: methods.clone(),
+    };
+    let o = RunOptions {
+        matrix: runner::sweep::jobs(&a.scene, &a.preset, &a.factor, &a.values, a.seeds, &methods),
+        suite: s,
+        out: a
+            .out
+            .clone()
+            .unwrap_or_else(|| PathBuf::from(format!("results/{name}"))),
+        cache: cache_dir(a.cache.as_deref()),
+        shard: None,
+        fresh: a.fresh,
+    };
+    let (bar, tty) = progress_printer();
+    let result = runner::run(&o, &mut |done, total, line| {
+        bar.set_length(total as u64);
+        if done as u64 > bar.position() {
+            bar.set_position(done as u64);
+            if tty {
+                bar.println(line);
+            } else {
+                eprintln!("{line}");
+            }
+        } else {
+            bar.set_message(line.to_string());
+        }
+    });
+    bar.finish_and_clear();
+    let report = runner::sweep::summarise(
+        &a.scene,
+        &a.preset,
+        &a.factor,
+        &a.values,
+        &methods,
+        a.tolerance_gsd,
+        result.rows,
+        result.notes,
+    );
+    if let Err(e) = runner::sweep::write(&report, &o.out) {
+        return fail("sweep", e);
+    }
+    print!("{}", runner::sweep::markdown(&report));
+    println!(
+        "-> {}/ (sweep.md, sweep.json, sweep.csv, sweep.svg)",
+        o.out.display()
+    );
+    ExitCode::SUCCESS
 }

@@ -69,6 +69,45 @@ enum Command {
         #[arg(long)]
         check: Option<PathBuf>,
     },
+    /// Vary one factor of a scene and chart each method's error against it, marking where each
+    /// method breaks. Factors: noise, blur, contrast, overlap, images, gcps, pose-noise, gnss.
+    Sweep {
+        /// A scene id (see `bench list`).
+        scene: String,
+        /// noise (sigma, [0, 1] scale), blur (sigma px), contrast (multiplier), overlap
+        /// (fraction), images (orbit and room flights), gcps (count), pose-noise (sigma m),
+        /// gnss (sigma m).
+        #[arg(long)]
+        factor: String,
+        /// The values, in the order to judge them (a method breaks at the first bad one).
+        #[arg(
+            long,
+            value_delimiter = ',',
+            allow_hyphen_values = true,
+            required = true
+        )]
+        values: Vec<f64>,
+        #[arg(long, default_value = "ci")]
+        preset: String,
+        /// METHOD:PRESET rows (default: the ci suite's methods).
+        #[arg(long, value_delimiter = ',')]
+        methods: Vec<String>,
+        #[arg(long, default_value_t = 1)]
+        seeds: u64,
+        /// A run whose headline error exceeds this many GSD counts as broken.
+        #[arg(long, default_value_t = 2.0)]
+        tolerance_gsd: f64,
+        /// Output folder (default results/sweep-SCENE-FACTOR).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long)]
+        cache: Option<PathBuf>,
+        #[arg(long)]
+        fresh: bool,
+        /// Per-job time limit (s).
+        #[arg(long, default_value_t = 600.0)]
+        time_limit: f64,
+    },
     /// List the benchmark scenes: id, version, content hash, description.
     List {
         /// One JSON array on stdout instead of the table.
@@ -194,6 +233,31 @@ fn main() -> ExitCode {
         Command::Merge { shards, out, check } => {
             bench::commands::merge(&out, &shards, check.as_deref())
         }
+        Command::Sweep {
+            scene,
+            factor,
+            values,
+            preset,
+            methods,
+            seeds,
+            tolerance_gsd,
+            out,
+            cache,
+            fresh,
+            time_limit,
+        } => bench::commands::sweep(&bench::commands::SweepArgs {
+            scene,
+            factor,
+            values,
+            preset,
+            methods,
+            seeds,
+            tolerance_gsd,
+            out,
+            cache,
+            fresh,
+            time_limit_s: time_limit,
+        }),
         Command::List { json } => bench::scenes::list(json),
         Command::Render {
             scene,

@@ -276,3 +276,81 @@ fn bad_run_input_gets_one_line_and_exit_2() {
         assert!(err.contains(expect), "{args:?}: {err}");
     }
 }
+
+#[test]
+fn sweep_charts_error_against_a_factor_and_finds_the_break() {
+    let root = std::env::temp_dir().join(format!("bench-sweep-test-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(&root).unwrap();
+    let p = |s: &str| root.join(s).to_string_lossy().to_string();
+    let sweep = |out: &str, tolerance: &str| {
+        bench(&[
+            "sweep",
+            "uas-seed",
+            "--factor",
+            "blur",
+            "--values",
+            "0.5,1.5",
+            "--methods",
+            "rust:fast",
+            "--tolerance-gsd",
+            tolerance,
+            "--cache",
+            &p("cache"),
+            "--out",
+            &p(out),
+        ])
+    };
+    let loose = sweep("loose", "1000");
+    assert!(loose.status.success(), "{}", text(&loose));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(root.join("loose/sweep.json")).unwrap())
+            .unwrap();
+    assert_eq!(report["factor"], "blur");
+    let curve = &report["methods"][0];
+    assert_eq!(curve["label"], "rust:fast");
+    let points = curve["points"].as_array().unwrap();
+    assert_eq!(points.len(), 2);
+    for pt in points {
+        assert_eq!(pt["ok"], true, "{pt}");
+        assert!(pt["error_gsd"].as_f64().unwrap() > 0.0);
+    }
+    assert!(curve["breaks_at"].is_null());
+    // The two values rendered two datasets (the variant names its preset).
+    let datasets: Vec<String> = std::fs::read_dir(root.join("cache/datasets"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+        .collect();
+    assert!(
+        datasets.iter().any(|d| d.contains("ci+blur=0.5"))
+            && datasets.iter().any(|d| d.contains("ci+blur=1.5")),
+        "{datasets:?}"
+    );
+    for f in ["sweep.md", "sweep.csv", "sweep.svg"] {
+        assert!(root.join("loose").join(f).is_file(), "{f}");
+    }
+    // The same runs (from the cache) judged against a tolerance no run can meet: broken at the
+    // first value.
+    let strict = sweep("strict", "0.000001");
+    assert!(strict.status.success(), "{}", text(&strict));
+    let md = std::fs::read_to_string(root.join("strict/sweep.md")).unwrap();
+    assert!(md.contains("rust:fast: breaks at blur = 0.5"), "{md}");
+    // A factor the scene cannot take is one line and exit 2, before anything runs.
+    let bad = bench(&[
+        "sweep",
+        "uas-seed",
+        "--factor",
+        "images",
+        "--values",
+        "10",
+        "--cache",
+        &p("cache"),
+    ]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(
+        text(&bad).contains("sweep overlap instead"),
+        "{}",
+        text(&bad)
+    );
+    let _ = std::fs::remove_dir_all(&root);
+}

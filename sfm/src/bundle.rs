@@ -106,6 +106,10 @@ pub struct Problem {
     pub position_priors: BTreeMap<usize, (DVec3, f64)>,
     /// Surveyed coordinates of a point (a control GCP): (position, sigma m).
     pub point_priors: BTreeMap<usize, (DVec3, f64)>,
+    /// Prior on a camera's focal length(s) (`f`, `fx`, `fy`): (nominal px, sigma px). Nadir
+    /// images of flat ground with GNSS but no GCPs leave focal length and ground height
+    /// coupled (parallax f B / Z is all they see); the lens's nominal focal length resolves it.
+    pub focal_priors: BTreeMap<usize, (f64, f64)>,
 }
 
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -213,6 +217,14 @@ fn cost(p: &Problem, o: &BundleOptions) -> (f64, f64, usize) {
     }
     for (i, (x0, s)) in &p.point_priors {
         c += 0.5 * ((p.points[*i] - *x0) / *s).length_squared();
+    }
+    for (ci, (f0, s)) in &p.focal_priors {
+        let cam = &p.cameras[*ci];
+        for (k, name) in cam.model.param_names().iter().enumerate() {
+            if name.starts_with('f') {
+                c += 0.5 * ((cam.params[k] - f0) / s).powi(2);
+            }
+        }
     }
     (c, sq, n)
 }
@@ -331,6 +343,18 @@ pub fn bundle_adjust(p: &mut Problem, o: &BundleOptions) -> BundleReport {
         for (i, (x0, s)) in &p.point_priors {
             hpp[*i] += Matrix3::identity() / (s * s);
             gp[*i] += v3((p.points[*i] - *x0) / (s * s));
+        }
+        for (ci, (f0, s)) in &p.focal_priors {
+            let Some(off) = lay.camera_offset[*ci] else {
+                continue;
+            };
+            let names = p.cameras[*ci].model.param_names();
+            for (c, &k) in lay.camera_params[*ci].iter().enumerate() {
+                if names[k].starts_with('f') {
+                    hcc[(off + c, off + c)] += 1.0 / (s * s);
+                    gc[off + c] += (p.cameras[*ci].params[k] - f0) / (s * s);
+                }
+            }
         }
         // Damped Schur complement, retried with more damping until the cost drops.
         let mut accepted = false;
@@ -549,6 +573,49 @@ pub(crate) mod tests {
         for (a, b) in p.poses.iter().zip(&truth.poses) {
             assert!((a.camera_center() - b.camera_center()).length() < 1e-6);
         }
+    }
+
+    #[test]
+    fn a_focal_prior_pulls_the_focal_length_where_the_images_cannot() {
+        // With every observation exact, a prior 50 px away with sigma 0.05 px outweighs the
+        // images: the adjusted focal length must land on the prior (a wrong gradient sign or a
+        // missing Hessian term would leave it at 900 or diverge).
+        let truth = synthetic_problem();
+        let mut p = truth.clone();
+        p.fixed_poses[0] = true;
+        p.fixed_translation = Some((1, 0));
+        p.focal_priors.insert(0, (950.0, 0.05));
+        let r = bundle_adjust(
+            &mut p,
+            &BundleOptions {
+                intrinsics: IntrinsicsMode::Focal,
+                loss: Loss::Trivial,
+                max_iterations: 100,
+                ..Default::default()
+            },
+        );
+        let (fx, fy) = p.cameras[0].focal();
+        assert!(
+            (fx - 950.0).abs() < 1.0 && (fy - 950.0).abs() < 1.0,
+            "{fx} {fy} {r:?}"
+        );
+        // And a prior at the truth keeps it there.
+        let mut q = truth.clone();
+        q.fixed_poses[0] = true;
+        q.fixed_translation = Some((1, 0));
+        perturb(&mut q, 3);
+        q.poses[0] = truth.poses[0];
+        q.poses[1].translation.x = truth.poses[1].translation.x;
+        q.focal_priors.insert(0, (900.0, 1.0));
+        bundle_adjust(
+            &mut q,
+            &BundleOptions {
+                intrinsics: IntrinsicsMode::Focal,
+                loss: Loss::Trivial,
+                ..Default::default()
+            },
+        );
+        assert!((q.cameras[0].focal().0 - 900.0).abs() < 1e-3);
     }
 
     #[test]

@@ -47,6 +47,9 @@ pub struct Settings {
     pub camera_model: String,
     pub gnss_sigma_m: f64,
     pub gcp_sigma_m: f64,
+    /// Sigma of the prior on the focal length in the final adjustment, as a fraction of the
+    /// nominal focal length (a lens is within a few percent of its label); 0 = no prior.
+    pub focal_prior_fraction: f64,
     pub use_gcps: bool,
     /// Seed of every random draw (RANSAC per pair, registration); `bench run --seeds N` varies it.
     pub seed: u64,
@@ -67,6 +70,7 @@ impl Default for Settings {
             camera_model: "OPENCV".into(),
             gnss_sigma_m: 0.05,
             gcp_sigma_m: 0.01,
+            focal_prior_fraction: 0.05,
             use_gcps: true,
             seed: 0,
         }
@@ -411,14 +415,31 @@ fn run_inner(
         p.fixed_poses[0] = true;
         p.fixed_translation = Some((1.min(images.len() - 1), 0));
     }
-    let br = bundle_adjust(
+    if s.focal_prior_fraction > 0.0 {
+        let (fx, fy) = prior.focal();
+        let f0 = 0.5 * (fx + fy);
+        p.focal_priors.insert(0, (f0, s.focal_prior_fraction * f0));
+    }
+    let final_options = BundleOptions {
+        intrinsics: s.final_intrinsics,
+        max_iterations: 50,
+        ..s.mapper.bundle.clone()
+    };
+    let mut br = bundle_adjust(&mut p, &final_options);
+    // As COLMAP ends: drop what the refined cameras reproject badly and points whose rays
+    // became too parallel (far, unstable points), then adjust once more without them.
+    let mut model = model;
+    let dropped = filter_final(
         &mut p,
-        &BundleOptions {
-            intrinsics: s.final_intrinsics,
-            max_iterations: 50,
-            ..s.mapper.bundle.clone()
-        },
+        &mut model.points,
+        &features,
+        &index,
+        s.mapper.filter_max_error_px,
+        s.mapper.triangulation.min_angle_deg,
     );
+    if dropped > 0 {
+        br = bundle_adjust(&mut p, &final_options);
+    }
     report.final_rms_px = Some(br.final_rms_px);
     report.seconds.adjustment = t.elapsed().as_secs_f64();
     report.georegistered = georegistered;
@@ -429,8 +450,10 @@ fn run_inner(
     let mut rec = Reconstruction::default();
     rec.cameras.insert(CameraId(1), p.cameras[0].clone());
     let mut points2d: BTreeMap<usize, Vec<Point2D>> = BTreeMap::new();
+    let camera = p.cameras[0].clone();
     for (pi, m) in model.points.iter().enumerate() {
         let mut track = Vec::new();
+        let mut error_sum = 0.0;
         for &(i, k) in &m.track {
             let kp = &features[i].keypoints[k];
             let list = points2d.entry(i).or_default();
@@ -438,17 +461,22 @@ fn run_inner(
                 image_id: ImageId(i as u32 + 1),
                 point2d_idx: list.len() as u32,
             });
+            let xy = DVec2::new(kp.x as f64, kp.y as f64);
+            error_sum += camera
+                .img_from_cam(p.poses[index[&i]].transform_point(p.points[pi]))
+                .map_or(0.0, |q| (q - xy).length());
             list.push(Point2D {
-                xy: DVec2::new(kp.x as f64, kp.y as f64),
+                xy,
                 point3d_id: Some(Point3DId(pi as u64 + 1)),
             });
         }
+        let error = error_sum / m.track.len().max(1) as f64;
         rec.points3d.insert(
             Point3DId(pi as u64 + 1),
             Point3D {
                 xyz: p.points[pi],
                 color: [128; 3],
-                error: 0.0,
+                error,
                 track,
             },
         );
@@ -472,6 +500,87 @@ fn run_inner(
 }
 
 /// The same camera in a model with more distortion terms (zeros).
+/// The final filter: in `points` (the model's, which are `p.points[..points.len()]`; GCPs follow
+/// them in `p`), drops observations reprojecting worse than `max_error_px` with the adjusted
+/// cameras, then points left with fewer than two, or whose widest pair of rays is under
+/// `min_angle_deg`. `p` is rebuilt to match (GCP points, observations and priors kept, renumbered).
+/// Returns how many observations were dropped (those of dropped points included).
+fn filter_final(
+    p: &mut Problem,
+    points: &mut Vec<crate::mapper::MapPoint>,
+    features: &[FeatureSet],
+    index: &BTreeMap<usize, usize>,
+    max_error_px: f64,
+    min_angle_deg: f64,
+) -> usize {
+    let n_model = points.len();
+    let camera = p.cameras[0].clone();
+    let before: usize = points.iter().map(|m| m.track.len()).sum();
+    let mut kept_points = Vec::with_capacity(n_model);
+    let mut new_xyz = Vec::with_capacity(p.points.len());
+    for (pi, mut m) in std::mem::take(points).into_iter().enumerate() {
+        let x = p.points[pi];
+        m.track.retain(|&(i, k)| {
+            let kp = &features[i].keypoints[k];
+            camera
+                .img_from_cam(p.poses[index[&i]].transform_point(x))
+                .is_some_and(|q| {
+                    (q - DVec2::new(kp.x as f64, kp.y as f64)).length() <= max_error_px
+                })
+        });
+        if m.track.len() < 2 {
+            continue;
+        }
+        let rays: Vec<DVec3> = m
+            .track
+            .iter()
+            .map(|&(i, _)| (x - p.poses[index[&i]].camera_center()).normalize())
+            .collect();
+        let min_cos = rays
+            .iter()
+            .enumerate()
+            .flat_map(|(a, r)| rays[a + 1..].iter().map(move |q| r.dot(*q)))
+            .fold(1.0f64, f64::min);
+        if min_cos.clamp(-1.0, 1.0).acos().to_degrees() < min_angle_deg {
+            continue;
+        }
+        m.xyz = x;
+        new_xyz.push(x);
+        kept_points.push(m);
+    }
+    let after: usize = kept_points.iter().map(|m| m.track.len()).sum();
+    // Rebuild the problem: model points first, then the GCP points renumbered.
+    let gcp_base = kept_points.len();
+    let mut observations = Vec::with_capacity(after + p.observations.len());
+    for (pi, m) in kept_points.iter().enumerate() {
+        for &(i, k) in &m.track {
+            let kp = &features[i].keypoints[k];
+            observations.push(Observation {
+                image: index[&i],
+                point: pi,
+                xy: DVec2::new(kp.x as f64, kp.y as f64),
+            });
+        }
+    }
+    for o in &p.observations {
+        if o.point >= n_model {
+            observations.push(Observation {
+                point: o.point - n_model + gcp_base,
+                ..*o
+            });
+        }
+    }
+    new_xyz.extend_from_slice(&p.points[n_model..]);
+    p.point_priors = std::mem::take(&mut p.point_priors)
+        .into_iter()
+        .map(|(k, v)| (k - n_model + gcp_base, v))
+        .collect();
+    p.points = new_xyz;
+    p.observations = observations;
+    *points = kept_points;
+    before - after
+}
+
 /// `c` as another model: the same focal length(s) and principal point, zero distortion (the
 /// start of a self-calibration).
 pub fn widen_camera(c: &Camera, model: &str) -> Result<Camera, String> {

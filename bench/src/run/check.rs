@@ -41,6 +41,27 @@ pub fn default_tolerances() -> BTreeMap<String, Tolerance> {
     .collect()
 }
 
+/// Wider accuracy tolerances for methods whose results vary from run to run with the same seed:
+/// COLMAP 3.8's multi-threaded mapper gave camera-centre RMSEs of 0.21 m and 0.58 m (check
+/// points 1.5 m and 5.5 m) on two runs of one uas-seed ci dataset, so its accuracy rows only
+/// catch a gross breakage (5x worse); status and registration are checked as for every method.
+pub fn default_method_tolerances() -> BTreeMap<String, BTreeMap<String, Tolerance>> {
+    let t = |relative, absolute| Tolerance { relative, absolute };
+    let wide: BTreeMap<String, Tolerance> = [
+        ("centre_rmse_gsd", t(4.0, 1.0)),
+        ("surface_rmse_m", t(4.0, 0.5)),
+        ("check_rmse_gsd", t(4.0, 2.0)),
+        ("reprojection_mean_px", t(1.0, 0.2)),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect();
+    [("colmap", wide.clone()), ("pycolmap", wide)]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect()
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BaselineRow {
     pub name: String,
@@ -53,6 +74,9 @@ pub struct Baseline {
     pub suite: String,
     /// Metric key -> tolerance; only these metrics are checked.
     pub tolerances: BTreeMap<String, Tolerance>,
+    /// Method family -> metric -> tolerance, replacing `tolerances` for that method's rows.
+    #[serde(default)]
+    pub method_tolerances: BTreeMap<String, BTreeMap<String, Tolerance>>,
     pub rows: Vec<BaselineRow>,
 }
 
@@ -72,6 +96,7 @@ impl Baseline {
                 })
                 .collect(),
             tolerances,
+            method_tolerances: default_method_tolerances(),
         }
     }
 
@@ -84,7 +109,11 @@ impl Baseline {
         })?;
         let b: Baseline =
             serde_json::from_str(&text).map_err(|e| format!("baseline {}: {e}", path.display()))?;
-        for k in b.tolerances.keys() {
+        let keys = b
+            .tolerances
+            .keys()
+            .chain(b.method_tolerances.values().flat_map(|t| t.keys()));
+        for k in keys {
             if !METRICS.iter().any(|m| m.key == k) {
                 return Err(format!(
                     "baseline {}: tolerance for unknown metric `{k}`",
@@ -140,10 +169,16 @@ pub fn check(baseline: &Baseline, rows: &[Row], expected: &[String]) -> CheckRep
         if r.status != Status::Ok {
             continue;
         }
+        let method = r.method.as_str();
         for (key, tol) in &baseline.tolerances {
             let Some(&was) = b.metrics.get(key) else {
                 continue;
             };
+            let tol = baseline
+                .method_tolerances
+                .get(method)
+                .and_then(|m| m.get(key))
+                .unwrap_or(tol);
             let metric = METRICS
                 .iter()
                 .find(|m| m.key == key)
@@ -232,5 +267,12 @@ mod tests {
         // A missing row fails; a row outside the expected set (another shard's) is not judged.
         assert!(!check(&b, &rows[..1], &names).passed());
         assert!(check(&b, &rows[..1], &names[..1]).passed());
+
+        // COLMAP's rows vary between runs: 2.5x worse passes, 6x fails.
+        let mut colmap = rows.clone();
+        colmap[1].centre_rmse_gsd = Some(5.0);
+        assert!(check(&b, &colmap, &names).passed());
+        colmap[1].centre_rmse_gsd = Some(12.0);
+        assert!(!check(&b, &colmap, &names).passed());
     }
 }

@@ -424,7 +424,13 @@ fn fmt_est(a: &Aggregate, key: &str, digits: usize) -> String {
 }
 
 /// `leaderboard.md`: one ranked table per scene.
-pub fn markdown(suite: &str, rows: &[Row], aggs: &[Aggregate], notes: &[String]) -> String {
+pub fn markdown(
+    suite: &str,
+    rows: &[Row],
+    aggs: &[Aggregate],
+    notes: &[String],
+    tables: &[String],
+) -> String {
     let mut s = format!(
         "# Leaderboard: suite `{suite}`\n\n\
          Ranked per scene: rows that registered every image first, then by the headline error \
@@ -457,6 +463,14 @@ pub fn markdown(suite: &str, rows: &[Row], aggs: &[Aggregate], notes: &[String])
             these[0].preset,
             gsd.map_or(String::new(), |g| format!(", GSD {g:.4} m"))
         );
+        for t in tables {
+            if t == "table6" {
+                s += &table6(&these);
+            }
+        }
+        if !tables.iter().any(|t| t == "ranking") {
+            continue;
+        }
         s += "| rank | method | time (s) | registered | centre RMSE (m) | centre RMSE (GSD) | surface RMSE (m) | check-point RMSE (m) | reproj. mean (px) | status |\n";
         s += "|---:|---|---:|---:|---:|---:|---:|---:|---:|---|\n";
         for a in these {
@@ -507,6 +521,33 @@ pub fn markdown(suite: &str, rows: &[Row], aggs: &[Aggregate], notes: &[String])
         s += "\n";
     }
     s
+}
+
+/// The paper's Table 6 for one scene: per method and setting, time, points and the mean and
+/// std of the signed point-to-surface error (the paper's "RMSE mean" and "RMSE std"), with the
+/// median |error| beside them because a few far outliers dominate a sparse cloud's std.
+fn table6(these: &[&Aggregate]) -> String {
+    let mut s = String::from(
+        "Table 6 (the paper's form): sparse points of each method and setting.\n\n\
+         | method | time (s) | points | signed error mean (m) | signed error std (m) | median abs error (m) | check-point RMSE (m) |\n\
+         |---|---:|---:|---:|---:|---:|---:|\n",
+    );
+    let mut sorted: Vec<&&Aggregate> = these.iter().collect();
+    sorted.sort_by(|a, b| a.label.cmp(&b.label));
+    for a in sorted {
+        let mean_signed = a.metrics.get("surface_mean_signed_m").map(|e| e.mean);
+        s += &format!(
+            "| {} | {} | {} | {} | {} | {} | {} |\n",
+            a.label,
+            fmt_est(a, "time_s", 1),
+            fmt_est(a, "points", 0),
+            fmt(mean_signed, 4),
+            fmt_est(a, "surface_std_m", 4),
+            fmt_est(a, "surface_median_abs_m", 4),
+            fmt_est(a, "check_rmse_m", 4),
+        );
+    }
+    s + "\n"
 }
 
 /// `leaderboard.csv`: every row, every column (RFC 4180 quoting).
@@ -652,7 +693,8 @@ mod tests {
         let [lo, hi] = e.ci95.unwrap();
         assert!(lo >= 0.01 - 1e-12 && hi <= 0.03 + 1e-12 && lo < hi);
         assert!(!a.complete);
-        let md = markdown("t", &rows, &aggs, &[]);
+        let md = markdown("t", &rows, &aggs, &[], &["table6".into(), "ranking".into()]);
+        assert!(md.contains("Table 6 (the paper's form)"), "{md}");
         assert!(md.contains("1/4 failed; failed: no initial pair"), "{md}");
     }
 

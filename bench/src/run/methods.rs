@@ -88,6 +88,9 @@ pub struct ExternalPreset {
     pub alignment_max_error_m: f64,
     /// pycolmap only: `incremental` or `global`.
     pub mapper: Option<String>,
+    /// pycolmap's incremental mapper only: the GNSS priors as position priors in its bundle
+    /// adjustments with this sigma per axis (m), as the Rust pipeline's `gnss_sigma_m`.
+    pub prior_position_sigma_m: Option<f64>,
 }
 
 impl Default for ExternalPreset {
@@ -100,6 +103,7 @@ impl Default for ExternalPreset {
             spatial_neighbors: 20,
             alignment_max_error_m: 1.0,
             mapper: None,
+            prior_position_sigma_m: None,
         }
     }
 }
@@ -132,9 +136,14 @@ impl ExternalPreset {
                 "bench/methods.toml [{method}.{name}]: mapper must be \"incremental\" or \"global\""
             ));
         }
-        if method == "colmap" && p.mapper.is_some() {
+        if method == "colmap" && (p.mapper.is_some() || p.prior_position_sigma_m.is_some()) {
             return Err(format!(
-                "bench/methods.toml [{method}.{name}]: `mapper` is a pycolmap key"
+                "bench/methods.toml [{method}.{name}]: `mapper` and `prior_position_sigma_m` are pycolmap keys (COLMAP 3.8's mapper has no position priors)"
+            ));
+        }
+        if p.prior_position_sigma_m.is_some() && p.mapper.as_deref() != Some("incremental") {
+            return Err(format!(
+                "bench/methods.toml [{method}.{name}]: `prior_position_sigma_m` needs mapper = \"incremental\""
             ));
         }
         Ok(p)
@@ -347,14 +356,21 @@ fn max_opt(a: Option<f64>, b: Option<f64>) -> Option<f64> {
 }
 
 fn run_rust(spec: &MethodSpec, job: &Job) -> Result<Success, Failure> {
-    let exe = std::env::current_exe().map_err(|e| {
-        (
-            Status::Failed,
-            format!("cannot find the bench executable: {e}"),
-            StageSeconds::default(),
-            None,
-        )
-    })?;
+    // /proc/self/exe is this very build even if the file was replaced since (a rebuild during a
+    // long run), so the child is the build the job's cache key names.
+    let exe = Path::new("/proc/self/exe");
+    let exe = if exe.exists() {
+        exe.to_path_buf()
+    } else {
+        std::env::current_exe().map_err(|e| {
+            (
+                Status::Failed,
+                format!("cannot find the bench executable: {e}"),
+                StageSeconds::default(),
+                None,
+            )
+        })?
+    };
     let mut cmd = Command::new(exe);
     cmd.arg("reconstruct")
         .arg(job.dataset)
@@ -706,6 +722,7 @@ fn run_pycolmap(spec: &MethodSpec, job: &Job) -> Result<Success, Failure> {
         "spatial_neighbors": p.spatial_neighbors,
         "mapper": p.mapper,
         "alignment_max_error_m": p.alignment_max_error_m,
+        "prior_position_sigma_m": p.prior_position_sigma_m,
     });
     let written = std::fs::write(&script, PYCOLMAP_ADAPTER).and_then(|_| {
         std::fs::write(

@@ -15,6 +15,7 @@ pub mod methods;
 pub mod output;
 pub mod process;
 pub mod suite;
+pub mod sweep;
 
 use bench_scenes::catalog;
 use bench_scenes::dataset::{Manifest, RenderRequest, render_dataset};
@@ -31,6 +32,8 @@ use suite::{JobKey, Suite};
 /// What `bench run` was asked to do.
 pub struct RunOptions {
     pub suite: Suite,
+    /// The whole job matrix (all shards): `suite.jobs()`, or a sweep's.
+    pub matrix: Vec<JobKey>,
     /// Results folder.
     pub out: PathBuf,
     /// Datasets and finished jobs.
@@ -56,15 +59,26 @@ fn hex(bytes: &[u8]) -> String {
 
 /// sha256 of this executable: any rebuild (code, settings, adapters) invalidates cached rows.
 fn build_fingerprint() -> String {
-    std::env::current_exe()
-        .and_then(std::fs::read)
+    std::fs::read("/proc/self/exe")
+        .or_else(|_| std::env::current_exe().and_then(std::fs::read))
         .map(|b| hex(&Sha256::digest(&b)))
         .unwrap_or_else(|_| "unknown-build".into())
 }
 
-/// Renders (or finds) the dataset of one scene preset and seed in the cache.
+/// Renders (or finds) the dataset of one scene preset and seed in the cache. A preset
+/// `BASE+FACTOR=VALUE` is a sweep's one-factor variant of preset BASE.
 pub fn dataset_for(cache: &Path, scene: &str, preset: &str, seed: u64) -> Result<PathBuf, String> {
-    let file = catalog::find(scene).map_err(|e| e.to_string())?;
+    let mut file = catalog::find(scene).map_err(|e| e.to_string())?;
+    if let Some((base, change)) = preset.split_once('+') {
+        let (factor, value) = change
+            .split_once('=')
+            .ok_or_else(|| format!("preset `{preset}`: write BASE+FACTOR=VALUE"))?;
+        let value: f64 = value
+            .parse()
+            .map_err(|_| format!("preset `{preset}`: `{value}` is not a number"))?;
+        file =
+            bench_scenes::sweep::variant(&file, base, factor, value).map_err(|e| e.to_string())?;
+    }
     let def = file.preset(preset).map_err(|e| e.to_string())?;
     let hash = def.preset_hash();
     let dir = cache
@@ -120,7 +134,7 @@ fn job_key(build: &str, dataset: &Path, job: &JobKey, tool: &str) -> String {
 /// Runs the jobs of `o` (all, or one shard), reusing finished ones; `progress` gets one line per
 /// job.
 pub fn run(o: &RunOptions, progress: &mut dyn FnMut(usize, usize, &str)) -> RunResult {
-    let matrix = o.suite.jobs();
+    let matrix = o.matrix.clone();
     let jobs = match o.shard {
         Some((i, n)) => suite::shard(&matrix, i, n),
         None => matrix.clone(),

@@ -26,6 +26,9 @@ pub struct Leaderboard {
     /// Every job of the suite, in order (all shards).
     pub matrix: Vec<String>,
     pub notes: Vec<String>,
+    /// leaderboard.md's tables (`ranking`, `table6`).
+    #[serde(default)]
+    pub tables: Vec<String>,
     pub rows: Vec<Row>,
     #[serde(default, skip_deserializing)]
     pub aggregates: Vec<Aggregate>,
@@ -145,7 +148,13 @@ pub fn write(
     write("leaderboard.csv", &leaderboard::csv(&board.rows))?;
     write(
         "leaderboard.md",
-        &leaderboard::markdown(&board.suite, &board.rows, &board.aggregates, &board.notes),
+        &leaderboard::markdown(
+            &board.suite,
+            &board.rows,
+            &board.aggregates,
+            &board.notes,
+            &board.tables,
+        ),
     )?;
     write(
         "index.html",

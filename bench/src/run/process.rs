@@ -3,7 +3,8 @@
 //! std's `Child::wait` gives neither a timeout nor the child's resource usage, so the child is
 //! reaped with `wait4(2)`, which returns its `rusage` (peak resident set in KiB on Linux) and is
 //! polled with `WNOHANG` until the deadline. On timeout the child's process group is killed, so a
-//! method's own children (COLMAP's threads are threads, but a Python adapter is a process) go too.
+//! method's own children (COLMAP's threads are threads, but a Python adapter is a process) go too,
+//! and a child dies with bench (`PR_SET_PDEATHSIG`), so an interrupted run leaves nothing behind.
 
 use std::os::unix::process::CommandExt;
 use std::path::Path;
@@ -92,6 +93,17 @@ pub fn run(mut cmd: Command, log: &Path, deadline: Instant) -> Outcome {
         .stderr(Stdio::from(err))
         // Its own process group, so a timeout kills everything it started.
         .process_group(0);
+    // Out of the terminal's process group, Ctrl-C no longer reaches the child: have the kernel
+    // kill it when bench dies instead, so no COLMAP is left running after an interrupt.
+    // SAFETY: prctl is async-signal-safe; nothing else runs between fork and exec.
+    unsafe {
+        cmd.pre_exec(|| {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
     let child = match cmd.spawn() {
         Ok(c) => c,
         Err(e) => return not_started(format!("{}: {e}", cmd.get_program().to_string_lossy())),

@@ -22,6 +22,14 @@ pub struct SuiteDef {
     /// [`super::check::default_tolerances`].
     #[serde(default)]
     pub tolerances: BTreeMap<String, super::check::Tolerance>,
+    /// Tables of leaderboard.md, in order: `ranking` (the default) and `table6` (the paper's
+    /// Table 6: time, points, mean and std of the signed surface error per method and setting).
+    #[serde(default = "ranking")]
+    pub tables: Vec<String>,
+}
+
+fn ranking() -> Vec<String> {
+    vec!["ranking".into()]
 }
 
 fn one() -> u64 {
@@ -131,6 +139,13 @@ pub fn resolve(file: &str, name: &str, def: SuiteDef) -> Result<Suite, String> {
             "`time_limit_s` must be positive, got {}",
             def.time_limit_s
         )));
+    }
+    for t in &def.tables {
+        if !["ranking", "table6"].contains(&t.as_str()) {
+            return Err(err(format!(
+                "unknown table `{t}`; the tables are ranking, table6"
+            )));
+        }
     }
     for k in def.tolerances.keys() {
         if !super::leaderboard::METRICS.iter().any(|m| m.key == k) {

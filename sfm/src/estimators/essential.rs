@@ -213,7 +213,16 @@ impl FivePoint {
             index((0, 0, 0)) - 10,
         );
         let mut out = Vec::new();
-        for lambda in act.complex_eigenvalues().iter() {
+        // nalgebra's plain `complex_eigenvalues` iterates without bound, and a near-degenerate
+        // sample (seen on blurred images) never converged: bound the QR iterations and give up
+        // on the sample (RANSAC draws another).
+        if !act.iter().all(|v| v.is_finite()) {
+            return out;
+        }
+        let Some(schur) = nalgebra::linalg::Schur::try_new(act, 1e-14, 10_000) else {
+            return out;
+        };
+        for lambda in schur.complex_eigenvalues().iter() {
             if lambda.im.abs() > 1e-8 * (1.0 + lambda.re.abs()) {
                 continue;
             }
