@@ -38,6 +38,28 @@ pub fn cache_dir(arg: Option<&Path>) -> PathBuf {
         .unwrap_or_else(|| PathBuf::from(".bench-cache"))
 }
 
+/// Runs the jobs: a bar on a terminal, and one line per finished job (above the bar, or on
+/// stderr in pipes and CI).
+fn run_with_progress(o: &RunOptions) -> runner::RunResult {
+    let (bar, tty) = progress_printer();
+    let result = runner::run(o, &mut |done, total, line| {
+        // (k, n, job name) as job k+1 starts; (k+1, n, result line) as it ends.
+        bar.set_length(total as u64);
+        if done as u64 > bar.position() {
+            bar.set_position(done as u64);
+            if tty {
+                bar.println(line);
+            } else {
+                eprintln!("{line}");
+            }
+        } else {
+            bar.set_message(line.to_string());
+        }
+    });
+    bar.finish_and_clear();
+    result
+}
+
 fn progress_printer() -> (indicatif::ProgressBar, bool) {
     let tty = std::io::stderr().is_terminal();
     let bar = if tty {
@@ -145,23 +167,8 @@ pub fn run(a: &RunArgs) -> ExitCode {
         shard,
         fresh: a.fresh,
     };
-    let (bar, tty) = progress_printer();
     let start = Instant::now();
-    let result = runner::run(&o, &mut |done, total, line| {
-        // (k, n, job name) as job k+1 starts; (k+1, n, result line) as it ends.
-        bar.set_length(total as u64);
-        if done as u64 > bar.position() {
-            bar.set_position(done as u64);
-            if tty {
-                bar.println(line);
-            } else {
-                eprintln!("{line}");
-            }
-        } else {
-            bar.set_message(line.to_string());
-        }
-    });
-    bar.finish_and_clear();
+    let result = run_with_progress(&o);
     let mut board = Leaderboard {
         suite: s.name.clone(),
         description: s.def.description.clone(),
@@ -403,21 +410,7 @@ pub fn sweep(a: &SweepArgs) -> ExitCode {
         shard: None,
         fresh: a.fresh,
     };
-    let (bar, tty) = progress_printer();
-    let result = runner::run(&o, &mut |done, total, line| {
-        bar.set_length(total as u64);
-        if done as u64 > bar.position() {
-            bar.set_position(done as u64);
-            if tty {
-                bar.println(line);
-            } else {
-                eprintln!("{line}");
-            }
-        } else {
-            bar.set_message(line.to_string());
-        }
-    });
-    bar.finish_and_clear();
+    let result = run_with_progress(&o);
     let report = runner::sweep::summarise(
         &a.scene,
         &a.preset,

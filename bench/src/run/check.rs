@@ -41,22 +41,22 @@ pub fn default_tolerances() -> BTreeMap<String, Tolerance> {
     .collect()
 }
 
-/// Wider accuracy tolerances for methods whose results vary from run to run with the same seed:
-/// COLMAP 3.8's multi-threaded mapper gave camera-centre RMSEs of 0.21 m and 0.58 m (check
-/// points 1.5 m and 5.5 m) on two runs of one uas-seed ci dataset, so its accuracy rows only
-/// catch a gross breakage (5x worse); status and registration are checked as for every method.
+/// The tolerances of methods whose results vary from run to run with the same seed. COLMAP
+/// 3.8's multi-threaded mapper gave camera-centre RMSEs of 0.21 m and 0.58 m on two runs of one
+/// uas-seed ci dataset, and 0.026 m and 0.51 m on repetitive-texture; pycolmap's global mapper
+/// 0.54 m and 1.69 m on low-texture. No accuracy tolerance is both safe and useful for them, so
+/// their rows are checked for status, registration (one image in five may come and go) and
+/// time only; their accuracy is what `--seeds N` and its intervals are for.
 pub fn default_method_tolerances() -> BTreeMap<String, BTreeMap<String, Tolerance>> {
     let t = |relative, absolute| Tolerance { relative, absolute };
-    let wide: BTreeMap<String, Tolerance> = [
-        ("centre_rmse_gsd", t(4.0, 1.0)),
-        ("surface_rmse_m", t(4.0, 0.5)),
-        ("check_rmse_gsd", t(4.0, 2.0)),
-        ("reprojection_mean_px", t(1.0, 0.2)),
+    let status_only: BTreeMap<String, Tolerance> = [
+        ("time_s", t(2.0, 30.0)),
+        ("registered_fraction", t(0.0, 0.2)),
     ]
     .into_iter()
     .map(|(k, v)| (k.to_string(), v))
     .collect();
-    [("colmap", wide.clone()), ("pycolmap", wide)]
+    [("colmap", status_only.clone()), ("pycolmap", status_only)]
         .into_iter()
         .map(|(k, v)| (k.to_string(), v))
         .collect()
@@ -74,7 +74,8 @@ pub struct Baseline {
     pub suite: String,
     /// Metric key -> tolerance; only these metrics are checked.
     pub tolerances: BTreeMap<String, Tolerance>,
-    /// Method family -> metric -> tolerance, replacing `tolerances` for that method's rows.
+    /// Method family -> metric -> tolerance: for that method's rows, these replace `tolerances`
+    /// (a metric not listed is not checked for it).
     #[serde(default)]
     pub method_tolerances: BTreeMap<String, BTreeMap<String, Tolerance>>,
     pub rows: Vec<BaselineRow>,
@@ -169,16 +170,14 @@ pub fn check(baseline: &Baseline, rows: &[Row], expected: &[String]) -> CheckRep
         if r.status != Status::Ok {
             continue;
         }
-        let method = r.method.as_str();
-        for (key, tol) in &baseline.tolerances {
+        let tolerances = baseline
+            .method_tolerances
+            .get(r.method.as_str())
+            .unwrap_or(&baseline.tolerances);
+        for (key, tol) in tolerances {
             let Some(&was) = b.metrics.get(key) else {
                 continue;
             };
-            let tol = baseline
-                .method_tolerances
-                .get(method)
-                .and_then(|m| m.get(key))
-                .unwrap_or(tol);
             let metric = METRICS
                 .iter()
                 .find(|m| m.key == key)
@@ -268,11 +267,16 @@ mod tests {
         assert!(!check(&b, &rows[..1], &names).passed());
         assert!(check(&b, &rows[..1], &names[..1]).passed());
 
-        // COLMAP's rows vary between runs: 2.5x worse passes, 6x fails.
+        // COLMAP's accuracy varies between runs: not judged; its registration and status are.
         let mut colmap = rows.clone();
-        colmap[1].centre_rmse_gsd = Some(5.0);
+        colmap[1].centre_rmse_gsd = Some(40.0);
         assert!(check(&b, &colmap, &names).passed());
-        colmap[1].centre_rmse_gsd = Some(12.0);
+        colmap[1].registered = Some(22);
+        assert!(
+            check(&b, &colmap, &names).passed(),
+            "2 of 24 may come and go"
+        );
+        colmap[1].registered = Some(12);
         assert!(!check(&b, &colmap, &names).passed());
     }
 }

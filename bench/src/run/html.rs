@@ -6,7 +6,7 @@
 //! of `<body>` (`data-charts`, `data-charts-loaded`, `data-errors`), which the headless-Chromium
 //! test reads back from the rendered DOM.
 
-use super::leaderboard::{Aggregate, Row};
+use super::leaderboard::{Aggregate, Row, by_scene};
 
 fn esc(s: &str) -> String {
     s.replace('&', "&amp;")
@@ -65,15 +65,7 @@ pub fn page(
         }
         s += "</ul>\n";
     }
-    let mut scenes: Vec<&str> = Vec::new();
-    for a in aggs {
-        if !scenes.contains(&a.scene.as_str()) {
-            scenes.push(&a.scene);
-        }
-    }
-    for scene in scenes {
-        let mut these: Vec<&Aggregate> = aggs.iter().filter(|a| a.scene == scene).collect();
-        these.sort_by_key(|a| a.rank);
+    for (scene, these) in by_scene(aggs) {
         s += &format!(
             "<h2 id=\"{0}\">{0} <small>({1})</small></h2>\n",
             esc(scene),

@@ -409,6 +409,21 @@ fn rank(aggs: &mut [Aggregate]) {
     }
 }
 
+/// The aggregates grouped by scene (scenes in first-seen order), each group sorted by rank.
+pub fn by_scene(aggs: &[Aggregate]) -> Vec<(&str, Vec<&Aggregate>)> {
+    let mut out: Vec<(&str, Vec<&Aggregate>)> = Vec::new();
+    for a in aggs {
+        match out.iter_mut().find(|(s, _)| *s == a.scene) {
+            Some((_, v)) => v.push(a),
+            None => out.push((&a.scene, vec![a])),
+        }
+    }
+    for (_, v) in out.iter_mut() {
+        v.sort_by_key(|a| a.rank);
+    }
+    out
+}
+
 fn fmt(v: Option<f64>, digits: usize) -> String {
     v.map_or("-".into(), |x| format!("{x:.digits$}"))
 }
@@ -445,15 +460,7 @@ pub fn markdown(
     if !notes.is_empty() {
         s += "\n";
     }
-    let mut scenes: Vec<&str> = Vec::new();
-    for a in aggs {
-        if !scenes.contains(&a.scene.as_str()) {
-            scenes.push(&a.scene);
-        }
-    }
-    for scene in scenes {
-        let mut these: Vec<&Aggregate> = aggs.iter().filter(|a| a.scene == scene).collect();
-        these.sort_by_key(|a| a.rank);
+    for (scene, these) in by_scene(aggs) {
         let gsd = rows
             .iter()
             .find(|r| r.scene == scene && r.gsd_m.is_some())
