@@ -286,11 +286,14 @@ pub fn write_map(
     geometry::colmap::write_atomic(path, &bytes)
 }
 
-fn svg_err(e: impl std::fmt::Display) -> std::io::Error {
+/// A plotters drawing error as an I/O error (the figure writers return `io::Result`).
+pub fn svg_err(e: impl std::fmt::Display) -> std::io::Error {
     std::io::Error::other(e.to_string())
 }
 
-const SERIES_COLOURS: [RGBColor; 6] = [
+/// The line colours of every multi-series chart (matplotlib's first six), shared so one method
+/// keeps its colour from chart to chart.
+pub const SERIES_COLOURS: [RGBColor; 6] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),

@@ -3,25 +3,17 @@
 //! registered only some images are drawn hollow; failures are listed under the chart.
 
 use super::leaderboard::Aggregate;
+use evaluate::figures::{SERIES_COLOURS, svg_err};
 use plotters::prelude::*;
 use std::path::Path;
 
-const COLOURS: [RGBColor; 3] = [
-    RGBColor(0xd6, 0x27, 0x28), // rust
-    RGBColor(0x1f, 0x77, 0xb4), // colmap
-    RGBColor(0x2c, 0xa0, 0x2c), // pycolmap
-];
-
+/// One colour per method family: rust red, colmap blue, pycolmap green.
 fn colour(label: &str) -> RGBColor {
     match label.split(':').next() {
-        Some("rust") => COLOURS[0],
-        Some("colmap") => COLOURS[1],
-        _ => COLOURS[2],
+        Some("rust") => SERIES_COLOURS[1],
+        Some("colmap") => SERIES_COLOURS[0],
+        _ => SERIES_COLOURS[2],
     }
-}
-
-fn svg_err<E: std::fmt::Debug>(e: E) -> std::io::Error {
-    std::io::Error::other(format!("{e:?}"))
 }
 
 /// Writes the chart of one scene's aggregates; the y axis is check-point RMSE where every plotted

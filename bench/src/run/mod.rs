@@ -3,8 +3,9 @@
 //! Each job: the dataset (rendered once into the cache, keyed by the scene preset's content hash
 //! and the seed), the method in child processes under the suite's time limit, the score against
 //! the truth, the figures. A finished job's row is kept in the cache under a key of everything
-//! that determines it (this bench build, the dataset, the method, its tool version, the seed), so
-//! an interrupted run resumes where it stopped and a rebuilt binary runs everything afresh.
+//! that determines it (the sources of the methods and of scoring, the dataset, the method, its tool
+//! version, the seed), so an interrupted run resumes where it stopped, and a change to a method
+//! or to scoring reruns what it affects.
 //! Outputs: see [`output`].
 
 pub mod charts;
@@ -57,12 +58,11 @@ fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
-/// sha256 of this executable: any rebuild (code, settings, adapters) invalidates cached rows.
+/// What decides a row besides its inputs: the sources of the methods, the adapters and scoring
+/// and the compiler's version (hashed by build.rs). A rebuild for anything else (docs, the
+/// command line, charts) keeps finished jobs; `--fresh` reruns them anyway.
 fn build_fingerprint() -> String {
-    std::fs::read("/proc/self/exe")
-        .or_else(|_| std::env::current_exe().and_then(std::fs::read))
-        .map(|b| hex(&Sha256::digest(&b)))
-        .unwrap_or_else(|_| "unknown-build".into())
+    env!("BENCH_RESULTS_HASH").to_string()
 }
 
 /// Renders (or finds) the dataset of one scene preset and seed in the cache. A preset

@@ -9,6 +9,7 @@
 use super::leaderboard::{self, Row};
 use super::methods::{MethodSpec, Status};
 use super::suite::JobKey;
+use evaluate::figures::{SERIES_COLOURS as COLOURS, svg_err};
 use plotters::prelude::*;
 use serde::Serialize;
 use std::path::Path;
@@ -227,19 +228,6 @@ pub fn markdown(r: &SweepReport) -> String {
     }
     s
 }
-
-fn svg_err<E: std::fmt::Debug>(e: E) -> std::io::Error {
-    std::io::Error::other(format!("{e:?}"))
-}
-
-const COLOURS: [RGBColor; 6] = [
-    RGBColor(0xd6, 0x27, 0x28),
-    RGBColor(0x1f, 0x77, 0xb4),
-    RGBColor(0x2c, 0xa0, 0x2c),
-    RGBColor(0x94, 0x67, 0xbd),
-    RGBColor(0xff, 0x7f, 0x0e),
-    RGBColor(0x8c, 0x56, 0x4b),
-];
 
 /// `sweep.svg`: error (GSD, log) against the factor per method; a cross where it breaks.
 pub fn chart(r: &SweepReport, path: &Path) -> std::io::Result<()> {
