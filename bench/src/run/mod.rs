@@ -116,14 +116,18 @@ struct TruthCache {
     distance: MeshDistance,
 }
 
-fn job_key(build: &str, dataset: &Path, job: &JobKey, tool: &str) -> String {
+/// The cache key of a job: everything its row depends on, the time limit included (a timeout
+/// row is only valid for its limit).
+fn job_key(build: &str, dataset: &Path, job: &JobKey, tool: &str, time_limit_s: f64) -> String {
     let manifest = std::fs::read(dataset.join("manifest.json")).unwrap_or_default();
+    let limit = time_limit_s.to_string();
     let mut h = Sha256::new();
     for part in [
         build.as_bytes(),
         &Sha256::digest(&manifest)[..],
         job.name().as_bytes(),
         tool.as_bytes(),
+        limit.as_bytes(),
     ] {
         h.update(part);
         h.update(b"\0");
@@ -207,7 +211,7 @@ fn run_job(
         Ok(v) => v.clone(),
         Err(_) => "not installed".into(),
     };
-    let key = job_key(build, &dataset, job, &tool_name);
+    let key = job_key(build, &dataset, job, &tool_name, o.suite.def.time_limit_s);
     let dir = o
         .cache
         .join("runs")
