@@ -216,11 +216,9 @@ fn run_check_shard_merge_and_page() {
         &dom[..dom.len().min(400)]
     );
 
-    // A method past its time limit is a row, not an abort.
-    let out = d.run(
-        "t",
-        &["--methods", "rust:fast", "--time-limit", "0.05", "--fresh"],
-    );
+    // A method past its time limit is a row, not an abort. The cached rust:fast row took longer
+    // than this limit, so it is not reused: the job runs again and times out.
+    let out = d.run("t", &["--methods", "rust:fast", "--time-limit", "0.05"]);
     assert!(out.status.success(), "{}", text(&out));
     let t = board(&d.root.join("t"));
     let rows = t["rows"].as_array().unwrap();
@@ -234,6 +232,11 @@ fn run_check_shard_merge_and_page() {
     );
     let md = std::fs::read_to_string(d.root.join("t/leaderboard.md")).unwrap();
     assert!(md.contains("timeout"), "{md}");
+    // A timeout under a short limit is not the answer under a longer one: it runs again.
+    let out = d.run("t2", &["--methods", "rust:fast"]);
+    assert!(out.status.success(), "{}", text(&out));
+    let t2 = board(&d.root.join("t2"));
+    assert_eq!(t2["rows"][0]["status"], "ok", "{}", t2["rows"][0]);
     let _ = std::fs::remove_dir_all(&d.root);
 }
 

@@ -373,6 +373,111 @@ impl Bvh {
     }
 }
 
+impl Bvh {
+    /// Shadow rays of four samples traversed together: lane k is true when anything lies on
+    /// `rays[k]` with `t` in `(t_min, t_max)`, exactly as [`Bvh::occluded`] says. Lanes not
+    /// `active` are not traced (false). A lane drops out of the box tests at its first hit,
+    /// and the traversal ends when every lane is decided.
+    pub fn occluded4(
+        &self,
+        rays: &[Ray; 4],
+        t_min: f64,
+        t_max: f64,
+        active: [bool; 4],
+    ) -> [bool; 4] {
+        let mut hit = [false; 4];
+        let mut live = active;
+        if !live.iter().any(|&l| l) {
+            return hit;
+        }
+        let lane =
+            |f: &dyn Fn(&Ray) -> f32| Vec4::new(f(&rays[0]), f(&rays[1]), f(&rays[2]), f(&rays[3]));
+        let ox = lane(&|r| r.origin.x as f32);
+        let oy = lane(&|r| r.origin.y as f32);
+        let oz = lane(&|r| r.origin.z as f32);
+        let ix = lane(&|r| (1.0 / r.direction.x) as f32);
+        let iy = lane(&|r| (1.0 / r.direction.y) as f32);
+        let iz = lane(&|r| (1.0 / r.direction.z) as f32);
+        let t_min4 = Vec4::splat(t_min as f32);
+        // A decided (or inactive) lane gets a limit of -inf, so no box passes for it.
+        let open = (t_max as f32) * (1.0 + 1e-6) + 1e-6;
+        let mut lim = [f32::NEG_INFINITY; 4];
+        for k in 0..4 {
+            if live[k] {
+                lim[k] = open;
+            }
+        }
+        let mut t_lim4 = Vec4::from_array(lim);
+        let mut stack = [0u32; 64];
+        let mut sp = 0usize;
+        let mut node_idx = 0u32;
+        let test = |node: &Node, t_lim4: Vec4| -> (u32, f32) {
+            let (lo, hi) = (node.lo, node.hi);
+            let tx0 = (Vec4::splat(lo.x) - ox) * ix;
+            let tx1 = (Vec4::splat(hi.x) - ox) * ix;
+            let ty0 = (Vec4::splat(lo.y) - oy) * iy;
+            let ty1 = (Vec4::splat(hi.y) - oy) * iy;
+            let tz0 = (Vec4::splat(lo.z) - oz) * iz;
+            let tz1 = (Vec4::splat(hi.z) - oz) * iz;
+            let near = tx0.min(tx1).max(ty0.min(ty1)).max(tz0.min(tz1)).max(t_min4);
+            let far = tx0.max(tx1).min(ty0.max(ty1)).min(tz0.max(tz1)).min(t_lim4);
+            let mask = near.cmple(far).bitmask();
+            (mask, near.min_element())
+        };
+        loop {
+            let node = &self.nodes[node_idx as usize];
+            if node.count() > 0 {
+                let first = node.left_or_first() as usize;
+                let mut changed = false;
+                for tri in &self.tris[first..first + node.count() as usize] {
+                    for k in 0..4 {
+                        if live[k] && tri.intersect(&rays[k], t_min, t_max).is_some() {
+                            hit[k] = true;
+                            live[k] = false;
+                            lim[k] = f32::NEG_INFINITY;
+                            changed = true;
+                        }
+                    }
+                }
+                if changed {
+                    if !live.iter().any(|&l| l) {
+                        return hit;
+                    }
+                    t_lim4 = Vec4::from_array(lim);
+                }
+            } else {
+                let l = node.left_or_first();
+                let r = l + 1;
+                let (ml, tl) = test(&self.nodes[l as usize], t_lim4);
+                let (mr, tr) = test(&self.nodes[r as usize], t_lim4);
+                match (ml != 0, mr != 0) {
+                    (true, true) => {
+                        let (near, far) = if tl <= tr { (l, r) } else { (r, l) };
+                        stack[sp] = far;
+                        sp += 1;
+                        node_idx = near;
+                        continue;
+                    }
+                    (true, false) => {
+                        node_idx = l;
+                        continue;
+                    }
+                    (false, true) => {
+                        node_idx = r;
+                        continue;
+                    }
+                    (false, false) => {}
+                }
+            }
+            if sp == 0 {
+                return hit;
+            }
+            sp -= 1;
+            node_idx = stack[sp];
+        }
+    }
+}
+
 enum Visit {
     Continue,
     Shrink(f64),
@@ -593,6 +698,44 @@ mod tests {
                 assert_eq!(packet[k], bvh.intersect(&rays[k], 0.0, f64::INFINITY));
             }
         }
+    }
+
+    #[test]
+    fn four_shadow_ray_packets_match_single_rays() {
+        let mut s = 13u64;
+        let tris = random_triangles(&mut s, 3000);
+        let bvh = Bvh::build(&tris);
+        let mut occluded = 0;
+        for _ in 0..500 {
+            let base = DVec3::new(rng(&mut s), rng(&mut s), rng(&mut s)) * 30.0 - 15.0;
+            let spread = if rng(&mut s) < 0.5 { 0.01 } else { 1.0 };
+            // One direction for the packet (a sun), or one each.
+            let shared =
+                (DVec3::new(rng(&mut s), rng(&mut s), rng(&mut s)) * 2.0 - 1.0).normalize();
+            let same = rng(&mut s) < 0.5;
+            let rays: [Ray; 4] = std::array::from_fn(|_| Ray {
+                origin: base + DVec3::new(rng(&mut s), rng(&mut s), rng(&mut s)) * spread,
+                direction: if same {
+                    shared
+                } else {
+                    (DVec3::new(rng(&mut s), rng(&mut s), rng(&mut s)) * 2.0 - 1.0).normalize()
+                },
+            });
+            let active: [bool; 4] = std::array::from_fn(|_| rng(&mut s) < 0.8);
+            let t_max = if rng(&mut s) < 0.5 {
+                f64::INFINITY
+            } else {
+                10.0
+            };
+            let packet = bvh.occluded4(&rays, 0.0, t_max, active);
+            for k in 0..4 {
+                let single = active[k] && bvh.occluded(&rays[k], 0.0, t_max);
+                assert_eq!(packet[k], single);
+                occluded += single as usize;
+            }
+        }
+        // Both outcomes occur, so the comparison means something.
+        assert!(occluded > 100 && occluded < 1500, "{occluded}");
     }
 
     #[test]

@@ -289,12 +289,12 @@ fn render_tile(
                     let packet: [Ray; 4] =
                         std::array::from_fn(|j| *sample[j].1.as_ref().expect("checked"));
                     let hits = scene.intersect4(&packet);
+                    // The four shadow rays go through the BVH as a packet as well.
+                    let l = scene.shade4(&packet, &hits, options.background);
                     for j in 0..4 {
                         let wgt = sample[j].0;
                         if wgt != 0.0 {
-                            let l = hits[j]
-                                .map_or(options.background, |hit| scene.shade(&packet[j], &hit));
-                            accumulate(wgt, l);
+                            accumulate(wgt, l[j]);
                         }
                     }
                     continue;

@@ -319,20 +319,68 @@ impl Scene {
 
     /// Linear radiance leaving the hit point towards the ray origin.
     pub fn shade(&self, ray: &Ray, hit: &Hit) -> [f32; 3] {
+        let terms = self.shade_terms(ray, hit);
+        let lit = terms
+            .sun
+            .as_ref()
+            .is_some_and(|(shadow, _)| !self.occluded(shadow, f64::INFINITY));
+        terms.radiance(lit)
+    }
+
+    /// [`Scene::shade`] of four rays and their hits (`background` where a ray hits nothing),
+    /// with the shadow rays traced as one packet. Lane k equals `shade(&rays[k], hit)`.
+    pub fn shade4(
+        &self,
+        rays: &[Ray; 4],
+        hits: &[Option<Hit>; 4],
+        background: [f32; 3],
+    ) -> [[f32; 3]; 4] {
+        let terms: [Option<ShadeTerms>; 4] =
+            std::array::from_fn(|k| hits[k].as_ref().map(|h| self.shade_terms(&rays[k], h)));
+        let no_ray = Ray {
+            origin: DVec3::ZERO,
+            direction: DVec3::Z,
+        };
+        let shadow: [Option<Ray>; 4] =
+            std::array::from_fn(|k| terms[k].as_ref().and_then(|t| t.sun.map(|(r, _)| r)));
+        let active: [bool; 4] = std::array::from_fn(|k| shadow[k].is_some());
+        let occluded = match active.iter().filter(|&&a| a).count() {
+            0 => [false; 4],
+            1 => {
+                std::array::from_fn(|k| shadow[k].is_some_and(|r| self.occluded(&r, f64::INFINITY)))
+            }
+            _ => {
+                let packet: [Ray; 4] = std::array::from_fn(|k| shadow[k].unwrap_or(no_ray));
+                self.bvh.occluded4(&packet, 0.0, f64::INFINITY, active)
+            }
+        };
+        std::array::from_fn(|k| match &terms[k] {
+            Some(t) => t.radiance(active[k] && !occluded[k]),
+            None => background,
+        })
+    }
+
+    /// Everything shading a hit needs but the shadow test.
+    fn shade_terms(&self, ray: &Ray, hit: &Hit) -> ShadeTerms {
         let material = &self.materials
             [self.object_material[self.triangle_object[hit.triangle as usize] as usize] as usize];
         let albedo = self.albedo(material, hit);
         if material.shading == Shading::Shadeless {
-            return albedo;
+            return ShadeTerms {
+                albedo,
+                ambient: None,
+                sun: None,
+            };
         }
         // Two-sided: the normal of the side the ray sees.
         let n = self.facing_normal(hit.triangle, ray.direction);
         let light = &self.lighting;
-        let mut irradiance = [
+        let ambient = [
             light.ambient_intensity * light.ambient_color[0],
             light.ambient_intensity * light.ambient_color[1],
             light.ambient_intensity * light.ambient_color[2],
         ];
+        let mut sun_term = None;
         if let Some(sun) = &light.sun {
             let cos_theta = n.dot(sun.direction_to_sun);
             if cos_theta > 0.0 {
@@ -344,18 +392,44 @@ impl Scene {
                     origin: p + n * eps,
                     direction: sun.direction_to_sun,
                 };
-                if !self.occluded(&shadow, f64::INFINITY) {
-                    let e = sun.intensity * cos_theta as f32;
-                    for k in 0..3 {
-                        irradiance[k] += e * sun.color[k];
-                    }
-                }
+                let e = sun.intensity * cos_theta as f32;
+                sun_term = Some((
+                    shadow,
+                    [e * sun.color[0], e * sun.color[1], e * sun.color[2]],
+                ));
+            }
+        }
+        ShadeTerms {
+            albedo,
+            ambient: Some(ambient),
+            sun: sun_term,
+        }
+    }
+}
+
+/// A hit's shading before its shadow test: albedo, ambient irradiance (None: shadeless) and,
+/// where the sun is above the surface, the shadow ray and the sun's irradiance.
+struct ShadeTerms {
+    albedo: [f32; 3],
+    ambient: Option<[f32; 3]>,
+    sun: Option<(Ray, [f32; 3])>,
+}
+
+impl ShadeTerms {
+    /// The radiance, with the sun's term if the shadow ray is free (`lit`).
+    fn radiance(&self, lit: bool) -> [f32; 3] {
+        let Some(mut irradiance) = self.ambient else {
+            return self.albedo;
+        };
+        if let (true, Some((_, sun))) = (lit, &self.sun) {
+            for k in 0..3 {
+                irradiance[k] += sun[k];
             }
         }
         [
-            albedo[0] * irradiance[0],
-            albedo[1] * irradiance[1],
-            albedo[2] * irradiance[2],
+            self.albedo[0] * irradiance[0],
+            self.albedo[1] * irradiance[1],
+            self.albedo[2] * irradiance[2],
         ]
     }
 }

@@ -16,16 +16,7 @@ fn esc(s: &str) -> String {
 }
 
 fn cell(a: &Aggregate, key: &str, digits: usize) -> String {
-    match a.metrics.get(key) {
-        None => "-".into(),
-        Some(e) => match e.ci95 {
-            Some([lo, hi]) => format!(
-                "{:.digits$} <small>[{lo:.digits$}, {hi:.digits$}]</small>",
-                e.mean
-            ),
-            None => format!("{:.digits$}", e.mean),
-        },
-    }
+    a.estimate_text(key, digits, |i| format!("<small>{i}</small>"))
 }
 
 /// The page for a run; `charts` maps scene id -> chart path relative to the page.
@@ -83,23 +74,6 @@ pub fn page(
               <th>centre RMSE (GSD)</th><th>surface RMSE (m)</th><th>F @ 2 GSD</th>\
               <th>check-point RMSE (m)</th><th>reproj. mean (px)</th><th class=\"l\">status</th></tr>\n";
         for a in &these {
-            let images = rows
-                .iter()
-                .find(|r| r.scene == a.scene && r.label() == a.label && r.images.is_some())
-                .and_then(|r| r.images);
-            let reg = match (a.get("registered_fraction"), images) {
-                (Some(f), Some(n)) => format!("{:.0}/{n}", f * n as f64),
-                _ => "-".into(),
-            };
-            let status = if a.failures == 0 {
-                "ok".to_string()
-            } else {
-                a.statuses
-                    .iter()
-                    .find(|s| s.as_str() != "ok")
-                    .cloned()
-                    .unwrap_or_default()
-            };
             s += &format!(
                 "<tr{}><td>{}{}</td><td class=\"l\">{}</td><td>{}</td><td>{}</td><td>{}</td>\
                  <td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td class=\"l\">{}</td></tr>\n",
@@ -108,19 +82,19 @@ pub fn page(
                 } else {
                     ""
                 },
-                a.rank,
+                a.rank_cell(),
                 if a.pareto { " &#9733;" } else { "" },
                 esc(&a.label),
                 cell(a, "time_s", 1),
                 cell(a, "peak_memory_mib", 0),
-                reg,
+                a.registered_cell(rows),
                 cell(a, "centre_rmse_m", 4),
                 cell(a, "centre_rmse_gsd", 2),
                 cell(a, "surface_rmse_m", 3),
                 cell(a, "f_score_2gsd", 3),
                 cell(a, "check_rmse_m", 4),
                 cell(a, "reprojection_mean_px", 2),
-                esc(&status.chars().take(200).collect::<String>()),
+                esc(&a.status_summary().chars().take(200).collect::<String>()),
             );
         }
         s += "</table>\n";

@@ -292,6 +292,68 @@ pub fn bootstrap_ci(values: &[f64], seed: u64) -> Option<[f64; 2]> {
 }
 
 impl Aggregate {
+    /// A metric as text: the mean with `digits` decimals, then its 95 % interval (if any)
+    /// passed through `interval` (markup for the page, none for Markdown); "-" if absent.
+    pub fn estimate_text(
+        &self,
+        key: &str,
+        digits: usize,
+        interval: impl Fn(String) -> String,
+    ) -> String {
+        match self.metrics.get(key) {
+            None => "-".into(),
+            Some(e) => match e.ci95 {
+                Some([lo, hi]) => format!(
+                    "{:.digits$} {}",
+                    e.mean,
+                    interval(format!("[{lo:.digits$}, {hi:.digits$}]"))
+                ),
+                None => format!("{:.digits$}", e.mean),
+            },
+        }
+    }
+
+    /// The "registered" cell: mean registered images over seeds out of the scene's images
+    /// (taken from `rows`), or "-" when no run got that far.
+    pub fn registered_cell(&self, rows: &[Row]) -> String {
+        let images = rows
+            .iter()
+            .find(|r| r.scene == self.scene && r.label() == self.label && r.images.is_some())
+            .and_then(|r| r.images);
+        match (self.get("registered_fraction"), images) {
+            (Some(f), Some(n)) => format!("{:.0}/{n}", f * n as f64),
+            _ => "-".into(),
+        }
+    }
+
+    /// The status cell: "ok", or the first failure's reason (with "k/n failed; " in front when
+    /// there are several seeds).
+    pub fn status_summary(&self) -> String {
+        if self.failures == 0 {
+            return "ok".into();
+        }
+        let first = self
+            .statuses
+            .iter()
+            .find(|s| s.as_str() != "ok")
+            .cloned()
+            .unwrap_or_default();
+        if self.runs > 1 {
+            format!("{}/{} failed; {first}", self.failures, self.runs)
+        } else {
+            first
+        }
+    }
+
+    /// The rank cell: failed rows are listed last and not numbered.
+    pub fn rank_cell(&self) -> String {
+        if self.failures == self.runs {
+            "-".into()
+        } else {
+            self.rank.to_string()
+        }
+    }
+
     pub fn get(&self, key: &str) -> Option<f64> {
         self.metrics.get(key).map(|e| e.mean)
     }
@@ -429,13 +491,7 @@ fn fmt(v: Option<f64>, digits: usize) -> String {
 }
 
 fn fmt_est(a: &Aggregate, key: &str, digits: usize) -> String {
-    match a.metrics.get(key) {
-        None => "-".into(),
-        Some(e) => match e.ci95 {
-            Some([lo, hi]) => format!("{:.digits$} [{lo:.digits$}, {hi:.digits$}]", e.mean),
-            None => format!("{:.digits$}", e.mean),
-        },
-    }
+    a.estimate_text(key, digits, |i| i)
 }
 
 /// `leaderboard.md`: one ranked table per scene.
@@ -481,42 +537,19 @@ pub fn markdown(
         s += "| rank | method | time (s) | registered | centre RMSE (m) | centre RMSE (GSD) | surface RMSE (m) | check-point RMSE (m) | reproj. mean (px) | status |\n";
         s += "|---:|---|---:|---:|---:|---:|---:|---:|---:|---|\n";
         for a in these {
-            let reg = match (
-                a.get("registered_fraction"),
-                rows.iter()
-                    .find(|r| r.scene == a.scene && r.label() == a.label && r.images.is_some()),
-            ) {
-                (Some(f), Some(r)) => format!(
-                    "{:.0}/{}",
-                    f * r.images.unwrap_or(0) as f64,
-                    r.images.unwrap_or(0)
-                ),
-                _ => "-".into(),
-            };
-            let status = if a.failures == 0 {
-                "ok".to_string()
-            } else {
-                let first = a
-                    .statuses
-                    .iter()
-                    .find(|s| s.as_str() != "ok")
-                    .cloned()
-                    .unwrap_or_default();
-                let first = first.replace('|', "/");
-                let first: String = first.chars().take(160).collect();
-                if a.runs > 1 {
-                    format!("{}/{} failed; {first}", a.failures, a.runs)
-                } else {
-                    first
-                }
-            };
+            let status: String = a
+                .status_summary()
+                .replace('|', "/")
+                .chars()
+                .take(160)
+                .collect();
             s += &format!(
                 "| {}{} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
-                a.rank,
+                a.rank_cell(),
                 if a.pareto { " *" } else { "" },
                 a.label,
                 fmt_est(a, "time_s", 1),
-                reg,
+                a.registered_cell(rows),
                 fmt_est(a, "centre_rmse_m", 4),
                 fmt_est(a, "centre_rmse_gsd", 2),
                 fmt_est(a, "surface_rmse_m", 3),
@@ -681,6 +714,23 @@ mod tests {
         assert_eq!(by("colmap:default").rank, 4);
         assert!(by("rust:default").pareto && by("rust:fast").pareto);
         assert!(!by("colmap:fast").pareto && !by("colmap:default").pareto);
+    }
+
+    #[test]
+    fn failed_rows_come_last_unnumbered_with_their_reason() {
+        let mut rows = vec![
+            row("a", "rust:default", 1, 10.0, 0.02, 10),
+            row("a", "colmap:fast", 1, 20.0, 0.05, 10),
+        ];
+        rows[0].status = Status::Failed;
+        rows[0].error = Some("no initial pair".into());
+        let aggs = aggregate(&rows);
+        let md = markdown("t", &rows, &aggs, &[], &["ranking".into()]);
+        let lines: Vec<&str> = md.lines().filter(|l| l.starts_with("| ")).collect();
+        assert!(lines[1].starts_with("| 1 * | colmap:fast |"), "{md}");
+        assert!(lines[2].starts_with("| - | rust:default |"), "{md}");
+        assert!(lines[2].contains("failed: no initial pair"), "{md}");
+        assert!(lines[1].contains("| 10/10 |"), "{md}");
     }
 
     #[test]

@@ -116,23 +116,43 @@ struct TruthCache {
     distance: MeshDistance,
 }
 
-/// The cache key of a job: everything its row depends on, the time limit included (a timeout
-/// row is only valid for its limit).
-fn job_key(build: &str, dataset: &Path, job: &JobKey, tool: &str, time_limit_s: f64) -> String {
+/// The cache key of a job: everything its row depends on. The time limit is not in it: a row
+/// that finished within the limit is the same row under any limit at least as long (see
+/// [`cached_row`]).
+fn job_key(build: &str, dataset: &Path, job: &JobKey, tool: &str) -> String {
     let manifest = std::fs::read(dataset.join("manifest.json")).unwrap_or_default();
-    let limit = time_limit_s.to_string();
     let mut h = Sha256::new();
     for part in [
         build.as_bytes(),
         &Sha256::digest(&manifest)[..],
         job.name().as_bytes(),
         tool.as_bytes(),
-        limit.as_bytes(),
     ] {
         h.update(part);
         h.update(b"\0");
     }
     hex(&h.finalize())
+}
+
+/// The file beside a cached row that holds the time limit it ran under (seconds).
+const LIMIT_FILE: &str = "time_limit_s";
+
+/// A cached row if it is valid under `time_limit_s`: a finished row (ok or failed) whose time
+/// fits the limit, or a timeout under a limit at least as long as this one. Otherwise None and
+/// the job runs again (a longer limit may let a timed-out method finish).
+fn cached_row(dir: &Path, time_limit_s: f64) -> Option<Row> {
+    let row: Row =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("row.json")).ok()?).ok()?;
+    let ran_under: f64 = std::fs::read_to_string(dir.join(LIMIT_FILE))
+        .ok()?
+        .trim()
+        .parse()
+        .ok()?;
+    let valid = match row.status {
+        Status::Timeout => time_limit_s <= ran_under,
+        _ => row.time_s.is_none_or(|t| t <= time_limit_s),
+    };
+    valid.then_some(row)
 }
 
 /// Runs the jobs of `o` (all, or one shard), reusing finished ones; `progress` gets one line per
@@ -211,17 +231,14 @@ fn run_job(
         Ok(v) => v.clone(),
         Err(_) => "not installed".into(),
     };
-    let key = job_key(build, &dataset, job, &tool_name, o.suite.def.time_limit_s);
+    let key = job_key(build, &dataset, job, &tool_name);
     let dir = o
         .cache
         .join("runs")
         .join(format!("{}-{}", job.slug(), &key[..12]));
     let row_path = dir.join("row.json");
     if !o.fresh {
-        if let Some(row) = std::fs::read_to_string(&row_path)
-            .ok()
-            .and_then(|t| serde_json::from_str::<Row>(&t).ok())
-        {
+        if let Some(row) = cached_row(&dir, o.suite.def.time_limit_s) {
             return row;
         }
     }
@@ -267,6 +284,9 @@ fn run_job(
         }
     }
     let text = serde_json::to_string_pretty(&row).expect("row serialises");
+    // The limit first: a row without its limit beside it is not reused.
+    let limit = o.suite.def.time_limit_s.to_string();
+    let _ = geometry::colmap::write_atomic(&dir.join(LIMIT_FILE), limit.as_bytes());
     let _ = geometry::colmap::write_atomic(&row_path, text.as_bytes());
     row
 }
