@@ -1,26 +1,28 @@
-//! Embeds `BENCH_RESULTS_HASH`: sha256 of every source file that decides what a leaderboard row
-//! holds (the Rust pipeline, the shared geometry, scoring, the method adapters and their
-//! presets) and the compiler's version. A finished job is cached under it (with the dataset, the job and the tool
-//! version), so editing documentation or the command line keeps a long suite's finished jobs,
-//! while any change to a method or to scoring reruns them.
+//! Embeds the hashes that key finished jobs in the cache (with the dataset, the job and the tool
+//! version): sha256 of every source file that decides what a leaderboard row holds, in three
+//! groups, so a change reruns only the rows it touches:
+//! - `BENCH_RESULTS_HASH`: what every row shares (the geometry, scoring, the runner, the method
+//!   launchers) and the compiler's version;
+//! - `BENCH_RESULTS_HASH_RUST`: the Rust pipeline and its presets (the `rust` rows);
+//! - `BENCH_RESULTS_HASH_EXTERNAL`: the adapters and the COLMAP / pycolmap presets.
+//!
+//! Editing documentation, the command line or the charts keeps a long suite's finished jobs.
 
 use sha2::{Digest, Sha256};
 use std::path::{Path, PathBuf};
 
-/// Files and folders, relative to this crate.
-const INPUTS: &[&str] = &[
+/// Files and folders, relative to this crate, per group.
+const COMMON: &[&str] = &[
     "../geometry/src",
-    "../sfm/src",
-    "../sfm/settings.toml",
     "../evaluate/src",
     "src/run/methods.rs",
     "src/run/mod.rs",
     "src/run/process.rs",
     "src/run/leaderboard.rs",
     "src/score.rs",
-    "adapters",
-    "methods.toml",
 ];
+const RUST: &[&str] = &["../sfm/src", "../sfm/settings.toml"];
+const EXTERNAL: &[&str] = &["adapters", "methods.toml"];
 
 fn files(p: &Path, out: &mut Vec<PathBuf>) {
     if p.is_dir() {
@@ -37,27 +39,39 @@ fn files(p: &Path, out: &mut Vec<PathBuf>) {
     }
 }
 
-fn main() {
-    let root = PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").expect("cargo sets it"));
+/// sha256 over the files of `inputs` (paths relative to `root`, then contents).
+fn hash(root: &Path, inputs: &[&str], with_compiler: bool) -> String {
     let mut all = Vec::new();
-    for i in INPUTS {
+    for i in inputs {
         let p = root.join(i);
         println!("cargo:rerun-if-changed={}", p.display());
         files(&p, &mut all);
     }
     let mut h = Sha256::new();
     for f in &all {
-        let rel = f.strip_prefix(&root).unwrap_or(f);
+        let rel = f.strip_prefix(root).unwrap_or(f);
         h.update(rel.to_string_lossy().as_bytes());
         h.update(b"\0");
         h.update(std::fs::read(f).expect("source file readable"));
         h.update(b"\0");
     }
-    // The compiler too: its version, as cargo's RUSTC reports it.
-    let rustc = std::env::var("RUSTC").unwrap_or_else(|_| "rustc".into());
-    if let Ok(out) = std::process::Command::new(rustc).arg("--version").output() {
-        h.update(&out.stdout);
+    if with_compiler {
+        // The compiler too: its version, as cargo's RUSTC reports it.
+        let rustc = std::env::var("RUSTC").unwrap_or_else(|_| "rustc".into());
+        if let Ok(out) = std::process::Command::new(rustc).arg("--version").output() {
+            h.update(&out.stdout);
+        }
     }
-    let hex: String = h.finalize().iter().map(|b| format!("{b:02x}")).collect();
-    println!("cargo:rustc-env=BENCH_RESULTS_HASH={hex}");
+    h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+}
+
+fn main() {
+    let root = PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").expect("cargo sets it"));
+    for (name, inputs, compiler) in [
+        ("BENCH_RESULTS_HASH", COMMON, true),
+        ("BENCH_RESULTS_HASH_RUST", RUST, false),
+        ("BENCH_RESULTS_HASH_EXTERNAL", EXTERNAL, false),
+    ] {
+        println!("cargo:rustc-env={name}={}", hash(&root, inputs, compiler));
+    }
 }

@@ -276,6 +276,7 @@ pub fn render_dataset(
         .ok_or_else(|| DatasetError(format!("--out {} names no folder", req.out.display())))?
         .to_string_lossy()
         .to_string();
+    remove_abandoned_partials(&parent, &leaf);
     let tmp = parent.join(format!(".{leaf}.partial-{}", std::process::id()));
     if tmp.exists() {
         std::fs::remove_dir_all(&tmp).map_err(|e| io(&tmp, e))?;
@@ -694,6 +695,39 @@ Generated data, dedicated to the public domain (CC0 1.0).
         h = camera.height,
         model = camera.model.name(),
     )
+}
+
+/// Removes `.{leaf}.partial-PID` and `.{leaf}.tar.gz.partial-PID` left in `parent` by renders
+/// that were killed (their process no longer exists), so an interrupted run leaves no half
+/// dataset behind for good. Where `/proc` is missing (not Linux), nothing is removed: a
+/// partial of a live render elsewhere must never be.
+fn remove_abandoned_partials(parent: &Path, leaf: &str) {
+    if !Path::new("/proc/self").exists() {
+        return;
+    }
+    let Ok(entries) = std::fs::read_dir(parent) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().to_string();
+        let pid = [
+            format!(".{leaf}.partial-"),
+            format!(".{leaf}.tar.gz.partial-"),
+        ]
+        .iter()
+        .find_map(|p| name.strip_prefix(p.as_str()).map(str::to_string));
+        let Some(pid) = pid.and_then(|p| p.parse::<u32>().ok()) else {
+            continue;
+        };
+        if pid != std::process::id() && !Path::new(&format!("/proc/{pid}")).exists() {
+            let p = e.path();
+            let _ = if p.is_dir() {
+                std::fs::remove_dir_all(&p)
+            } else {
+                std::fs::remove_file(&p)
+            };
+        }
+    }
 }
 
 /// A digest of what a scene's generators make of it: the ci preset's true mesh, every planned

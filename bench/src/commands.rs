@@ -42,6 +42,7 @@ pub fn cache_dir(arg: Option<&Path>) -> PathBuf {
 /// stderr in pipes and CI).
 fn run_with_progress(o: &RunOptions) -> runner::RunResult {
     let (bar, tty) = progress_printer();
+    let start = std::time::Instant::now();
     let result = runner::run(o, &mut |done, total, line| {
         // (k, n, job name) as job k+1 starts; (k+1, n, result line) as it ends.
         bar.set_length(total as u64);
@@ -50,7 +51,14 @@ fn run_with_progress(o: &RunOptions) -> runner::RunResult {
             if tty {
                 bar.println(line);
             } else {
-                eprintln!("{line}");
+                // Logs (CI, Slurm) get the elapsed wall time and the job count on each line.
+                let t = start.elapsed().as_secs();
+                eprintln!(
+                    "[{:02}:{:02}:{:02} {done}/{total}] {line}",
+                    t / 3600,
+                    t / 60 % 60,
+                    t % 60
+                );
             }
         } else {
             bar.set_message(line.to_string());

@@ -2,6 +2,12 @@
 //! LO-RANSAC against the points it sees, new points triangulated from its correspondences,
 //! bundle adjustment after each registration, and observations that reproject badly removed.
 //! Images left over start further models (disconnected components).
+//!
+//! Adjustment schedule, as COLMAP's: after a registration, a local adjustment of the new image
+//! and the images sharing most points with it (the points they see free, every other image
+//! seeing those points held); a global adjustment whenever the model has grown by a ratio
+//! since the last one. A global adjustment after every image costs O(n^2) image-adjustments
+//! over a flight; this costs O(n).
 
 use crate::bundle::{BundleOptions, BundleReport, Observation, Problem, bundle_adjust};
 use crate::estimators::p3p::P3P;
@@ -30,6 +36,13 @@ pub struct MapperOptions {
     pub bundle: BundleOptions,
     /// Fewest images of a model worth keeping.
     pub min_model_images: usize,
+    /// Images adjusted by a local adjustment besides the new one: those sharing most points
+    /// with it (COLMAP's `ba_local_num_images` 6 counts the new image too). 0: a global
+    /// adjustment after every registration.
+    pub local_ba_images: usize,
+    /// A global adjustment once the model has this many times the images it had at the last
+    /// one (COLMAP's `ba_global_images_ratio`).
+    pub global_ba_ratio: f64,
     pub seed: u64,
 }
 
@@ -47,6 +60,10 @@ impl Default for MapperOptions {
                 ..Default::default()
             },
             min_model_images: 3,
+            // Off by default until the leaderboard's committed runs are redone with it (the
+            // `local-ba` preset turns it on).
+            local_ba_images: 0,
+            global_ba_ratio: 1.1,
             seed: 0,
         }
     }
@@ -75,6 +92,9 @@ pub struct MapperReport {
     pub registered: Vec<usize>,
     pub initial_pair: Vec<(usize, usize)>,
     pub failed_registrations: usize,
+    /// Bundle adjustments of the whole model and of a registration's neighbourhood.
+    pub global_adjustments: usize,
+    pub local_adjustments: usize,
     pub reason: Option<String>,
 }
 
@@ -120,6 +140,10 @@ struct State<'a> {
     /// (image, feature) -> point.
     point_of: BTreeMap<(usize, usize), usize>,
     reports: Vec<BundleReport>,
+    /// Registered images at the last global adjustment.
+    last_global: usize,
+    global_adjustments: usize,
+    local_adjustments: usize,
 }
 
 impl State<'_> {
@@ -208,7 +232,117 @@ impl State<'_> {
         for (m, x) in self.points.iter_mut().zip(&p.points) {
             m.xyz = *x;
         }
+        self.last_global = self.poses.len();
+        self.global_adjustments += 1;
         self.filter(o);
+    }
+
+    /// After registering `image`: a global adjustment if the model has grown by
+    /// `global_ba_ratio` since the last one (or local adjustment is off), else a local one.
+    fn adjust_after_registration(
+        &mut self,
+        image: usize,
+        o: &MapperOptions,
+        gauge: (usize, usize, usize),
+    ) {
+        let grown = self.poses.len() as f64 >= self.last_global as f64 * o.global_ba_ratio;
+        if o.local_ba_images == 0 || grown || !self.adjust_local(image, o, gauge) {
+            self.adjust(o, gauge);
+        }
+    }
+
+    /// Adjusts `image` and the `local_ba_images` registered images sharing most points with
+    /// it, with every point those images see; the other images that see those points are
+    /// held, and fix the gauge. False (nothing done) when fewer than two images are held:
+    /// the neighbourhood is then most of the model and the caller adjusts it all.
+    fn adjust_local(
+        &mut self,
+        image: usize,
+        o: &MapperOptions,
+        gauge: (usize, usize, usize),
+    ) -> bool {
+        // Points seen by the new image, then how many of them each other image sees.
+        let mine: BTreeSet<usize> = self
+            .point_of
+            .range((image, 0)..(image + 1, 0))
+            .map(|(_, &pi)| pi)
+            .collect();
+        let mut shared: BTreeMap<usize, usize> = BTreeMap::new();
+        for &pi in &mine {
+            let mut seen = BTreeSet::new();
+            for &(i, _) in &self.points[pi].track {
+                if i != image && seen.insert(i) {
+                    *shared.entry(i).or_default() += 1;
+                }
+            }
+        }
+        let mut neighbours: Vec<(usize, usize)> = shared.into_iter().collect();
+        neighbours.sort_by_key(|&(i, n)| (std::cmp::Reverse(n), i));
+        let variable: BTreeSet<usize> = neighbours
+            .iter()
+            .take(o.local_ba_images)
+            .map(|&(i, _)| i)
+            .chain([image])
+            .collect();
+        let local_points: Vec<usize> = (0..self.points.len())
+            .filter(|&pi| {
+                self.points[pi]
+                    .track
+                    .iter()
+                    .any(|(i, _)| variable.contains(i))
+            })
+            .collect();
+        let images: BTreeSet<usize> = local_points
+            .iter()
+            .flat_map(|&pi| self.points[pi].track.iter().map(|&(i, _)| i))
+            .chain(variable.iter().copied())
+            .collect();
+        let held = images.iter().filter(|i| !variable.contains(i)).count();
+        if held < 2 {
+            return false;
+        }
+        let images: Vec<usize> = images.into_iter().collect();
+        let index: BTreeMap<usize, usize> =
+            images.iter().enumerate().map(|(a, b)| (*b, a)).collect();
+        let mut p = Problem {
+            cameras: vec![self.camera.clone()],
+            poses: images.iter().map(|i| self.poses[i]).collect(),
+            pose_camera: vec![0; images.len()],
+            points: local_points.iter().map(|&pi| self.points[pi].xyz).collect(),
+            fixed_poses: images
+                .iter()
+                .map(|i| !variable.contains(i) || *i == gauge.0)
+                .collect(),
+            fixed_translation: index.get(&gauge.1).map(|&a| (a, gauge.2)),
+            ..Default::default()
+        };
+        for (lp, &pi) in local_points.iter().enumerate() {
+            for &(i, k) in &self.points[pi].track {
+                p.observations.push(Observation {
+                    image: index[&i],
+                    point: lp,
+                    xy: xy(&self.g.features[i], k),
+                });
+            }
+        }
+        // The intrinsics stay as the last global adjustment left them.
+        let options = BundleOptions {
+            intrinsics: crate::bundle::IntrinsicsMode::Fixed,
+            ..o.bundle.clone()
+        };
+        let r = bundle_adjust(&mut p, &options);
+        self.reports.push(r);
+        for (a, i) in images.iter().enumerate() {
+            if variable.contains(i) {
+                self.poses.insert(*i, p.poses[a]);
+            }
+        }
+        for (lp, &pi) in local_points.iter().enumerate() {
+            self.points[pi].xyz = p.points[lp];
+        }
+        self.local_adjustments += 1;
+        self.filter(o);
+        true
     }
 
     /// Drops observations that reproject badly and points left with fewer than two.
@@ -310,6 +444,9 @@ pub fn reconstruct(
             points: Vec::new(),
             point_of: BTreeMap::new(),
             reports: Vec::new(),
+            last_global: 0,
+            global_adjustments: 0,
+            local_adjustments: 0,
         };
         st.poses.insert(*a, Rigid3::IDENTITY);
         st.poses
@@ -343,13 +480,19 @@ pub fn reconstruct(
             let Some((next, _)) = best else { break };
             if st.register(next, o) {
                 st.triangulate_image(next, o);
-                st.adjust(o, gauge);
+                st.adjust_after_registration(next, o, gauge);
                 failed.clear();
             } else {
                 failed.insert(next);
                 report.failed_registrations += 1;
             }
         }
+        // The model as it leaves the mapper is globally adjusted.
+        if st.last_global < st.poses.len() {
+            st.adjust(o, gauge);
+        }
+        report.global_adjustments += st.global_adjustments;
+        report.local_adjustments += st.local_adjustments;
         used.extend(st.poses.keys().copied());
         if st.poses.len() >= o.min_model_images {
             report.registered.push(st.poses.len());

@@ -358,11 +358,26 @@ fn writer_is_atomic_refuses_existing_folders_and_archives() {
     assert!(e.contains("no preset `huge`") && e.contains("tiny"), "{e}");
     assert!(out.join("keep.txt").exists());
 
+    // What a killed render left (its process is gone: no pid is this large) is swept away; the
+    // partial folder of a live process (pid 1) is not.
+    let dead = dir.join(".ds.partial-999999999");
+    let dead_archive = dir.join(".ds.tar.gz.partial-999999999");
+    let live = dir.join(".ds.partial-1");
+    std::fs::create_dir_all(&dead).unwrap();
+    std::fs::write(&dead_archive, "half").unwrap();
+    std::fs::create_dir_all(&live).unwrap();
+
     let m = render_dataset(&req(true, true), &mut |_, _| {}).unwrap();
     assert!(
         !out.join("keep.txt").exists(),
         "--force replaced the folder"
     );
+    assert!(
+        !dead.exists() && !dead_archive.exists(),
+        "abandoned partials removed"
+    );
+    assert!(live.exists(), "a live render's partial folder is kept");
+    std::fs::remove_dir_all(&live).unwrap();
     let leftovers: Vec<_> = std::fs::read_dir(&dir)
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().to_string())

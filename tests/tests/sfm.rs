@@ -62,6 +62,46 @@ fn rust_pipeline_reconstructs_uas_seed_ci() {
     assert!(r.points > 1000);
 }
 
+/// COLMAP's adjustment schedule (the `local-ba` preset): local adjustments after most
+/// registrations, a global one at each 10 % of growth, and the same accuracy bar as above.
+#[test]
+fn local_bundle_adjustment_schedule_reconstructs_uas_seed_ci() {
+    let ds = dataset("uas-seed", "ci", 1);
+    let out = scratch("sfm-uas-seed-ci-local-ba").join("recon");
+    let settings = sfm::pipeline::Settings::preset("local-ba").unwrap();
+    assert_eq!(settings.mapper.local_ba_images, 6);
+    let run = sfm::pipeline::run(ds, &out, &settings);
+    assert_eq!(run.status, "ok", "{:?}", run.error);
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
+    let (local, global) = (
+        json["mapper"]["local_adjustments"].as_u64().unwrap(),
+        json["mapper"]["global_adjustments"].as_u64().unwrap(),
+    );
+    let registered = json["registered"].as_u64().unwrap();
+    eprintln!("local-ba: {local} local and {global} global adjustments, {registered} images");
+    assert!(local > 0, "no local adjustment ran");
+    assert!(
+        global < registered,
+        "{global} global adjustments for {registered} images: the schedule did not thin them"
+    );
+    let truth = Truth::load(ds).unwrap();
+    let recon = Recon::load(&out).unwrap();
+    let md = MeshDistance::new(&truth.mesh.vertices, &truth.mesh.faces);
+    let (r, _) = evaluate::score(&truth, &recon, &md, &ScoreOptions::default()).unwrap();
+    assert_eq!(r.registered, r.images);
+    assert!(
+        r.camera_center_rmse_gsd.unwrap() < 0.5,
+        "{:?}",
+        r.camera_center_rmse_gsd
+    );
+    assert!(
+        r.check_points_rmse_m.unwrap() < r.gsd_m,
+        "{:?}",
+        r.check_points
+    );
+}
+
 #[test]
 fn a_featureless_dataset_fails_with_a_reason_not_a_panic() {
     let dir = scratch("sfm-blank");

@@ -235,6 +235,19 @@ pub const METRICS: &[Metric] = &[
         .map(f64::abs)),
     m!("surface_std_m", "surface std (m)", true, |r| r
         .surface_std_m),
+    // The signed mean as it is (Table 6's "mean"; `surface_mean_m` above is its magnitude).
+    m!(
+        "surface_mean_signed_m",
+        "surface signed mean (m)",
+        true,
+        |r| r.surface_mean_m
+    ),
+    m!(
+        "surface_median_abs_m",
+        "surface median |error| (m)",
+        true,
+        |r| r.surface_median_abs_m
+    ),
     m!("f_score_2gsd", "F @ 2 GSD", false, |r| r.f_score_2gsd),
     m!("check_rmse_m", "check-point RMSE (m)", true, |r| r
         .check_rmse_m),
@@ -575,13 +588,12 @@ fn table6(these: &[&Aggregate]) -> String {
     let mut sorted: Vec<&&Aggregate> = these.iter().collect();
     sorted.sort_by(|a, b| a.label.cmp(&b.label));
     for a in sorted {
-        let mean_signed = a.metrics.get("surface_mean_signed_m").map(|e| e.mean);
         s += &format!(
             "| {} | {} | {} | {} | {} | {} | {} |\n",
             a.label,
             fmt_est(a, "time_s", 1),
             fmt_est(a, "points", 0),
-            fmt(mean_signed, 4),
+            fmt_est(a, "surface_mean_signed_m", 4),
             fmt_est(a, "surface_std_m", 4),
             fmt_est(a, "surface_median_abs_m", 4),
             fmt_est(a, "check_rmse_m", 4),
@@ -694,6 +706,11 @@ mod tests {
         r.centre_rmse_m = Some(err);
         r.images = Some(10);
         r.registered = Some(reg);
+        r.points = Some(1000);
+        r.surface_mean_m = Some(-err);
+        r.surface_std_m = Some(2.0 * err);
+        r.surface_median_abs_m = Some(err);
+        r.check_rmse_m = Some(err);
         r
     }
 
@@ -752,6 +769,12 @@ mod tests {
         assert!(!a.complete);
         let md = markdown("t", &rows, &aggs, &[], &["table6".into(), "ranking".into()]);
         assert!(md.contains("Table 6 (the paper's form)"), "{md}");
+        // Every column of Table 6 is filled for the successful runs.
+        let t6 = md
+            .lines()
+            .find(|l| l.starts_with("| rust:default |"))
+            .expect("a Table 6 row");
+        assert!(!t6.contains("| - |"), "{t6}");
         assert!(md.contains("1/4 failed; failed: no initial pair"), "{md}");
     }
 

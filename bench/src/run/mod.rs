@@ -58,11 +58,18 @@ fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
-/// What decides a row besides its inputs: the sources of the methods, the adapters and scoring
-/// and the compiler's version (hashed by build.rs). A rebuild for anything else (docs, the
-/// command line, charts) keeps finished jobs; `--fresh` reruns them anyway.
-fn build_fingerprint() -> String {
-    env!("BENCH_RESULTS_HASH").to_string()
+/// What decides a row of `method` besides its inputs (hashed by build.rs): the sources every
+/// row shares (geometry, scoring, the runner, the compiler's version), and that method's own:
+/// the Rust pipeline and its presets for `rust`, the adapters and external presets for COLMAP
+/// and pycolmap. So a change to the Rust pipeline reruns the Rust rows only, and a rebuild for
+/// anything else (docs, the command line, charts) keeps every finished job; `--fresh` reruns
+/// them anyway.
+fn build_fingerprint(method: &str) -> String {
+    let own = match method {
+        "rust" => env!("BENCH_RESULTS_HASH_RUST"),
+        _ => env!("BENCH_RESULTS_HASH_EXTERNAL"),
+    };
+    format!("{}+{own}", env!("BENCH_RESULTS_HASH"))
 }
 
 /// Renders (or finds) the dataset of one scene preset and seed in the cache. A preset
@@ -163,14 +170,13 @@ pub fn run(o: &RunOptions, progress: &mut dyn FnMut(usize, usize, &str)) -> RunR
         Some((i, n)) => suite::shard(&matrix, i, n),
         None => matrix.clone(),
     };
-    let build = build_fingerprint();
     let mut tools: BTreeMap<String, Result<String, String>> = BTreeMap::new();
     for m in &o.suite.methods {
         tools
             .entry(m.method.clone())
             .or_insert_with(|| methods::availability(&m.method));
     }
-    let mut notes = Vec::new();
+    let mut notes = vec![machine_note()];
     for (m, t) in &tools {
         match t {
             Ok(v) => notes.push(format!("{m}: {v}")),
@@ -182,6 +188,7 @@ pub fn run(o: &RunOptions, progress: &mut dyn FnMut(usize, usize, &str)) -> RunR
     for (k, job) in jobs.iter().enumerate() {
         progress(k, jobs.len(), &job.name());
         let tool = tools[&job.method.method].clone();
+        let build = build_fingerprint(&job.method.method);
         let row = run_job(o, &build, job, &tool, &mut truth);
         let line = match row.status {
             Status::Ok => format!(
@@ -209,6 +216,21 @@ pub fn run(o: &RunOptions, progress: &mut dyn FnMut(usize, usize, &str)) -> RunR
         rows,
         notes,
     }
+}
+
+/// The machine the times were measured on (they compare only within one run and machine).
+fn machine_note() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, v)| v.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    format!("machine: {cpu}, {threads} hardware threads available")
 }
 
 fn scene_version(scene: &str) -> u32 {
