@@ -294,33 +294,12 @@ impl Bvh {
     /// traversal. Each lane's result equals [`Bvh::intersect`] of that ray.
     pub fn intersect4(&self, rays: &[Ray; 4], t_min: f64) -> [Option<Hit>; 4] {
         let mut best: [Option<Hit>; 4] = [None; 4];
-        let lane =
-            |f: &dyn Fn(&Ray) -> f32| Vec4::new(f(&rays[0]), f(&rays[1]), f(&rays[2]), f(&rays[3]));
-        let ox = lane(&|r| r.origin.x as f32);
-        let oy = lane(&|r| r.origin.y as f32);
-        let oz = lane(&|r| r.origin.z as f32);
-        let ix = lane(&|r| (1.0 / r.direction.x) as f32);
-        let iy = lane(&|r| (1.0 / r.direction.y) as f32);
-        let iz = lane(&|r| (1.0 / r.direction.z) as f32);
-        let t_min4 = Vec4::splat(t_min as f32);
+        let lanes = Lanes4::new(rays, t_min);
         let mut t_lim = [f64::INFINITY; 4];
         let mut t_lim4 = Vec4::splat(f32::INFINITY);
         let mut stack = [0u32; 64];
         let mut sp = 0usize;
         let mut node_idx = 0u32;
-        let test = |node: &Node, t_lim4: Vec4| -> (u32, f32) {
-            let (lo, hi) = (node.lo, node.hi);
-            let tx0 = (Vec4::splat(lo.x) - ox) * ix;
-            let tx1 = (Vec4::splat(hi.x) - ox) * ix;
-            let ty0 = (Vec4::splat(lo.y) - oy) * iy;
-            let ty1 = (Vec4::splat(hi.y) - oy) * iy;
-            let tz0 = (Vec4::splat(lo.z) - oz) * iz;
-            let tz1 = (Vec4::splat(hi.z) - oz) * iz;
-            let near = tx0.min(tx1).max(ty0.min(ty1)).max(tz0.min(tz1)).max(t_min4);
-            let far = tx0.max(tx1).min(ty0.max(ty1)).min(tz0.max(tz1)).min(t_lim4);
-            let mask = near.cmple(far).bitmask();
-            (mask, near.min_element())
-        };
         loop {
             let node = &self.nodes[node_idx as usize];
             if node.count() > 0 {
@@ -343,8 +322,8 @@ impl Bvh {
             } else {
                 let l = node.left_or_first();
                 let r = l + 1;
-                let (ml, tl) = test(&self.nodes[l as usize], t_lim4);
-                let (mr, tr) = test(&self.nodes[r as usize], t_lim4);
+                let (ml, tl) = lanes.test(&self.nodes[l as usize], t_lim4);
+                let (mr, tr) = lanes.test(&self.nodes[r as usize], t_lim4);
                 match (ml != 0, mr != 0) {
                     (true, true) => {
                         let (near, far) = if tl <= tr { (l, r) } else { (r, l) };
@@ -390,15 +369,7 @@ impl Bvh {
         if !live.iter().any(|&l| l) {
             return hit;
         }
-        let lane =
-            |f: &dyn Fn(&Ray) -> f32| Vec4::new(f(&rays[0]), f(&rays[1]), f(&rays[2]), f(&rays[3]));
-        let ox = lane(&|r| r.origin.x as f32);
-        let oy = lane(&|r| r.origin.y as f32);
-        let oz = lane(&|r| r.origin.z as f32);
-        let ix = lane(&|r| (1.0 / r.direction.x) as f32);
-        let iy = lane(&|r| (1.0 / r.direction.y) as f32);
-        let iz = lane(&|r| (1.0 / r.direction.z) as f32);
-        let t_min4 = Vec4::splat(t_min as f32);
+        let lanes = Lanes4::new(rays, t_min);
         // A decided (or inactive) lane gets a limit of -inf, so no box passes for it.
         let open = (t_max as f32) * (1.0 + 1e-6) + 1e-6;
         let mut lim = [f32::NEG_INFINITY; 4];
@@ -411,19 +382,6 @@ impl Bvh {
         let mut stack = [0u32; 64];
         let mut sp = 0usize;
         let mut node_idx = 0u32;
-        let test = |node: &Node, t_lim4: Vec4| -> (u32, f32) {
-            let (lo, hi) = (node.lo, node.hi);
-            let tx0 = (Vec4::splat(lo.x) - ox) * ix;
-            let tx1 = (Vec4::splat(hi.x) - ox) * ix;
-            let ty0 = (Vec4::splat(lo.y) - oy) * iy;
-            let ty1 = (Vec4::splat(hi.y) - oy) * iy;
-            let tz0 = (Vec4::splat(lo.z) - oz) * iz;
-            let tz1 = (Vec4::splat(hi.z) - oz) * iz;
-            let near = tx0.min(tx1).max(ty0.min(ty1)).max(tz0.min(tz1)).max(t_min4);
-            let far = tx0.max(tx1).min(ty0.max(ty1)).min(tz0.max(tz1)).min(t_lim4);
-            let mask = near.cmple(far).bitmask();
-            (mask, near.min_element())
-        };
         loop {
             let node = &self.nodes[node_idx as usize];
             if node.count() > 0 {
@@ -448,8 +406,8 @@ impl Bvh {
             } else {
                 let l = node.left_or_first();
                 let r = l + 1;
-                let (ml, tl) = test(&self.nodes[l as usize], t_lim4);
-                let (mr, tr) = test(&self.nodes[r as usize], t_lim4);
+                let (ml, tl) = lanes.test(&self.nodes[l as usize], t_lim4);
+                let (mr, tr) = lanes.test(&self.nodes[r as usize], t_lim4);
                 match (ml != 0, mr != 0) {
                     (true, true) => {
                         let (near, far) = if tl <= tr { (l, r) } else { (r, l) };
@@ -475,6 +433,54 @@ impl Bvh {
             sp -= 1;
             node_idx = stack[sp];
         }
+    }
+}
+
+/// Four rays as SIMD lanes (f32 origins and inverse directions) for box tests: one node visit
+/// tests the node's box against all four.
+struct Lanes4 {
+    ox: Vec4,
+    oy: Vec4,
+    oz: Vec4,
+    ix: Vec4,
+    iy: Vec4,
+    iz: Vec4,
+    t_min4: Vec4,
+}
+
+impl Lanes4 {
+    fn new(rays: &[Ray; 4], t_min: f64) -> Lanes4 {
+        let lane =
+            |f: &dyn Fn(&Ray) -> f32| Vec4::new(f(&rays[0]), f(&rays[1]), f(&rays[2]), f(&rays[3]));
+        Lanes4 {
+            ox: lane(&|r| r.origin.x as f32),
+            oy: lane(&|r| r.origin.y as f32),
+            oz: lane(&|r| r.origin.z as f32),
+            ix: lane(&|r| (1.0 / r.direction.x) as f32),
+            iy: lane(&|r| (1.0 / r.direction.y) as f32),
+            iz: lane(&|r| (1.0 / r.direction.z) as f32),
+            t_min4: Vec4::splat(t_min as f32),
+        }
+    }
+
+    /// The lanes whose slab interval meets the box within `(t_min, t_lim4)` (a bit mask), and
+    /// the nearest entry distance among all four (for ordering children).
+    #[inline(always)]
+    fn test(&self, node: &Node, t_lim4: Vec4) -> (u32, f32) {
+        let (lo, hi) = (node.lo, node.hi);
+        let tx0 = (Vec4::splat(lo.x) - self.ox) * self.ix;
+        let tx1 = (Vec4::splat(hi.x) - self.ox) * self.ix;
+        let ty0 = (Vec4::splat(lo.y) - self.oy) * self.iy;
+        let ty1 = (Vec4::splat(hi.y) - self.oy) * self.iy;
+        let tz0 = (Vec4::splat(lo.z) - self.oz) * self.iz;
+        let tz1 = (Vec4::splat(hi.z) - self.oz) * self.iz;
+        let near = tx0
+            .min(tx1)
+            .max(ty0.min(ty1))
+            .max(tz0.min(tz1))
+            .max(self.t_min4);
+        let far = tx0.max(tx1).min(ty0.max(ty1)).min(tz0.max(tz1)).min(t_lim4);
+        (near.cmple(far).bitmask(), near.min_element())
     }
 }
 

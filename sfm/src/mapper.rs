@@ -201,40 +201,58 @@ impl State<'_> {
         }
     }
 
+    /// Adjusts every registered image and point.
     fn adjust(&mut self, o: &MapperOptions, gauge: (usize, usize, usize)) {
         let images: Vec<usize> = self.poses.keys().copied().collect();
+        let points: Vec<usize> = (0..self.points.len()).collect();
+        self.bundle(&images, &points, |_| false, gauge, &o.bundle);
+        self.last_global = self.poses.len();
+        self.global_adjustments += 1;
+        self.filter(o);
+    }
+
+    /// One bundle adjustment of `points` (indices into `self.points`) and the poses of
+    /// `images`, which must hold every image observing those points; `held(i)` holds image
+    /// i's pose, the gauge image's pose is always held and the gauge translation axis where
+    /// that image takes part. The results are written back.
+    fn bundle(
+        &mut self,
+        images: &[usize],
+        points: &[usize],
+        held: impl Fn(usize) -> bool,
+        gauge: (usize, usize, usize),
+        options: &BundleOptions,
+    ) {
         let index: BTreeMap<usize, usize> =
             images.iter().enumerate().map(|(a, b)| (*b, a)).collect();
         let mut p = Problem {
             cameras: vec![self.camera.clone()],
             poses: images.iter().map(|i| self.poses[i]).collect(),
             pose_camera: vec![0; images.len()],
-            points: self.points.iter().map(|m| m.xyz).collect(),
-            fixed_poses: images.iter().map(|i| *i == gauge.0).collect(),
-            fixed_translation: Some((index[&gauge.1], gauge.2)),
+            points: points.iter().map(|&pi| self.points[pi].xyz).collect(),
+            fixed_poses: images.iter().map(|&i| held(i) || i == gauge.0).collect(),
+            fixed_translation: index.get(&gauge.1).map(|&a| (a, gauge.2)),
             ..Default::default()
         };
-        for (pi, m) in self.points.iter().enumerate() {
-            for &(i, k) in &m.track {
+        for (lp, &pi) in points.iter().enumerate() {
+            for &(i, k) in &self.points[pi].track {
                 p.observations.push(Observation {
                     image: index[&i],
-                    point: pi,
+                    point: lp,
                     xy: xy(&self.g.features[i], k),
                 });
             }
         }
-        let r = bundle_adjust(&mut p, &o.bundle);
+        let r = bundle_adjust(&mut p, options);
         self.reports.push(r);
         self.camera = p.cameras[0].clone();
+        // Held poses come back as they went in.
         for (a, i) in images.iter().enumerate() {
             self.poses.insert(*i, p.poses[a]);
         }
-        for (m, x) in self.points.iter_mut().zip(&p.points) {
-            m.xyz = *x;
+        for (lp, &pi) in points.iter().enumerate() {
+            self.points[pi].xyz = p.points[lp];
         }
-        self.last_global = self.poses.len();
-        self.global_adjustments += 1;
-        self.filter(o);
     }
 
     /// After registering `image`: a global adjustment if the model has grown by
@@ -302,44 +320,18 @@ impl State<'_> {
             return false;
         }
         let images: Vec<usize> = images.into_iter().collect();
-        let index: BTreeMap<usize, usize> =
-            images.iter().enumerate().map(|(a, b)| (*b, a)).collect();
-        let mut p = Problem {
-            cameras: vec![self.camera.clone()],
-            poses: images.iter().map(|i| self.poses[i]).collect(),
-            pose_camera: vec![0; images.len()],
-            points: local_points.iter().map(|&pi| self.points[pi].xyz).collect(),
-            fixed_poses: images
-                .iter()
-                .map(|i| !variable.contains(i) || *i == gauge.0)
-                .collect(),
-            fixed_translation: index.get(&gauge.1).map(|&a| (a, gauge.2)),
-            ..Default::default()
-        };
-        for (lp, &pi) in local_points.iter().enumerate() {
-            for &(i, k) in &self.points[pi].track {
-                p.observations.push(Observation {
-                    image: index[&i],
-                    point: lp,
-                    xy: xy(&self.g.features[i], k),
-                });
-            }
-        }
         // The intrinsics stay as the last global adjustment left them.
         let options = BundleOptions {
             intrinsics: crate::bundle::IntrinsicsMode::Fixed,
             ..o.bundle.clone()
         };
-        let r = bundle_adjust(&mut p, &options);
-        self.reports.push(r);
-        for (a, i) in images.iter().enumerate() {
-            if variable.contains(i) {
-                self.poses.insert(*i, p.poses[a]);
-            }
-        }
-        for (lp, &pi) in local_points.iter().enumerate() {
-            self.points[pi].xyz = p.points[lp];
-        }
+        self.bundle(
+            &images,
+            &local_points,
+            |i| !variable.contains(&i),
+            gauge,
+            &options,
+        );
         self.local_adjustments += 1;
         self.filter(o);
         true
