@@ -3,10 +3,12 @@
 //! groups, so a change reruns only the rows it touches:
 //! - `BENCH_RESULTS_HASH`: what every row shares (the geometry, scoring, the runner, the method
 //!   launchers) and the compiler's version;
-//! - `BENCH_RESULTS_HASH_RUST`: the Rust pipeline and its presets (the `rust` rows);
-//! - `BENCH_RESULTS_HASH_EXTERNAL`: the adapters and the COLMAP / pycolmap presets.
+//! - `BENCH_RESULTS_HASH_RUST`: the Rust pipeline (the `rust` rows);
+//! - `BENCH_RESULTS_HASH_EXTERNAL`: the COLMAP / pycolmap adapters.
 //!
-//! Editing documentation, the command line or the charts keeps a long suite's finished jobs.
+//! The presets files are not hashed whole: each row's key holds its own preset's resolved
+//! settings (run/mod.rs), so editing one preset reruns its rows only. Editing documentation,
+//! the command line or the charts keeps a long suite's finished jobs.
 
 use sha2::{Digest, Sha256};
 use std::path::{Path, PathBuf};
@@ -21,8 +23,8 @@ const COMMON: &[&str] = &[
     "src/run/leaderboard.rs",
     "src/score.rs",
 ];
-const RUST: &[&str] = &["../sfm/src", "../sfm/settings.toml"];
-const EXTERNAL: &[&str] = &["adapters", "methods.toml"];
+const RUST: &[&str] = &["../sfm/src"];
+const EXTERNAL: &[&str] = &["adapters"];
 
 fn files(p: &Path, out: &mut Vec<PathBuf>) {
     if p.is_dir() {

@@ -38,6 +38,7 @@ def main(config_path):
     extraction.use_gpu = False
     extraction.max_image_size = int(cfg["max_image_size"])
     extraction.sift.max_num_features = int(cfg["max_num_features"])
+    extraction.sift.first_octave = int(cfg["first_octave"])
     timed(
         "features",
         lambda: pycolmap.extract_features(

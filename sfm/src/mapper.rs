@@ -13,7 +13,7 @@ use crate::bundle::{BundleOptions, BundleReport, Observation, Problem, bundle_ad
 use crate::estimators::p3p::P3P;
 use crate::estimators::ransac::{RansacOptions, lo_ransac};
 use crate::features::FeatureSet;
-use crate::triangulation::{TriangulationOptions, View, triangulate};
+use crate::triangulation::{TriangulationOptions, View, max_ray_angle_deg, triangulate};
 use crate::two_view::{Configuration, TwoViewGeometry};
 use geometry::{Camera, Rigid3};
 use glam::{DMat3, DQuat, DVec2, DVec3};
@@ -26,6 +26,10 @@ pub struct MapperOptions {
     pub init_min_inliers: usize,
     /// Smallest median triangulation angle of an initial pair (deg).
     pub init_min_angle_deg: f64,
+    /// When no pair meets both, the inlier bound is halved, then the angle bound, this many
+    /// times over (COLMAP's mapper relaxes its initialization twice the same way), and the
+    /// relaxed bounds hold for the rest of the run.
+    pub init_relaxations: usize,
     /// Fewest P3P inliers to register an image.
     pub min_registration_inliers: usize,
     /// P3P inlier threshold (px).
@@ -33,12 +37,16 @@ pub struct MapperOptions {
     pub triangulation: TriangulationOptions,
     /// Observations reprojecting worse than this after adjustment are removed (px).
     pub filter_max_error_px: f64,
+    /// Points whose rays meet at less than this after adjustment are removed (deg; COLMAP's
+    /// `filter_min_tri_angle`): adjustment can move a point until its depth is unsupported.
+    pub filter_min_angle_deg: f64,
     pub bundle: BundleOptions,
     /// Fewest images of a model worth keeping.
     pub min_model_images: usize,
     /// Images adjusted by a local adjustment besides the new one: those sharing most points
     /// with it (COLMAP's `ba_local_num_images` 6 counts the new image too). 0: a global
-    /// adjustment after every registration.
+    /// adjustment after every registration (the `global-ba` preset; about 2.5x the mapping
+    /// time on uas-seed standard for no accuracy gain).
     pub local_ba_images: usize,
     /// A global adjustment once the model has this many times the images it had at the last
     /// one (COLMAP's `ba_global_images_ratio`).
@@ -51,18 +59,18 @@ impl Default for MapperOptions {
         MapperOptions {
             init_min_inliers: 100,
             init_min_angle_deg: 2.0,
+            init_relaxations: 2,
             min_registration_inliers: 30,
             registration_max_error_px: 4.0,
             triangulation: TriangulationOptions::default(),
             filter_max_error_px: 4.0,
+            filter_min_angle_deg: 1.5,
             bundle: BundleOptions {
                 max_iterations: 20,
                 ..Default::default()
             },
             min_model_images: 3,
-            // Off by default until the leaderboard's committed runs are redone with it (the
-            // `local-ba` preset turns it on).
-            local_ba_images: 0,
+            local_ba_images: 6,
             global_ba_ratio: 1.1,
             seed: 0,
         }
@@ -91,10 +99,17 @@ pub struct MapperReport {
     pub models: usize,
     pub registered: Vec<usize>,
     pub initial_pair: Vec<(usize, usize)>,
+    /// Initialization bounds as the last initial pair was chosen: (inliers, angle in deg),
+    /// halved from the options' by the relaxations the images needed.
+    pub init_bounds: (usize, f64),
     pub failed_registrations: usize,
     /// Bundle adjustments of the whole model and of a registration's neighbourhood.
     pub global_adjustments: usize,
     pub local_adjustments: usize,
+    /// Observations added to existing points by track completion, and pairs of points merged
+    /// into one, before the global adjustments.
+    pub completed_observations: usize,
+    pub merged_tracks: usize,
     pub reason: Option<String>,
 }
 
@@ -144,6 +159,8 @@ struct State<'a> {
     last_global: usize,
     global_adjustments: usize,
     local_adjustments: usize,
+    completed_observations: usize,
+    merged_tracks: usize,
 }
 
 impl State<'_> {
@@ -201,8 +218,11 @@ impl State<'_> {
         }
     }
 
-    /// Adjusts every registered image and point.
+    /// Adjusts every registered image and point, after completing and merging the tracks.
     fn adjust(&mut self, o: &MapperOptions, gauge: (usize, usize, usize)) {
+        self.complete_and_merge_tracks(o);
+        // Drops the emptied (merged) points, which the adjustment must not see.
+        self.filter(o);
         let images: Vec<usize> = self.poses.keys().copied().collect();
         let points: Vec<usize> = (0..self.points.len()).collect();
         self.bundle(&images, &points, |_| false, gauge, &o.bundle);
@@ -252,6 +272,75 @@ impl State<'_> {
         }
         for (lp, &pi) in points.iter().enumerate() {
             self.points[pi].xyz = p.points[lp];
+        }
+    }
+
+    /// COLMAP's track completion and merging: a point gains every registered image's feature
+    /// that corresponds to one of its observations, is in no point yet and reprojects within
+    /// `triangulation.max_reprojection_px`; two points joined by a correspondence become one
+    /// (at their track-weighted mean) when no image sees both and every observation of the
+    /// two reprojects within the bound. Tracks grow as images register, but a feature whose
+    /// match to the newest image was missed, or a point triangulated twice from two halves of
+    /// one track, would otherwise stay short: short tracks are the weak, outlier-prone points.
+    /// Leaves merged-away points with empty tracks for `filter` to drop.
+    fn complete_and_merge_tracks(&mut self, o: &MapperOptions) {
+        let g = self.g;
+        let max_px = o.triangulation.max_reprojection_px;
+        let camera = &self.camera;
+        let poses = &self.poses;
+        let reprojects = |image: usize, feature: usize, x: DVec3| {
+            camera
+                .img_from_cam(poses[&image].transform_point(x))
+                .is_some_and(|p| (p - xy(&g.features[image], feature)).length() <= max_px)
+        };
+        for pi in 0..self.points.len() {
+            // The track grows while it is walked: completed observations are followed too.
+            let mut q = 0;
+            while q < self.points[pi].track.len() {
+                let (i, k) = self.points[pi].track[q];
+                q += 1;
+                for &(j, b) in &g.corr[i][k] {
+                    let (j, b) = (j as usize, b as usize);
+                    if !poses.contains_key(&j)
+                        || self.point_of.contains_key(&(j, b))
+                        || self.points[pi].track.iter().any(|t| t.0 == j)
+                        || !reprojects(j, b, self.points[pi].xyz)
+                    {
+                        continue;
+                    }
+                    self.points[pi].track.push((j, b));
+                    self.point_of.insert((j, b), pi);
+                    self.completed_observations += 1;
+                }
+            }
+        }
+        for pi in 0..self.points.len() {
+            let mut q = 0;
+            while q < self.points[pi].track.len() {
+                let (i, k) = self.points[pi].track[q];
+                q += 1;
+                for &(j, b) in &g.corr[i][k] {
+                    let Some(&pj) = self.point_of.get(&(j as usize, b as usize)) else {
+                        continue;
+                    };
+                    let (a, c) = (&self.points[pi], &self.points[pj]);
+                    if pj == pi || a.track.iter().any(|t| c.track.iter().any(|u| u.0 == t.0)) {
+                        continue;
+                    }
+                    let (na, nc) = (a.track.len() as f64, c.track.len() as f64);
+                    let x = (a.xyz * na + c.xyz * nc) / (na + nc);
+                    if !a.track.iter().chain(&c.track).all(|&(m, f)| reprojects(m, f, x)) {
+                        continue;
+                    }
+                    let moved = std::mem::take(&mut self.points[pj].track);
+                    for t in &moved {
+                        self.point_of.insert(*t, pi);
+                    }
+                    self.points[pi].track.extend(moved);
+                    self.points[pi].xyz = x;
+                    self.merged_tracks += 1;
+                }
+            }
         }
     }
 
@@ -337,10 +426,16 @@ impl State<'_> {
         true
     }
 
-    /// Drops observations that reproject badly and points left with fewer than two.
+    /// Drops observations that reproject badly, then points left with fewer than two or
+    /// whose rays meet at too small an angle.
     fn filter(&mut self, o: &MapperOptions) {
         let mut kept = Vec::with_capacity(self.points.len());
         self.point_of.clear();
+        let centres: BTreeMap<usize, DVec3> = self
+            .poses
+            .iter()
+            .map(|(&i, p)| (i, p.camera_center()))
+            .collect();
         for mut m in std::mem::take(&mut self.points) {
             m.track.retain(|&(i, k)| {
                 self.camera
@@ -349,7 +444,9 @@ impl State<'_> {
                         (p - xy(&self.g.features[i], k)).length() <= o.filter_max_error_px
                     })
             });
-            if m.track.len() >= 2 {
+            let seen_from: Vec<DVec3> = m.track.iter().map(|(i, _)| centres[i]).collect();
+            if m.track.len() >= 2 && max_ray_angle_deg(m.xyz, &seen_from) >= o.filter_min_angle_deg
+            {
                 let pi = kept.len();
                 for t in &m.track {
                     self.point_of.insert(*t, pi);
@@ -409,25 +506,45 @@ pub fn reconstruct(
     let mut report = MapperReport::default();
     let mut used: BTreeSet<usize> = BTreeSet::new();
     let mut models = Vec::new();
+    // Relaxation steps still allowed: each halves the inlier bound, then the angle bound.
+    let mut bounds = (o.init_min_inliers, o.init_min_angle_deg);
+    let mut relaxations = 2 * o.init_relaxations;
     loop {
         // Initial pair: most inliers among calibrated pairs of unused images with enough angle.
-        let init = pairs
-            .iter()
-            .filter(|(i, j, t)| {
-                !used.contains(i)
-                    && !used.contains(j)
-                    && t.relative_pose.is_some()
-                    && matches!(t.config, Configuration::Calibrated | Configuration::Planar)
-                    && t.inliers.len() >= o.init_min_inliers
-                    && t.median_triangulation_angle_deg >= o.init_min_angle_deg
-            })
-            .max_by_key(|(i, j, t)| (t.inliers.len(), std::cmp::Reverse((*i, *j))));
+        let pick = |(min_inliers, min_angle): (usize, f64)| {
+            pairs
+                .iter()
+                .filter(|(i, j, t)| {
+                    !used.contains(i)
+                        && !used.contains(j)
+                        && t.relative_pose.is_some()
+                        && matches!(t.config, Configuration::Calibrated | Configuration::Planar)
+                        && t.inliers.len() >= min_inliers
+                        && t.median_triangulation_angle_deg >= min_angle
+                })
+                .max_by_key(|(i, j, t)| (t.inliers.len(), std::cmp::Reverse((*i, *j))))
+        };
+        let mut init = pick(bounds);
+        // Relax only while no model exists: later images left over are not worth a weak start.
+        while init.is_none() && models.is_empty() && relaxations > 0 {
+            if relaxations % 2 == 0 {
+                bounds.0 /= 2;
+            } else {
+                bounds.1 /= 2.0;
+            }
+            relaxations -= 1;
+            init = pick(bounds);
+        }
         let Some((a, b, tv)) = init else {
             if models.is_empty() {
-                report.reason = Some("no initial pair: no calibrated pair with enough inliers and triangulation angle".into());
+                report.reason = Some(format!(
+                    "no initial pair: no calibrated pair with {} inliers and a median triangulation angle of {} deg (relaxed from {} and {} deg)",
+                    bounds.0, bounds.1, o.init_min_inliers, o.init_min_angle_deg
+                ));
             }
             break;
         };
+        report.init_bounds = bounds;
         let (r, t) = tv.relative_pose.expect("filtered");
         let mut st = State {
             g: &g,
@@ -439,6 +556,8 @@ pub fn reconstruct(
             last_global: 0,
             global_adjustments: 0,
             local_adjustments: 0,
+            completed_observations: 0,
+            merged_tracks: 0,
         };
         st.poses.insert(*a, Rigid3::IDENTITY);
         st.poses
@@ -485,6 +604,8 @@ pub fn reconstruct(
         }
         report.global_adjustments += st.global_adjustments;
         report.local_adjustments += st.local_adjustments;
+        report.completed_observations += st.completed_observations;
+        report.merged_tracks += st.merged_tracks;
         used.extend(st.poses.keys().copied());
         if st.poses.len() >= o.min_model_images {
             report.registered.push(st.poses.len());

@@ -84,7 +84,7 @@ pub fn triangulate(views: &[View], o: &TriangulationOptions) -> Result<DVec3, Re
         return Err(Rejection::TooFewViews);
     }
     let x = triangulate_dlt(views).ok_or(Rejection::Degenerate)?;
-    let mut rays = Vec::with_capacity(views.len());
+    let mut centres = Vec::with_capacity(views.len());
     for v in views {
         let pc = v.cam_from_world.transform_point(x);
         if pc.z <= 0.0 {
@@ -96,18 +96,25 @@ pub fn triangulate(views: &[View], o: &TriangulationOptions) -> Result<DVec3, Re
         if (xy - v.xy).length() > o.max_reprojection_px {
             return Err(Rejection::LargeReprojection);
         }
-        rays.push((x - v.cam_from_world.camera_center()).normalize());
+        centres.push(v.cam_from_world.camera_center());
     }
+    if max_ray_angle_deg(x, &centres) < o.min_angle_deg {
+        return Err(Rejection::SmallAngle);
+    }
+    Ok(x)
+}
+
+/// The largest angle (deg) between the rays from the camera centres `centres` to `x`: a
+/// point's depth is only as good as this angle is large.
+pub fn max_ray_angle_deg(x: DVec3, centres: &[DVec3]) -> f64 {
+    let rays: Vec<DVec3> = centres.iter().map(|c| (x - *c).normalize()).collect();
     let mut max_angle = 0.0f64;
     for i in 0..rays.len() {
         for j in i + 1..rays.len() {
             max_angle = max_angle.max(rays[i].angle_between(rays[j]));
         }
     }
-    if max_angle.to_degrees() < o.min_angle_deg {
-        return Err(Rejection::SmallAngle);
-    }
-    Ok(x)
+    max_angle.to_degrees()
 }
 
 #[cfg(test)]

@@ -31,6 +31,26 @@ fn rust_pipeline_reconstructs_uas_seed_ci() {
         );
     }
     assert_eq!(json["status"], "ok");
+    // COLMAP's adjustment schedule: local adjustments after most registrations, a global one
+    // at each 10 % of growth and one as the model leaves the mapper.
+    let (local, global) = (
+        json["mapper"]["local_adjustments"].as_u64().unwrap(),
+        json["mapper"]["global_adjustments"].as_u64().unwrap(),
+    );
+    let registered = json["registered"].as_u64().unwrap();
+    eprintln!("{local} local and {global} global adjustments, {registered} images");
+    assert!(local > 0, "no local adjustment ran");
+    assert!(
+        global < registered,
+        "{global} global adjustments for {registered} images: the schedule did not thin them"
+    );
+    // Track completion and merging before the global adjustments find work on a flight.
+    let (completed, merged) = (
+        json["mapper"]["completed_observations"].as_u64().unwrap(),
+        json["mapper"]["merged_tracks"].as_u64().unwrap(),
+    );
+    eprintln!("{completed} observations completed, {merged} tracks merged");
+    assert!(completed > 0 && merged > 0);
     let truth = Truth::load(ds).unwrap();
     let recon = Recon::load(&out).unwrap();
     assert!(recon.georegistered, "run.json says georegistered");
@@ -62,43 +82,28 @@ fn rust_pipeline_reconstructs_uas_seed_ci() {
     assert!(r.points > 1000);
 }
 
-/// COLMAP's adjustment schedule (the `local-ba` preset): local adjustments after most
-/// registrations, a global one at each 10 % of growth, and the same accuracy bar as above.
+/// At a quarter of the ci resolution (`low`: about 150 px across) no pair has the 100 inliers
+/// an initial pair needs; the mapper relaxes its bounds, as COLMAP's does, and still
+/// registers the whole flight.
 #[test]
-fn local_bundle_adjustment_schedule_reconstructs_uas_seed_ci() {
+fn initial_pair_bounds_relax_on_small_images() {
     let ds = dataset("uas-seed", "ci", 1);
-    let out = scratch("sfm-uas-seed-ci-local-ba").join("recon");
-    let settings = sfm::pipeline::Settings::preset("local-ba").unwrap();
-    assert_eq!(settings.mapper.local_ba_images, 6);
-    let run = sfm::pipeline::run(ds, &out, &settings);
+    let out = scratch("sfm-uas-seed-ci-low").join("recon");
+    let run = sfm::pipeline::run(ds, &out, &sfm::pipeline::Settings::preset("low").unwrap());
     assert_eq!(run.status, "ok", "{:?}", run.error);
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
-    let (local, global) = (
-        json["mapper"]["local_adjustments"].as_u64().unwrap(),
-        json["mapper"]["global_adjustments"].as_u64().unwrap(),
-    );
-    let registered = json["registered"].as_u64().unwrap();
-    eprintln!("local-ba: {local} local and {global} global adjustments, {registered} images");
-    assert!(local > 0, "no local adjustment ran");
-    assert!(
-        global < registered,
-        "{global} global adjustments for {registered} images: the schedule did not thin them"
-    );
+    let bounds = &json["mapper"]["init_bounds"];
+    assert!(bounds[0].as_u64().unwrap() < 100, "not relaxed: {bounds}");
     let truth = Truth::load(ds).unwrap();
     let recon = Recon::load(&out).unwrap();
     let md = MeshDistance::new(&truth.mesh.vertices, &truth.mesh.faces);
     let (r, _) = evaluate::score(&truth, &recon, &md, &ScoreOptions::default()).unwrap();
     assert_eq!(r.registered, r.images);
     assert!(
-        r.camera_center_rmse_gsd.unwrap() < 0.5,
+        r.camera_center_rmse_gsd.unwrap() < 1.0,
         "{:?}",
         r.camera_center_rmse_gsd
-    );
-    assert!(
-        r.check_points_rmse_m.unwrap() < r.gsd_m,
-        "{:?}",
-        r.check_points
     );
 }
 

@@ -81,6 +81,10 @@ pub enum Matcher {
 #[serde(default, deny_unknown_fields)]
 pub struct ExternalPreset {
     pub max_num_features: usize,
+    /// SIFT's first octave (COLMAP's `SiftExtraction.first_octave`): -1 doubles the image
+    /// before the scale space (COLMAP's default), 0 starts at the image's own resolution (the
+    /// Rust pipeline's default).
+    pub first_octave: i32,
     pub downsample: u32,
     pub matcher: Matcher,
     pub exhaustive_max_images: usize,
@@ -97,6 +101,7 @@ impl Default for ExternalPreset {
     fn default() -> Self {
         ExternalPreset {
             max_num_features: 8192,
+            first_octave: -1,
             downsample: 0,
             matcher: Matcher::Auto,
             exhaustive_max_images: 50,
@@ -131,6 +136,12 @@ impl ExternalPreset {
             .clone()
             .try_into()
             .map_err(|e: toml::de::Error| format!("bench/methods.toml [{method}.{name}]: {e}"))?;
+        if p.first_octave < -1 {
+            return Err(format!(
+                "bench/methods.toml [{method}.{name}]: first_octave is -1 (doubled image) or more, not {}",
+                p.first_octave
+            ));
+        }
         if method == "pycolmap" && !matches!(p.mapper.as_deref(), Some("incremental" | "global")) {
             return Err(format!(
                 "bench/methods.toml [{method}.{name}]: mapper must be \"incremental\" or \"global\""
@@ -550,6 +561,7 @@ fn run_colmap(spec: &MethodSpec, job: &Job) -> Result<Success, Failure> {
     };
     let size = max_image_size(&info, &p).to_string();
     let features = p.max_num_features.to_string();
+    let first_octave = p.first_octave.to_string();
     stage(
         "feature_extractor",
         {
@@ -565,7 +577,8 @@ fn run_colmap(spec: &MethodSpec, job: &Job) -> Result<Success, Failure> {
                 .args(["--ImageReader.camera_params", &info.camera_params])
                 .args(["--SiftExtraction.use_gpu", "0"])
                 .args(["--SiftExtraction.max_image_size", &size])
-                .args(["--SiftExtraction.max_num_features", &features]);
+                .args(["--SiftExtraction.max_num_features", &features])
+                .args(["--SiftExtraction.first_octave", &first_octave]);
             c
         },
         &mut seconds,
@@ -718,6 +731,7 @@ fn run_pycolmap(spec: &MethodSpec, job: &Job) -> Result<Success, Failure> {
         "camera_params": info.camera_params,
         "max_image_size": max_image_size(&info, &p),
         "max_num_features": p.max_num_features,
+        "first_octave": p.first_octave,
         "matcher": if use_spatial(&info, &p) { "spatial" } else { "exhaustive" },
         "spatial_neighbors": p.spatial_neighbors,
         "mapper": p.mapper,

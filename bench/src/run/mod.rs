@@ -58,18 +58,32 @@ fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
-/// What decides a row of `method` besides its inputs (hashed by build.rs): the sources every
-/// row shares (geometry, scoring, the runner, the compiler's version), and that method's own:
-/// the Rust pipeline and its presets for `rust`, the adapters and external presets for COLMAP
-/// and pycolmap. So a change to the Rust pipeline reruns the Rust rows only, and a rebuild for
-/// anything else (docs, the command line, charts) keeps every finished job; `--fresh` reruns
-/// them anyway.
-fn build_fingerprint(method: &str) -> String {
-    let own = match method {
-        "rust" => env!("BENCH_RESULTS_HASH_RUST"),
-        _ => env!("BENCH_RESULTS_HASH_EXTERNAL"),
+/// What decides a row of `method` besides its inputs: the sources every row shares (geometry,
+/// scoring, the runner, the compiler's version; hashed by build.rs), that method's own sources
+/// (the Rust pipeline for `rust`, the adapters for COLMAP and pycolmap), and the preset's
+/// resolved settings. So a change to the Rust pipeline reruns the Rust rows only, editing one
+/// preset reruns that preset's rows only, and a rebuild for anything else (docs, the command
+/// line, charts) keeps every finished job; `--fresh` reruns them anyway.
+fn build_fingerprint(method: &MethodSpec) -> String {
+    let (own, settings) = match method.method.as_str() {
+        "rust" => (
+            env!("BENCH_RESULTS_HASH_RUST"),
+            sfm::pipeline::Settings::preset(&method.settings)
+                .map(|s| serde_json::to_string(&s).expect("settings serialise")),
+        ),
+        m => (
+            env!("BENCH_RESULTS_HASH_EXTERNAL"),
+            methods::ExternalPreset::load(m, &method.settings)
+                .map(|p| serde_json::to_string(&p).expect("preset serialises")),
+        ),
     };
-    format!("{}+{own}", env!("BENCH_RESULTS_HASH"))
+    // Method specs are validated when the suite is read; an unknown preset cannot get here.
+    let settings = settings.unwrap_or_default();
+    format!(
+        "{}+{own}+{}",
+        env!("BENCH_RESULTS_HASH"),
+        hex(&Sha256::digest(settings.as_bytes()))
+    )
 }
 
 /// Renders (or finds) the dataset of one scene preset and seed in the cache. A preset
@@ -188,7 +202,7 @@ pub fn run(o: &RunOptions, progress: &mut dyn FnMut(usize, usize, &str)) -> RunR
     for (k, job) in jobs.iter().enumerate() {
         progress(k, jobs.len(), &job.name());
         let tool = tools[&job.method.method].clone();
-        let build = build_fingerprint(&job.method.method);
+        let build = build_fingerprint(&job.method);
         let row = run_job(o, &build, job, &tool, &mut truth);
         let line = match row.status {
             Status::Ok => format!(
