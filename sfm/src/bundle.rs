@@ -4,6 +4,12 @@
 //! iteratively reweighted least squares, intrinsics fixed or refined per camera, GNSS
 //! camera-centre priors and surveyed (GCP) point priors with their sigmas.
 //!
+//! Every block is fixed-size (nalgebra `SMatrix`: 2 x 6 pose Jacobians, 6 x 3 pose-point
+//! couplings, intrinsics padded to 12 columns), so an iteration allocates per image and per
+//! point, not per observation. The passes run in parallel by owner (each point's blocks, each
+//! image's rows of the reduced system) or in fixed chunks of observations whose partial sums
+//! are added in chunk order, so the result does not depend on the thread count.
+//!
 //! Parameterisation: a pose is updated as `R <- exp(dw) R`, `t <- t + dt` (so
 //! `d p_cam / d dw = -[R X]x`); points in world coordinates. Residuals are divided by their
 //! sigma (pixels for observations, metres for priors), so the cost is dimensionless.
@@ -11,6 +17,7 @@
 use geometry::{Camera, CameraId, CameraModel, Rigid3};
 use glam::{DMat3, DQuat, DVec2, DVec3};
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+use rayon::prelude::*;
 use std::collections::BTreeMap;
 
 /// Which camera parameters the adjustment refines.
@@ -66,6 +73,11 @@ pub struct BundleOptions {
     pub observation_sigma_px: f64,
     /// Stop when the relative cost decrease falls below this.
     pub function_tolerance: f64,
+    /// Stop when an accepted step is this small relative to the parameters (Ceres's
+    /// `parameter_tolerance`): |dx| <= tol (|x| + tol). Near the optimum the cost is at
+    /// rounding level and its decrease says nothing.
+    pub parameter_tolerance: f64,
+
     pub initial_lambda: f64,
 }
 
@@ -77,6 +89,7 @@ impl Default for BundleOptions {
             loss: Loss::Cauchy { delta: 1.0 },
             observation_sigma_px: 1.0,
             function_tolerance: 1e-10,
+            parameter_tolerance: 1e-9,
             initial_lambda: 1e-4,
         }
     }
@@ -194,23 +207,37 @@ fn layout(p: &Problem, mode: IntrinsicsMode) -> Layout {
 
 /// Cost (0.5 sum of rho) and the sum of squared reprojection errors (px^2).
 fn cost(p: &Problem, o: &BundleOptions) -> (f64, f64, usize) {
-    let (mut c, mut sq, mut n) = (0.0, 0.0, 0);
-    for ob in &p.observations {
-        let cam = &p.cameras[p.pose_camera[ob.image]];
-        let pc = p.poses[ob.image].transform_point(p.points[ob.point]);
-        match cam.img_from_cam(pc) {
-            Some(xy) => {
-                let e2 = (xy - ob.xy).length_squared();
-                sq += e2;
-                n += 1;
-                c += 0.5
-                    * o.loss
-                        .eval(e2 / (o.observation_sigma_px * o.observation_sigma_px))
-                        .0;
+    // Chunked partial sums, added in chunk order: the same total at any thread count.
+    let partial: Vec<(f64, f64, usize)> = p
+        .observations
+        .par_chunks(CHUNK)
+        .map(|chunk| {
+            let (mut c, mut sq, mut n) = (0.0, 0.0, 0);
+            for ob in chunk {
+                let cam = &p.cameras[p.pose_camera[ob.image]];
+                let pc = p.poses[ob.image].transform_point(p.points[ob.point]);
+                match cam.img_from_cam(pc) {
+                    Some(xy) => {
+                        let e2 = (xy - ob.xy).length_squared();
+                        sq += e2;
+                        n += 1;
+                        c += 0.5
+                            * o.loss
+                                .eval(e2 / (o.observation_sigma_px * o.observation_sigma_px))
+                                .0;
+                    }
+                    // A point behind a camera costs like a large outlier.
+                    None => c += 0.5 * o.loss.eval(1e6).0,
+                }
             }
-            // A point behind a camera costs like a large outlier.
-            None => c += 0.5 * o.loss.eval(1e6).0,
-        }
+            (c, sq, n)
+        })
+        .collect();
+    let (mut c, mut sq, mut n) = (0.0, 0.0, 0);
+    for (pc, psq, pn) in partial {
+        c += pc;
+        sq += psq;
+        n += pn;
     }
     for (i, (c0, s)) in &p.position_priors {
         c += 0.5 * ((p.poses[*i].camera_center() - *c0) / *s).length_squared();
@@ -229,45 +256,92 @@ fn cost(p: &Problem, o: &BundleOptions) -> (f64, f64, usize) {
     (c, sq, n)
 }
 
-/// One camera-side Jacobian block of an observation: (offset, 2 x len columns).
-type Block = (usize, DMatrix<f64>);
+/// Most refined intrinsics of one camera (FULL_OPENCV has 12 parameters).
+const MAX_K: usize = 12;
+type Mat2x6 = nalgebra::SMatrix<f64, 2, 6>;
+type Mat2xK = nalgebra::SMatrix<f64, 2, MAX_K>;
+type Mat6 = nalgebra::SMatrix<f64, 6, 6>;
+type Mat6x3 = nalgebra::SMatrix<f64, 6, 3>;
+type Mat6xK = nalgebra::SMatrix<f64, 6, MAX_K>;
+type MatKx3 = nalgebra::SMatrix<f64, MAX_K, 3>;
+type MatK = nalgebra::SMatrix<f64, MAX_K, MAX_K>;
+type Vec6 = nalgebra::SVector<f64, 6>;
+type VecK = nalgebra::SVector<f64, MAX_K>;
 
-/// Runs Levenberg-Marquardt until convergence or `max_iterations`.
-pub fn bundle_adjust(p: &mut Problem, o: &BundleOptions) -> BundleReport {
-    let start = std::time::Instant::now();
-    let lay = layout(p, o.intrinsics);
-    let (c0, sq0, n0) = cost(p, o);
-    let mut report = BundleReport {
-        iterations: 0,
-        initial_cost: c0,
-        final_cost: c0,
-        initial_rms_px: (sq0 / n0.max(1) as f64).sqrt(),
-        final_rms_px: (sq0 / n0.max(1) as f64).sqrt(),
-        converged: false,
-        seconds: 0.0,
-    };
-    let npts = p.points.len();
-    let mut lambda = o.initial_lambda;
-    let mut current = c0;
+/// Observations per chunk of the parallel passes. Fixed, so that every sum is taken in the
+/// same order at any thread count (byte-identical output).
+const CHUNK: usize = 2048;
+
+/// One observation linearised at the current estimate (residual and Jacobians whitened by
+/// the observation sigma; `wgt` the robust loss's IRLS weight).
+#[derive(Clone, Copy)]
+struct Lin {
+    valid: bool,
+    r: nalgebra::Vector2<f64>,
+    wgt: f64,
+    /// d r / d (rotation, translation) of the image's pose (zero when the pose is held).
+    j_pose: Mat2x6,
+    /// d r / d (refined intrinsics), the first `k` columns.
+    j_intr: Mat2xK,
+    /// d r / d point.
+    j_point: nalgebra::Matrix2x3<f64>,
+    /// The camera-point blocks of J^T w J: pose-point and intrinsics-point.
+    w_pose: Mat6x3,
+    w_intr: MatKx3,
+}
+
+/// Observation indices grouped by a key (points or images), in observation order.
+struct Groups {
+    start: Vec<usize>,
+    items: Vec<usize>,
+}
+
+impl Groups {
+    fn new(n: usize, keys: impl Iterator<Item = usize> + Clone) -> Groups {
+        let mut start = vec![0usize; n + 1];
+        for k in keys.clone() {
+            start[k + 1] += 1;
+        }
+        for i in 0..n {
+            start[i + 1] += start[i];
+        }
+        let mut fill = start.clone();
+        let mut items = vec![0; start[n]];
+        for (o, k) in keys.enumerate() {
+            items[fill[k]] = o;
+            fill[k] += 1;
+        }
+        Groups { start, items }
+    }
+
+    fn of(&self, k: usize) -> &[usize] {
+        &self.items[self.start[k]..self.start[k + 1]]
+    }
+}
+
+/// Linearises every observation (in parallel, in order).
+fn linearise(p: &Problem, lay: &Layout, o: &BundleOptions) -> Vec<Lin> {
     let inv_sigma = 1.0 / o.observation_sigma_px;
-    for it in 0..o.max_iterations {
-        report.iterations = it + 1;
-        // Normal equations.
-        let nc = lay.size;
-        let mut hcc = DMatrix::<f64>::zeros(nc, nc);
-        let mut gc = DVector::<f64>::zeros(nc);
-        let mut hpp = vec![Matrix3::<f64>::zeros(); npts];
-        let mut gp = vec![Vector3::<f64>::zeros(); npts];
-        // Per point: camera-side blocks of J_c^T w J_p, keyed by offset.
-        let mut w: Vec<BTreeMap<usize, DMatrix<f64>>> = vec![BTreeMap::new(); npts];
-        for ob in &p.observations {
+    p.observations
+        .par_iter()
+        .with_min_len(CHUNK)
+        .map(|ob| {
             let ci = p.pose_camera[ob.image];
             let cam = &p.cameras[ci];
             let pose = &p.poses[ob.image];
-            let x = p.points[ob.point];
-            let pc = pose.transform_point(x);
+            let pc = pose.transform_point(p.points[ob.point]);
+            let mut lin = Lin {
+                valid: false,
+                r: nalgebra::Vector2::zeros(),
+                wgt: 0.0,
+                j_pose: Mat2x6::zeros(),
+                j_intr: Mat2xK::zeros(),
+                j_point: nalgebra::Matrix2x3::zeros(),
+                w_pose: Mat6x3::zeros(),
+                w_intr: MatKx3::zeros(),
+            };
             let Some(pr) = cam.project_with_jacobians(pc) else {
-                continue;
+                return lin;
             };
             let r = (pr.xy - ob.xy) * inv_sigma;
             let (_, wgt) = o.loss.eval(r.length_squared());
@@ -279,123 +353,426 @@ pub fn bundle_adjust(p: &mut Problem, o: &BundleOptions) -> BundleReport {
                 pr.d_xy_d_point[1].y,
                 pr.d_xy_d_point[1].z,
             ) * inv_sigma;
-            let rv = nalgebra::Vector2::new(r.x, r.y);
-            let jpt = dp * m3(pose.rotation_matrix());
-            let mut blocks: Vec<Block> = Vec::with_capacity(2);
-            if let Some(off) = lay.pose_offset[ob.image] {
+            lin.valid = true;
+            lin.r = nalgebra::Vector2::new(r.x, r.y);
+            lin.wgt = wgt;
+            lin.j_point = dp * m3(pose.rotation_matrix());
+            if lay.pose_offset[ob.image].is_some() {
                 let jw = dp * (-skew(pc - pose.translation));
-                let mut j = DMatrix::<f64>::zeros(2, 6);
-                j.view_mut((0, 0), (2, 3)).copy_from(&jw);
-                j.view_mut((0, 3), (2, 3)).copy_from(&dp);
+                lin.j_pose.fixed_view_mut::<2, 3>(0, 0).copy_from(&jw);
+                lin.j_pose.fixed_view_mut::<2, 3>(0, 3).copy_from(&dp);
                 if let Some((img, axis)) = p.fixed_translation
                     && img == ob.image
                 {
-                    j.column_mut(3 + axis).fill(0.0);
+                    lin.j_pose.column_mut(3 + axis).fill(0.0);
                 }
-                blocks.push((off, j));
+                lin.w_pose = lin.j_pose.transpose() * lin.j_point * wgt;
             }
-            if let Some(off) = lay.camera_offset[ci] {
-                let ks = &lay.camera_params[ci];
-                let mut j = DMatrix::<f64>::zeros(2, ks.len());
-                for (c, &k) in ks.iter().enumerate() {
-                    j[(0, c)] = pr.d_xy_d_params[k].x * inv_sigma;
-                    j[(1, c)] = pr.d_xy_d_params[k].y * inv_sigma;
+            if lay.camera_offset[ci].is_some() {
+                for (c, &k) in lay.camera_params[ci].iter().enumerate() {
+                    lin.j_intr[(0, c)] = pr.d_xy_d_params[k].x * inv_sigma;
+                    lin.j_intr[(1, c)] = pr.d_xy_d_params[k].y * inv_sigma;
                 }
-                blocks.push((off, j));
+                lin.w_intr = lin.j_intr.transpose() * lin.j_point * wgt;
             }
-            for (a, ja) in &blocks {
-                gc.rows_mut(*a, ja.ncols())
-                    .axpy(wgt, &(ja.transpose() * rv), 1.0);
-                for (b, jb) in &blocks {
-                    let mut v = hcc.view_mut((*a, *b), (ja.ncols(), jb.ncols()));
-                    v += ja.transpose() * jb * wgt;
+            lin
+        })
+        .collect()
+}
+
+/// The camera side of the normal equations before the points are eliminated: per image the
+/// pose block, its coupling to its camera's intrinsics and the gradient; per camera the
+/// intrinsics block and gradient (priors included).
+struct CameraSide {
+    pose: Vec<Mat6>,
+    pose_intr: Vec<Mat6xK>,
+    g_pose: Vec<Vec6>,
+    intr: Vec<MatK>,
+    g_intr: Vec<VecK>,
+}
+
+fn camera_side(p: &Problem, lay: &Layout, lins: &[Lin], by_image: &Groups) -> CameraSide {
+    let per_image: Vec<(Mat6, Mat6xK, Vec6)> = (0..p.poses.len())
+        .into_par_iter()
+        .map(|i| {
+            let (mut h, mut hk, mut g) = (Mat6::zeros(), Mat6xK::zeros(), Vec6::zeros());
+            if lay.pose_offset[i].is_none() {
+                return (h, hk, g);
+            }
+            for &ob in by_image.of(i) {
+                let l = &lins[ob];
+                if !l.valid {
+                    continue;
                 }
-                let wab = ja.transpose() * jpt * wgt;
-                w[ob.point]
-                    .entry(*a)
-                    .and_modify(|m| *m += &wab)
-                    .or_insert_with(|| DMatrix::from_iterator(wab.nrows(), 3, wab.iter().copied()));
+                h += l.j_pose.transpose() * l.j_pose * l.wgt;
+                g += l.j_pose.transpose() * l.r * l.wgt;
+                if lay.camera_offset[p.pose_camera[i]].is_some() {
+                    hk += l.j_pose.transpose() * l.j_intr * l.wgt;
+                }
             }
-            hpp[ob.point] += jpt.transpose() * jpt * wgt;
-            gp[ob.point] += jpt.transpose() * rv * wgt;
+            (h, hk, g)
+        })
+        .collect();
+    let mut side = CameraSide {
+        pose: per_image.iter().map(|x| x.0).collect(),
+        pose_intr: per_image.iter().map(|x| x.1).collect(),
+        g_pose: per_image.iter().map(|x| x.2).collect(),
+        intr: vec![MatK::zeros(); p.cameras.len()],
+        g_intr: vec![VecK::zeros(); p.cameras.len()],
+    };
+    // Intrinsics: chunked partial sums, added in chunk order.
+    if lay.camera_offset.iter().any(Option::is_some) {
+        let partial: Vec<Vec<(MatK, VecK)>> = lins
+            .par_chunks(CHUNK)
+            .enumerate()
+            .map(|(c, chunk)| {
+                let mut acc = vec![(MatK::zeros(), VecK::zeros()); p.cameras.len()];
+                for (k, l) in chunk.iter().enumerate() {
+                    let ci = p.pose_camera[p.observations[c * CHUNK + k].image];
+                    if l.valid && lay.camera_offset[ci].is_some() {
+                        acc[ci].0 += l.j_intr.transpose() * l.j_intr * l.wgt;
+                        acc[ci].1 += l.j_intr.transpose() * l.r * l.wgt;
+                    }
+                }
+                acc
+            })
+            .collect();
+        for acc in partial {
+            for (ci, (h, g)) in acc.into_iter().enumerate() {
+                side.intr[ci] += h;
+                side.g_intr[ci] += g;
+            }
         }
-        for (i, (c0p, s)) in &p.position_priors {
-            let Some(off) = lay.pose_offset[*i] else {
-                continue;
-            };
-            let pose = &p.poses[*i];
-            let rt = m3(pose.rotation_matrix()).transpose();
-            let r = v3((pose.camera_center() - *c0p) / *s);
-            let jw = -(rt * skew(pose.translation)) / *s;
-            let mut jt = -rt / *s;
-            if let Some((img, axis)) = p.fixed_translation
-                && img == *i
-            {
-                jt.column_mut(axis).fill(0.0);
-            }
-            let mut j = DMatrix::<f64>::zeros(3, 6);
-            j.view_mut((0, 0), (3, 3)).copy_from(&jw);
-            j.view_mut((0, 3), (3, 3)).copy_from(&jt);
-            let mut v = hcc.view_mut((off, off), (6, 6));
-            v += j.transpose() * &j;
-            gc.rows_mut(off, 6).axpy(1.0, &(j.transpose() * r), 1.0);
+    }
+    for (i, (c0p, s)) in &p.position_priors {
+        if lay.pose_offset[*i].is_none() {
+            continue;
         }
+        let pose = &p.poses[*i];
+        let rt = m3(pose.rotation_matrix()).transpose();
+        let r = v3((pose.camera_center() - *c0p) / *s);
+        let jw = -(rt * skew(pose.translation)) / *s;
+        let mut jt = -rt / *s;
+        if let Some((img, axis)) = p.fixed_translation
+            && img == *i
+        {
+            jt.column_mut(axis).fill(0.0);
+        }
+        let mut j = nalgebra::SMatrix::<f64, 3, 6>::zeros();
+        j.fixed_view_mut::<3, 3>(0, 0).copy_from(&jw);
+        j.fixed_view_mut::<3, 3>(0, 3).copy_from(&jt);
+        side.pose[*i] += j.transpose() * j;
+        side.g_pose[*i] += j.transpose() * r;
+    }
+    for (ci, (f0, s)) in &p.focal_priors {
+        if lay.camera_offset[*ci].is_none() {
+            continue;
+        }
+        let names = p.cameras[*ci].model.param_names();
+        for (c, &k) in lay.camera_params[*ci].iter().enumerate() {
+            if names[k].starts_with('f') {
+                side.intr[*ci][(c, c)] += 1.0 / (s * s);
+                side.g_intr[*ci][c] += (p.cameras[*ci].params[k] - f0) / (s * s);
+            }
+        }
+    }
+    side
+}
+
+/// Runs Levenberg-Marquardt until convergence or `max_iterations`.
+///
+/// Each iteration linearises every observation once (in parallel), then for each damping
+/// tried: the points' 3 x 3 blocks are inverted, the reduced camera system
+/// `S = H_cc - W V^-1 W^T` is assembled row block by row block (each image's pose rows from
+/// the points it sees, in parallel; the intrinsics rows from chunked sums) and solved by dense
+/// Cholesky, and the points are recovered by back-substitution.
+pub fn bundle_adjust(p: &mut Problem, o: &BundleOptions) -> BundleReport {
+    let start = std::time::Instant::now();
+    let lay = layout(p, o.intrinsics);
+    assert!(
+        lay.camera_params.iter().all(|k| k.len() <= MAX_K),
+        "more than {MAX_K} refined intrinsics"
+    );
+    let (c0, sq0, n0) = cost(p, o);
+    let mut report = BundleReport {
+        iterations: 0,
+        initial_cost: c0,
+        final_cost: c0,
+        initial_rms_px: (sq0 / n0.max(1) as f64).sqrt(),
+        final_rms_px: (sq0 / n0.max(1) as f64).sqrt(),
+        converged: false,
+        seconds: 0.0,
+    };
+    let npts = p.points.len();
+    let by_point = Groups::new(npts, p.observations.iter().map(|ob| ob.point));
+    let by_image = Groups::new(p.poses.len(), p.observations.iter().map(|ob| ob.image));
+    let refined_camera = |ci: usize| lay.camera_offset[ci].is_some();
+    let mut lambda = o.initial_lambda;
+    // The factor a rejected step raises lambda by, doubled at each rejection in a row
+    // (Nielsen's schedule; a fixed large factor keeps lambda too high after one rejection in a
+    // long curved valley, such as focal length against flying height).
+    let mut nu = 2.0;
+    let mut current = c0;
+    for it in 0..o.max_iterations {
+        report.iterations = it + 1;
+        let nc = lay.size;
+        let lins = linearise(p, &lay, o);
+        let side = camera_side(p, &lay, &lins, &by_image);
+        // Point blocks and gradients (observations, then the surveyed-point priors).
+        let mut point_blocks: Vec<(Matrix3<f64>, Vector3<f64>)> = (0..npts)
+            .into_par_iter()
+            .with_min_len(256)
+            .map(|pi| {
+                let (mut h, mut g) = (Matrix3::zeros(), Vector3::zeros());
+                for &ob in by_point.of(pi) {
+                    let l = &lins[ob];
+                    if l.valid {
+                        h += l.j_point.transpose() * l.j_point * l.wgt;
+                        g += l.j_point.transpose() * l.r * l.wgt;
+                    }
+                }
+                (h, g)
+            })
+            .collect();
         for (i, (x0, s)) in &p.point_priors {
-            hpp[*i] += Matrix3::identity() / (s * s);
-            gp[*i] += v3((p.points[*i] - *x0) / (s * s));
+            point_blocks[*i].0 += Matrix3::identity() / (s * s);
+            point_blocks[*i].1 += v3((p.points[*i] - *x0) / (s * s));
         }
-        for (ci, (f0, s)) in &p.focal_priors {
-            let Some(off) = lay.camera_offset[*ci] else {
-                continue;
-            };
-            let names = p.cameras[*ci].model.param_names();
-            for (c, &k) in lay.camera_params[*ci].iter().enumerate() {
-                if names[k].starts_with('f') {
-                    hcc[(off + c, off + c)] += 1.0 / (s * s);
-                    gc[off + c] += (p.cameras[*ci].params[k] - f0) / (s * s);
-                }
+        // The undamped camera Hessian, dense.
+        let mut hcc = DMatrix::<f64>::zeros(nc, nc);
+        let mut gc = DVector::<f64>::zeros(nc);
+        for (i, off) in lay.pose_offset.iter().enumerate() {
+            let Some(a) = *off else { continue };
+            hcc.fixed_view_mut::<6, 6>(a, a).copy_from(&side.pose[i]);
+            gc.fixed_rows_mut::<6>(a).copy_from(&side.g_pose[i]);
+            let ci = p.pose_camera[i];
+            if let Some(c) = lay.camera_offset[ci] {
+                let k = lay.camera_params[ci].len();
+                let hk = side.pose_intr[i].columns(0, k);
+                hcc.view_mut((a, c), (6, k)).copy_from(&hk);
+                hcc.view_mut((c, a), (k, 6)).copy_from(&hk.transpose());
             }
+        }
+        for (ci, off) in lay.camera_offset.iter().enumerate() {
+            let Some(c) = *off else { continue };
+            let k = lay.camera_params[ci].len();
+            hcc.view_mut((c, c), (k, k))
+                .copy_from(&side.intr[ci].view((0, 0), (k, k)));
+            gc.rows_mut(c, k).copy_from(&side.g_intr[ci].rows(0, k));
         }
         // Damped Schur complement, retried with more damping until the cost drops.
         let mut accepted = false;
+        let nimg = p.poses.len();
+        let ncam = p.cameras.len();
+        let any_intr = lay.camera_offset.iter().any(Option::is_some);
+        // sum over observations of W_ob x[point] into the camera rows (W_ob = J_c^T w J_p):
+        // pose rows per image in parallel, intrinsics rows in chunks added in order.
+        let w_times = |x: &[Vector3<f64>]| -> DVector<f64> {
+            let mut out = DVector::<f64>::zeros(nc);
+            let per_image: Vec<Vec6> = (0..nimg)
+                .into_par_iter()
+                .map(|i| {
+                    let mut v = Vec6::zeros();
+                    if lay.pose_offset[i].is_some() {
+                        for &ob in by_image.of(i) {
+                            v += lins[ob].w_pose * x[p.observations[ob].point];
+                        }
+                    }
+                    v
+                })
+                .collect();
+            for (i, v) in per_image.iter().enumerate() {
+                if let Some(a) = lay.pose_offset[i] {
+                    let mut r = out.fixed_rows_mut::<6>(a);
+                    r += v;
+                }
+            }
+            if any_intr {
+                let partial: Vec<Vec<VecK>> = lins
+                    .par_chunks(CHUNK)
+                    .enumerate()
+                    .map(|(c, chunk)| {
+                        let mut acc = vec![VecK::zeros(); ncam];
+                        for (k, l) in chunk.iter().enumerate() {
+                            let ob = &p.observations[c * CHUNK + k];
+                            let ci = p.pose_camera[ob.image];
+                            if refined_camera(ci) {
+                                acc[ci] += l.w_intr * x[ob.point];
+                            }
+                        }
+                        acc
+                    })
+                    .collect();
+                for acc in partial {
+                    for (ci, v) in acc.iter().enumerate() {
+                        if let Some(c) = lay.camera_offset[ci] {
+                            let k = lay.camera_params[ci].len();
+                            let mut r = out.rows_mut(c, k);
+                            r += v.rows(0, k);
+                        }
+                    }
+                }
+            }
+            out
+        };
+        // Per point, sum over its observations of W_ob^T y (y on the camera rows).
+        let wt_times = |y: &DVector<f64>| -> Vec<Vector3<f64>> {
+            (0..npts)
+                .into_par_iter()
+                .with_min_len(256)
+                .map(|pi| {
+                    let mut v = Vector3::zeros();
+                    for &ob in by_point.of(pi) {
+                        let l = &lins[ob];
+                        let i = p.observations[ob].image;
+                        if let Some(a) = lay.pose_offset[i] {
+                            v += l.w_pose.transpose() * y.fixed_rows::<6>(a);
+                        }
+                        let ci = p.pose_camera[i];
+                        if let Some(c) = lay.camera_offset[ci] {
+                            let k = lay.camera_params[ci].len();
+                            v += l.w_intr.rows(0, k).transpose() * y.rows(c, k);
+                        }
+                    }
+                    v
+                })
+                .collect()
+        };
         for _ in 0..10 {
+            // Inverses of the damped point blocks (None: singular, the point stays).
+            let vinv: Vec<Option<Matrix3<f64>>> = point_blocks
+                .par_iter()
+                .with_min_len(256)
+                .map(|(h, _)| {
+                    let mut v = *h;
+                    for k in 0..3 {
+                        v[(k, k)] += lambda * h[(k, k)].max(1e-9);
+                    }
+                    v.try_inverse()
+                })
+                .collect();
+            // Pose rows: each image's blocks against every image and camera its points see.
+            type PoseRow = (BTreeMap<usize, Mat6>, BTreeMap<usize, Mat6xK>);
+            let rows: Vec<PoseRow> = (0..nimg)
+                .into_par_iter()
+                .map(|i| {
+                    let mut row: BTreeMap<usize, Mat6> = BTreeMap::new();
+                    let mut to_intr: BTreeMap<usize, Mat6xK> = BTreeMap::new();
+                    if lay.pose_offset[i].is_none() {
+                        return (row, to_intr);
+                    }
+                    for &ob in by_image.of(i) {
+                        let pi = p.observations[ob].point;
+                        let Some(vi) = vinv[pi] else { continue };
+                        if !lins[ob].valid {
+                            continue;
+                        }
+                        let t = lins[ob].w_pose * vi;
+                        for &ob2 in by_point.of(pi) {
+                            let l2 = &lins[ob2];
+                            if !l2.valid {
+                                continue;
+                            }
+                            let j = p.observations[ob2].image;
+                            if lay.pose_offset[j].is_some() {
+                                *row.entry(j).or_insert_with(Mat6::zeros) +=
+                                    t * l2.w_pose.transpose();
+                            }
+                            let c2 = p.pose_camera[j];
+                            if refined_camera(c2) {
+                                *to_intr.entry(c2).or_insert_with(Mat6xK::zeros) +=
+                                    t * l2.w_intr.transpose();
+                            }
+                        }
+                    }
+                    (row, to_intr)
+                })
+                .collect();
+            // Intrinsics rows against intrinsics (every camera pair a point couples): chunked
+            // over points, added in chunk order.
+            let mut intr_rows: BTreeMap<(usize, usize), MatK> = BTreeMap::new();
+            if any_intr {
+                let partial: Vec<BTreeMap<(usize, usize), MatK>> = (0..npts)
+                    .collect::<Vec<_>>()
+                    .par_chunks(CHUNK)
+                    .map(|pts| {
+                        let mut acc: BTreeMap<(usize, usize), MatK> = BTreeMap::new();
+                        for &pi in pts {
+                            let Some(vi) = vinv[pi] else { continue };
+                            for &ob in by_point.of(pi) {
+                                let ci = p.pose_camera[p.observations[ob].image];
+                                if !lins[ob].valid || !refined_camera(ci) {
+                                    continue;
+                                }
+                                let t = lins[ob].w_intr * vi;
+                                for &ob2 in by_point.of(pi) {
+                                    let c2 = p.pose_camera[p.observations[ob2].image];
+                                    if lins[ob2].valid && refined_camera(c2) {
+                                        *acc.entry((ci, c2)).or_insert_with(MatK::zeros) +=
+                                            t * lins[ob2].w_intr.transpose();
+                                    }
+                                }
+                            }
+                        }
+                        acc
+                    })
+                    .collect();
+                for h in partial {
+                    for (key, m) in h {
+                        *intr_rows.entry(key).or_insert_with(MatK::zeros) += m;
+                    }
+                }
+            }
+            // The damped camera Hessian less the points' part: the reduced camera system.
             let mut s = hcc.clone();
             for k in 0..nc {
                 s[(k, k)] += lambda * hcc[(k, k)].max(1e-9);
             }
-            let mut b = -gc.clone();
-            let mut vinv = vec![Matrix3::<f64>::zeros(); npts];
-            for pi in 0..npts {
-                let mut v = hpp[pi];
-                for k in 0..3 {
-                    v[(k, k)] += lambda * hpp[pi][(k, k)].max(1e-9);
+            for (i, (row, to_intr)) in rows.iter().enumerate() {
+                let Some(a) = lay.pose_offset[i] else { continue };
+                for (j, blk) in row {
+                    let bj = lay.pose_offset[*j].expect("only adjusted poses have blocks");
+                    let mut v = s.fixed_view_mut::<6, 6>(a, bj);
+                    v -= blk;
                 }
-                let Some(vi) = v.try_inverse() else { continue };
-                vinv[pi] = vi;
-                let blocks: Vec<(&usize, &DMatrix<f64>)> = w[pi].iter().collect();
-                for (a, wa) in &blocks {
-                    let wav = *wa * vi;
-                    b.rows_mut(**a, wa.nrows()).axpy(1.0, &(&wav * gp[pi]), 1.0);
-                    for (bb, wb) in &blocks {
-                        let mut view = s.view_mut((**a, **bb), (wa.nrows(), wb.nrows()));
-                        view -= &wav * wb.transpose();
-                    }
+                for (c2, blk) in to_intr {
+                    let c = lay.camera_offset[*c2].expect("only refined cameras have blocks");
+                    let k = lay.camera_params[*c2].len();
+                    let blk = blk.columns(0, k);
+                    let mut v = s.view_mut((a, c), (6, k));
+                    v -= blk;
+                    let mut v = s.view_mut((c, a), (k, 6));
+                    v -= blk.transpose();
                 }
+            }
+            for ((c1, c2), h) in &intr_rows {
+                let (o1, o2) = (lay.camera_offset[*c1], lay.camera_offset[*c2]);
+                let (Some(o1), Some(o2)) = (o1, o2) else { continue };
+                let (k1, k2) = (lay.camera_params[*c1].len(), lay.camera_params[*c2].len());
+                let mut v = s.view_mut((o1, o2), (k1, k2));
+                v -= h.view((0, 0), (k1, k2));
             }
             let Some(chol) = nalgebra::Cholesky::new(s) else {
                 lambda *= 10.0;
                 continue;
             };
-            let dc = chol.solve(&b);
-            // Back-substitution for the points.
-            let mut dp = vec![Vector3::<f64>::zeros(); npts];
-            for pi in 0..npts {
-                let mut rhs = -gp[pi];
-                for (a, wa) in &w[pi] {
-                    rhs -= wa.transpose() * dc.rows(*a, wa.nrows());
-                }
-                dp[pi] = vinv[pi] * rhs;
-            }
+            // Solves the damped system [A W; W^T V] [dc; dp] = [bc; bp] through S.
+            let solve = |bc: &DVector<f64>, bp: &[Vector3<f64>]| {
+                let vb: Vec<Vector3<f64>> = bp
+                    .iter()
+                    .zip(&vinv)
+                    .map(|(b, vi)| vi.map_or(Vector3::zeros(), |vi| vi * b))
+                    .collect();
+                let dc = chol.solve(&(bc - w_times(&vb)));
+                let wt = wt_times(&dc);
+                let dp: Vec<Vector3<f64>> = (0..npts)
+                    .map(|pi| vinv[pi].map_or(Vector3::zeros(), |vi| vi * (bp[pi] - wt[pi])))
+                    .collect();
+                (dc, dp)
+            };
+            let bc = -&gc;
+            let bp: Vec<Vector3<f64>> = point_blocks.iter().map(|(_, g)| -g).collect();
+            let (dc, dp) = solve(&bc, &bp);
             let mut trial = p.clone();
             for (i, off) in lay.pose_offset.iter().enumerate() {
                 let Some(off) = off else { continue };
@@ -422,18 +799,32 @@ pub fn bundle_adjust(p: &mut Problem, o: &BundleOptions) -> BundleReport {
             let (c, _, _) = cost(&trial, o);
             if c < current {
                 let decrease = (current - c) / current.max(1e-300);
+                let step = (dc.norm_squared() + dp.iter().map(|d| d.norm_squared()).sum::<f64>())
+                    .sqrt();
+                let size = (p.poses.iter().map(|q| q.translation.length_squared()).sum::<f64>()
+                    + p.points.iter().map(|x| x.length_squared()).sum::<f64>()
+                    + (0..p.cameras.len())
+                        .flat_map(|ci| lay.camera_params[ci].iter().map(move |&k| (ci, k)))
+                        .map(|(ci, k)| p.cameras[ci].params[k].powi(2))
+                        .sum::<f64>())
+                .sqrt();
                 *p = trial;
                 current = c;
                 lambda = (lambda / 3.0).max(1e-12);
+                nu = 2.0;
                 accepted = true;
-                // Relative progress stalled, or the residuals are at rounding level.
-                if decrease < o.function_tolerance || current < 1e-18 * p.observations.len() as f64
+                // Relative progress stalled, the step is negligible, or the residuals are at
+                // rounding level.
+                if decrease < o.function_tolerance
+                    || step <= o.parameter_tolerance * (size + o.parameter_tolerance)
+                    || current < 1e-18 * p.observations.len() as f64
                 {
                     report.converged = true;
                 }
                 break;
             }
-            lambda *= 4.0;
+            lambda *= nu;
+            nu *= 2.0;
         }
         if !accepted || report.converged {
             report.converged = true;
@@ -660,3 +1051,4 @@ pub(crate) mod tests {
         );
     }
 }
+

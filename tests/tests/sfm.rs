@@ -134,3 +134,27 @@ fn a_featureless_dataset_fails_with_a_reason_not_a_panic() {
     let run = sfm::pipeline::run(&dir.join("nothing"), &dir.join("r2"), &Default::default());
     assert!(run.error.unwrap().contains("nothing/images"));
 }
+
+/// The model written is the same, byte for byte, whatever the thread count (matching,
+/// verification and the adjustments run in parallel; their sums are taken in a fixed order).
+#[test]
+fn reconstruction_is_byte_identical_at_one_and_three_threads() {
+    let ds = dataset("uas-seed", "ci", 1);
+    let dir = scratch("sfm-threads");
+    let settings = sfm::pipeline::Settings::preset("fast").unwrap();
+    let run_in = |threads: usize, out: std::path::PathBuf| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| sfm::pipeline::run(ds, &out, &settings))
+    };
+    let (a, b) = (dir.join("one"), dir.join("three"));
+    assert_eq!(run_in(1, a.clone()).status, "ok");
+    assert_eq!(run_in(3, b.clone()).status, "ok");
+    for f in ["cameras.txt", "images.txt", "points3D.txt"] {
+        let (x, y) = (std::fs::read(a.join(f)).unwrap(), std::fs::read(b.join(f)).unwrap());
+        assert!(x.len() > 100, "{f} is empty");
+        assert!(x == y, "{f} differs between 1 and 3 threads");
+    }
+}
