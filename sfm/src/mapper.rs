@@ -163,6 +163,26 @@ struct State<'a> {
     merged_tracks: usize,
 }
 
+/// Calls `visit(points, point, image, feature)` for each correspondence of each observation of
+/// each point, in order, following the observations the visits add: the track grows while it
+/// is walked.
+fn walk_tracks(
+    points: &mut [MapPoint],
+    g: &Graph,
+    mut visit: impl FnMut(&mut [MapPoint], usize, usize, usize),
+) {
+    for pi in 0..points.len() {
+        let mut q = 0;
+        while q < points[pi].track.len() {
+            let (i, k) = points[pi].track[q];
+            q += 1;
+            for &(j, b) in &g.corr[i][k] {
+                visit(points, pi, j as usize, b as usize);
+            }
+        }
+    }
+}
+
 impl State<'_> {
     /// Triangulates every correspondence of `image` not yet in a point, and extends the points
     /// its features see.
@@ -293,55 +313,41 @@ impl State<'_> {
                 .img_from_cam(poses[&image].transform_point(x))
                 .is_some_and(|p| (p - xy(&g.features[image], feature)).length() <= max_px)
         };
-        for pi in 0..self.points.len() {
-            // The track grows while it is walked: completed observations are followed too.
-            let mut q = 0;
-            while q < self.points[pi].track.len() {
-                let (i, k) = self.points[pi].track[q];
-                q += 1;
-                for &(j, b) in &g.corr[i][k] {
-                    let (j, b) = (j as usize, b as usize);
-                    if !poses.contains_key(&j)
-                        || self.point_of.contains_key(&(j, b))
-                        || self.points[pi].track.iter().any(|t| t.0 == j)
-                        || !reprojects(j, b, self.points[pi].xyz)
-                    {
-                        continue;
-                    }
-                    self.points[pi].track.push((j, b));
-                    self.point_of.insert((j, b), pi);
-                    self.completed_observations += 1;
-                }
+        let (point_of, completed) = (&mut self.point_of, &mut self.completed_observations);
+        walk_tracks(&mut self.points, g, |points, pi, j, b| {
+            if !poses.contains_key(&j)
+                || point_of.contains_key(&(j, b))
+                || points[pi].track.iter().any(|t| t.0 == j)
+                || !reprojects(j, b, points[pi].xyz)
+            {
+                return;
             }
-        }
-        for pi in 0..self.points.len() {
-            let mut q = 0;
-            while q < self.points[pi].track.len() {
-                let (i, k) = self.points[pi].track[q];
-                q += 1;
-                for &(j, b) in &g.corr[i][k] {
-                    let Some(&pj) = self.point_of.get(&(j as usize, b as usize)) else {
-                        continue;
-                    };
-                    let (a, c) = (&self.points[pi], &self.points[pj]);
-                    if pj == pi || a.track.iter().any(|t| c.track.iter().any(|u| u.0 == t.0)) {
-                        continue;
-                    }
-                    let (na, nc) = (a.track.len() as f64, c.track.len() as f64);
-                    let x = (a.xyz * na + c.xyz * nc) / (na + nc);
-                    if !a.track.iter().chain(&c.track).all(|&(m, f)| reprojects(m, f, x)) {
-                        continue;
-                    }
-                    let moved = std::mem::take(&mut self.points[pj].track);
-                    for t in &moved {
-                        self.point_of.insert(*t, pi);
-                    }
-                    self.points[pi].track.extend(moved);
-                    self.points[pi].xyz = x;
-                    self.merged_tracks += 1;
-                }
+            points[pi].track.push((j, b));
+            point_of.insert((j, b), pi);
+            *completed += 1;
+        });
+        let merged = &mut self.merged_tracks;
+        walk_tracks(&mut self.points, g, |points, pi, j, b| {
+            let Some(&pj) = point_of.get(&(j, b)) else {
+                return;
+            };
+            let (a, c) = (&points[pi], &points[pj]);
+            if pj == pi || a.track.iter().any(|t| c.track.iter().any(|u| u.0 == t.0)) {
+                return;
             }
-        }
+            let (na, nc) = (a.track.len() as f64, c.track.len() as f64);
+            let x = (a.xyz * na + c.xyz * nc) / (na + nc);
+            if !a.track.iter().chain(&c.track).all(|&(m, f)| reprojects(m, f, x)) {
+                return;
+            }
+            let moved = std::mem::take(&mut points[pj].track);
+            for t in &moved {
+                point_of.insert(*t, pi);
+            }
+            points[pi].track.extend(moved);
+            points[pi].xyz = x;
+            *merged += 1;
+        });
     }
 
     /// After registering `image`: a global adjustment if the model has grown by
