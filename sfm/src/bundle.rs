@@ -729,7 +729,9 @@ pub fn bundle_adjust(p: &mut Problem, o: &BundleOptions) -> BundleReport {
                 s[(k, k)] += lambda * hcc[(k, k)].max(1e-9);
             }
             for (i, (row, to_intr)) in rows.iter().enumerate() {
-                let Some(a) = lay.pose_offset[i] else { continue };
+                let Some(a) = lay.pose_offset[i] else {
+                    continue;
+                };
                 for (j, blk) in row {
                     let bj = lay.pose_offset[*j].expect("only adjusted poses have blocks");
                     let mut v = s.fixed_view_mut::<6, 6>(a, bj);
@@ -747,7 +749,9 @@ pub fn bundle_adjust(p: &mut Problem, o: &BundleOptions) -> BundleReport {
             }
             for ((c1, c2), h) in &intr_rows {
                 let (o1, o2) = (lay.camera_offset[*c1], lay.camera_offset[*c2]);
-                let (Some(o1), Some(o2)) = (o1, o2) else { continue };
+                let (Some(o1), Some(o2)) = (o1, o2) else {
+                    continue;
+                };
                 let (k1, k2) = (lay.camera_params[*c1].len(), lay.camera_params[*c2].len());
                 let mut v = s.view_mut((o1, o2), (k1, k2));
                 v -= h.view((0, 0), (k1, k2));
@@ -799,9 +803,13 @@ pub fn bundle_adjust(p: &mut Problem, o: &BundleOptions) -> BundleReport {
             let (c, _, _) = cost(&trial, o);
             if c < current {
                 let decrease = (current - c) / current.max(1e-300);
-                let step = (dc.norm_squared() + dp.iter().map(|d| d.norm_squared()).sum::<f64>())
-                    .sqrt();
-                let size = (p.poses.iter().map(|q| q.translation.length_squared()).sum::<f64>()
+                let step =
+                    (dc.norm_squared() + dp.iter().map(|d| d.norm_squared()).sum::<f64>()).sqrt();
+                let size = (p
+                    .poses
+                    .iter()
+                    .map(|q| q.translation.length_squared())
+                    .sum::<f64>()
                     + p.points.iter().map(|x| x.length_squared()).sum::<f64>()
                     + (0..p.cameras.len())
                         .flat_map(|ci| lay.camera_params[ci].iter().map(move |&k| (ci, k)))
@@ -1051,4 +1059,3 @@ pub(crate) mod tests {
         );
     }
 }
-

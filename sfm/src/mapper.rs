@@ -337,7 +337,12 @@ impl State<'_> {
             }
             let (na, nc) = (a.track.len() as f64, c.track.len() as f64);
             let x = (a.xyz * na + c.xyz * nc) / (na + nc);
-            if !a.track.iter().chain(&c.track).all(|&(m, f)| reprojects(m, f, x)) {
+            if !a
+                .track
+                .iter()
+                .chain(&c.track)
+                .all(|&(m, f)| reprojects(m, f, x))
+            {
                 return;
             }
             let moved = std::mem::take(&mut points[pj].track);

@@ -685,7 +685,13 @@ mod tests {
         assert_eq!(Settings::preset("orb").unwrap().features, FeatureKind::Orb);
         assert!(!Settings::preset("no-gcp").unwrap().use_gcps);
         assert_eq!(Settings::default().mapper.local_ba_images, 6);
-        assert_eq!(Settings::preset("global-ba").unwrap().mapper.local_ba_images, 0);
+        assert_eq!(
+            Settings::preset("global-ba")
+                .unwrap()
+                .mapper
+                .local_ba_images,
+            0
+        );
         let e = Settings::preset("nope").unwrap_err();
         assert!(e.contains("nope") && e.contains("accurate"), "{e}");
     }

@@ -153,7 +153,10 @@ fn reconstruction_is_byte_identical_at_one_and_three_threads() {
     assert_eq!(run_in(1, a.clone()).status, "ok");
     assert_eq!(run_in(3, b.clone()).status, "ok");
     for f in ["cameras.txt", "images.txt", "points3D.txt"] {
-        let (x, y) = (std::fs::read(a.join(f)).unwrap(), std::fs::read(b.join(f)).unwrap());
+        let (x, y) = (
+            std::fs::read(a.join(f)).unwrap(),
+            std::fs::read(b.join(f)).unwrap(),
+        );
         assert!(x.len() > 100, "{f} is empty");
         assert!(x == y, "{f} differs between 1 and 3 threads");
     }
