@@ -5,6 +5,19 @@ names the dataset, the work and output folders and the settings. It writes the m
 the world frame after alignment to the GNSS priors) into `out`, and `stages.json` (wall seconds per
 stage, counts) into `work`. Every failure is an exception with a message, which bench turns into a
 failure row.
+
+Runs repeat, as far as pycolmap lets them. Left to itself it does not: its extraction threads
+write the images in the order they finish (image ids, hence pair order), its RANSACs seed
+themselves from the clock (random_seed = -1 in every nested options struct), and its mappers'
+threads change the model even from the same database; repetitive-texture ci registered 4, 6, 10,
+11 or 13 of 24 images from run to run, checker-room ci failed or made a model of 2. So the images
+enter the database in name order first, every random_seed is the job's, and the mappers run on one
+thread: two fresh runs of the ci suite then registered as many images in every row. The price
+is in the leaderboard's times: on uas-seed standard the global mapper took 18.5 and 21.1 s on one
+thread against 16.1 and 17.7 s on two (runs alternated), about 8 % of the row. What still varies
+is FAISS, COLMAP 4's CPU matcher: a few matches per pair from run to run (camera-centre RMSEs
+differ in the third digit), which is why bench's regression check does not hold pycolmap rows to
+accuracy tolerances. Its exact brute-force matcher repeats, but matched 4x slower on ci.
 """
 
 import csv
@@ -17,13 +30,32 @@ import numpy as np
 import pycolmap
 
 
+IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".tif", ".tiff")
+
+
+def seed_everything(options, seed):
+    """Set `random_seed` on an options struct and every options struct nested in it."""
+    for name in dir(options):
+        if name.startswith("_"):
+            continue
+        try:
+            value = getattr(options, name)
+        except Exception:
+            continue
+        if name == "random_seed":
+            setattr(options, name, seed)
+        elif type(value).__module__.startswith("pycolmap") and hasattr(value, "summary"):
+            seed_everything(value, seed)
+
+
 def main(config_path):
     cfg = json.load(open(config_path))
     dataset, work, out = cfg["dataset"], cfg["work"], cfg["out"]
     images = os.path.join(dataset, "images")
     db_path = os.path.join(work, "database.db")
     stages = {"seconds": {}, "pycolmap_version": pycolmap.__version__}
-    pycolmap.set_random_seed(int(cfg["seed"]))
+    seed = int(cfg["seed"])
+    pycolmap.set_random_seed(seed)
 
     def timed(name, f):
         t = time.perf_counter()
@@ -39,6 +71,21 @@ def main(config_path):
     extraction.max_image_size = int(cfg["max_image_size"])
     extraction.sift.max_num_features = int(cfg["max_num_features"])
     extraction.sift.first_octave = int(cfg["first_octave"])
+    # The images enter the database in name order (image ids in name order) before the
+    # extraction threads, which would write them in the order they finish.
+    with pycolmap.Database.open(db_path):
+        pass
+    names = sorted(n for n in os.listdir(images) if n.lower().endswith(IMAGE_EXTENSIONS))
+    timed(
+        "features",
+        lambda: pycolmap.import_images(
+            db_path,
+            images,
+            camera_mode=pycolmap.CameraMode.SINGLE,
+            image_names=names,
+            options=reader,
+        ),
+    )
     timed(
         "features",
         lambda: pycolmap.extract_features(
@@ -78,11 +125,16 @@ def main(config_path):
 
     matching = pycolmap.FeatureMatchingOptions()
     matching.use_gpu = False
+    verification = pycolmap.TwoViewGeometryOptions()
+    seed_everything(verification, seed)
     if cfg["matcher"] == "exhaustive" or not gnss:
         timed(
             "matching",
             lambda: pycolmap.match_exhaustive(
-                db_path, matching_options=matching, device=pycolmap.Device.cpu
+                db_path,
+                matching_options=matching,
+                verification_options=verification,
+                device=pycolmap.Device.cpu,
             ),
         )
     else:
@@ -96,6 +148,7 @@ def main(config_path):
                 db_path,
                 matching_options=matching,
                 pairing_options=pairing,
+                verification_options=verification,
                 device=pycolmap.Device.cpu,
             ),
         )
@@ -104,13 +157,16 @@ def main(config_path):
     os.makedirs(sparse, exist_ok=True)
     if cfg["mapper"] == "global":
         options = pycolmap.GlobalPipelineOptions()
-        options.random_seed = int(cfg["seed"])
+        seed_everything(options, seed)
+        options.num_threads = 1
+        options.mapper.num_threads = 1
         models = timed(
             "mapping", lambda: pycolmap.global_mapping(db_path, images, sparse, options)
         )
     else:
         options = pycolmap.IncrementalPipelineOptions()
-        options.random_seed = int(cfg["seed"])
+        seed_everything(options, seed)
+        options.num_threads = 1
         # GNSS positions as priors in the bundle adjustments (COLMAP 4's pose-prior mapping).
         options.use_prior_position = bool(sigma) and bool(gnss)
         models = timed(

@@ -56,40 +56,49 @@ const DESCRIPTOR_CELLS: usize = 4;
 const ORIENTATION_BINS: usize = 8;
 pub const DESCRIPTOR_LEN: usize = DESCRIPTOR_CELLS * DESCRIPTOR_CELLS * ORIENTATION_BINS;
 
-/// Separable Gaussian blur out to 4 sigma, edges clamped.
+/// Separable Gaussian blur out to 4 sigma, edges clamped. Each pass adds the symmetric tap pairs
+/// over a whole row at a time (vectorised), the row padded with its edge values.
 fn blur(img: &GrayImage, sigma: f32) -> GrayImage {
     if sigma <= 0.01 {
         return img.clone();
     }
-    let r = (4.0 * sigma).ceil() as i64;
-    let mut k: Vec<f32> = (-r..=r)
-        .map(|i| (-(i * i) as f32 / (2.0 * sigma * sigma)).exp())
+    let r = (4.0 * sigma).ceil() as usize;
+    let mut k: Vec<f32> = (0..=2 * r)
+        .map(|i| {
+            let d = i as f32 - r as f32;
+            (-(d * d) / (2.0 * sigma * sigma)).exp()
+        })
         .collect();
     let s: f32 = k.iter().sum();
     k.iter_mut().for_each(|v| *v /= s);
     let (w, h) = (img.width, img.height);
-    let mut tmp = vec![0f32; w * h];
-    for y in 0..h {
-        let row = &img.data[y * w..(y + 1) * w];
-        for x in 0..w {
-            let mut acc = 0.0;
-            for (t, kv) in k.iter().enumerate() {
-                let sx = (x as i64 + t as i64 - r).clamp(0, w as i64 - 1) as usize;
-                acc += kv * row[sx];
+    // The centre tap, then taps t and 2r - t (equal weights) added together.
+    fn accumulate<'a>(k: &[f32], r: usize, dst: &mut [f32], tap: impl Fn(usize) -> &'a [f32]) {
+        for (d, c) in dst.iter_mut().zip(tap(r)) {
+            *d = k[r] * c;
+        }
+        for (t, &kv) in k.iter().enumerate().take(r) {
+            for ((d, a), b) in dst.iter_mut().zip(tap(t)).zip(tap(2 * r - t)) {
+                *d += kv * (a + b);
             }
-            tmp[y * w + x] = acc;
         }
     }
-    let mut out = vec![0f32; w * h];
+    let mut tmp = vec![0f32; w * h];
+    let mut padded = vec![0f32; w + 2 * r];
     for y in 0..h {
-        for (t, kv) in k.iter().enumerate() {
-            let sy = (y as i64 + t as i64 - r).clamp(0, h as i64 - 1) as usize;
-            let src = &tmp[sy * w..(sy + 1) * w];
-            let dst = &mut out[y * w..(y + 1) * w];
-            for x in 0..w {
-                dst[x] += kv * src[x];
-            }
-        }
+        let row = &img.data[y * w..(y + 1) * w];
+        padded[..r].fill(row[0]);
+        padded[r..r + w].copy_from_slice(row);
+        padded[r + w..].fill(row[w - 1]);
+        accumulate(&k, r, &mut tmp[y * w..(y + 1) * w], |t| &padded[t..t + w]);
+    }
+    let mut out = vec![0f32; w * h];
+    for (y, dst) in out.chunks_exact_mut(w).enumerate() {
+        let tmp = &tmp;
+        accumulate(&k, r, dst, |t| {
+            let sy = (y + t).saturating_sub(r).min(h - 1);
+            &tmp[sy * w..(sy + 1) * w]
+        });
     }
     GrayImage {
         width: w,
@@ -293,22 +302,100 @@ fn refine(
     None
 }
 
-/// Gradient magnitude and angle at (x, y) of a Gaussian level.
+/// atan2 to within 2e-5 rad (Abramowitz and Stegun 4.4.49 on [0, 1] after octant reduction), several
+/// times faster than libm's; orientations are binned in 10 and 45 degree bins.
 #[inline]
-fn gradient(g: &GrayImage, x: usize, y: usize) -> (f32, f32) {
-    let dx = 0.5 * (g.at(x + 1, y) - g.at(x - 1, y));
-    let dy = 0.5 * (g.at(x, y + 1) - g.at(x, y - 1));
-    ((dx * dx + dy * dy).sqrt(), dy.atan2(dx))
+fn fast_atan2(y: f32, x: f32) -> f32 {
+    use std::f32::consts::{FRAC_PI_2, PI};
+    let (ax, ay) = (x.abs(), y.abs());
+    let (lo, hi) = (ax.min(ay), ax.max(ay));
+    if hi == 0.0 {
+        return 0.0;
+    }
+    let a = lo / hi;
+    let s = a * a;
+    let mut r = ((((0.0208351 * s - 0.085133) * s + 0.180141) * s - 0.3302995) * s + 0.999866) * a;
+    if ay > ax {
+        r = FRAC_PI_2 - r;
+    }
+    if x < 0.0 {
+        r = PI - r;
+    }
+    if y < 0.0 { -r } else { r }
 }
 
-fn orientations(oct: &Octave, e: &Extremum, o: &SiftOptions) -> Vec<f32> {
+/// Gradient magnitude and angle (radians, (-pi, pi]) of one Gaussian level, per pixel; zero on
+/// the one-pixel border, which orientation and descriptor windows skip.
+struct Gradients {
+    width: usize,
+    height: usize,
+    magnitude: Vec<f32>,
+    angle: Vec<f32>,
+}
+
+impl Gradients {
+    fn of(g: &GrayImage) -> Self {
+        let (w, h) = (g.width, g.height);
+        let mut magnitude = vec![0f32; w * h];
+        let mut angle = vec![0f32; w * h];
+        for y in 1..h - 1 {
+            let (up, row, down) = (
+                &g.data[(y - 1) * w..y * w],
+                &g.data[y * w..(y + 1) * w],
+                &g.data[(y + 1) * w..(y + 2) * w],
+            );
+            for x in 1..w - 1 {
+                let dx = 0.5 * (row[x + 1] - row[x - 1]);
+                let dy = 0.5 * (down[x] - up[x]);
+                magnitude[y * w + x] = (dx * dx + dy * dy).sqrt();
+                angle[y * w + x] = fast_atan2(dy, dx);
+            }
+        }
+        Gradients {
+            width: w,
+            height: h,
+            magnitude,
+            angle,
+        }
+    }
+
+    #[inline]
+    fn at(&self, x: usize, y: usize) -> (f32, f32) {
+        let i = y * self.width + x;
+        (self.magnitude[i], self.angle[i])
+    }
+}
+
+/// The gradients of the Gaussian levels that keypoints use, per octave and level.
+type OctaveGradients = Vec<Vec<Option<Gradients>>>;
+
+/// The Gaussian level a keypoint's orientation and descriptor are measured on.
+fn gradient_level(e: &Extremum, levels: usize) -> usize {
+    (e.level.round() as usize).min(levels - 1)
+}
+
+/// exp(-(i - c)^2 / (2 sigma^2)) for each sample i of a window's row or column.
+fn gaussian_weights(samples: std::ops::RangeInclusive<i64>, c: f32, sigma: f32) -> Vec<f32> {
+    samples
+        .map(|i| {
+            let f = i as f32 - c;
+            (-(f * f) / (2.0 * sigma * sigma)).exp()
+        })
+        .collect()
+}
+
+fn orientations(g: &Gradients, e: &Extremum, o: &SiftOptions) -> Vec<f32> {
     let s = o.levels_per_octave as f32;
     let sigma = o.sigma0 * 2f32.powf(e.level / s);
-    let g = &oct.gauss[(e.level.round() as usize).min(oct.gauss.len() - 1)];
     let ws = 1.5 * sigma;
     let r = (3.0 * ws).ceil() as i64;
     let (cx, cy) = (e.x.round() as i64, e.y.round() as i64);
     let mut hist = [0f32; 36];
+    // The Gaussian weight is separable: one exp per row and column, not per sample.
+    let (wx, wy) = (
+        gaussian_weights(cx - r..=cx + r, e.x, ws),
+        gaussian_weights(cy - r..=cy + r, e.y, ws),
+    );
     for dy in -r..=r {
         for dx in -r..=r {
             let (x, y) = (cx + dx, cy + dy);
@@ -320,8 +407,8 @@ fn orientations(oct: &Octave, e: &Extremum, o: &SiftOptions) -> Vec<f32> {
             if r2 > (r * r) as f32 {
                 continue;
             }
-            let (m, a) = gradient(g, x as usize, y as usize);
-            let wgt = (-r2 / (2.0 * ws * ws)).exp();
+            let (m, a) = g.at(x as usize, y as usize);
+            let wgt = wx[(dx + r) as usize] * wy[(dy + r) as usize];
             let bin = ((a + std::f32::consts::PI) / std::f32::consts::TAU * 36.0).floor() as i64;
             hist[bin.rem_euclid(36) as usize] += wgt * m;
         }
@@ -351,10 +438,9 @@ fn orientations(oct: &Octave, e: &Extremum, o: &SiftOptions) -> Vec<f32> {
         .collect()
 }
 
-fn descriptor(oct: &Octave, e: &Extremum, angle: f32, o: &SiftOptions) -> [f32; DESCRIPTOR_LEN] {
+fn descriptor(g: &Gradients, e: &Extremum, angle: f32, o: &SiftOptions) -> [f32; DESCRIPTOR_LEN] {
     let s = o.levels_per_octave as f32;
     let sigma = o.sigma0 * 2f32.powf(e.level / s);
-    let g = &oct.gauss[(e.level.round() as usize).min(oct.gauss.len() - 1)];
     let cell = 3.0 * sigma;
     let n = DESCRIPTOR_CELLS as f32;
     let radius = (cell * (n + 1.0) * std::f32::consts::FRAC_1_SQRT_2).ceil() as i64;
@@ -362,6 +448,11 @@ fn descriptor(oct: &Octave, e: &Extremum, angle: f32, o: &SiftOptions) -> [f32; 
     let mut d = [0f32; DESCRIPTOR_LEN];
     let (cx, cy) = (e.x.round() as i64, e.y.round() as i64);
     let win = n / 2.0;
+    // The window's Gaussian (sigma: half the descriptor's width), separable as in orientations.
+    let (wx, wy) = (
+        gaussian_weights(cx - radius..=cx + radius, e.x, win * cell),
+        gaussian_weights(cy - radius..=cy + radius, e.y, win * cell),
+    );
     for dy in -radius..=radius {
         for dx in -radius..=radius {
             let (x, y) = (cx + dx, cy + dy);
@@ -376,11 +467,24 @@ fn descriptor(oct: &Octave, e: &Extremum, angle: f32, o: &SiftOptions) -> [f32; 
             if bu <= -1.0 || bv <= -1.0 || bu >= n || bv >= n {
                 continue;
             }
-            let (m, a) = gradient(g, x as usize, y as usize);
-            let wgt = (-(u * u + v * v) / (2.0 * win * win)).exp() * m;
-            let rel = (a - angle).rem_euclid(std::f32::consts::TAU) / std::f32::consts::TAU
-                * ORIENTATION_BINS as f32;
-            let (iu, iv, io) = (bu.floor(), bv.floor(), rel.floor());
+            let (m, a) = g.at(x as usize, y as usize);
+            let wgt = wx[(dx + radius) as usize] * wy[(dy + radius) as usize] * m;
+            // a and angle are in [-pi, pi], so one turn added or taken wraps the difference
+            // into [0, 2 pi) (cheaper than rem_euclid's fmod).
+            let mut turn = a - angle;
+            if turn < 0.0 {
+                turn += std::f32::consts::TAU;
+            }
+            if turn >= std::f32::consts::TAU {
+                turn -= std::f32::consts::TAU;
+            }
+            let rel = turn / std::f32::consts::TAU * ORIENTATION_BINS as f32;
+            // Floors by truncation: bu, bv > -1 and rel >= 0 here.
+            let (iu, iv, io) = (
+                (bu + 1.0) as i32 as f32 - 1.0,
+                (bv + 1.0) as i32 as f32 - 1.0,
+                rel as i32 as f32,
+            );
             let (tu, tv, to) = (bu - iu, bv - iv, rel - io);
             for (du, wu) in [(0, 1.0 - tu), (1, tu)] {
                 let cu = iu as i64 + du;
@@ -449,34 +553,58 @@ pub fn extract(img: &GrayImage, o: &SiftOptions) -> FeatureSet {
             .then(a.y.total_cmp(&b.y))
             .then(a.x.total_cmp(&b.x))
     });
-    let s = o.levels_per_octave as f32;
-    let mut keypoints = Vec::new();
-    let mut descriptors = Vec::new();
+    // Gradients of the levels the keypoints sit on, computed once per level (windows overlap);
+    // the scale space itself is no longer needed.
+    let mut grads: OctaveGradients = octaves
+        .iter()
+        .map(|oct| (0..oct.gauss.len()).map(|_| None).collect())
+        .collect();
     for e in &found {
         let oct = &octaves[e.octave];
-        for angle in orientations(oct, e, o) {
+        let l = gradient_level(e, oct.gauss.len());
+        grads[e.octave][l].get_or_insert_with(|| Gradients::of(&oct.gauss[l]));
+    }
+    let steps: Vec<f32> = octaves.iter().map(|oct| oct.step).collect();
+    drop(octaves);
+    let gradients_of = |e: &Extremum| {
+        let levels = &grads[e.octave];
+        levels[gradient_level(e, levels.len())]
+            .as_ref()
+            .expect("gradients computed for every extremum's level")
+    };
+    // Orientations (one keypoint each), then the grid and count cap, then descriptors of the
+    // kept keypoints only. Without a grid the cap keeps the first `max_features`, so the
+    // orientations of weaker extrema are not even needed.
+    let s = o.levels_per_octave as f32;
+    let mut keypoints = Vec::new();
+    let mut sources: Vec<(usize, f32)> = Vec::new();
+    for (i, e) in found.iter().enumerate() {
+        if o.grid <= 1 && keypoints.len() >= o.max_features {
+            break;
+        }
+        let step = steps[e.octave];
+        for angle in orientations(gradients_of(e), e, o) {
             keypoints.push(Keypoint {
-                x: e.x * oct.step + 0.5,
-                y: e.y * oct.step + 0.5,
-                scale: o.sigma0 * 2f32.powf(e.level / s) * oct.step,
+                x: e.x * step + 0.5,
+                y: e.y * step + 0.5,
+                scale: o.sigma0 * 2f32.powf(e.level / s) * step,
                 orientation: angle,
                 response: e.response.abs(),
             });
-            descriptors.extend_from_slice(&descriptor(oct, e, angle, o));
+            sources.push((i, angle));
         }
     }
     let keep = select(&keypoints, img.width, img.height, o.max_features, o.grid);
+    let mut float_descriptors = Vec::with_capacity(keep.len() * DESCRIPTOR_LEN);
+    for &k in &keep {
+        let (i, angle) = sources[k];
+        let e = &found[i];
+        float_descriptors.extend_from_slice(&descriptor(gradients_of(e), e, angle, o));
+    }
     FeatureSet {
         keypoints: keep.iter().map(|&i| keypoints[i]).collect(),
         descriptor_len: DESCRIPTOR_LEN,
-        float_descriptors: keep
-            .iter()
-            .flat_map(|&i| {
-                descriptors[i * DESCRIPTOR_LEN..(i + 1) * DESCRIPTOR_LEN]
-                    .iter()
-                    .copied()
-            })
-            .collect(),
+        float_descriptors,
         binary_descriptors: Vec::new(),
     }
 }
@@ -501,6 +629,55 @@ mod tests {
             height: h,
             data,
         }
+    }
+
+    #[test]
+    fn fast_atan2_is_within_2e5_rad_of_libm_in_every_octant() {
+        let mut worst = 0f32;
+        for i in 0..720 {
+            let t = i as f32 / 720.0 * std::f32::consts::TAU;
+            for r in [1e-3f32, 1.0, 250.0] {
+                let (y, x) = (r * t.sin(), r * t.cos());
+                let d = (fast_atan2(y, x) - y.atan2(x)).abs();
+                // pi and -pi are the same direction.
+                worst = worst.max(d.min((d - std::f32::consts::TAU).abs()));
+            }
+        }
+        assert!(worst < 2e-5, "worst error {worst} rad");
+        assert_eq!(fast_atan2(0.0, 0.0), 0.0);
+        assert_eq!(fast_atan2(0.0, 2.0), 0.0);
+        assert!((fast_atan2(3.0, 0.0) - std::f32::consts::FRAC_PI_2).abs() < 1e-6);
+        assert!((fast_atan2(-3.0, 0.0) + std::f32::consts::FRAC_PI_2).abs() < 1e-6);
+    }
+
+    #[test]
+    fn blur_keeps_a_constant_image_and_the_mass_of_an_impulse() {
+        let flat = GrayImage {
+            width: 40,
+            height: 30,
+            data: vec![0.25; 1200],
+        };
+        let b = blur(&flat, 2.3);
+        assert!(b.data.iter().all(|v| (v - 0.25).abs() < 1e-6));
+        // An impulse far from the edges spreads into a Gaussian of the same mass and sigma.
+        let mut imp = GrayImage {
+            width: 64,
+            height: 64,
+            data: vec![0.0; 64 * 64],
+        };
+        imp.data[32 * 64 + 20] = 1.0;
+        let b = blur(&imp, 2.0);
+        let mass: f32 = b.data.iter().sum();
+        assert!((mass - 1.0).abs() < 1e-5, "{mass}");
+        let var_x: f32 = b
+            .data
+            .iter()
+            .enumerate()
+            .map(|(i, v)| v * ((i % 64) as f32 - 20.0).powi(2))
+            .sum();
+        assert!((var_x - 4.0).abs() < 0.01, "{var_x}");
+        assert_eq!(b.at(20, 32 - 3), b.at(20, 32 + 3));
+        assert_eq!(b.at(20 - 5, 32), b.at(20 + 5, 32));
     }
 
     #[test]
