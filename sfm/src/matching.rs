@@ -2,7 +2,7 @@
 //!
 //! Float descriptors (unit length) are matched by brute force as one matrix product: with
 //! `S = A B^T`, the squared distance is `2 - 2 S`, so the nearest and second-nearest of every
-//! row come from one GEMM (nalgebra, which calls matrixmultiply's blocked kernels). Binary
+//! row come from one GEMM (matrixmultiply's blocked kernels), scanned block by block. Binary
 //! descriptors are matched by Hamming distance. Both apply Lowe's ratio test and, optionally, a
 //! mutual (cross) check.
 
@@ -100,19 +100,108 @@ fn nearest_matches(
     )
 }
 
-/// Matches the float descriptors of two feature sets.
+/// Rows of `A` per block of the similarity matrix: each block is scanned while it is still in
+/// cache (14 MB at 3500 features, against 49 MB for the whole matrix), and blocks stay large
+/// enough for the GEMM's packing of `B` to be paid rarely (measured on a 3404 x 3499 pair:
+/// 256-row blocks 87-97 ms, 1024-row 69-77 ms, one block 72-81 ms).
+const ROW_BLOCK: usize = 1024;
+
+/// Lanes of the best-two scan: independent running maxima the compiler keeps in vector
+/// registers.
+const LANES: usize = 16;
+
+/// The largest and second-largest value of a row (the second may equal the first when the
+/// value repeats), in one vectorised pass.
+fn top_two(row: &[f32]) -> (f32, f32) {
+    let (mut m1, mut m2) = ([f32::NEG_INFINITY; LANES], [f32::NEG_INFINITY; LANES]);
+    let chunks = row.chunks_exact(LANES);
+    let tail = chunks.remainder();
+    for c in chunks {
+        // Comparisons rather than f32::max/min, whose NaN rules keep them from being one
+        // vector max/min each (similarities are never NaN).
+        for l in 0..LANES {
+            let x = c[l];
+            let lo = if x < m1[l] { x } else { m1[l] };
+            m2[l] = if lo > m2[l] { lo } else { m2[l] };
+            m1[l] = if x > m1[l] { x } else { m1[l] };
+        }
+    }
+    let (mut s1, mut s2) = (f32::NEG_INFINITY, f32::NEG_INFINITY);
+    for x in m1.into_iter().chain(m2).chain(tail.iter().copied()) {
+        if x > s1 {
+            s2 = s1;
+            s1 = x;
+        } else if x > s2 {
+            s2 = x;
+        }
+    }
+    (s1, s2)
+}
+
+/// Matches the float descriptors of two feature sets. Similarities `S = A B^T` come block by
+/// block of rows from matrixmultiply's SGEMM (runtime-dispatched AVX2/FMA kernels); each block
+/// is scanned at once for its rows' best two and for every column's best row so far.
 pub fn match_float(a: &FeatureSet, b: &FeatureSet, o: &MatchOptions) -> Vec<Match> {
     let (na, nb, d) = (a.len(), b.len(), a.descriptor_len);
     if na == 0 || nb == 0 {
         return Vec::new();
     }
     assert_eq!(d, b.descriptor_len, "descriptor lengths differ");
-    let ma = nalgebra::DMatrix::<f32>::from_row_slice(na, d, &a.float_descriptors);
-    let mb = nalgebra::DMatrix::<f32>::from_row_slice(nb, d, &b.float_descriptors);
-    let s = &ma * mb.transpose();
-    // Squared distance of unit vectors; clamped at 0 against rounding.
-    let d2 = |i: usize, j: usize| (2.0 - 2.0 * s[(i, j)]).max(0.0);
-    nearest_matches(na, nb, d2, o)
+    // Squared distance of unit vectors from their similarity; clamped at 0 against rounding.
+    let dist2 = |s: f32| (2.0 - 2.0 * s).max(0.0);
+    let mut sim = vec![0f32; ROW_BLOCK.min(na) * nb];
+    let mut forward = Vec::with_capacity(na);
+    let (mut col_best, mut col_arg) = (vec![f32::NEG_INFINITY; nb], vec![u32::MAX; nb]);
+    for start in (0..na).step_by(ROW_BLOCK) {
+        let rows = ROW_BLOCK.min(na - start);
+        let block = &mut sim[..rows * nb];
+        let lhs = &a.float_descriptors[start * d..(start + rows) * d];
+        // SAFETY: lhs is rows x d (row stride d), b's descriptors are nb x d read as the d x nb
+        // matrix B^T (row stride 1, column stride d), block is rows x nb (row stride nb); all
+        // three slices hold exactly those elements.
+        unsafe {
+            matrixmultiply::sgemm(
+                rows,
+                d,
+                nb,
+                1.0,
+                lhs.as_ptr(),
+                d as isize,
+                1,
+                b.float_descriptors.as_ptr(),
+                1,
+                d as isize,
+                0.0,
+                block.as_mut_ptr(),
+                nb as isize,
+                1,
+            );
+        }
+        for (r, row) in block.chunks_exact(nb).enumerate() {
+            let i = (start + r) as u32;
+            let (s1, s2) = top_two(row);
+            // The first column holding the best value, as a sequential scan would pick.
+            let j1 = row
+                .iter()
+                .position(|&v| v == s1)
+                .map_or(u32::MAX, |j| j as u32);
+            forward.push((dist2(s1), dist2(s2), j1));
+            if o.cross_check {
+                // Strictly greater: the first row holding a column's best value keeps it.
+                for ((v, best), arg) in row.iter().zip(&mut col_best).zip(&mut col_arg) {
+                    let better = *v > *best;
+                    *best = if better { *v } else { *best };
+                    *arg = if better { i } else { *arg };
+                }
+            }
+        }
+    }
+    filter(
+        &forward,
+        o.cross_check.then_some(&col_arg[..]),
+        o,
+        o.max_distance * o.max_distance,
+    )
 }
 
 /// Matches binary descriptors by Hamming distance (`max_distance` in bits).
