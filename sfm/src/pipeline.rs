@@ -153,6 +153,9 @@ pub struct RunReport {
     pub pairs_dropped: usize,
     pub mapper: MapperReport,
     pub final_rms_px: Option<f64>,
+    /// The final adjustment in the world frame (iterations, costs, RMS, seconds): the first
+    /// pass, and the second after the final filter when it dropped anything.
+    pub final_adjustment: Vec<crate::bundle::BundleReport>,
     /// Peak resident memory of the process (MiB, Linux `VmHWM`), `None` where unknown.
     pub peak_memory_mib: Option<f64>,
     pub settings: Settings,
@@ -229,6 +232,7 @@ pub fn run(dataset: &Path, out: &Path, settings: &Settings) -> RunReport {
         pairs_dropped: 0,
         mapper: MapperReport::default(),
         final_rms_px: None,
+        final_adjustment: Vec::new(),
         peak_memory_mib: None,
         settings: settings.clone(),
     };
@@ -426,6 +430,7 @@ fn run_inner(
         ..s.mapper.bundle.clone()
     };
     let mut br = bundle_adjust(&mut p, &final_options);
+    report.final_adjustment.push(br.clone());
     // As COLMAP ends: drop what the refined cameras reproject badly and points whose rays
     // became too parallel (far, unstable points), then adjust once more without them.
     let mut model = model;
@@ -439,6 +444,7 @@ fn run_inner(
     );
     if dropped > 0 {
         br = bundle_adjust(&mut p, &final_options);
+        report.final_adjustment.push(br.clone());
     }
     report.final_rms_px = Some(br.final_rms_px);
     report.seconds.adjustment = t.elapsed().as_secs_f64();
