@@ -71,7 +71,11 @@ pub struct BundleOptions {
     pub loss: Loss,
     /// Observation sigma (px).
     pub observation_sigma_px: f64,
-    /// Stop when the relative cost decrease falls below this.
+    /// Stop when an accepted step decreases the cost by less than this fraction (Ceres's
+    /// `function_tolerance` and its default). 1e-10 let the final adjustment creep on for its
+    /// 50 iterations (uas-seed ci: cost 2188.14 -> 2188.09 in the second pass); 1e-6 stops it
+    /// in 5, with the same camera centres, check points and points on every ci scene and on
+    /// uas-seed standard (adjustment 1.7 -> 0.65 s on uas-seed ci).
     pub function_tolerance: f64,
     /// Stop when an accepted step is this small relative to the parameters (Ceres's
     /// `parameter_tolerance`): |dx| <= tol (|x| + tol). Near the optimum the cost is at
@@ -88,7 +92,7 @@ impl Default for BundleOptions {
             intrinsics: IntrinsicsMode::Fixed,
             loss: Loss::Cauchy { delta: 1.0 },
             observation_sigma_px: 1.0,
-            function_tolerance: 1e-10,
+            function_tolerance: 1e-6,
             parameter_tolerance: 1e-9,
             initial_lambda: 1e-4,
         }
