@@ -8,16 +8,19 @@ failure row.
 
 Runs repeat, as far as pycolmap lets them. Left to itself it does not: its extraction threads
 write the images in the order they finish (image ids, hence pair order), its RANSACs seed
-themselves from the clock (random_seed = -1 in every nested options struct), and its mappers'
-threads change the model even from the same database; repetitive-texture ci registered 4, 6, 10,
-11 or 13 of 24 images from run to run, checker-room ci failed or made a model of 2. So the images
-enter the database in name order first, every random_seed is the job's, and the mappers run on one
-thread: two fresh runs of the ci suite then registered as many images in every row. The price
-is in the leaderboard's times: on uas-seed standard the global mapper took 18.5 and 21.1 s on one
-thread against 16.1 and 17.7 s on two (runs alternated), about 8 % of the row. What still varies
-is FAISS, COLMAP 4's CPU matcher: a few matches per pair from run to run (camera-centre RMSEs
-differ in the third digit), which is why bench's regression check does not hold pycolmap rows to
-accuracy tolerances. Its exact brute-force matcher repeats, but matched 4x slower on ci.
+themselves from the clock (random_seed = -1 in every nested options struct), and its incremental
+mapper's threads change the model even from the same database: repetitive-texture ci registered
+4, 6, 10, 11 or 13 of 24 images from run to run, checker-room ci failed or made a model of 2. So
+the images enter the database in name order first, every random_seed is the job's, and the
+incremental mapper runs on one thread (no slower on uas-seed ci: mapping 1.55 and 1.43 s
+against 1.49 and 1.61 s on two threads, alternated); two fresh runs of the ci suite then
+registered as many images in every row. The global mapper keeps its threads: on one, its
+mapping of repetitive-texture standard took 97 s against 45 s on two (the previous committed
+run), and its registration had not varied. What still varies is FAISS, COLMAP 4's CPU matcher
+(a few matches per pair from run to run; its exact brute-force matcher repeats but matched 4x
+slower on ci) and the global mapper's threads: camera-centre RMSEs differ in the second or
+third digit, which is why bench's regression check does not hold pycolmap rows to accuracy
+tolerances.
 """
 
 import csv
@@ -158,8 +161,6 @@ def main(config_path):
     if cfg["mapper"] == "global":
         options = pycolmap.GlobalPipelineOptions()
         seed_everything(options, seed)
-        options.num_threads = 1
-        options.mapper.num_threads = 1
         models = timed(
             "mapping", lambda: pycolmap.global_mapping(db_path, images, sparse, options)
         )

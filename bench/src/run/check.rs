@@ -44,8 +44,9 @@ pub fn default_tolerances() -> BTreeMap<String, Tolerance> {
 /// The tolerances of methods whose results vary from run to run with the same seed. COLMAP
 /// 3.8's multi-threaded mapper gave camera-centre RMSEs of 0.21 m and 0.58 m on two runs of one
 /// uas-seed ci dataset, and 0.026 m and 0.51 m on repetitive-texture. pycolmap's adapter fixes
-/// what it can (image order, every seed, one mapper thread: see its header), but FAISS matching
-/// still varies a little (0.00956 m and 0.00969 m on corridor ci with the global mapper).
+/// what it can cheaply (image order, every seed, one incremental-mapper thread: see its
+/// header), but FAISS matching and the global mapper's threads still vary (0.0125 m and
+/// 0.0096 m on corridor ci with the global mapper).
 /// No accuracy tolerance is both safe and useful for them, so their rows are checked for
 /// status, registration (one image in five may come and go) and time only; their accuracy is
 /// what `--seeds N` and its intervals are for.
