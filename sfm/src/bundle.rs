@@ -73,9 +73,10 @@ pub struct BundleOptions {
     pub observation_sigma_px: f64,
     /// Stop when an accepted step decreases the cost by less than this fraction (Ceres's
     /// `function_tolerance` and its default). 1e-10 let the final adjustment creep on for its
-    /// 50 iterations (uas-seed ci: cost 2188.14 -> 2188.09 in the second pass); 1e-6 stops it
-    /// in 5, with the same camera centres, check points and points on every ci scene and on
-    /// uas-seed standard (adjustment 1.7 -> 0.65 s on uas-seed ci).
+    /// 50 iterations (uas-seed ci: cost 2188.14 -> 2188.09 in the second pass). The pipeline's
+    /// final adjustment stops earlier (`Settings::final_function_tolerance`); the mapper's
+    /// adjustments need this one (at 1e-4 the `low` preset on uas-seed ci with seed 0
+    /// registered 12 of 24 images instead of 24).
     pub function_tolerance: f64,
     /// Stop when an accepted step is this small relative to the parameters (Ceres's
     /// `parameter_tolerance`): |dx| <= tol (|x| + tol). Near the optimum the cost is at
@@ -848,6 +849,94 @@ pub fn bundle_adjust(p: &mut Problem, o: &BundleOptions) -> BundleReport {
     report.final_rms_px = (sq / n.max(1) as f64).sqrt();
     report.seconds = start.elapsed().as_secs_f64();
     report
+}
+
+/// Structure only: each point re-estimated with the cameras held (Gauss-Newton under the
+/// options' loss, `iterations` steps at most, a step kept only if it lowers the point's cost).
+/// Run after the observations moved (track refinement), so that the joint adjustment starts
+/// from points that fit them instead of spending its iterations on 3-parameter blocks.
+/// Returns the points whose cost dropped.
+pub fn adjust_points(p: &mut Problem, o: &BundleOptions, iterations: usize) -> usize {
+    let by_point = Groups::new(p.points.len(), p.observations.iter().map(|ob| ob.point));
+    let inv_s2 = 1.0 / (o.observation_sigma_px * o.observation_sigma_px);
+    let point_cost = |p: &Problem, pi: usize, x: DVec3| -> f64 {
+        by_point
+            .of(pi)
+            .iter()
+            .map(|&ob| {
+                let ob = &p.observations[ob];
+                let cam = &p.cameras[p.pose_camera[ob.image]];
+                match cam.img_from_cam(p.poses[ob.image].transform_point(x)) {
+                    Some(xy) => o.loss.eval((xy - ob.xy).length_squared() * inv_s2).0,
+                    None => o.loss.eval(1e6).0,
+                }
+            })
+            .sum::<f64>()
+            + p.point_priors
+                .get(&pi)
+                .map_or(0.0, |(x0, s)| ((x - *x0) / *s).length_squared())
+    };
+    let updated: Vec<Option<DVec3>> = (0..p.points.len())
+        .into_par_iter()
+        .with_min_len(256)
+        .map(|pi| {
+            let mut x = p.points[pi];
+            let mut current = point_cost(p, pi, x);
+            let mut moved = false;
+            for _ in 0..iterations {
+                let (mut h, mut g) = (Matrix3::<f64>::zeros(), Vector3::<f64>::zeros());
+                for &ob in by_point.of(pi) {
+                    let ob = &p.observations[ob];
+                    let cam = &p.cameras[p.pose_camera[ob.image]];
+                    let pose = &p.poses[ob.image];
+                    let Some(pr) = cam.project_with_jacobians(pose.transform_point(x)) else {
+                        continue;
+                    };
+                    let r = pr.xy - ob.xy;
+                    let (_, w) = o.loss.eval(r.length_squared() * inv_s2);
+                    let dp = nalgebra::Matrix2x3::new(
+                        pr.d_xy_d_point[0].x,
+                        pr.d_xy_d_point[0].y,
+                        pr.d_xy_d_point[0].z,
+                        pr.d_xy_d_point[1].x,
+                        pr.d_xy_d_point[1].y,
+                        pr.d_xy_d_point[1].z,
+                    ) * m3(pose.rotation_matrix());
+                    let wr = w * inv_s2;
+                    h += dp.transpose() * dp * wr;
+                    g += dp.transpose() * nalgebra::Vector2::new(r.x, r.y) * wr;
+                }
+                if let Some((x0, s)) = p.point_priors.get(&pi) {
+                    h += Matrix3::identity() / (s * s);
+                    g += v3((x - *x0) / (s * s));
+                }
+                let Some(step) = h.try_inverse().map(|hi| -(hi * g)) else {
+                    break;
+                };
+                let trial = x + DVec3::new(step.x, step.y, step.z);
+                let c = point_cost(p, pi, trial);
+                if c >= current {
+                    break;
+                }
+                let small = step.norm() <= 1e-9 * (x.length() + 1e-9);
+                x = trial;
+                current = c;
+                moved = true;
+                if small {
+                    break;
+                }
+            }
+            moved.then_some(x)
+        })
+        .collect();
+    let mut n = 0;
+    for (x, u) in p.points.iter_mut().zip(updated) {
+        if let Some(u) = u {
+            *x = u;
+            n += 1;
+        }
+    }
+    n
 }
 
 /// A noise-free problem for tests and benchmarks: eight nadir cameras (OPENCV, 1000 x 800)

@@ -50,4 +50,21 @@ impl GrayImage {
             data,
         }
     }
+
+    /// The image quantised to 8 bits (what the track refinement keeps in memory).
+    pub fn to_u8(&self) -> Vec<u8> {
+        self.data
+            .iter()
+            .map(|&v| (v * 255.0).round().clamp(0.0, 255.0) as u8)
+            .collect()
+    }
+
+    /// An image from 8-bit values (row-major, `width * height`).
+    pub fn from_u8(width: usize, height: usize, data: &[u8]) -> GrayImage {
+        GrayImage {
+            width,
+            height,
+            data: data.iter().map(|&v| v as f32 / 255.0).collect(),
+        }
+    }
 }

@@ -10,7 +10,8 @@
 //! 4-point H, 5-point E, P3P, LO-RANSAC), [`two_view`] (COLMAP-like choice among E, F, H)
 //! [`triangulation`] (multi-view DLT with cheirality, angle and reprojection checks) and
 //! [`bundle`] (Levenberg-Marquardt with analytic Jacobians, Schur complement, robust losses,
-//! intrinsics modes, GNSS and GCP priors).
+//! intrinsics modes, GNSS and GCP priors) and [`refine`] (least-squares matching of each
+//! track's patches to one reference before the final adjustment).
 
 pub mod bundle;
 pub mod estimators;
@@ -19,5 +20,6 @@ pub mod image;
 pub mod mapper;
 pub mod matching;
 pub mod pipeline;
+pub mod refine;
 pub mod triangulation;
 pub mod two_view;

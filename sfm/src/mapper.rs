@@ -51,6 +51,17 @@ pub struct MapperOptions {
     /// A global adjustment once the model has this many times the images it had at the last
     /// one (COLMAP's `ba_global_images_ratio`).
     pub global_ba_ratio: f64,
+    /// The camera parameters the global adjustments refine once the model has
+    /// `intrinsics_min_images` images (COLMAP's mapper refines focal length and distortion in
+    /// its global adjustments). Held by default: the final adjustment then starts from 2.96 px
+    /// RMS on uas-seed standard (fast) instead of 1.26, but reaches the same camera centres
+    /// and check points in 15 iterations, while refining them here doubled the mapping time
+    /// (5.1 -> 10.0 s).
+    pub global_intrinsics: crate::bundle::IntrinsicsMode,
+    pub intrinsics_min_images: usize,
+    /// Prior on the focal length (nominal px, sigma px), set by the pipeline from its settings.
+    #[serde(skip)]
+    pub focal_prior: Option<(f64, f64)>,
     pub seed: u64,
 }
 
@@ -72,6 +83,9 @@ impl Default for MapperOptions {
             min_model_images: 3,
             local_ba_images: 6,
             global_ba_ratio: 1.1,
+            global_intrinsics: crate::bundle::IntrinsicsMode::Fixed,
+            intrinsics_min_images: 10,
+            focal_prior: None,
             seed: 0,
         }
     }
@@ -245,7 +259,15 @@ impl State<'_> {
         self.filter(o);
         let images: Vec<usize> = self.poses.keys().copied().collect();
         let points: Vec<usize> = (0..self.points.len()).collect();
-        self.bundle(&images, &points, |_| false, gauge, &o.bundle);
+        let options = BundleOptions {
+            intrinsics: if images.len() >= o.intrinsics_min_images {
+                o.global_intrinsics
+            } else {
+                crate::bundle::IntrinsicsMode::Fixed
+            },
+            ..o.bundle.clone()
+        };
+        self.bundle(&images, &points, |_| false, gauge, &options, o.focal_prior);
         self.last_global = self.poses.len();
         self.global_adjustments += 1;
         self.filter(o);
@@ -262,6 +284,7 @@ impl State<'_> {
         held: impl Fn(usize) -> bool,
         gauge: (usize, usize, usize),
         options: &BundleOptions,
+        focal_prior: Option<(f64, f64)>,
     ) {
         let index: BTreeMap<usize, usize> =
             images.iter().enumerate().map(|(a, b)| (*b, a)).collect();
@@ -272,6 +295,11 @@ impl State<'_> {
             points: points.iter().map(|&pi| self.points[pi].xyz).collect(),
             fixed_poses: images.iter().map(|&i| held(i) || i == gauge.0).collect(),
             fixed_translation: index.get(&gauge.1).map(|&a| (a, gauge.2)),
+            focal_priors: focal_prior
+                .filter(|_| options.intrinsics != crate::bundle::IntrinsicsMode::Fixed)
+                .into_iter()
+                .map(|f| (0, f))
+                .collect(),
             ..Default::default()
         };
         for (lp, &pi) in points.iter().enumerate() {
@@ -431,6 +459,7 @@ impl State<'_> {
             |i| !variable.contains(&i),
             gauge,
             &options,
+            None,
         );
         self.local_adjustments += 1;
         self.filter(o);

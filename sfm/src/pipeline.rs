@@ -41,10 +41,18 @@ pub struct Settings {
     pub spatial_neighbors: usize,
     pub two_view: TwoViewOptions,
     pub mapper: MapperOptions,
+    /// Least-squares refinement of the mapped tracks' observations before the final adjustment.
+    pub refine: crate::refine::RefineOptions,
     /// Camera model refined in the final adjustment (the prior is PINHOLE).
     pub final_intrinsics: IntrinsicsMode,
     /// Model to refine: PINHOLE, SIMPLE_RADIAL, RADIAL or OPENCV.
     pub camera_model: String,
+    /// The final adjustment's function tolerance. The robust loss is minimised by
+    /// reweighting, which converges linearly: near the optimum each Gauss-Newton step gains
+    /// 1e-5 to 1e-4 of the cost. 1e-6 ran uas-seed ci's first final pass 44 iterations for
+    /// 0.1 % of cost, with the same camera centres, check points and reprojection errors on
+    /// every ci scene and on uas-seed standard as 1e-4.
+    pub final_function_tolerance: f64,
     pub gnss_sigma_m: f64,
     pub gcp_sigma_m: f64,
     /// Sigma of the prior on the focal length in the final adjustment, as a fraction of the
@@ -66,8 +74,10 @@ impl Default for Settings {
             spatial_neighbors: 12,
             two_view: TwoViewOptions::default(),
             mapper: MapperOptions::default(),
+            refine: Default::default(),
             final_intrinsics: IntrinsicsMode::All,
             camera_model: "OPENCV".into(),
+            final_function_tolerance: 1e-4,
             gnss_sigma_m: 0.05,
             gcp_sigma_m: 0.01,
             focal_prior_fraction: 0.05,
@@ -152,6 +162,8 @@ pub struct RunReport {
     pub pairs_verified: usize,
     pub pairs_dropped: usize,
     pub mapper: MapperReport,
+    /// The track refinement (its seconds are part of the adjustment stage's).
+    pub refinement: Option<crate::refine::RefineReport>,
     pub final_rms_px: Option<f64>,
     /// The final adjustment in the world frame (iterations, costs, RMS, seconds): the first
     /// pass, and the second after the final filter when it dropped anything.
@@ -214,6 +226,9 @@ fn read_csv(path: &Path) -> Result<Vec<Vec<String>>, String> {
         .collect())
 }
 
+/// An image kept for the track refinement: width, height, 8-bit grey.
+type KeptImage = (usize, usize, Vec<u8>);
+
 /// Runs the pipeline on `dataset`, writing the model and `run.json` into `out`.
 pub fn run(dataset: &Path, out: &Path, settings: &Settings) -> RunReport {
     let t0 = Instant::now();
@@ -231,6 +246,7 @@ pub fn run(dataset: &Path, out: &Path, settings: &Settings) -> RunReport {
         pairs_verified: 0,
         pairs_dropped: 0,
         mapper: MapperReport::default(),
+        refinement: None,
         final_rms_px: None,
         final_adjustment: Vec::new(),
         peak_memory_mib: None,
@@ -291,13 +307,29 @@ fn run_inner(
 
     // Features.
     let t = Instant::now();
-    let features: Vec<FeatureSet> = names
+    let load_gray = |p: &Path| -> Result<GrayImage, String> {
+        let img = image::open(p)
+            .map_err(|e| format!("cannot read {}: {e}", p.display()))?
+            .to_rgb8();
+        Ok(GrayImage::from_rgb8(&img))
+    };
+    // The track refinement reads the images again: from memory (8-bit grey, read while the
+    // features are extracted) when they fit in its budget, else from disk, quantised the same
+    // way, so the results do not depend on the budget.
+    let keep_images = s.refine.enabled && {
+        let mut bytes = 0u64;
+        for p in &names {
+            let (w, h) = image::image_dimensions(p)
+                .map_err(|e| format!("cannot read {}: {e}", p.display()))?;
+            bytes += w as u64 * h as u64;
+        }
+        bytes <= s.refine.keep_images_mib * 1024 * 1024
+    };
+    let (mut features, kept): (Vec<FeatureSet>, Vec<Option<KeptImage>>) = names
         .par_iter()
-        .map(|p| -> Result<FeatureSet, String> {
-            let img = image::open(p)
-                .map_err(|e| format!("cannot read {}: {e}", p.display()))?
-                .to_rgb8();
-            let mut g = GrayImage::from_rgb8(&img);
+        .map(|p| -> Result<(FeatureSet, Option<KeptImage>), String> {
+            let mut g = load_gray(p)?;
+            let kept = keep_images.then(|| (g.width, g.height, g.to_u8()));
             for _ in 0..s.downsample {
                 g = g.half();
             }
@@ -308,9 +340,11 @@ fn run_inner(
             if s.downsample > 0 {
                 f.scale_positions((1u32 << s.downsample) as f32);
             }
-            Ok(f)
+            Ok((f, kept))
         })
-        .collect::<Result<_, _>>()?;
+        .collect::<Result<Vec<_>, _>>()?
+        .into_iter()
+        .unzip();
     report.seconds.features = t.elapsed().as_secs_f64();
     report.features_mean =
         features.iter().map(|f| f.len()).sum::<usize>() as f64 / features.len() as f64;
@@ -357,19 +391,48 @@ fn run_inner(
 
     // Mapping.
     let t = Instant::now();
+    let (fx, fy) = prior.focal();
+    let f0 = 0.5 * (fx + fy);
     let mapper_options = MapperOptions {
         seed: s.mapper.seed ^ s.seed,
+        focal_prior: (s.focal_prior_fraction > 0.0).then_some((f0, s.focal_prior_fraction * f0)),
         ..s.mapper.clone()
     };
-    let (models, mreport) = reconstruct(&features, &geometries, &prior, &mapper_options);
+    // The mapper refines the settings' camera model in its global adjustments.
+    let mapper_camera = widen_camera(&prior, &s.camera_model)?;
+    let (models, mreport) = reconstruct(&features, &geometries, &mapper_camera, &mapper_options);
     report.mapper = mreport.clone();
     report.seconds.mapping = t.elapsed().as_secs_f64();
     let Some(model) = models.into_iter().next() else {
         return Err(mreport.reason.unwrap_or_else(|| "no model".into()));
     };
 
-    // Georegistration and the final adjustment.
+    // Track refinement, georegistration and the final adjustment.
     let t = Instant::now();
+    if s.refine.enabled {
+        let mut keypoints: Vec<Vec<crate::features::Keypoint>> = features
+            .iter_mut()
+            .map(|f| std::mem::take(&mut f.keypoints))
+            .collect();
+        let tracks: Vec<Vec<(usize, usize)>> =
+            model.points.iter().map(|m| m.track.clone()).collect();
+        let refined = crate::refine::refine_tracks(
+            &mut keypoints,
+            &tracks,
+            &|i| match &kept[i] {
+                Some((w, h, data)) => Ok(GrayImage::from_u8(*w, *h, data)),
+                None => {
+                    let g = load_gray(&names[i])?;
+                    Ok(GrayImage::from_u8(g.width, g.height, &g.to_u8()))
+                }
+            },
+            &s.refine,
+        );
+        for (f, k) in features.iter_mut().zip(keypoints) {
+            f.keypoints = k;
+        }
+        report.refinement = Some(refined?);
+    }
     let mut camera = model.camera.clone();
     if camera.model != CameraModel::from_name(&s.camera_model).unwrap_or(camera.model) {
         camera = widen_camera(&camera, &s.camera_model)?;
@@ -427,8 +490,13 @@ fn run_inner(
     let final_options = BundleOptions {
         intrinsics: s.final_intrinsics,
         max_iterations: 50,
+        function_tolerance: s.final_function_tolerance,
         ..s.mapper.bundle.clone()
     };
+    if s.refine.enabled {
+        // The refined observations moved: the points first, cameras held.
+        crate::bundle::adjust_points(&mut p, &final_options, 5);
+    }
     let mut br = bundle_adjust(&mut p, &final_options);
     report.final_adjustment.push(br.clone());
     // As COLMAP ends: drop what the refined cameras reproject badly and points whose rays

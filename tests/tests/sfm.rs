@@ -78,7 +78,19 @@ fn rust_pipeline_reconstructs_uas_seed_ci() {
         r.check_points,
         r.gsd_m
     );
-    assert!(r.tracks.as_ref().unwrap().reprojection_error_median_px < 1.0);
+    // The bar, met through the track refinement (0.72 px without it: the paper's image
+    // noise limits where a DoG extremum is found).
+    let tracks = r.tracks.as_ref().unwrap();
+    assert!(
+        tracks.reprojection_error_mean_px < 0.5,
+        "mean reprojection error {} px",
+        tracks.reprojection_error_mean_px
+    );
+    let refinement = run.refinement.as_ref().expect("the refinement ran");
+    assert!(
+        refinement.refined * 2 > refinement.observations,
+        "{refinement:?}"
+    );
     assert!(r.points > 1000);
 }
 

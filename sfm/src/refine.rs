@@ -1,0 +1,517 @@
+//! Least-squares track refinement: every observation of a reconstructed point is moved to where
+//! its image patch best matches the patch of one reference observation of the same point
+//! (photogrammetry's least-squares matching, Gruen 1985; here as inverse-compositional
+//! Lucas-Kanade with an affine warp and a gain and offset, Baker and Matthews 2004).
+//!
+//! Why: a difference-of-Gaussians extremum is located to a fraction of its blur scale, and
+//! independently in each image; under the noise of a real (or the paper's) camera that is
+//! 0.5-0.7 px at the median on uas-seed. Aligning the patches of a track to one reference makes
+//! its observations agree with each other to the precision of an image correlation instead,
+//! which is what the adjustment needs. The reference (the observation of finest scale) keeps
+//! its detected position; its own error moves the point along the surface, not off the rays.
+//!
+//! Positions are in input-image pixels with the centre of the top-left pixel at (0.5, 0.5), as
+//! everywhere in the workspace. Images come through a loader (the pipeline keeps them in
+//! memory as 8-bit grey within a budget): each is asked for twice, once for the templates it
+//! holds and once for the observations it refines.
+//!
+//! Measured on uas-seed ci (`bench reconstruct`, true depth maps to judge): refined
+//! observations sit 0.53 px from where the reference's surface point truly projects at the
+//! median (1.3 px as detected); mean reprojection error 0.72 -> 0.46 px, camera centres
+//! 1.9 -> 1.3 cm, check points 1.9 -> 1.2 cm. On the same scene without image noise the
+//! refined observations are within 0.04 px (0.11 as detected).
+
+use crate::features::Keypoint;
+use crate::image::GrayImage;
+use nalgebra::{Matrix6, Vector6};
+use rayon::prelude::*;
+
+/// Refinement settings.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RefineOptions {
+    /// Refine the observations of the mapped tracks before the final adjustment.
+    pub enabled: bool,
+    /// Half width of the patch (px) per unit of the reference keypoint's scale, within
+    /// `[min_radius_px, max_radius_px]`. Wide, because image noise, not texture, limits the
+    /// fit: on uas-seed ci (the paper's noise, blurred with the image) radii of 5-12 px moved
+    /// refined observations to 0.8 px of the truth at the median, 16-20 px to 0.53 px.
+    pub radius_per_scale: f64,
+    pub min_radius_px: usize,
+    pub max_radius_px: usize,
+    /// At most this many samples across the patch (wider patches are sampled every 2 or more
+    /// pixels; the blur makes neighbouring pixels' noise alike anyway).
+    pub max_samples_across: usize,
+    /// Gauss-Newton iterations per observation at most.
+    pub max_iterations: usize,
+    /// The fit has converged when an iteration moves the position less than this (px).
+    pub tolerance_px: f64,
+    /// An observation is left where it was detected when the match moves it further than this
+    /// (px; a different surface point or a diverged fit).
+    pub max_shift_px: f64,
+    /// ... or when the aligned patches' normalised cross-correlation is below this.
+    pub min_correlation: f64,
+    /// Keep the images in memory (8-bit grey) for the refinement when they take at most this
+    /// many MiB, else read them again (twice: templates, then targets).
+    pub keep_images_mib: u64,
+}
+
+impl Default for RefineOptions {
+    fn default() -> Self {
+        RefineOptions {
+            enabled: true,
+            radius_per_scale: 2.5,
+            min_radius_px: 16,
+            max_radius_px: 24,
+            max_samples_across: 17,
+            max_iterations: 30,
+            tolerance_px: 0.02,
+            max_shift_px: 4.0,
+            min_correlation: 0.4,
+            keep_images_mib: 2048,
+        }
+    }
+}
+
+/// What the refinement did.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct RefineReport {
+    /// Observations other than the references.
+    pub observations: usize,
+    /// ... moved to their match.
+    pub refined: usize,
+    /// Mean distance they moved (px).
+    pub mean_shift_px: f64,
+    pub seconds: f64,
+}
+
+/// Bilinear sample at a workspace position (pixel centres at half integers); `None` outside
+/// the image's pixel centres.
+#[inline(always)]
+fn sample(img: &GrayImage, x: f64, y: f64) -> Option<f32> {
+    let (fx, fy) = (x - 0.5, y - 0.5);
+    if fx < 0.0 || fy < 0.0 {
+        return None;
+    }
+    let (x0, y0) = (fx as usize, fy as usize);
+    if x0 + 1 >= img.width || y0 + 1 >= img.height {
+        return None;
+    }
+    let (ax, ay) = ((fx - x0 as f64) as f32, (fy - y0 as f64) as f32);
+    let row = &img.data[y0 * img.width + x0..];
+    let below = &img.data[(y0 + 1) * img.width + x0..];
+    let top = row[0] + ax * (row[1] - row[0]);
+    let bottom = below[0] + ax * (below[1] - below[0]);
+    Some(top + ay * (bottom - top))
+}
+
+/// The reference patch of one point: mean-free intensities, the steepest-descent images of
+/// the affine warp (6 per sample) and the inverse of their Gauss-Newton matrix.
+#[derive(Debug, Clone)]
+pub struct Template {
+    /// Sample offsets from the reference position (px).
+    offsets: Vec<[f32; 2]>,
+    /// Window weight per sample.
+    weights: Vec<f32>,
+    values: Vec<f32>,
+    steepest: Vec<[f32; 6]>,
+    /// Weighted standard deviation of `values`.
+    std: f64,
+    h: Matrix6<f64>,
+    h_inv: Matrix6<f64>,
+    /// The reference keypoint's scale and orientation (the warp's starting guess).
+    scale: f64,
+    orientation: f64,
+}
+
+impl Template {
+    /// The patch around `kp` in `img` (its own axes and pixels), or `None` where it leaves the
+    /// image or has too little texture to fix a position.
+    pub fn new(img: &GrayImage, kp: &Keypoint, o: &RefineOptions) -> Option<Template> {
+        let radius = ((kp.scale as f64 * o.radius_per_scale).ceil() as usize)
+            .clamp(o.min_radius_px, o.max_radius_px.max(o.min_radius_px));
+        let step = (2 * radius + 1).div_ceil(o.max_samples_across.max(1));
+        let half = (radius / step) as i64;
+        let sigma_w = 0.5 * radius as f64;
+        let (cx, cy) = (kp.x as f64, kp.y as f64);
+        let n = ((2 * half + 1) * (2 * half + 1)) as usize;
+        let (mut offsets, mut weights, mut values, mut grads) = (
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+        );
+        for j in -half..=half {
+            for i in -half..=half {
+                let (u, v) = ((i * step as i64) as f64, (j * step as i64) as f64);
+                let (x, y) = (cx + u, cy + v);
+                let c = sample(img, x, y)?;
+                let gx = 0.5 * (sample(img, x + 1.0, y)? - sample(img, x - 1.0, y)?);
+                let gy = 0.5 * (sample(img, x, y + 1.0)? - sample(img, x, y - 1.0)?);
+                offsets.push([u as f32, v as f32]);
+                weights.push((-(u * u + v * v) / (2.0 * sigma_w * sigma_w)).exp() as f32);
+                values.push(c);
+                grads.push((gx, gy));
+            }
+        }
+        let wsum: f64 = weights.iter().map(|&w| w as f64).sum();
+        let mean = weights
+            .iter()
+            .zip(&values)
+            .map(|(&w, &c)| (w * c) as f64)
+            .sum::<f64>()
+            / wsum;
+        let var = weights
+            .iter()
+            .zip(&values)
+            .map(|(&w, &c)| w as f64 * (c as f64 - mean).powi(2))
+            .sum::<f64>()
+            / wsum;
+        for c in &mut values {
+            *c -= mean as f32;
+        }
+        let mut steepest = Vec::with_capacity(n);
+        let mut h = Matrix6::<f64>::zeros();
+        for (k, &[uf, vf]) in offsets.iter().enumerate() {
+            let (gx, gy) = grads[k];
+            let sd = [gx * uf, gx * vf, gy * uf, gy * vf, gx, gy];
+            let s = Vector6::from_iterator(sd.iter().map(|&x| x as f64));
+            h += s * s.transpose() * weights[k] as f64;
+            steepest.push(sd);
+        }
+        // The translation block must fix a position: both its eigenvalues clear of zero
+        // relative to the patch's contrast (an edge or a flat patch slides).
+        let (a, b, d) = (h[(4, 4)], h[(4, 5)], h[(5, 5)]);
+        let min_eig = 0.5 * (a + d) - (0.25 * (a - d).powi(2) + b * b).sqrt();
+        if var <= 1e-8 || min_eig < 1e-3 * wsum * var {
+            return None;
+        }
+        let h_inv = h.try_inverse()?;
+        Some(Template {
+            offsets,
+            weights,
+            values,
+            steepest,
+            std: var.sqrt(),
+            h,
+            h_inv,
+            scale: kp.scale as f64,
+            orientation: kp.orientation as f64,
+        })
+    }
+
+    /// Aligns the patch to `img` starting from the keypoint `kp` (its position, and its scale
+    /// and orientation against the reference's for the warp); the refined position of the
+    /// reference's centre, or `None` when the fit fails the options' checks.
+    pub fn align(&self, img: &GrayImage, kp: &Keypoint, o: &RefineOptions) -> Option<[f64; 2]> {
+        let ratio = kp.scale as f64 / self.scale.max(1e-9);
+        let (sn, cs) = (kp.orientation as f64 - self.orientation).sin_cos();
+        // Warp: template offset (u, v) -> target position A (u, v) + b.
+        let mut a = [ratio * cs, -ratio * sn, ratio * sn, ratio * cs];
+        let start = [kp.x as f64, kp.y as f64];
+        let mut b = start;
+        let mut warped = vec![0f32; self.values.len()];
+        let wsum: f64 = self.weights.iter().map(|&w| w as f64).sum();
+        // First the translation alone under the detector's scale and rotation (a full affine
+        // step from a position off by a pixel trades shift for shear and then crawls back),
+        // then the whole warp.
+        let h_inv_t = {
+            let m = nalgebra::Matrix2::new(
+                self.h[(4, 4)],
+                self.h[(4, 5)],
+                self.h[(5, 4)],
+                self.h[(5, 5)],
+            );
+            m.try_inverse()?
+        };
+        let mut converged = false;
+        let mut affine = false;
+        for it in 0..o.max_iterations {
+            // At most a quarter of the iterations on the translation alone.
+            affine |= it >= o.max_iterations / 4;
+            for (w, &[uf, vf]) in warped.iter_mut().zip(&self.offsets) {
+                let (uf, vf) = (uf as f64, vf as f64);
+                *w = sample(
+                    img,
+                    a[0] * uf + a[1] * vf + b[0],
+                    a[2] * uf + a[3] * vf + b[1],
+                )?;
+            }
+            let (mean, std) = weighted_mean_std(&warped, &self.weights, wsum);
+            if std <= 1e-6 {
+                return None;
+            }
+            // Gain and offset: the target patch scaled to the template's contrast.
+            let gain = (self.std / std) as f32;
+            let mut g = [0f32; 6];
+            for (k, &w) in warped.iter().enumerate() {
+                let e = ((w - mean as f32) * gain - self.values[k]) * self.weights[k];
+                let sd = &self.steepest[k];
+                for j in 0..6 {
+                    g[j] += sd[j] * e;
+                }
+            }
+            let dp = if affine {
+                self.h_inv * Vector6::from_iterator(g.iter().map(|&x| x as f64))
+            } else {
+                let t = h_inv_t * nalgebra::Vector2::new(g[4] as f64, g[5] as f64);
+                Vector6::new(0.0, 0.0, 0.0, 0.0, t.x, t.y)
+            };
+            // W <- W o W(dp)^-1, with W(dp) = (I + D) x + db.
+            let (d11, d12, d21, d22) = (1.0 + dp[0], dp[1], dp[2], 1.0 + dp[3]);
+            let det = d11 * d22 - d12 * d21;
+            if det.abs() < 1e-6 {
+                return None;
+            }
+            let inv = [d22 / det, -d12 / det, -d21 / det, d11 / det];
+            let na = [
+                a[0] * inv[0] + a[1] * inv[2],
+                a[0] * inv[1] + a[1] * inv[3],
+                a[2] * inv[0] + a[3] * inv[2],
+                a[2] * inv[1] + a[3] * inv[3],
+            ];
+            b = [
+                b[0] - (na[0] * dp[4] + na[1] * dp[5]),
+                b[1] - (na[2] * dp[4] + na[3] * dp[5]),
+            ];
+            a = na;
+            if (b[0] - start[0]).hypot(b[1] - start[1]) > o.max_shift_px {
+                return None;
+            }
+            let moved = (na[0] * dp[4] + na[1] * dp[5]).hypot(na[2] * dp[4] + na[3] * dp[5]);
+            if affine && moved < o.tolerance_px {
+                converged = true;
+                break;
+            }
+            // The translation has settled to a tenth of a pixel: free the whole warp.
+            affine |= moved < 0.1;
+        }
+        if !converged {
+            return None;
+        }
+        // Correlation of the aligned patches (weighted, mean-free).
+        let (mean, std) = weighted_mean_std(&warped, &self.weights, wsum);
+        let cov = warped
+            .iter()
+            .zip(&self.values)
+            .zip(&self.weights)
+            .map(|((&t, &s), &w)| w as f64 * (t as f64 - mean) * s as f64)
+            .sum::<f64>()
+            / wsum;
+        (cov / (std * self.std) >= o.min_correlation).then_some(b)
+    }
+}
+
+fn weighted_mean_std(x: &[f32], w: &[f32], wsum: f64) -> (f64, f64) {
+    let mean = x.iter().zip(w).map(|(&x, &w)| (x * w) as f64).sum::<f64>() / wsum;
+    let var = x
+        .iter()
+        .zip(w)
+        .map(|(&x, &w)| w as f64 * (x as f64 - mean).powi(2))
+        .sum::<f64>()
+        / wsum;
+    (mean, var.sqrt())
+}
+
+/// Refines the observations of `tracks` (per point, its (image, keypoint) pairs) in place in
+/// `keypoints` (per image), reading image `i` with `load(i)`. Per track the observation of
+/// finest scale is the reference and keeps its position; each other observation moves to its
+/// aligned position when the fit passes the checks. The result does not depend on the thread
+/// count (each observation is refined on its own).
+pub fn refine_tracks(
+    keypoints: &mut [Vec<Keypoint>],
+    tracks: &[Vec<(usize, usize)>],
+    load: &(dyn Fn(usize) -> Result<GrayImage, String> + Sync),
+    o: &RefineOptions,
+) -> Result<RefineReport, String> {
+    let start = std::time::Instant::now();
+    let mut report = RefineReport::default();
+    let nimg = keypoints.len();
+    // The reference of each track: smallest scale, then lowest image index.
+    let reference: Vec<Option<(usize, usize)>> = tracks
+        .iter()
+        .map(|t| {
+            t.iter().copied().min_by(|a, b| {
+                let (sa, sb) = (keypoints[a.0][a.1].scale, keypoints[b.0][b.1].scale);
+                sa.total_cmp(&sb).then(a.0.cmp(&b.0))
+            })
+        })
+        .collect();
+    // Templates, image by image.
+    let mut by_ref: Vec<Vec<usize>> = vec![Vec::new(); nimg];
+    for (pi, r) in reference.iter().enumerate() {
+        if let Some((i, _)) = r {
+            by_ref[*i].push(pi);
+        }
+    }
+    let kps: &[Vec<Keypoint>] = keypoints;
+    let per_image: Vec<Vec<(usize, Option<Template>)>> = (0..nimg)
+        .into_par_iter()
+        .map(|i| -> Result<_, String> {
+            if by_ref[i].is_empty() {
+                return Ok(Vec::new());
+            }
+            let img = load(i)?;
+            Ok(by_ref[i]
+                .iter()
+                .map(|&pi| {
+                    let (_, k) = reference[pi].expect("grouped by reference");
+                    (pi, Template::new(&img, &kps[i][k], o))
+                })
+                .collect())
+        })
+        .collect::<Result<_, _>>()?;
+    let mut templates: Vec<Option<Template>> = vec![None; tracks.len()];
+    for list in per_image {
+        for (pi, t) in list {
+            templates[pi] = t;
+        }
+    }
+    // Targets, image by image: every observation but the reference.
+    let mut by_target: Vec<Vec<(usize, usize)>> = vec![Vec::new(); nimg];
+    for (pi, t) in tracks.iter().enumerate() {
+        for &(i, k) in t {
+            if Some((i, k)) != reference[pi] {
+                by_target[i].push((pi, k));
+            }
+        }
+    }
+    report.observations = by_target.iter().map(Vec::len).sum();
+    let moved: Vec<Vec<(usize, [f64; 2])>> = (0..nimg)
+        .into_par_iter()
+        .map(|i| -> Result<_, String> {
+            let list: Vec<&(usize, usize)> = by_target[i]
+                .iter()
+                .filter(|(pi, _)| templates[*pi].is_some())
+                .collect();
+            if list.is_empty() {
+                return Ok(Vec::new());
+            }
+            let img = load(i)?;
+            Ok(list
+                .into_iter()
+                .filter_map(|&(pi, k)| {
+                    let t = templates[pi].as_ref().expect("filtered");
+                    t.align(&img, &kps[i][k], o).map(|xy| (k, xy))
+                })
+                .collect())
+        })
+        .collect::<Result<_, _>>()?;
+    let mut shift_sum = 0.0;
+    let mut dump = String::new();
+    let pt_of: std::collections::HashMap<(usize, usize), usize> = tracks
+        .iter()
+        .enumerate()
+        .flat_map(|(pi, t)| t.iter().map(move |&o| (o, pi)))
+        .collect();
+    for (i, list) in moved.into_iter().enumerate() {
+        for (k, xy) in list {
+            let pi = pt_of[&(i, k)];
+            let (ri, rk) = reference[pi].unwrap();
+            let rkp = keypoints[ri][rk];
+            let kp = &mut keypoints[i][k];
+            dump += &format!(
+                "{i},{k},{},{},{},{},{ri},{},{}\n",
+                kp.x, kp.y, xy[0], xy[1], rkp.x, rkp.y
+            );
+            shift_sum += (xy[0] - kp.x as f64).hypot(xy[1] - kp.y as f64);
+            kp.x = xy[0] as f32;
+            kp.y = xy[1] as f32;
+            report.refined += 1;
+        }
+    }
+    if let Ok(f) = std::env::var("SFM_REFINE_DUMP") {
+        std::fs::write(f, dump).unwrap();
+    }
+    report.mean_shift_px = shift_sum / report.refined.max(1) as f64;
+    report.seconds = start.elapsed().as_secs_f64();
+    Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A smooth random texture: a sum of Gaussian blobs, evaluated at any position.
+    struct Texture(Vec<(f64, f64, f64, f64)>);
+
+    impl Texture {
+        fn new(seed: u64, n: usize, size: f64) -> Texture {
+            let mut s = seed;
+            let mut r = || {
+                s = s
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                (s >> 11) as f64 / (1u64 << 53) as f64
+            };
+            Texture(
+                (0..n)
+                    .map(|_| (r() * size, r() * size, 1.0 + 3.0 * r(), r() - 0.5))
+                    .collect(),
+            )
+        }
+        fn at(&self, x: f64, y: f64) -> f64 {
+            0.5 + self
+                .0
+                .iter()
+                .map(|&(bx, by, s, a)| {
+                    a * (-((x - bx).powi(2) + (y - by).powi(2)) / (2.0 * s * s)).exp()
+                })
+                .sum::<f64>()
+        }
+        /// The image whose pixel centre (x, y) shows the texture at `f(x, y)`.
+        fn render(&self, w: usize, h: usize, f: impl Fn(f64, f64) -> (f64, f64)) -> GrayImage {
+            let mut data = Vec::with_capacity(w * h);
+            for y in 0..h {
+                for x in 0..w {
+                    let (u, v) = f(x as f64 + 0.5, y as f64 + 0.5);
+                    data.push(self.at(u, v) as f32);
+                }
+            }
+            GrayImage {
+                width: w,
+                height: h,
+                data,
+            }
+        }
+    }
+
+    fn kp(x: f64, y: f64, scale: f64, orientation: f64) -> Keypoint {
+        Keypoint {
+            x: x as f32,
+            y: y as f32,
+            scale: scale as f32,
+            orientation: orientation as f32,
+            response: 1.0,
+        }
+    }
+
+    #[test]
+    fn alignment_recovers_a_rotated_scaled_shifted_patch() {
+        let tex = Texture::new(3, 400, 100.0);
+        let reference = tex.render(100, 100, |x, y| (x, y));
+        // The target sees texture point q at A (q - q0) + p0: rotated 30 deg, scaled 1.2.
+        let (ang, s) = (30f64.to_radians(), 1.2);
+        let (q0, p0) = ((50.0, 50.0), (60.3, 47.7));
+        let mut target = tex.render(120, 100, |x, y| {
+            let (dx, dy) = ((x - p0.0) / s, (y - p0.1) / s);
+            let (sn, cs) = ang.sin_cos();
+            (q0.0 + cs * dx + sn * dy, q0.1 - sn * dx + cs * dy)
+        });
+        // Another exposure: gain and offset.
+        for v in &mut target.data {
+            *v = 0.2 + 0.6 * *v;
+        }
+        let o = RefineOptions::default();
+        let t = Template::new(&reference, &kp(q0.0, q0.1, 2.0, 0.1), &o).expect("textured");
+        // Detected 0.8 px off, with its scale and orientation as a detector would give them.
+        let start = kp(p0.0 + 0.6, p0.1 - 0.5, 2.0 * s, 0.1 + ang);
+        let xy = t.align(&target, &start, &o).expect("converges");
+        let err = (xy[0] - p0.0).hypot(xy[1] - p0.1);
+        // Bilinear interpolation of point samples leaves a few hundredths of a pixel.
+        assert!(
+            err < 0.05,
+            "refined position {xy:?} is {err} px from the truth {p0:?}"
+        );
+    }
+}
