@@ -139,8 +139,9 @@ fn top_two(row: &[f32]) -> (f32, f32) {
 }
 
 /// Matches the float descriptors of two feature sets. Similarities `S = A B^T` come block by
-/// block of rows from matrixmultiply's SGEMM (runtime-dispatched AVX2/FMA kernels); each block
-/// is scanned at once for its rows' best two and for every column's best row so far.
+/// block of rows from matrixmultiply's SGEMM (kernels chosen at run time for the CPU: AVX-512
+/// on this VM, AVX2/FMA or SSE elsewhere); each block is scanned at once for its rows' best
+/// two and for every column's best row so far.
 pub fn match_float(a: &FeatureSet, b: &FeatureSet, o: &MatchOptions) -> Vec<Match> {
     let (na, nb, d) = (a.len(), b.len(), a.descriptor_len);
     if na == 0 || nb == 0 {
