@@ -140,6 +140,12 @@ pub struct BundleReport {
     pub final_rms_px: f64,
     pub converged: bool,
     pub seconds: f64,
+    /// Per camera, the covariance of its refined intrinsics (in `refined_params` order; in
+    /// squared units of the parameters per squared observation sigma): their block of the
+    /// inverse reduced camera system at the last accepted step. Scaled by the residuals'
+    /// variance it is the parameters' covariance; the camera-model choice tests with it.
+    #[serde(skip)]
+    pub intrinsics_covariance: Vec<Option<DMatrix<f64>>>,
 }
 
 fn skew(v: DVec3) -> Matrix3<f64> {
@@ -155,7 +161,7 @@ fn v3(v: DVec3) -> Vector3<f64> {
 }
 
 /// The refined parameter indices of a camera under a mode.
-fn refined_params(c: &Camera, mode: IntrinsicsMode) -> Vec<usize> {
+pub fn refined_params(c: &Camera, mode: IntrinsicsMode) -> Vec<usize> {
     c.model
         .param_names()
         .iter()
@@ -507,7 +513,11 @@ pub fn bundle_adjust(p: &mut Problem, o: &BundleOptions) -> BundleReport {
         final_rms_px: (sq0 / n0.max(1) as f64).sqrt(),
         converged: false,
         seconds: 0.0,
+        intrinsics_covariance: vec![None; p.cameras.len()],
     };
+    // The factor of the reduced camera system at the last accepted step (kept only when
+    // intrinsics are refined, for their covariance).
+    let mut last_factor: Option<nalgebra::Cholesky<f64, nalgebra::Dyn>> = None;
     let npts = p.points.len();
     let by_point = Groups::new(npts, p.observations.iter().map(|ob| ob.point));
     let by_image = Groups::new(p.poses.len(), p.observations.iter().map(|ob| ob.image));
@@ -822,6 +832,9 @@ pub fn bundle_adjust(p: &mut Problem, o: &BundleOptions) -> BundleReport {
                         .sum::<f64>())
                 .sqrt();
                 *p = trial;
+                if any_intr {
+                    last_factor = Some(chol.clone());
+                }
                 current = c;
                 lambda = (lambda / 3.0).max(1e-12);
                 nu = 2.0;
@@ -842,6 +855,18 @@ pub fn bundle_adjust(p: &mut Problem, o: &BundleOptions) -> BundleReport {
         if !accepted || report.converged {
             report.converged = true;
             break;
+        }
+    }
+    if let Some(chol) = last_factor {
+        for (ci, off) in lay.camera_offset.iter().enumerate() {
+            let Some(c) = *off else { continue };
+            let k = lay.camera_params[ci].len();
+            let mut e = DMatrix::<f64>::zeros(lay.size, k);
+            for j in 0..k {
+                e[(c + j, j)] = 1.0;
+            }
+            let x = chol.solve(&e);
+            report.intrinsics_covariance[ci] = Some(x.rows(c, k).into_owned());
         }
     }
     let (c, sq, n) = cost(p, o);

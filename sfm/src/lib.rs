@@ -14,6 +14,7 @@
 //! track's patches to one reference before the final adjustment).
 
 pub mod bundle;
+pub mod camera_choice;
 pub mod estimators;
 pub mod features;
 pub mod image;

@@ -47,6 +47,13 @@ pub struct Settings {
     pub final_intrinsics: IntrinsicsMode,
     /// Model to refine: PINHOLE, SIMPLE_RADIAL, RADIAL or OPENCV.
     pub camera_model: String,
+    /// After the final adjustment has fitted `camera_model`, fall back to the simplest model of
+    /// the chain OPENCV > RADIAL > SIMPLE_RADIAL > SIMPLE_PINHOLE whose constraints the data
+    /// do not reject (`camera_choice`), and adjust again with it.
+    pub choose_camera_model: bool,
+    /// ... also taking a simpler model when what it drops moves the observations by less than
+    /// this (px RMS; `camera_choice` says why).
+    pub camera_model_tolerance_px: f64,
     /// The final adjustment's function tolerance. The robust loss is minimised by
     /// reweighting, which converges linearly: near the optimum each Gauss-Newton step gains
     /// 1e-5 to 1e-4 of the cost. 1e-6 ran uas-seed ci's first final pass 44 iterations for
@@ -78,6 +85,8 @@ impl Default for Settings {
             final_intrinsics: IntrinsicsMode::All,
             camera_model: "OPENCV".into(),
             final_function_tolerance: 1e-4,
+            choose_camera_model: true,
+            camera_model_tolerance_px: 0.1,
             gnss_sigma_m: 0.05,
             gcp_sigma_m: 0.01,
             focal_prior_fraction: 0.05,
@@ -164,9 +173,12 @@ pub struct RunReport {
     pub mapper: MapperReport,
     /// The track refinement (its seconds are part of the adjustment stage's).
     pub refinement: Option<crate::refine::RefineReport>,
+    /// The camera-model choice after the final adjustment's first pass.
+    pub camera_model: Option<crate::camera_choice::CameraModelChoice>,
     pub final_rms_px: Option<f64>,
     /// The final adjustment in the world frame (iterations, costs, RMS, seconds): the first
-    /// pass, and the second after the final filter when it dropped anything.
+    /// pass, one with the chosen camera model when the choice changed it, and one after the
+    /// final filter when it dropped anything.
     pub final_adjustment: Vec<crate::bundle::BundleReport>,
     /// Peak resident memory of the process (MiB, Linux `VmHWM`), `None` where unknown.
     pub peak_memory_mib: Option<f64>,
@@ -247,6 +259,7 @@ pub fn run(dataset: &Path, out: &Path, settings: &Settings) -> RunReport {
         pairs_dropped: 0,
         mapper: MapperReport::default(),
         refinement: None,
+        camera_model: None,
         final_rms_px: None,
         final_adjustment: Vec::new(),
         peak_memory_mib: None,
@@ -499,6 +512,22 @@ fn run_inner(
     }
     let mut br = bundle_adjust(&mut p, &final_options);
     report.final_adjustment.push(br.clone());
+    if s.choose_camera_model
+        && let Some(choice) = crate::camera_choice::choose(
+            &p,
+            &br,
+            final_options.intrinsics,
+            s.camera_model_tolerance_px,
+        )
+    {
+        if choice.chosen != choice.fitted {
+            let model = CameraModel::from_name(&choice.chosen).expect("a model of the chain");
+            p.cameras[0] = crate::camera_choice::convert(&p.cameras[0], model);
+            br = bundle_adjust(&mut p, &final_options);
+            report.final_adjustment.push(br.clone());
+        }
+        report.camera_model = Some(choice);
+    }
     // As COLMAP ends: drop what the refined cameras reproject badly and points whose rays
     // became too parallel (far, unstable points), then adjust once more without them.
     let mut model = model;

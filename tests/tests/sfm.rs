@@ -92,6 +92,20 @@ fn rust_pipeline_reconstructs_uas_seed_ci() {
         "{refinement:?}"
     );
     assert!(r.points > 1000);
+    // uas-seed's lens has barrel distortion (k1 -0.04) and tangential terms too small to show
+    // at this resolution: the choice keeps a radial model, not a pinhole.
+    let choice = run
+        .camera_model
+        .as_ref()
+        .expect("the camera model was chosen");
+    assert!(
+        ["SIMPLE_RADIAL", "RADIAL", "OPENCV"].contains(&choice.chosen.as_str()),
+        "{choice:?}"
+    );
+    assert_eq!(
+        recon.model.cameras.values().next().unwrap().model.name(),
+        choice.chosen
+    );
 }
 
 /// At a quarter of the ci resolution (`low`: about 150 px across) no pair has the 100 inliers

@@ -1,0 +1,339 @@
+//! The camera model the images call for: after the final adjustment has fitted the settings'
+//! (richest) model, the simpler models it contains (SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL,
+//! RADIAL, OPENCV, simplest first) are tested by a Wald test of the constraints that make
+//! them (fx = fy, the dropped distortion terms zero) on the fitted parameters and their
+//! covariance, against a Schwarz (BIC) threshold of `ln n` per constraint, n the number of
+//! observations; the simplest model the data do not reject is chosen. A lens without
+//! distortion thus gets a pinhole camera, and a distorted one keeps the terms it shows.
+//!
+//! The covariance is the adjustment's (the intrinsics' block of the inverse reduced camera
+//! system) scaled by the residuals' variance, estimated robustly from their median.
+//!
+//! A model is also taken when what it drops moves the observations by less than
+//! `tolerance_px` (RMS over the observed positions, after the best common focal length):
+//! with refined observations at 0.03 px (noise-free ci scenes) the Wald test finds terms of a
+//! few hundredths of a pixel "significant" (statistic 553 against 29 on corridor for RADIAL),
+//! which fit the renderer's and the matcher's own systematics, not a lens; on the ci pinhole
+//! scenes a SIMPLE_PINHOLE fit had the same reprojection errors and better camera centres
+//! (corridor 1.07 against 1.24 cm, repetitive-texture 3.0 against 3.5 cm).
+
+use crate::bundle::{BundleReport, IntrinsicsMode, Problem, refined_params};
+use geometry::{Camera, CameraModel};
+use nalgebra::{DMatrix, DVector};
+
+/// One model tested.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ModelTest {
+    pub model: String,
+    /// Constraints the model puts on the fitted one.
+    pub constraints: usize,
+    /// Wald statistic (chi-square with `constraints` degrees of freedom under the model).
+    pub statistic: f64,
+    /// `constraints * ln(observations)`.
+    pub threshold: f64,
+    /// RMS over the observed positions of what the model drops (px).
+    pub effect_px: f64,
+    pub accepted: bool,
+}
+
+/// The choice, as run.json records it.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct CameraModelChoice {
+    pub fitted: String,
+    pub chosen: String,
+    /// Robust per-axis sigma of the observations the covariance was scaled by (px): the median
+    /// reprojection error, corrected for the degrees of freedom the adjustment took.
+    pub sigma_px: f64,
+    pub observations: usize,
+    pub tests: Vec<ModelTest>,
+}
+
+/// Candidates from the simplest up (SIMPLE_RADIAL after PINHOLE: both have two free terms).
+const CANDIDATES: [CameraModel; 6] = [
+    CameraModel::SimplePinhole,
+    CameraModel::Pinhole,
+    CameraModel::SimpleRadial,
+    CameraModel::Radial,
+    CameraModel::OpenCv,
+    CameraModel::FullOpenCv,
+];
+
+/// The models simpler than `m` that it contains, simplest first.
+pub fn simpler_models(m: CameraModel) -> Vec<CameraModel> {
+    let terms = |c: CameraModel| c.param_names().len();
+    let contains = |c: CameraModel| {
+        let d = distortion_terms(m);
+        distortion_terms(c).iter().all(|t| d.contains(t))
+            && (c.param_names().contains(&"f") || m.param_names().contains(&"fx"))
+    };
+    CANDIDATES
+        .iter()
+        .copied()
+        .filter(|&c| c != m && terms(c) < terms(m) && contains(c))
+        .collect()
+}
+
+/// Distortion terms a model has, by their names in OPENCV's order (SIMPLE_RADIAL's `k` is k1).
+fn distortion_terms(m: CameraModel) -> Vec<&'static str> {
+    m.param_names()
+        .iter()
+        .filter(|n| !n.starts_with('f') && !n.starts_with('c'))
+        .map(|&n| if n == "k" { "k1" } else { n })
+        .collect()
+}
+
+/// Rows of the constraints `C theta = 0` that turn `fitted` into `target`, over the refined
+/// parameters `refined` (indices into `fitted`'s parameters).
+fn constraints(fitted: CameraModel, refined: &[usize], target: CameraModel) -> Vec<Vec<f64>> {
+    let names = fitted.param_names();
+    let at = |name: &str| {
+        refined
+            .iter()
+            .position(|&k| names[k] == name || (name == "k1" && names[k] == "k"))
+    };
+    let mut rows = Vec::new();
+    let single_focal = target.param_names().contains(&"f");
+    if single_focal && let (Some(a), Some(b)) = (at("fx"), at("fy")) {
+        let mut r = vec![0.0; refined.len()];
+        r[a] = 1.0;
+        r[b] = -1.0;
+        rows.push(r);
+    }
+    let keep = distortion_terms(target);
+    for d in distortion_terms(fitted) {
+        if !keep.contains(&d)
+            && let Some(a) = at(d)
+        {
+            let mut r = vec![0.0; refined.len()];
+            r[a] = 1.0;
+            rows.push(r);
+        }
+    }
+    rows
+}
+
+/// `camera` in `target`: one focal length (the mean) where the target has one, the
+/// distortion terms the target keeps, the principal point as it was.
+pub fn convert(camera: &Camera, target: CameraModel) -> Camera {
+    let names = camera.model.param_names();
+    let get = |name: &str| {
+        names
+            .iter()
+            .position(|&n| n == name || (name == "k1" && n == "k"))
+            .map_or(0.0, |k| camera.params[k])
+    };
+    let (fx, fy) = camera.focal();
+    let pp = camera.principal_point();
+    let params: Vec<f64> = target
+        .param_names()
+        .iter()
+        .map(|&n| match n {
+            "f" => 0.5 * (fx + fy),
+            "fx" => fx,
+            "fy" => fy,
+            "cx" => pp.x,
+            "cy" => pp.y,
+            "k" => get("k1"),
+            other => get(other),
+        })
+        .collect();
+    Camera::new(camera.id, target, camera.width, camera.height, params)
+        .expect("a model's own parameter count")
+}
+
+/// RMS over `observed` (pixels of `camera`) of how far `simple` (its focal length scaled by
+/// the best common factor) puts the same rays (px).
+fn effect_px(camera: &Camera, simple: &Camera, observed: &[glam::DVec2]) -> f64 {
+    let pp = camera.principal_point();
+    let pairs: Vec<(glam::DVec2, glam::DVec2)> = observed
+        .iter()
+        .filter_map(|&x| {
+            let ray = camera.cam_from_img(x).ok()?;
+            let y = simple.img_from_cam(glam::DVec3::new(ray.x, ray.y, 1.0))?;
+            Some((x - pp, y - pp))
+        })
+        .collect();
+    if pairs.is_empty() {
+        return 0.0;
+    }
+    let (ab, bb) = pairs.iter().fold((0.0, 0.0), |(ab, bb), (a, b)| {
+        (ab + a.dot(*b), bb + b.length_squared())
+    });
+    let scale = if bb > 0.0 { ab / bb } else { 1.0 };
+    (pairs
+        .iter()
+        .map(|(a, b)| (*a - *b * scale).length_squared())
+        .sum::<f64>()
+        / pairs.len() as f64)
+        .sqrt()
+}
+
+/// Tests the simpler models for camera 0 of `p`, fitted under `mode` by the adjustment that
+/// gave `report`. `None` when nothing was refined or no covariance is known.
+pub fn choose(
+    p: &Problem,
+    report: &BundleReport,
+    mode: IntrinsicsMode,
+    tolerance_px: f64,
+) -> Option<CameraModelChoice> {
+    let camera = p.cameras.first()?;
+    let cov = report.intrinsics_covariance.first()?.as_ref()?;
+    let refined = refined_params(camera, mode);
+    if refined.len() != cov.nrows() {
+        return None;
+    }
+    // Robust per-axis sigma of the reprojection errors: the median of a 2-D Gaussian's norm is
+    // 1.1774 sigma.
+    let mut norms: Vec<f64> = p
+        .observations
+        .iter()
+        .filter_map(|ob| {
+            let cam = &p.cameras[p.pose_camera[ob.image]];
+            cam.img_from_cam(p.poses[ob.image].transform_point(p.points[ob.point]))
+                .map(|xy| (xy - ob.xy).length())
+        })
+        .collect();
+    if norms.is_empty() {
+        return None;
+    }
+    norms.sort_by(f64::total_cmp);
+    let n = norms.len();
+    // The adjusted parameters absorb part of the noise: residuals are smaller than the errors
+    // by the degrees of freedom left (2 n residuals, 3 per point, 6 per adjusted pose).
+    let unknowns = 3 * p.points.len() + 6 * p.fixed_poses.iter().filter(|f| !**f).count();
+    let dof = (2 * n).saturating_sub(unknowns + cov.nrows()).max(1);
+    let sigma = (norms[n / 2] / 1.1774 * ((2 * n) as f64 / dof as f64).sqrt()).max(1e-6);
+    let observed: Vec<glam::DVec2> = p
+        .observations
+        .iter()
+        .filter(|ob| p.pose_camera[ob.image] == 0)
+        .map(|ob| ob.xy)
+        .collect();
+    let theta = DVector::from_iterator(refined.len(), refined.iter().map(|&k| camera.params[k]));
+    let mut choice = CameraModelChoice {
+        fitted: camera.model.name().to_string(),
+        chosen: camera.model.name().to_string(),
+        sigma_px: sigma,
+        observations: n,
+        tests: Vec::new(),
+    };
+    for target in simpler_models(camera.model) {
+        let rows = constraints(camera.model, &refined, target);
+        if rows.is_empty() {
+            continue;
+        }
+        let c = DMatrix::from_fn(rows.len(), refined.len(), |i, j| rows[i][j]);
+        let ct = &c * &theta;
+        let v = &c * cov * c.transpose() * (sigma * sigma);
+        let statistic = v
+            .cholesky()
+            .map_or(f64::INFINITY, |ch| ct.dot(&ch.solve(&ct)));
+        let threshold = rows.len() as f64 * (n as f64).ln();
+        let effect = effect_px(camera, &convert(camera, target), &observed);
+        let accepted = statistic < threshold || effect < tolerance_px;
+        choice.tests.push(ModelTest {
+            model: target.name().to_string(),
+            constraints: rows.len(),
+            statistic,
+            threshold,
+            effect_px: effect,
+            accepted,
+        });
+        if accepted {
+            choice.chosen = target.name().to_string();
+            break;
+        }
+    }
+    Some(choice)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bundle::{BundleOptions, Loss, bundle_adjust, synthetic_problem};
+
+    /// The synthetic problem's observations with seeded Gaussian noise, re-rendered through
+    /// `truth_camera`; adjusted as OPENCV (all terms), then the choice made.
+    fn choose_for(truth_camera: Camera) -> CameraModelChoice {
+        let mut p = synthetic_problem();
+        let mut s = 5u64;
+        let mut gauss = || {
+            let mut u = || crate::bundle::tests::lcg(&mut s);
+            let (a, b) = (u().max(1e-12), u());
+            (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
+        };
+        for ob in p.observations.iter_mut() {
+            let x = truth_camera
+                .img_from_cam(p.poses[ob.image].transform_point(p.points[ob.point]))
+                .unwrap();
+            ob.xy = x + glam::DVec2::new(gauss(), gauss()) * 0.3;
+        }
+        p.cameras[0] = convert(&truth_camera, CameraModel::OpenCv);
+        p.fixed_poses[0] = true;
+        p.fixed_translation = Some((1, 0));
+        let o = BundleOptions {
+            intrinsics: IntrinsicsMode::All,
+            loss: Loss::Trivial,
+            ..Default::default()
+        };
+        let r = bundle_adjust(&mut p, &o);
+        choose(&p, &r, IntrinsicsMode::All, 0.0).expect("intrinsics were refined")
+    }
+
+    #[test]
+    fn a_distortion_free_lens_gets_a_pinhole_and_a_distorted_one_keeps_its_terms() {
+        // Tangential terms of 0.5 px at the corners (the synthetic problem's own, 0.07 px, are
+        // below what 0.3 px noise on 1500 observations can show: RADIAL is the right answer
+        // for them).
+        let mut distorted = synthetic_problem().cameras[0].clone();
+        distorted.params[6] = 0.003;
+        distorted.params[7] = -0.002;
+        let c = choose_for(distorted);
+        assert_eq!(c.chosen, "OPENCV", "{c:?}");
+        // Radial only: RADIAL, not SIMPLE_RADIAL (k2 is there) nor OPENCV.
+        let mut radial = convert(&synthetic_problem().cameras[0], CameraModel::Radial);
+        radial.params[3] = -0.05;
+        radial.params[4] = 0.01;
+        let c = choose_for(radial);
+        assert_eq!(c.chosen, "RADIAL", "{c:?}");
+        let pinhole = convert(&synthetic_problem().cameras[0], CameraModel::SimplePinhole);
+        let c = choose_for(pinhole);
+        assert_eq!(c.chosen, "SIMPLE_PINHOLE", "{c:?}");
+        assert!((c.sigma_px - 0.3).abs() < 0.05, "{c:?}");
+    }
+
+    #[test]
+    fn the_effect_of_dropped_terms_is_measured_at_the_observations() {
+        // A tangential term of 2e-5 moves the synthetic observations by thousandths of a pixel;
+        // k1 = -0.03 by about one pixel after the best focal length took what it could.
+        let mut cam = synthetic_problem().cameras[0].clone();
+        cam.params[4] = 0.0;
+        cam.params[5] = 0.0;
+        cam.params[6] = 2e-5;
+        cam.params[7] = 0.0;
+        let observed: Vec<glam::DVec2> = synthetic_problem()
+            .observations
+            .iter()
+            .map(|o| o.xy)
+            .collect();
+        let e = effect_px(&cam, &convert(&cam, CameraModel::SimplePinhole), &observed);
+        assert!(e > 1e-4 && e < 0.01, "{e}");
+        let mut big = cam.clone();
+        big.params[4] = -0.03;
+        let e = effect_px(&big, &convert(&big, CameraModel::SimplePinhole), &observed);
+        assert!(e > 0.5 && e < 2.0, "{e}");
+    }
+
+    #[test]
+    fn conversion_keeps_the_terms_the_target_has() {
+        let cam = synthetic_problem().cameras[0].clone();
+        let r = convert(&cam, CameraModel::SimpleRadial);
+        assert_eq!(r.params, vec![900.0, 500.0, 400.0, -0.03]);
+        assert_eq!(
+            simpler_models(CameraModel::Radial),
+            vec![CameraModel::SimplePinhole, CameraModel::SimpleRadial]
+        );
+        assert_eq!(simpler_models(CameraModel::OpenCv).len(), 4);
+        assert!(simpler_models(CameraModel::SimplePinhole).is_empty());
+    }
+}
