@@ -124,6 +124,9 @@ pub struct MapperReport {
     /// into one, before the global adjustments.
     pub completed_observations: usize,
     pub merged_tracks: usize,
+    /// Iterations and wall seconds of all those adjustments together (part of mapping).
+    pub adjustment_iterations: usize,
+    pub adjustment_seconds: f64,
     pub reason: Option<String>,
 }
 
@@ -646,6 +649,8 @@ pub fn reconstruct(
         report.local_adjustments += st.local_adjustments;
         report.completed_observations += st.completed_observations;
         report.merged_tracks += st.merged_tracks;
+        report.adjustment_iterations += st.reports.iter().map(|r| r.iterations).sum::<usize>();
+        report.adjustment_seconds += st.reports.iter().map(|r| r.seconds).sum::<f64>();
         used.extend(st.poses.keys().copied());
         if st.poses.len() >= o.min_model_images {
             report.registered.push(st.poses.len());
