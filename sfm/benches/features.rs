@@ -79,6 +79,27 @@ fn bundle(c: &mut Criterion) {
             })
         },
     );
+    // The reduced camera system dense and sparse, on a block of 20 x 20 images (2400
+    // unknowns): where `sparse_above` should sit.
+    let mut block = sfm::bundle::synthetic_block(20, 20, 12000);
+    block.fixed_poses[0] = true;
+    block.fixed_translation = Some((1, 0));
+    for x in block.points.iter_mut() {
+        x.z += 0.05;
+    }
+    for (name, sparse_above) in [("dense", usize::MAX), ("sparse", 0)] {
+        let o = sfm::bundle::BundleOptions {
+            max_iterations: 1,
+            sparse_above,
+            ..Default::default()
+        };
+        g.bench_function(format!("one_iteration_400_images_{name}"), |b| {
+            b.iter(|| {
+                let mut p = block.clone();
+                sfm::bundle::bundle_adjust(&mut p, &o)
+            })
+        });
+    }
     g.finish();
 }
 

@@ -1,6 +1,7 @@
 //! Bundle adjustment: Levenberg-Marquardt on reprojection errors with analytic Jacobians
 //! (`geometry::Camera::project_with_jacobians`), the points eliminated by the Schur complement
-//! and the reduced camera system solved by dense Cholesky (nalgebra), robust losses by
+//! and the reduced camera system solved by Cholesky, dense (nalgebra) or, above
+//! `BundleOptions::sparse_above` unknowns, sparse (faer), robust losses by
 //! iteratively reweighted least squares, intrinsics fixed or refined per camera, GNSS
 //! camera-centre priors and surveyed (GCP) point priors with their sigmas.
 //!
@@ -84,6 +85,12 @@ pub struct BundleOptions {
     pub parameter_tolerance: f64,
 
     pub initial_lambda: f64,
+    /// Reduced camera systems larger than this (unknowns) are factored sparse (faer's
+    /// Cholesky on the block pattern: images that share no point have no block), smaller ones
+    /// dense (nalgebra). About 250 images of 6 unknowns. `cargo bench -p sfm --bench features
+    /// -- bundle/`: one iteration on a 20 x 20 image block (2400 unknowns, 12000 points)
+    /// takes 1.77 s dense and 0.99 s sparse on the 2-core VM.
+    pub sparse_above: usize,
 }
 
 impl Default for BundleOptions {
@@ -96,6 +103,7 @@ impl Default for BundleOptions {
             function_tolerance: 1e-6,
             parameter_tolerance: 1e-9,
             initial_lambda: 1e-4,
+            sparse_above: 1500,
         }
     }
 }
@@ -146,6 +154,37 @@ pub struct BundleReport {
     /// variance it is the parameters' covariance; the camera-model choice tests with it.
     #[serde(skip)]
     pub intrinsics_covariance: Vec<Option<DMatrix<f64>>>,
+}
+
+/// A factored reduced camera system: dense (nalgebra) or sparse (faer).
+#[derive(Clone)]
+enum Factor {
+    Dense(nalgebra::Cholesky<f64, nalgebra::Dyn>),
+    Sparse(faer::sparse::linalg::solvers::Llt<usize, f64>),
+}
+
+impl Factor {
+    fn solve_columns(&self, b: &DMatrix<f64>) -> DMatrix<f64> {
+        match self {
+            Factor::Dense(c) => c.solve(b),
+            Factor::Sparse(l) => {
+                use faer::linalg::solvers::Solve;
+                let m = faer::Mat::<f64>::from_fn(b.nrows(), b.ncols(), |i, j| b[(i, j)]);
+                let x = l.solve(&m);
+                DMatrix::from_fn(b.nrows(), b.ncols(), |i, j| x[(i, j)])
+            }
+        }
+    }
+
+    fn solve(&self, b: &DVector<f64>) -> DVector<f64> {
+        match self {
+            Factor::Dense(c) => c.solve(b),
+            Factor::Sparse(_) => {
+                let x = self.solve_columns(&DMatrix::from_column_slice(b.len(), 1, b.as_slice()));
+                DVector::from_column_slice(x.as_slice())
+            }
+        }
+    }
 }
 
 fn skew(v: DVec3) -> Matrix3<f64> {
@@ -495,8 +534,9 @@ fn camera_side(p: &Problem, lay: &Layout, lins: &[Lin], by_image: &Groups) -> Ca
 /// Each iteration linearises every observation once (in parallel), then for each damping
 /// tried: the points' 3 x 3 blocks are inverted, the reduced camera system
 /// `S = H_cc - W V^-1 W^T` is assembled row block by row block (each image's pose rows from
-/// the points it sees, in parallel; the intrinsics rows from chunked sums) and solved by dense
-/// Cholesky, and the points are recovered by back-substitution.
+/// the points it sees, in parallel; the intrinsics rows from chunked sums) and solved by
+/// Cholesky (dense, or sparse above `sparse_above` unknowns), and the points are recovered by
+/// back-substitution.
 pub fn bundle_adjust(p: &mut Problem, o: &BundleOptions) -> BundleReport {
     let start = std::time::Instant::now();
     let lay = layout(p, o.intrinsics);
@@ -517,7 +557,7 @@ pub fn bundle_adjust(p: &mut Problem, o: &BundleOptions) -> BundleReport {
     };
     // The factor of the reduced camera system at the last accepted step (kept only when
     // intrinsics are refined, for their covariance).
-    let mut last_factor: Option<nalgebra::Cholesky<f64, nalgebra::Dyn>> = None;
+    let mut last_factor: Option<Factor> = None;
     let npts = p.points.len();
     let by_point = Groups::new(npts, p.observations.iter().map(|ob| ob.point));
     let by_image = Groups::new(p.poses.len(), p.observations.iter().map(|ob| ob.image));
@@ -553,26 +593,51 @@ pub fn bundle_adjust(p: &mut Problem, o: &BundleOptions) -> BundleReport {
             point_blocks[*i].0 += Matrix3::identity() / (s * s);
             point_blocks[*i].1 += v3((p.points[*i] - *x0) / (s * s));
         }
-        // The undamped camera Hessian, dense.
-        let mut hcc = DMatrix::<f64>::zeros(nc, nc);
+        // The undamped camera Hessian (block diagonal: poses, their coupling to their camera's
+        // intrinsics, the intrinsics), entry by entry; dense for the dense solver.
+        let sparse = nc > o.sparse_above;
+        let hcc_entries = |f: &mut dyn FnMut(usize, usize, f64)| {
+            for (i, off) in lay.pose_offset.iter().enumerate() {
+                let Some(a) = *off else { continue };
+                for r in 0..6 {
+                    for c in 0..6 {
+                        f(a + r, a + c, side.pose[i][(r, c)]);
+                    }
+                }
+                let ci = p.pose_camera[i];
+                if let Some(co) = lay.camera_offset[ci] {
+                    for r in 0..6 {
+                        for c in 0..lay.camera_params[ci].len() {
+                            let v = side.pose_intr[i][(r, c)];
+                            f(a + r, co + c, v);
+                            f(co + c, a + r, v);
+                        }
+                    }
+                }
+            }
+            for (ci, off) in lay.camera_offset.iter().enumerate() {
+                let Some(co) = *off else { continue };
+                let k = lay.camera_params[ci].len();
+                for r in 0..k {
+                    for c in 0..k {
+                        f(co + r, co + c, side.intr[ci][(r, c)]);
+                    }
+                }
+            }
+        };
+        let mut hcc =
+            DMatrix::<f64>::zeros(if sparse { 0 } else { nc }, if sparse { 0 } else { nc });
+        if !sparse {
+            hcc_entries(&mut |r, c, v| hcc[(r, c)] = v);
+        }
         let mut gc = DVector::<f64>::zeros(nc);
         for (i, off) in lay.pose_offset.iter().enumerate() {
             let Some(a) = *off else { continue };
-            hcc.fixed_view_mut::<6, 6>(a, a).copy_from(&side.pose[i]);
             gc.fixed_rows_mut::<6>(a).copy_from(&side.g_pose[i]);
-            let ci = p.pose_camera[i];
-            if let Some(c) = lay.camera_offset[ci] {
-                let k = lay.camera_params[ci].len();
-                let hk = side.pose_intr[i].columns(0, k);
-                hcc.view_mut((a, c), (6, k)).copy_from(&hk);
-                hcc.view_mut((c, a), (k, 6)).copy_from(&hk.transpose());
-            }
         }
         for (ci, off) in lay.camera_offset.iter().enumerate() {
             let Some(c) = *off else { continue };
             let k = lay.camera_params[ci].len();
-            hcc.view_mut((c, c), (k, k))
-                .copy_from(&side.intr[ci].view((0, 0), (k, k)));
             gc.rows_mut(c, k).copy_from(&side.g_intr[ci].rows(0, k));
         }
         // Damped Schur complement, retried with more damping until the cost drops.
@@ -738,40 +803,91 @@ pub fn bundle_adjust(p: &mut Problem, o: &BundleOptions) -> BundleReport {
                     }
                 }
             }
-            // The damped camera Hessian less the points' part: the reduced camera system.
-            let mut s = hcc.clone();
-            for k in 0..nc {
-                s[(k, k)] += lambda * hcc[(k, k)].max(1e-9);
-            }
-            for (i, (row, to_intr)) in rows.iter().enumerate() {
-                let Some(a) = lay.pose_offset[i] else {
-                    continue;
+            // The damped camera Hessian less the points' part: the reduced camera system,
+            // dense, or as the lower triangle's entries for the sparse factorization.
+            let factor = if sparse {
+                let mut t: Vec<faer::sparse::Triplet<usize, usize, f64>> = Vec::new();
+                let mut push = |r: usize, c: usize, v: f64| {
+                    if r >= c {
+                        t.push(faer::sparse::Triplet::new(r, c, v));
+                    }
                 };
-                for (j, blk) in row {
-                    let bj = lay.pose_offset[*j].expect("only adjusted poses have blocks");
-                    let mut v = s.fixed_view_mut::<6, 6>(a, bj);
-                    v -= blk;
+                hcc_entries(&mut |r, c, v| {
+                    push(r, c, if r == c { v + lambda * v.max(1e-9) } else { v })
+                });
+                for (i, (row, to_intr)) in rows.iter().enumerate() {
+                    let Some(a) = lay.pose_offset[i] else {
+                        continue;
+                    };
+                    for (j, blk) in row {
+                        let bj = lay.pose_offset[*j].expect("only adjusted poses have blocks");
+                        for r in 0..6 {
+                            for c in 0..6 {
+                                push(a + r, bj + c, -blk[(r, c)]);
+                            }
+                        }
+                    }
+                    for (c2, blk) in to_intr {
+                        let co = lay.camera_offset[*c2].expect("only refined cameras have blocks");
+                        for r in 0..6 {
+                            for c in 0..lay.camera_params[*c2].len() {
+                                push(a + r, co + c, -blk[(r, c)]);
+                                push(co + c, a + r, -blk[(r, c)]);
+                            }
+                        }
+                    }
                 }
-                for (c2, blk) in to_intr {
-                    let c = lay.camera_offset[*c2].expect("only refined cameras have blocks");
-                    let k = lay.camera_params[*c2].len();
-                    let blk = blk.columns(0, k);
-                    let mut v = s.view_mut((a, c), (6, k));
-                    v -= blk;
-                    let mut v = s.view_mut((c, a), (k, 6));
-                    v -= blk.transpose();
+                for ((c1, c2), h) in &intr_rows {
+                    let (Some(o1), Some(o2)) = (lay.camera_offset[*c1], lay.camera_offset[*c2])
+                    else {
+                        continue;
+                    };
+                    for r in 0..lay.camera_params[*c1].len() {
+                        for c in 0..lay.camera_params[*c2].len() {
+                            push(o1 + r, o2 + c, -h[(r, c)]);
+                        }
+                    }
                 }
-            }
-            for ((c1, c2), h) in &intr_rows {
-                let (o1, o2) = (lay.camera_offset[*c1], lay.camera_offset[*c2]);
-                let (Some(o1), Some(o2)) = (o1, o2) else {
-                    continue;
-                };
-                let (k1, k2) = (lay.camera_params[*c1].len(), lay.camera_params[*c2].len());
-                let mut v = s.view_mut((o1, o2), (k1, k2));
-                v -= h.view((0, 0), (k1, k2));
-            }
-            let Some(chol) = nalgebra::Cholesky::new(s) else {
+                faer::sparse::SparseColMat::<usize, f64>::try_new_from_triplets(nc, nc, &t)
+                    .ok()
+                    .and_then(|m| m.as_ref().sp_cholesky(faer::Side::Lower).ok())
+                    .map(Factor::Sparse)
+            } else {
+                let mut s = hcc.clone();
+                for k in 0..nc {
+                    s[(k, k)] += lambda * hcc[(k, k)].max(1e-9);
+                }
+                for (i, (row, to_intr)) in rows.iter().enumerate() {
+                    let Some(a) = lay.pose_offset[i] else {
+                        continue;
+                    };
+                    for (j, blk) in row {
+                        let bj = lay.pose_offset[*j].expect("only adjusted poses have blocks");
+                        let mut v = s.fixed_view_mut::<6, 6>(a, bj);
+                        v -= blk;
+                    }
+                    for (c2, blk) in to_intr {
+                        let c = lay.camera_offset[*c2].expect("only refined cameras have blocks");
+                        let k = lay.camera_params[*c2].len();
+                        let blk = blk.columns(0, k);
+                        let mut v = s.view_mut((a, c), (6, k));
+                        v -= blk;
+                        let mut v = s.view_mut((c, a), (k, 6));
+                        v -= blk.transpose();
+                    }
+                }
+                for ((c1, c2), h) in &intr_rows {
+                    let (o1, o2) = (lay.camera_offset[*c1], lay.camera_offset[*c2]);
+                    let (Some(o1), Some(o2)) = (o1, o2) else {
+                        continue;
+                    };
+                    let (k1, k2) = (lay.camera_params[*c1].len(), lay.camera_params[*c2].len());
+                    let mut v = s.view_mut((o1, o2), (k1, k2));
+                    v -= h.view((0, 0), (k1, k2));
+                }
+                nalgebra::Cholesky::new(s).map(Factor::Dense)
+            };
+            let Some(chol) = factor else {
                 lambda *= 10.0;
                 continue;
             };
@@ -865,7 +981,7 @@ pub fn bundle_adjust(p: &mut Problem, o: &BundleOptions) -> BundleReport {
             for j in 0..k {
                 e[(c + j, j)] = 1.0;
             }
-            let x = chol.solve(&e);
+            let x = chol.solve_columns(&e);
             report.intrinsics_covariance[ci] = Some(x.rows(c, k).into_owned());
         }
     }
@@ -1015,6 +1131,52 @@ pub fn synthetic_problem() -> Problem {
     p
 }
 
+/// A larger noise-free problem for benchmarks: `cols x rows` nadir cameras 4 m apart at 20 m
+/// (the synthetic problem's camera), over wavy ground with `points` points spread over the
+/// block, every visible point observed. Neighbouring images share points, distant ones none:
+/// the reduced camera system is banded, the case the sparse factorization is for.
+pub fn synthetic_block(cols: usize, rows: usize, points: usize) -> Problem {
+    let cam = synthetic_problem().cameras[0].clone();
+    let mut s = 3u64;
+    let mut lcg = move || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut p = Problem {
+        cameras: vec![cam.clone()],
+        ..Default::default()
+    };
+    for k in 0..cols * rows {
+        let c = DVec3::new((k % cols) as f64 * 4.0, (k / cols) as f64 * 4.0, 20.0);
+        let rot = DQuat::from_rotation_x(std::f64::consts::PI);
+        p.poses.push(Rigid3::cam_from_world_from_center(c, rot));
+        p.pose_camera.push(0);
+    }
+    let (w, h) = (cols as f64 * 4.0 + 8.0, rows as f64 * 4.0 + 8.0);
+    for _ in 0..points {
+        let (x, y) = (lcg() * w - 6.0, lcg() * h - 6.0);
+        p.points
+            .push(DVec3::new(x, y, (x * 0.3).sin() + (y * 0.2).cos()));
+    }
+    for (i, pose) in p.poses.iter().enumerate() {
+        for (j, x) in p.points.iter().enumerate() {
+            if let Some(xy) = cam.img_from_cam(pose.transform_point(*x))
+                && cam.contains(xy)
+            {
+                p.observations.push(Observation {
+                    image: i,
+                    point: j,
+                    xy,
+                });
+            }
+        }
+    }
+    p.fixed_poses = vec![false; p.poses.len()];
+    p
+}
+
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
@@ -1133,6 +1295,65 @@ pub(crate) mod tests {
             },
         );
         assert!((q.cameras[0].focal().0 - 900.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn the_sparse_factorization_takes_the_dense_ones_steps() {
+        // Poses, intrinsics (focal and radial), GNSS and point priors: every kind of block of
+        // the reduced camera system, solved once dense and once sparse.
+        let truth = synthetic_problem();
+        let mut p = truth.clone();
+        perturb(&mut p, 13);
+        p.cameras[0].params[4] = 0.0;
+        for (i, pose) in truth.poses.iter().enumerate() {
+            p.position_priors.insert(i, (pose.camera_center(), 0.05));
+        }
+        p.point_priors.insert(3, (truth.points[3], 0.01));
+        p.focal_priors.insert(0, (900.0, 45.0));
+        let o = BundleOptions {
+            intrinsics: IntrinsicsMode::FocalRadial,
+            max_iterations: 8,
+            ..Default::default()
+        };
+        let mut dense = p.clone();
+        let rd = bundle_adjust(
+            &mut dense,
+            &BundleOptions {
+                sparse_above: usize::MAX,
+                ..o.clone()
+            },
+        );
+        let mut sparse = p.clone();
+        let rs = bundle_adjust(
+            &mut sparse,
+            &BundleOptions {
+                sparse_above: 0,
+                ..o.clone()
+            },
+        );
+        assert_eq!(rd.iterations, rs.iterations);
+        assert!(rs.final_rms_px < 0.01 * rs.initial_rms_px, "{rs:?}");
+        assert!(
+            (rd.final_cost - rs.final_cost).abs() <= 1e-9 * rd.initial_cost,
+            "{rd:?} {rs:?}"
+        );
+        for (a, b) in dense.poses.iter().zip(&sparse.poses) {
+            assert!((a.camera_center() - b.camera_center()).length() < 1e-9);
+        }
+        for (a, b) in dense.cameras[0]
+            .params
+            .iter()
+            .zip(&sparse.cameras[0].params)
+        {
+            assert!((a - b).abs() < 1e-9 * a.abs().max(1.0), "{a} {b}");
+        }
+        let (cd, cs) = (
+            rd.intrinsics_covariance[0].as_ref().unwrap(),
+            rs.intrinsics_covariance[0].as_ref().unwrap(),
+        );
+        // Focal length against flying height makes this block ill-conditioned (variances of
+        // 231 px^2 against 6e-5): the two orderings of the factorization agree to 1e-6.
+        assert!((cd - cs).norm() < 1e-5 * cd.norm(), "{cd} {cs}");
     }
 
     #[test]
