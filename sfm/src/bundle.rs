@@ -195,6 +195,12 @@ fn m3(m: DMat3) -> Matrix3<f64> {
     Matrix3::from_column_slice(&m.to_cols_array())
 }
 
+/// A projection's d(pixel)/d(camera-frame point), as a 2 x 3 matrix.
+fn d_point(pr: &geometry::Projection) -> nalgebra::Matrix2x3<f64> {
+    let [a, b] = pr.d_xy_d_point;
+    nalgebra::Matrix2x3::new(a.x, a.y, a.z, b.x, b.y, b.z)
+}
+
 fn v3(v: DVec3) -> Vector3<f64> {
     Vector3::new(v.x, v.y, v.z)
 }
@@ -395,14 +401,7 @@ fn linearise(p: &Problem, lay: &Layout, o: &BundleOptions) -> Vec<Lin> {
             };
             let r = (pr.xy - ob.xy) * inv_sigma;
             let (_, wgt) = o.loss.eval(r.length_squared());
-            let dp = nalgebra::Matrix2x3::new(
-                pr.d_xy_d_point[0].x,
-                pr.d_xy_d_point[0].y,
-                pr.d_xy_d_point[0].z,
-                pr.d_xy_d_point[1].x,
-                pr.d_xy_d_point[1].y,
-                pr.d_xy_d_point[1].z,
-            ) * inv_sigma;
+            let dp = d_point(&pr) * inv_sigma;
             lin.valid = true;
             lin.r = nalgebra::Vector2::new(r.x, r.y);
             lin.wgt = wgt;
@@ -1035,14 +1034,7 @@ pub fn adjust_points(p: &mut Problem, o: &BundleOptions, iterations: usize) -> u
                     };
                     let r = pr.xy - ob.xy;
                     let (_, w) = o.loss.eval(r.length_squared() * inv_s2);
-                    let dp = nalgebra::Matrix2x3::new(
-                        pr.d_xy_d_point[0].x,
-                        pr.d_xy_d_point[0].y,
-                        pr.d_xy_d_point[0].z,
-                        pr.d_xy_d_point[1].x,
-                        pr.d_xy_d_point[1].y,
-                        pr.d_xy_d_point[1].z,
-                    ) * m3(pose.rotation_matrix());
+                    let dp = d_point(&pr) * m3(pose.rotation_matrix());
                     let wr = w * inv_s2;
                     h += dp.transpose() * dp * wr;
                     g += dp.transpose() * nalgebra::Vector2::new(r.x, r.y) * wr;
@@ -1080,6 +1072,34 @@ pub fn adjust_points(p: &mut Problem, o: &BundleOptions, iterations: usize) -> u
     n
 }
 
+/// The seeded generator of the synthetic problems (a 64-bit LCG, uniform in [0, 1)).
+pub fn lcg(s: &mut u64) -> f64 {
+    *s = s
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
+    (*s >> 11) as f64 / (1u64 << 53) as f64
+}
+
+/// Every point of `p` observed, exactly, in every image (of camera 0) it projects into; every
+/// pose free.
+fn observe_all(p: &mut Problem) {
+    let cam = p.cameras[0].clone();
+    for (i, pose) in p.poses.iter().enumerate() {
+        for (j, x) in p.points.iter().enumerate() {
+            if let Some(xy) = cam.img_from_cam(pose.transform_point(*x))
+                && cam.contains(xy)
+            {
+                p.observations.push(Observation {
+                    image: i,
+                    point: j,
+                    xy,
+                });
+            }
+        }
+    }
+    p.fixed_poses = vec![false; p.poses.len()];
+}
+
 /// A noise-free problem for tests and benchmarks: eight nadir cameras (OPENCV, 1000 x 800)
 /// over 300 points on wavy ground, every visible point observed.
 pub fn synthetic_problem() -> Problem {
@@ -1092,12 +1112,6 @@ pub fn synthetic_problem() -> Problem {
     )
     .unwrap();
     let mut s = 1u64;
-    let lcg = |s: &mut u64| {
-        *s = s
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (*s >> 11) as f64 / (1u64 << 53) as f64
-    };
     let mut p = Problem {
         cameras: vec![cam.clone()],
         ..Default::default()
@@ -1114,20 +1128,7 @@ pub fn synthetic_problem() -> Problem {
         let x = DVec3::new(x.x, x.y, (x.x * 0.3).sin() + (x.y * 0.2).cos());
         p.points.push(x);
     }
-    for (i, pose) in p.poses.iter().enumerate() {
-        for (j, x) in p.points.iter().enumerate() {
-            if let Some(xy) = cam.img_from_cam(pose.transform_point(*x))
-                && cam.contains(xy)
-            {
-                p.observations.push(Observation {
-                    image: i,
-                    point: j,
-                    xy,
-                });
-            }
-        }
-    }
-    p.fixed_poses = vec![false; p.poses.len()];
+    observe_all(&mut p);
     p
 }
 
@@ -1138,12 +1139,6 @@ pub fn synthetic_problem() -> Problem {
 pub fn synthetic_block(cols: usize, rows: usize, points: usize) -> Problem {
     let cam = synthetic_problem().cameras[0].clone();
     let mut s = 3u64;
-    let mut lcg = move || {
-        s = s
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (s >> 11) as f64 / (1u64 << 53) as f64
-    };
     let mut p = Problem {
         cameras: vec![cam.clone()],
         ..Default::default()
@@ -1156,37 +1151,17 @@ pub fn synthetic_block(cols: usize, rows: usize, points: usize) -> Problem {
     }
     let (w, h) = (cols as f64 * 4.0 + 8.0, rows as f64 * 4.0 + 8.0);
     for _ in 0..points {
-        let (x, y) = (lcg() * w - 6.0, lcg() * h - 6.0);
+        let (x, y) = (lcg(&mut s) * w - 6.0, lcg(&mut s) * h - 6.0);
         p.points
             .push(DVec3::new(x, y, (x * 0.3).sin() + (y * 0.2).cos()));
     }
-    for (i, pose) in p.poses.iter().enumerate() {
-        for (j, x) in p.points.iter().enumerate() {
-            if let Some(xy) = cam.img_from_cam(pose.transform_point(*x))
-                && cam.contains(xy)
-            {
-                p.observations.push(Observation {
-                    image: i,
-                    point: j,
-                    xy,
-                });
-            }
-        }
-    }
-    p.fixed_poses = vec![false; p.poses.len()];
+    observe_all(&mut p);
     p
 }
 
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-
-    pub fn lcg(s: &mut u64) -> f64 {
-        *s = s
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (*s >> 11) as f64 / (1u64 << 53) as f64
-    }
 
     fn perturb(p: &mut Problem, seed: u64) {
         let mut s = seed;

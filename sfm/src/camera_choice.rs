@@ -48,16 +48,6 @@ pub struct CameraModelChoice {
     pub tests: Vec<ModelTest>,
 }
 
-/// Candidates from the simplest up (SIMPLE_RADIAL after PINHOLE: both have two free terms).
-const CANDIDATES: [CameraModel; 6] = [
-    CameraModel::SimplePinhole,
-    CameraModel::Pinhole,
-    CameraModel::SimpleRadial,
-    CameraModel::Radial,
-    CameraModel::OpenCv,
-    CameraModel::FullOpenCv,
-];
-
 /// The models simpler than `m` that it contains, simplest first.
 pub fn simpler_models(m: CameraModel) -> Vec<CameraModel> {
     let terms = |c: CameraModel| c.param_names().len();
@@ -66,7 +56,9 @@ pub fn simpler_models(m: CameraModel) -> Vec<CameraModel> {
         distortion_terms(c).iter().all(|t| d.contains(t))
             && (c.param_names().contains(&"f") || m.param_names().contains(&"fx"))
     };
-    CANDIDATES
+    // `CameraModel::ALL` runs from the simplest up (SIMPLE_RADIAL after PINHOLE: both have two
+    // free terms).
+    CameraModel::ALL
         .iter()
         .copied()
         .filter(|&c| c != m && terms(c) < terms(m) && contains(c))
@@ -258,7 +250,7 @@ mod tests {
         let mut p = synthetic_problem();
         let mut s = 5u64;
         let mut gauss = || {
-            let mut u = || crate::bundle::tests::lcg(&mut s);
+            let mut u = || crate::bundle::lcg(&mut s);
             let (a, b) = (u().max(1e-12), u());
             (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
         };

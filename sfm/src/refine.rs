@@ -438,12 +438,7 @@ mod tests {
     impl Texture {
         fn new(seed: u64, n: usize, size: f64) -> Texture {
             let mut s = seed;
-            let mut r = || {
-                s = s
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                (s >> 11) as f64 / (1u64 << 53) as f64
-            };
+            let mut r = || crate::bundle::lcg(&mut s);
             Texture(
                 (0..n)
                     .map(|_| (r() * size, r() * size, 1.0 + 3.0 * r(), r() - 0.5))
