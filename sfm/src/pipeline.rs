@@ -6,9 +6,10 @@
 //!
 //! Stages (timed in `run.json`): features (SIFT per image, parallel), matching (pairs by GNSS
 //! proximity when priors exist, else all pairs), verification (two-view geometry per pair),
-//! mapping (incremental), adjustment (georegistration: a Sim3 from the GNSS priors, then bundle
-//! adjustment with GNSS and control-point priors). The output is a COLMAP model in the world
-//! frame when georegistered.
+//! mapping (incremental), adjustment (the track refinement; georegistration: a Sim3 from the
+//! GNSS priors, or without them from the control GCPs, Umeyama inside RANSAC; then bundle
+//! adjustment with GNSS and control-point priors, the camera-model choice, the final filter).
+//! The output is a COLMAP model in the world frame when georegistered.
 
 use crate::bundle::{BundleOptions, IntrinsicsMode, Observation, Problem, bundle_adjust};
 use crate::features::FeatureSet;
@@ -61,6 +62,10 @@ pub struct Settings {
     /// every ci scene and on uas-seed standard as 1e-4.
     pub final_function_tolerance: f64,
     pub gnss_sigma_m: f64,
+    /// A GNSS prior (or a control GCP, without GNSS) farther than this from the model's point
+    /// under the georegistration's Sim3 is an outlier (m): it sets no prior. Generous, because
+    /// the model is not yet adjusted to the priors and may bend by a metre over a long strip.
+    pub georegistration_max_error_m: f64,
     pub gcp_sigma_m: f64,
     /// Sigma of the prior on the focal length in the final adjustment, as a fraction of the
     /// nominal focal length (a lens is within a few percent of its label); 0 = no prior.
@@ -88,6 +93,7 @@ impl Default for Settings {
             choose_camera_model: true,
             camera_model_tolerance_px: 0.1,
             gnss_sigma_m: 0.05,
+            georegistration_max_error_m: 3.0,
             gcp_sigma_m: 0.01,
             focal_prior_fraction: 0.05,
             use_gcps: true,
@@ -173,6 +179,8 @@ pub struct RunReport {
     pub mapper: MapperReport,
     /// The track refinement (its seconds are part of the adjustment stage's).
     pub refinement: Option<crate::refine::RefineReport>,
+    /// How the model reached the world frame.
+    pub georegistration: Option<Georegistration>,
     /// The camera-model choice after the final adjustment's first pass.
     pub camera_model: Option<crate::camera_choice::CameraModelChoice>,
     pub final_rms_px: Option<f64>,
@@ -183,6 +191,15 @@ pub struct RunReport {
     /// Peak resident memory of the process (MiB, Linux `VmHWM`), `None` where unknown.
     pub peak_memory_mib: Option<f64>,
     pub settings: Settings,
+}
+
+/// The georegistration in run.json: `gnss` (camera centres to the GNSS priors) or `gcp` (the
+/// control GCPs, triangulated, to their surveyed coordinates), and how many pairs agreed.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Georegistration {
+    pub source: String,
+    pub pairs: usize,
+    pub inliers: usize,
 }
 
 /// The process's peak resident set (Linux: `VmHWM` in /proc/self/status).
@@ -259,6 +276,7 @@ pub fn run(dataset: &Path, out: &Path, settings: &Settings) -> RunReport {
         pairs_dropped: 0,
         mapper: MapperReport::default(),
         refinement: None,
+        georegistration: None,
         camera_model: None,
         final_rms_px: None,
         final_adjustment: Vec::new(),
@@ -474,22 +492,80 @@ fn run_inner(
         .iter()
         .filter_map(|i| gnss.get(&image_names[*i]).map(|c| (index[i], *c)))
         .collect();
-    let georegistered = with_priors.len() >= 3;
-    if georegistered {
-        let src: Vec<DVec3> = with_priors
+    // The world frame: a Sim3 from the model's camera centres to the GNSS priors, else from
+    // the control GCPs triangulated in the model to their surveyed coordinates; Umeyama inside
+    // RANSAC either way (a GNSS fix gone wrong gets no prior).
+    let control = if s.use_gcps {
+        control_gcps(dataset, &image_names, &index)?
+    } else {
+        Vec::new()
+    };
+    let ransac = |pairs: &[(DVec3, DVec3)]| {
+        crate::estimators::ransac::lo_ransac::<crate::estimators::sim3::Sim3Estimator>(
+            pairs,
+            &crate::estimators::ransac::RansacOptions {
+                max_error_px: s.georegistration_max_error_m,
+                seed: s.seed ^ 0x5133,
+                ..Default::default()
+            },
+        )
+    };
+    let mut georegistered = false;
+    if with_priors.len() >= 3 {
+        let pairs: Vec<(DVec3, DVec3)> = with_priors
             .iter()
-            .map(|(a, _)| p.poses[*a].camera_center())
+            .map(|(a, c)| (p.poses[*a].camera_center(), *c))
             .collect();
-        let dst: Vec<DVec3> = with_priors.iter().map(|(_, c)| *c).collect();
-        let sim = Sim3::umeyama(&src, &dst)
-            .ok_or("GNSS priors are degenerate (collinear or coincident)")?;
+        let rep = ransac(&pairs);
+        let sim = rep.model.filter(|_| rep.num_inliers >= 3).ok_or_else(|| {
+            format!(
+                "the GNSS priors are degenerate (collinear or coincident) or fewer than 3 agree \
+                 with the model within georegistration_max_error_m = {} m",
+                s.georegistration_max_error_m
+            )
+        })?;
         apply_sim3(&mut p, &sim);
-        for (a, c) in &with_priors {
-            p.position_priors.insert(*a, (*c, s.gnss_sigma_m));
+        for ((a, c), inlier) in with_priors.iter().zip(&rep.inliers) {
+            if *inlier {
+                p.position_priors.insert(*a, (*c, s.gnss_sigma_m));
+            }
         }
-        if s.use_gcps {
-            add_control_points(dataset, &image_names, &index, &mut p, s.gcp_sigma_m)?;
+        report.georegistration = Some(Georegistration {
+            source: "gnss".into(),
+            pairs: pairs.len(),
+            inliers: rep.num_inliers,
+        });
+        georegistered = true;
+    } else {
+        let pairs: Vec<(DVec3, DVec3)> = control
+            .iter()
+            .filter_map(|(surveyed, mine)| {
+                let views: Vec<crate::triangulation::View> = mine
+                    .iter()
+                    .map(|&(a, xy)| crate::triangulation::View {
+                        camera: &p.cameras[0],
+                        cam_from_world: &p.poses[a],
+                        xy,
+                    })
+                    .collect();
+                crate::triangulation::triangulate_dlt(&views).map(|x| (x, *surveyed))
+            })
+            .collect();
+        if pairs.len() >= 3 {
+            let rep = ransac(&pairs);
+            if let Some(sim) = rep.model.filter(|_| rep.num_inliers >= 3) {
+                apply_sim3(&mut p, &sim);
+                report.georegistration = Some(Georegistration {
+                    source: "gcp".into(),
+                    pairs: pairs.len(),
+                    inliers: rep.num_inliers,
+                });
+                georegistered = true;
+            }
         }
+    }
+    if georegistered {
+        add_control_points(&mut p, &control, s.gcp_sigma_m);
     } else {
         // No world frame: hold the first pose and the scale.
         p.fixed_poses[0] = true;
@@ -708,18 +784,19 @@ fn apply_sim3(p: &mut Problem, s: &Sim3) {
     }
 }
 
-/// Control GCPs (surveyed coordinates only) as points with priors, observed where the dataset
-/// says they were clicked; triangulated from the current cameras to start.
-fn add_control_points(
+/// A control GCP: surveyed coordinates and (problem image, clicked pixel) observations.
+type ControlGcp = (DVec3, Vec<(usize, DVec2)>);
+
+/// The control GCPs (surveyed coordinates only, never the true columns) with their image
+/// observations in the registered images (`index`: image -> problem image).
+fn control_gcps(
     dataset: &Path,
     names: &[String],
     index: &BTreeMap<usize, usize>,
-    p: &mut Problem,
-    sigma: f64,
-) -> Result<(), String> {
+) -> Result<Vec<ControlGcp>, String> {
     let gcp_path = dataset.join("gcp/gcps.csv");
     if !gcp_path.exists() {
-        return Ok(());
+        return Ok(Vec::new());
     }
     let by_name: BTreeMap<&str, usize> = names
         .iter()
@@ -727,6 +804,7 @@ fn add_control_points(
         .map(|(i, n)| (n.as_str(), i))
         .collect();
     let obs = read_csv(&dataset.join("gcp/observations.csv"))?;
+    let mut out = Vec::new();
     for f in read_csv(&gcp_path)? {
         // id, x, y, z (truth: never read), surveyed x, y, z, role.
         if f.len() != 8 || f[7] != "control" {
@@ -736,7 +814,6 @@ fn add_control_points(
         if v.len() != 3 {
             continue;
         }
-        let surveyed = DVec3::new(v[0], v[1], v[2]);
         let mine: Vec<(usize, DVec2)> = obs
             .iter()
             .filter(|o| o.len() == 4 && o[1] == f[0])
@@ -746,13 +823,21 @@ fn add_control_points(
                 Some((a, DVec2::new(o[2].parse().ok()?, o[3].parse().ok()?)))
             })
             .collect();
-        if mine.is_empty() {
-            continue;
+        if !mine.is_empty() {
+            out.push((DVec3::new(v[0], v[1], v[2]), mine));
         }
+    }
+    Ok(out)
+}
+
+/// Control GCPs as points with priors at their surveyed coordinates (sigma m), observed where
+/// the dataset says they were clicked.
+fn add_control_points(p: &mut Problem, control: &[ControlGcp], sigma: f64) {
+    for (surveyed, mine) in control {
         let pi = p.points.len();
-        p.points.push(surveyed);
-        p.point_priors.insert(pi, (surveyed, sigma));
-        for (a, xy) in mine {
+        p.points.push(*surveyed);
+        p.point_priors.insert(pi, (*surveyed, sigma));
+        for &(a, xy) in mine {
             p.observations.push(Observation {
                 image: a,
                 point: pi,
@@ -760,7 +845,6 @@ fn add_control_points(
             });
         }
     }
-    Ok(())
 }
 
 #[cfg(test)]

@@ -187,3 +187,42 @@ fn reconstruction_is_byte_identical_at_one_and_three_threads() {
         assert!(x == y, "{f} differs between 1 and 3 threads");
     }
 }
+
+/// Without GNSS priors the control GCPs, triangulated in the model, give the world frame
+/// (Umeyama inside RANSAC), and the adjustment with them puts the check points within a GSD.
+#[test]
+fn control_gcps_georegister_a_flight_without_gnss() {
+    let ds = dataset("uas-seed", "ci", 1);
+    let dir = scratch("sfm-no-gnss").join("ds");
+    copy_tree(ds, &dir);
+    std::fs::remove_file(dir.join("priors/gnss.csv")).unwrap();
+    let out = dir.with_file_name("recon");
+    let run = sfm::pipeline::run(&dir, &out, &sfm::pipeline::Settings::default());
+    assert_eq!(run.status, "ok", "{:?}", run.error);
+    let geo = run.georegistration.as_ref().expect("georegistered");
+    assert_eq!(geo.source, "gcp");
+    assert!(geo.inliers >= 3, "{geo:?}");
+    let truth = Truth::load(&dir).unwrap();
+    let recon = Recon::load(&out).unwrap();
+    let md = MeshDistance::new(&truth.mesh.vertices, &truth.mesh.faces);
+    let (r, _) = evaluate::score(&truth, &recon, &md, &ScoreOptions::default()).unwrap();
+    assert!(
+        r.check_points_rmse_m.unwrap() < r.gsd_m,
+        "check points {:?} vs GSD {}",
+        r.check_points,
+        r.gsd_m
+    );
+}
+
+fn copy_tree(from: &std::path::Path, to: &std::path::Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        let target = to.join(e.file_name());
+        if e.file_type().unwrap().is_dir() {
+            copy_tree(&e.path(), &target);
+        } else {
+            std::fs::copy(e.path(), &target).unwrap();
+        }
+    }
+}

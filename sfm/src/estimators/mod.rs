@@ -6,12 +6,14 @@
 //! * [`fundamental`]: normalised 8-point fundamental matrix, Sampson error.
 //! * [`homography`]: normalised 4-point DLT homography, transfer error.
 //! * [`p3p`]: absolute pose from three bearing-point pairs (Grunert), Kabsch.
+//! * [`sim3`]: the similarity between two frames from three or more point pairs (Umeyama).
 
 pub mod essential;
 pub mod fundamental;
 pub mod homography;
 pub mod p3p;
 pub mod ransac;
+pub mod sim3;
 
 use glam::DVec2;
 
