@@ -398,30 +398,14 @@ pub fn refine_tracks(
         })
         .collect::<Result<_, _>>()?;
     let mut shift_sum = 0.0;
-    let mut dump = String::new();
-    let pt_of: std::collections::HashMap<(usize, usize), usize> = tracks
-        .iter()
-        .enumerate()
-        .flat_map(|(pi, t)| t.iter().map(move |&o| (o, pi)))
-        .collect();
     for (i, list) in moved.into_iter().enumerate() {
         for (k, xy) in list {
-            let pi = pt_of[&(i, k)];
-            let (ri, rk) = reference[pi].unwrap();
-            let rkp = keypoints[ri][rk];
             let kp = &mut keypoints[i][k];
-            dump += &format!(
-                "{i},{k},{},{},{},{},{ri},{},{}\n",
-                kp.x, kp.y, xy[0], xy[1], rkp.x, rkp.y
-            );
             shift_sum += (xy[0] - kp.x as f64).hypot(xy[1] - kp.y as f64);
             kp.x = xy[0] as f32;
             kp.y = xy[1] as f32;
             report.refined += 1;
         }
-    }
-    if let Ok(f) = std::env::var("SFM_REFINE_DUMP") {
-        std::fs::write(f, dump).unwrap();
     }
     report.mean_shift_px = shift_sum / report.refined.max(1) as f64;
     report.seconds = start.elapsed().as_secs_f64();
