@@ -89,6 +89,9 @@ fn progress_printer() -> (indicatif::ProgressBar, bool) {
 fn report_check(baseline: &Path, rows: &[Row], expected: &[String]) -> Result<bool, String> {
     let b = Baseline::load(baseline)?;
     let r = check::check(&b, rows, expected);
+    for line in &r.unstable {
+        eprintln!("unstable (not a regression): {line}");
+    }
     if r.passed() {
         println!(
             "check against {}: passed ({} rows judged{})",

@@ -4,6 +4,13 @@
 //! check fails, naming the row, when a row that was ok is now not ok (failed, timed out,
 //! skipped or missing), or a metric is worse than `baseline + max(absolute, relative x
 //! |baseline|)` in its bad direction. Rows new since the baseline pass (and are listed).
+//!
+//! Methods that vary from run to run with the same seed (`method_tolerances`: COLMAP,
+//! pycolmap) are held to a success only where they solved the scene: a row of theirs that was
+//! ok but registered fewer than every image sits at the edge of what the method can do, and
+//! may fail on the next run without anything having changed (pycolmap's global mapper made a
+//! 23-of-24 model of checker-room ci in one run and none in the next, from the same dataset).
+//! Such a row's failure is listed as unstable, not judged a regression.
 
 use super::leaderboard::{METRICS, Row};
 use super::methods::Status;
@@ -136,6 +143,9 @@ pub struct CheckReport {
     pub regressions: Vec<String>,
     /// Rows in this run the baseline does not know.
     pub new_rows: Vec<String>,
+    /// Rows of a run-to-run varying method that had only partly solved their scene in the
+    /// baseline and failed now: listed, not regressions.
+    pub unstable: Vec<String>,
     pub checked: usize,
 }
 
@@ -161,6 +171,20 @@ pub fn check(baseline: &Baseline, rows: &[Row], expected: &[String]) -> CheckRep
                 .push(format!("{}: in the baseline but not run", b.name));
             continue;
         };
+        let varies = baseline.method_tolerances.contains_key(r.method.as_str());
+        let solved = b
+            .metrics
+            .get("registered_fraction")
+            .is_some_and(|&f| f >= 1.0 - 1e-9);
+        if b.status == Status::Ok && r.status != Status::Ok && varies && !solved {
+            report.unstable.push(format!(
+                "{}: was ok with part of the scene registered, now {}: {}",
+                b.name,
+                r.status.name(),
+                r.error.as_deref().unwrap_or("")
+            ));
+            continue;
+        }
         if b.status == Status::Ok && r.status != Status::Ok {
             report.regressions.push(format!(
                 "{}: was ok, now {}: {}",
@@ -281,5 +305,35 @@ mod tests {
         );
         colmap[1].registered = Some(12);
         assert!(!check(&b, &colmap, &names).passed());
+    }
+
+    #[test]
+    fn a_varying_method_may_fail_only_where_it_had_not_solved_the_scene() {
+        let mut rows = vec![
+            row("rust:default", 0.2, Status::Ok),
+            row("pycolmap:fast", 2.0, Status::Ok),
+            row("pycolmap:global-fast", 2.0, Status::Ok),
+        ];
+        for r in &mut rows[1..] {
+            r.scene = "checker-room".into();
+            r.name = r.name.replace("uas-seed", "checker-room");
+        }
+        rows[0].registered = Some(23);
+        rows[2].registered = Some(23);
+        let names: Vec<String> = rows.iter().map(|r| r.name.clone()).collect();
+        let b = Baseline::from_rows("ci", default_tolerances(), &rows);
+        let mut failed = rows.clone();
+        for r in &mut failed {
+            r.status = Status::Failed;
+            r.error = Some("the mapper made no model".into());
+        }
+        let r = check(&b, &failed, &names);
+        // Rust repeats itself: its failure is a regression even on a partly solved scene;
+        // pycolmap's is one only where it had registered every image.
+        assert_eq!(r.regressions.len(), 2, "{:?}", r.regressions);
+        assert!(r.regressions[0].contains("rust:default: was ok, now failed"));
+        assert!(r.regressions[1].contains("checker-room/ci/s1/pycolmap:fast: was ok"));
+        assert_eq!(r.unstable.len(), 1, "{:?}", r.unstable);
+        assert!(r.unstable[0].starts_with("checker-room/ci/s1/pycolmap:global-fast"));
     }
 }
