@@ -1080,11 +1080,12 @@ pub fn lcg(s: &mut u64) -> f64 {
     (*s >> 11) as f64 / (1u64 << 53) as f64
 }
 
-/// Every point of `p` observed, exactly, in every image (of camera 0) it projects into; every
-/// pose free.
-fn observe_all(p: &mut Problem) {
-    let cam = p.cameras[0].clone();
+/// Every point of `p` observed, exactly, in every image (of its camera) it projects into;
+/// every pose free.
+pub(crate) fn observe_all(p: &mut Problem) {
+    p.observations.clear();
     for (i, pose) in p.poses.iter().enumerate() {
+        let cam = &p.cameras[p.pose_camera[i]];
         for (j, x) in p.points.iter().enumerate() {
             if let Some(xy) = cam.img_from_cam(pose.transform_point(*x))
                 && cam.contains(xy)
@@ -1211,6 +1212,55 @@ pub(crate) mod tests {
         );
         assert!((p.cameras[0].params[4] + 0.03).abs() < 1e-6);
         assert!(r.converged && r.iterations < 50, "{r:?}");
+    }
+
+    #[test]
+    fn per_image_intrinsics_converge_to_each_images_own_camera() {
+        // Eight images, each its own camera: focal lengths 880..950 px and radial terms that
+        // differ. Started from one shared camera, each must reach its own.
+        let mut truth = synthetic_problem();
+        let base = truth.cameras[0].clone();
+        truth.cameras = (0..8)
+            .map(|k| {
+                let mut c = base.clone();
+                c.id = CameraId(k as u32 + 1);
+                c.params[0] = 880.0 + 10.0 * k as f64;
+                c.params[1] = c.params[0];
+                c.params[4] = -0.03 + 0.005 * k as f64;
+                c
+            })
+            .collect();
+        truth.pose_camera = (0..8).collect();
+        observe_all(&mut truth);
+        let mut p = truth.clone();
+        perturb(&mut p, 5);
+        for (i, pose) in truth.poses.iter().enumerate() {
+            p.position_priors.insert(i, (pose.camera_center(), 0.01));
+        }
+        for c in p.cameras.iter_mut() {
+            c.params[..2].fill(900.0);
+            c.params[4] = -0.03;
+        }
+        let r = bundle_adjust(
+            &mut p,
+            &BundleOptions {
+                intrinsics: IntrinsicsMode::FocalRadial,
+                loss: Loss::Trivial,
+                ..Default::default()
+            },
+        );
+        assert!(r.initial_rms_px > 5.0, "{r:?}");
+        assert!(r.final_rms_px < 1e-6, "{r:?}");
+        // Exact to 1e-6 relative, as the shared camera's test (focal length and flying height
+        // trade off over nearly flat ground); the cameras are 10 px and 0.005 apart.
+        for (a, b) in p.cameras.iter().zip(&truth.cameras) {
+            assert!(
+                (a.params[0] / b.params[0] - 1.0).abs() < 1e-6,
+                "{a:?} {b:?}"
+            );
+            assert!((a.params[4] - b.params[4]).abs() < 1e-6, "{a:?} {b:?}");
+        }
+        assert_eq!(r.intrinsics_covariance.len(), 8);
     }
 
     #[test]

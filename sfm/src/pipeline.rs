@@ -55,6 +55,11 @@ pub struct Settings {
     /// ... also taking a simpler model when what it drops moves the observations by less than
     /// this (px RMS; `camera_choice` says why).
     pub camera_model_tolerance_px: f64,
+    /// After the shared camera's final passes (and its model's choice), give every image a
+    /// camera of its own, started from the shared one with the same focal prior, and adjust
+    /// again: COLMAP's `single_camera = false`, for images whose intrinsics may differ (a
+    /// zoom lens, several cameras). For one fixed camera it only adds unknowns.
+    pub per_image_intrinsics: bool,
     /// The final adjustment's function tolerance. The robust loss is minimised by
     /// reweighting, which converges linearly: near the optimum each Gauss-Newton step gains
     /// 1e-5 to 1e-4 of the cost. 1e-6 ran uas-seed ci's first final pass 44 iterations for
@@ -92,6 +97,7 @@ impl Default for Settings {
             final_function_tolerance: 1e-4,
             choose_camera_model: true,
             camera_model_tolerance_px: 0.1,
+            per_image_intrinsics: false,
             gnss_sigma_m: 0.05,
             georegistration_max_error_m: 3.0,
             gcp_sigma_m: 0.01,
@@ -604,6 +610,21 @@ fn run_inner(
         }
         report.camera_model = Some(choice);
     }
+    if s.per_image_intrinsics {
+        let shared = p.cameras[0].clone();
+        p.cameras = (0..images.len())
+            .map(|a| Camera {
+                id: CameraId(a as u32 + 1),
+                ..shared.clone()
+            })
+            .collect();
+        p.pose_camera = (0..images.len()).collect();
+        if let Some(prior) = p.focal_priors.get(&0).copied() {
+            p.focal_priors = (0..images.len()).map(|a| (a, prior)).collect();
+        }
+        br = bundle_adjust(&mut p, &final_options);
+        report.final_adjustment.push(br.clone());
+    }
     // As COLMAP ends: drop what the refined cameras reproject badly and points whose rays
     // became too parallel (far, unstable points), then adjust once more without them.
     let mut model = model;
@@ -627,9 +648,10 @@ fn run_inner(
 
     // The COLMAP model (points only from the features, not the GCPs).
     let mut rec = Reconstruction::default();
-    rec.cameras.insert(CameraId(1), p.cameras[0].clone());
+    for c in &p.cameras {
+        rec.cameras.insert(c.id, c.clone());
+    }
     let mut points2d: BTreeMap<usize, Vec<Point2D>> = BTreeMap::new();
-    let camera = p.cameras[0].clone();
     for (pi, m) in model.points.iter().enumerate() {
         let mut track = Vec::new();
         let mut error_sum = 0.0;
@@ -641,8 +663,9 @@ fn run_inner(
                 point2d_idx: list.len() as u32,
             });
             let xy = DVec2::new(kp.x as f64, kp.y as f64);
-            error_sum += camera
-                .img_from_cam(p.poses[index[&i]].transform_point(p.points[pi]))
+            let a = index[&i];
+            error_sum += p.cameras[p.pose_camera[a]]
+                .img_from_cam(p.poses[a].transform_point(p.points[pi]))
                 .map_or(0.0, |q| (q - xy).length());
             list.push(Point2D {
                 xy,
@@ -666,7 +689,7 @@ fn run_inner(
             id,
             Image {
                 id,
-                camera_id: CameraId(1),
+                camera_id: p.cameras[p.pose_camera[a]].id,
                 name: image_names[*i].clone(),
                 cam_from_world: p.poses[a],
                 points2d: points2d.remove(i).unwrap_or_default(),
@@ -693,7 +716,6 @@ fn filter_final(
     min_angle_deg: f64,
 ) -> usize {
     let n_model = points.len();
-    let camera = p.cameras[0].clone();
     let before: usize = points.iter().map(|m| m.track.len()).sum();
     let mut kept_points = Vec::with_capacity(n_model);
     let mut new_xyz = Vec::with_capacity(p.points.len());
@@ -701,8 +723,9 @@ fn filter_final(
         let x = p.points[pi];
         m.track.retain(|&(i, k)| {
             let kp = &features[i].keypoints[k];
-            camera
-                .img_from_cam(p.poses[index[&i]].transform_point(x))
+            let a = index[&i];
+            p.cameras[p.pose_camera[a]]
+                .img_from_cam(p.poses[a].transform_point(x))
                 .is_some_and(|q| {
                     (q - DVec2::new(kp.x as f64, kp.y as f64)).length() <= max_error_px
                 })
@@ -863,6 +886,7 @@ mod tests {
             "no-gcp",
             "pinhole-only",
             "over-parameterised",
+            "per-image-intrinsics",
         ] {
             assert!(names.iter().any(|n| n == want), "{want} missing");
         }
@@ -871,6 +895,12 @@ mod tests {
         assert_eq!((fast.downsample, fast.sift.max_features), (1, 2048));
         assert_eq!(Settings::preset("orb").unwrap().features, FeatureKind::Orb);
         assert!(!Settings::preset("no-gcp").unwrap().use_gcps);
+        assert!(!Settings::default().per_image_intrinsics);
+        assert!(
+            Settings::preset("per-image-intrinsics")
+                .unwrap()
+                .per_image_intrinsics
+        );
         assert_eq!(Settings::default().mapper.local_ba_images, 6);
         assert_eq!(
             Settings::preset("global-ba")

@@ -214,6 +214,35 @@ fn control_gcps_georegister_a_flight_without_gnss() {
     );
 }
 
+/// A camera per image: every image gets its own in the model, each fitted near the one true
+/// camera, and the flight stays within a GSD at the check points.
+#[test]
+fn per_image_intrinsics_give_every_image_its_own_camera() {
+    let ds = dataset("uas-seed", "ci", 1);
+    let out = scratch("sfm-per-image").join("recon");
+    let settings = sfm::pipeline::Settings::preset("per-image-intrinsics").unwrap();
+    let run = sfm::pipeline::run(ds, &out, &settings);
+    assert_eq!(run.status, "ok", "{:?}", run.error);
+    let truth = Truth::load(ds).unwrap();
+    let recon = Recon::load(&out).unwrap();
+    assert_eq!(recon.model.cameras.len(), recon.model.images.len());
+    let ids: std::collections::BTreeSet<_> =
+        recon.model.images.values().map(|i| i.camera_id).collect();
+    assert_eq!(ids.len(), recon.model.images.len(), "images share a camera");
+    let md = MeshDistance::new(&truth.mesh.vertices, &truth.mesh.faces);
+    let (r, _) = evaluate::score(&truth, &recon, &md, &ScoreOptions::default()).unwrap();
+    assert_eq!(r.intrinsics.len(), recon.model.images.len());
+    for e in &r.intrinsics {
+        assert!(e.focal_error_pct < 1.0, "{e:?}");
+    }
+    assert!(
+        r.check_points_rmse_m.unwrap() < r.gsd_m,
+        "check points {:?} vs GSD {}",
+        r.check_points,
+        r.gsd_m
+    );
+}
+
 fn copy_tree(from: &std::path::Path, to: &std::path::Path) {
     std::fs::create_dir_all(to).unwrap();
     for e in std::fs::read_dir(from).unwrap() {
