@@ -948,7 +948,7 @@ pub fn bundle_adjust(p: &mut Problem, o: &BundleOptions) -> BundleReport {
                 .sqrt();
                 *p = trial;
                 if any_intr {
-                    last_factor = Some(chol.clone());
+                    last_factor = Some(chol);
                 }
                 current = c;
                 lambda = (lambda / 3.0).max(1e-12);

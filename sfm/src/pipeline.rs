@@ -347,7 +347,7 @@ fn run_inner(
     let load_gray = |p: &Path| -> Result<GrayImage, String> {
         let img = image::open(p)
             .map_err(|e| format!("cannot read {}: {e}", p.display()))?
-            .to_rgb8();
+            .into_rgb8();
         Ok(GrayImage::from_rgb8(&img))
     };
     // The track refinement reads the images again: from memory (8-bit grey, read while the

@@ -117,8 +117,9 @@ pub struct Template {
     steepest: Vec<[f32; 6]>,
     /// Weighted standard deviation of `values`.
     std: f64,
-    h: Matrix6<f64>,
     h_inv: Matrix6<f64>,
+    /// The inverse of `h`'s translation block, for the translation-only first iterations.
+    h_inv_translation: nalgebra::Matrix2<f64>,
     /// The reference keypoint's scale and orientation (the warp's starting guess).
     scale: f64,
     orientation: f64,
@@ -187,14 +188,15 @@ impl Template {
             return None;
         }
         let h_inv = h.try_inverse()?;
+        let h_inv_translation = nalgebra::Matrix2::new(a, b, h[(5, 4)], d).try_inverse()?;
         Some(Template {
             offsets,
             weights,
             values,
             steepest,
             std: var.sqrt(),
-            h,
             h_inv,
+            h_inv_translation,
             scale: kp.scale as f64,
             orientation: kp.orientation as f64,
         })
@@ -215,15 +217,7 @@ impl Template {
         // First the translation alone under the detector's scale and rotation (a full affine
         // step from a position off by a pixel trades shift for shear and then crawls back),
         // then the whole warp.
-        let h_inv_t = {
-            let m = nalgebra::Matrix2::new(
-                self.h[(4, 4)],
-                self.h[(4, 5)],
-                self.h[(5, 4)],
-                self.h[(5, 5)],
-            );
-            m.try_inverse()?
-        };
+        let h_inv_t = self.h_inv_translation;
         let mut converged = false;
         let mut affine = false;
         for it in 0..o.max_iterations {
