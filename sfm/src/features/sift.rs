@@ -55,6 +55,8 @@ const INPUT_SIGMA: f32 = 0.5;
 const DESCRIPTOR_CELLS: usize = 4;
 const ORIENTATION_BINS: usize = 8;
 pub const DESCRIPTOR_LEN: usize = DESCRIPTOR_CELLS * DESCRIPTOR_CELLS * ORIENTATION_BINS;
+const PADDED_CELLS: usize = DESCRIPTOR_CELLS + 2;
+const PADDED_BINS: usize = ORIENTATION_BINS + 2;
 
 /// Separable Gaussian blur out to 4 sigma, edges clamped. Each pass adds the symmetric tap pairs
 /// over a whole row at a time (vectorised), the row padded with its edge values.
@@ -445,7 +447,10 @@ fn descriptor(g: &Gradients, e: &Extremum, angle: f32, o: &SiftOptions) -> [f32;
     let n = DESCRIPTOR_CELLS as f32;
     let radius = (cell * (n + 1.0) * std::f32::consts::FRAC_1_SQRT_2).ceil() as i64;
     let (sin, cos) = angle.sin_cos();
-    let mut d = [0f32; DESCRIPTOR_LEN];
+    // The histogram with a cell of padding on every side and two orientation bins past the
+    // last, so that each sample's eight trilinear updates need no bounds checks or wrap
+    // (OpenCV's layout); the padding is dropped and the bins wrapped once at the end.
+    let mut hist = [0f32; PADDED_CELLS * PADDED_CELLS * PADDED_BINS];
     let (cx, cy) = (e.x.round() as i64, e.y.round() as i64);
     let win = n / 2.0;
     // The window's Gaussian (sigma: half the descriptor's width), separable as in orientations.
@@ -454,12 +459,42 @@ fn descriptor(g: &Gradients, e: &Extremum, angle: f32, o: &SiftOptions) -> [f32;
         gaussian_weights(cy - radius..=cy + radius, e.y, win * cell),
     );
     for dy in -radius..=radius {
-        for dx in -radius..=radius {
-            let (x, y) = (cx + dx, cy + dy);
-            if x < 1 || y < 1 || x >= g.width as i64 - 1 || y >= g.height as i64 - 1 {
+        let y = cy + dy;
+        if y < 1 || y >= g.height as i64 - 1 {
+            continue;
+        }
+        // The samples of this row inside the rotated window: bu and bv are linear in x, so
+        // the window cuts an interval of the row (widened by one sample each way against
+        // rounding; the test below still decides). Half of the square is outside the window.
+        let fy = y as f32 - e.y;
+        let (mut lo, mut hi) = (f32::NEG_INFINITY, f32::INFINITY);
+        for (c, k) in [(cos, sin * fy), (-sin, cos * fy)] {
+            // (c fx + k) / cell + win - 0.5 in (-1, n) <=> c fx in (a0, a1).
+            let (a0, a1) = ((-0.5 - win) * cell - k, (n - win + 0.5) * cell - k);
+            if c.abs() < 1e-6 {
+                if !(a0 < 0.0 && a1 > 0.0) {
+                    hi = f32::NEG_INFINITY;
+                }
                 continue;
             }
-            let (fx, fy) = (x as f32 - e.x, y as f32 - e.y);
+            let (l, h) = if c > 0.0 {
+                (a0 / c, a1 / c)
+            } else {
+                (a1 / c, a0 / c)
+            };
+            lo = lo.max(l);
+            hi = hi.min(h);
+        }
+        if hi < lo {
+            continue;
+        }
+        let x_lo = ((e.x + lo).floor() as i64 - 1).max(cx - radius).max(1);
+        let x_hi = ((e.x + hi).ceil() as i64 + 1)
+            .min(cx + radius)
+            .min(g.width as i64 - 2);
+        for x in x_lo..=x_hi {
+            let dx = x - cx;
+            let fx = x as f32 - e.x;
             // Rotate into the keypoint frame, in cell units, bins centred at half integers.
             let u = (cos * fx + sin * fy) / cell;
             let v = (-sin * fx + cos * fy) / cell;
@@ -479,31 +514,32 @@ fn descriptor(g: &Gradients, e: &Extremum, angle: f32, o: &SiftOptions) -> [f32;
                 turn -= std::f32::consts::TAU;
             }
             let rel = turn / std::f32::consts::TAU * ORIENTATION_BINS as f32;
-            // Floors by truncation: bu, bv > -1 and rel >= 0 here.
-            let (iu, iv, io) = (
-                (bu + 1.0) as i32 as f32 - 1.0,
-                (bv + 1.0) as i32 as f32 - 1.0,
-                rel as i32 as f32,
-            );
-            let (tu, tv, to) = (bu - iu, bv - iv, rel - io);
-            for (du, wu) in [(0, 1.0 - tu), (1, tu)] {
-                let cu = iu as i64 + du;
-                if !(0..DESCRIPTOR_CELLS as i64).contains(&cu) {
-                    continue;
-                }
-                for (dv, wv) in [(0, 1.0 - tv), (1, tv)] {
-                    let cv = iv as i64 + dv;
-                    if !(0..DESCRIPTOR_CELLS as i64).contains(&cv) {
-                        continue;
-                    }
-                    for (dor, wo) in [(0, 1.0 - to), (1, to)] {
-                        let co = (io as i64 + dor).rem_euclid(ORIENTATION_BINS as i64);
-                        let k = (cv as usize * DESCRIPTOR_CELLS + cu as usize) * ORIENTATION_BINS
-                            + co as usize;
-                        d[k] += wgt * wu * wv * wo;
-                    }
-                }
+            // Trilinear binning into the padded histogram: cell indices shifted by one (the
+            // floors are -1..=3, truncation of bu + 1 > 0), orientation bins unwrapped.
+            let (cu, cv, co) = ((bu + 1.0) as usize, (bv + 1.0) as usize, rel as usize);
+            let (tu, tv, to) = (bu + 1.0 - cu as f32, bv + 1.0 - cv as f32, rel - co as f32);
+            let base = (cv * PADDED_CELLS + cu) * PADDED_BINS + co;
+            let (w0, w1) = (wgt * (1.0 - tv), wgt * tv);
+            for (off, w) in [
+                (0, w0 * (1.0 - tu)),
+                (PADDED_BINS, w0 * tu),
+                (PADDED_CELLS * PADDED_BINS, w1 * (1.0 - tu)),
+                ((PADDED_CELLS + 1) * PADDED_BINS, w1 * tu),
+            ] {
+                hist[base + off] += w * (1.0 - to);
+                hist[base + off + 1] += w * to;
             }
+        }
+    }
+    let mut d = [0f32; DESCRIPTOR_LEN];
+    for cv in 0..DESCRIPTOR_CELLS {
+        for cu in 0..DESCRIPTOR_CELLS {
+            let src = ((cv + 1) * PADDED_CELLS + cu + 1) * PADDED_BINS;
+            let dst = (cv * DESCRIPTOR_CELLS + cu) * ORIENTATION_BINS;
+            d[dst..dst + ORIENTATION_BINS].copy_from_slice(&hist[src..src + ORIENTATION_BINS]);
+            // The unwrapped bins 8 and 9 are bins 0 and 1.
+            d[dst] += hist[src + ORIENTATION_BINS];
+            d[dst + 1] += hist[src + ORIENTATION_BINS + 1];
         }
     }
     normalize_descriptor(&mut d, o.root_sift);
