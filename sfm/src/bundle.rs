@@ -44,6 +44,20 @@ pub enum Loss {
 }
 
 impl Loss {
+    /// The same loss with its scale multiplied by `factor` (to keep it in pixels when the
+    /// observation sigma changes by 1 / `factor`).
+    pub fn scaled(self, factor: f64) -> Loss {
+        match self {
+            Loss::Trivial => Loss::Trivial,
+            Loss::Huber { delta } => Loss::Huber {
+                delta: delta * factor,
+            },
+            Loss::Cauchy { delta } => Loss::Cauchy {
+                delta: delta * factor,
+            },
+        }
+    }
+
     /// rho(s) and rho'(s).
     fn eval(&self, s: f64) -> (f64, f64) {
         match *self {
@@ -136,6 +150,52 @@ pub struct Problem {
     /// images of flat ground with GNSS but no GCPs leave focal length and ground height
     /// coupled (parallax f B / Z is all they see); the lens's nominal focal length resolves it.
     pub focal_priors: BTreeMap<usize, (f64, f64)>,
+    /// Image-observation sigma (px) of the points whose observations are not the options'
+    /// `observation_sigma_px`: a GCP's clicks are less precise than matched features.
+    pub point_sigma_px: BTreeMap<usize, f64>,
+}
+
+impl Problem {
+    /// The sigma (px) of point `point`'s image observations under options `o`.
+    #[inline]
+    pub fn sigma_px(&self, point: usize, o: &BundleOptions) -> f64 {
+        if self.point_sigma_px.is_empty() {
+            return o.observation_sigma_px;
+        }
+        self.point_sigma_px
+            .get(&point)
+            .copied()
+            .unwrap_or(o.observation_sigma_px)
+    }
+}
+
+/// Robust per-axis sigma (px) of the reprojection errors of the observations under the options'
+/// own sigma (those of `point_sigma_px` points left out): the median of a 2-D Gaussian's norm
+/// is 1.1774 sigma, and the adjusted parameters absorb part of the noise, so the residuals are
+/// smaller than the errors by the degrees of freedom left (2 n residuals, 3 per point, 6 per
+/// adjusted pose, `extra_unknowns` more). `None` without observations.
+pub fn residual_sigma_px(p: &Problem, extra_unknowns: usize) -> Option<(f64, usize)> {
+    let mut norms: Vec<f64> = p
+        .observations
+        .iter()
+        .filter(|ob| !p.point_sigma_px.contains_key(&ob.point))
+        .filter_map(|ob| {
+            let cam = &p.cameras[p.pose_camera[ob.image]];
+            cam.img_from_cam(p.poses[ob.image].transform_point(p.points[ob.point]))
+                .map(|xy| (xy - ob.xy).length())
+        })
+        .collect();
+    if norms.is_empty() {
+        return None;
+    }
+    norms.sort_by(f64::total_cmp);
+    let n = norms.len();
+    let unknowns = 3 * p.points.len() + 6 * p.fixed_poses.iter().filter(|f| !**f).count();
+    let dof = (2 * n).saturating_sub(unknowns + extra_unknowns).max(1);
+    Some((
+        (norms[n / 2] / 1.1774 * ((2 * n) as f64 / dof as f64).sqrt()).max(1e-6),
+        n,
+    ))
 }
 
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -277,10 +337,8 @@ fn cost(p: &Problem, o: &BundleOptions) -> (f64, f64, usize) {
                         let e2 = (xy - ob.xy).length_squared();
                         sq += e2;
                         n += 1;
-                        c += 0.5
-                            * o.loss
-                                .eval(e2 / (o.observation_sigma_px * o.observation_sigma_px))
-                                .0;
+                        let sigma = p.sigma_px(ob.point, o);
+                        c += 0.5 * o.loss.eval(e2 / (sigma * sigma)).0;
                     }
                     // A point behind a camera costs like a large outlier.
                     None => c += 0.5 * o.loss.eval(1e6).0,
@@ -377,11 +435,11 @@ impl Groups {
 
 /// Linearises every observation (in parallel, in order).
 fn linearise(p: &Problem, lay: &Layout, o: &BundleOptions) -> Vec<Lin> {
-    let inv_sigma = 1.0 / o.observation_sigma_px;
     p.observations
         .par_iter()
         .with_min_len(CHUNK)
         .map(|ob| {
+            let inv_sigma = 1.0 / p.sigma_px(ob.point, o);
             let ci = p.pose_camera[ob.image];
             let cam = &p.cameras[ci];
             let pose = &p.poses[ob.image];
@@ -998,8 +1056,8 @@ pub fn bundle_adjust(p: &mut Problem, o: &BundleOptions) -> BundleReport {
 /// Returns the points whose cost dropped.
 pub fn adjust_points(p: &mut Problem, o: &BundleOptions, iterations: usize) -> usize {
     let by_point = Groups::new(p.points.len(), p.observations.iter().map(|ob| ob.point));
-    let inv_s2 = 1.0 / (o.observation_sigma_px * o.observation_sigma_px);
     let point_cost = |p: &Problem, pi: usize, x: DVec3| -> f64 {
+        let inv_s2 = p.sigma_px(pi, o).powi(-2);
         by_point
             .of(pi)
             .iter()
@@ -1021,6 +1079,7 @@ pub fn adjust_points(p: &mut Problem, o: &BundleOptions, iterations: usize) -> u
         .with_min_len(256)
         .map(|pi| {
             let mut x = p.points[pi];
+            let inv_s2 = p.sigma_px(pi, o).powi(-2);
             let mut current = point_cost(p, pi, x);
             let mut moved = false;
             for _ in 0..iterations {
@@ -1261,6 +1320,39 @@ pub(crate) mod tests {
             assert!((a.params[4] - b.params[4]).abs() < 1e-6, "{a:?} {b:?}");
         }
         assert_eq!(r.intrinsics_covariance.len(), 8);
+    }
+
+    #[test]
+    fn a_points_own_sigma_sets_the_weight_of_its_observations() {
+        // One point's observation in image 3 is 2 px off. Weighted as the others (1 px) it
+        // pulls image 3's pose; as a point with sigma 100 px (a GCP's clicks), 10^4 times less.
+        let truth = synthetic_problem();
+        let shift = |sigma: Option<f64>| {
+            let mut p = truth.clone();
+            p.fixed_poses[0] = true;
+            p.fixed_translation = Some((1, 0));
+            let k = p
+                .observations
+                .iter()
+                .position(|o| o.image == 3)
+                .expect("image 3 sees points");
+            let point = p.observations[k].point;
+            p.observations[k].xy.x += 2.0;
+            if let Some(s) = sigma {
+                p.point_sigma_px.insert(point, s);
+            }
+            bundle_adjust(
+                &mut p,
+                &BundleOptions {
+                    loss: Loss::Trivial,
+                    ..Default::default()
+                },
+            );
+            (p.poses[3].camera_center() - truth.poses[3].camera_center()).length()
+        };
+        let (equal, loose) = (shift(None), shift(Some(100.0)));
+        assert!(equal > 1e-5, "{equal}");
+        assert!(loose < equal * 1e-3, "{loose} vs {equal}");
     }
 
     #[test]

@@ -174,27 +174,7 @@ pub fn choose(
     if refined.len() != cov.nrows() {
         return None;
     }
-    // Robust per-axis sigma of the reprojection errors: the median of a 2-D Gaussian's norm is
-    // 1.1774 sigma.
-    let mut norms: Vec<f64> = p
-        .observations
-        .iter()
-        .filter_map(|ob| {
-            let cam = &p.cameras[p.pose_camera[ob.image]];
-            cam.img_from_cam(p.poses[ob.image].transform_point(p.points[ob.point]))
-                .map(|xy| (xy - ob.xy).length())
-        })
-        .collect();
-    if norms.is_empty() {
-        return None;
-    }
-    norms.sort_by(f64::total_cmp);
-    let n = norms.len();
-    // The adjusted parameters absorb part of the noise: residuals are smaller than the errors
-    // by the degrees of freedom left (2 n residuals, 3 per point, 6 per adjusted pose).
-    let unknowns = 3 * p.points.len() + 6 * p.fixed_poses.iter().filter(|f| !**f).count();
-    let dof = (2 * n).saturating_sub(unknowns + cov.nrows()).max(1);
-    let sigma = (norms[n / 2] / 1.1774 * ((2 * n) as f64 / dof as f64).sqrt()).max(1e-6);
+    let (sigma, n) = crate::bundle::residual_sigma_px(p, cov.nrows())?;
     let observed: Vec<glam::DVec2> = p
         .observations
         .iter()

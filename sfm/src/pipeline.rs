@@ -72,6 +72,21 @@ pub struct Settings {
     /// the model is not yet adjusted to the priors and may bend by a metre over a long strip.
     pub georegistration_max_error_m: f64,
     pub gcp_sigma_m: f64,
+    /// Sigma of the GCPs' image observations (px): how precisely the targets were clicked
+    /// (Metashape's marker projection accuracy, 0.5 px by default there too).
+    pub gcp_click_sigma_px: f64,
+    /// After the final adjustment's first pass, weight the tie points by the sigma their
+    /// residuals show (robust, corrected for the degrees of freedom) instead of the assumed
+    /// `mapper.bundle.observation_sigma_px`, and adjust again: the a-posteriori variance factor
+    /// of a photogrammetric adjustment. The images are weighted against the GNSS, GCP and
+    /// focal-length priors by it; refined features at 0.05 px weighted as 1 px let 3 cm of
+    /// GNSS noise bend the block.
+    pub estimate_observation_sigma: bool,
+    /// With the sigma estimated, the final filter also drops observations farther than this
+    /// many sigmas (a 2-D Gaussian's norm passes 5 sigma once in 270 000): blunder detection
+    /// at the images' own precision, where COLMAP's fixed 4 px keeps mismatches of 0.5-4 px
+    /// when the features are good to 0.05 px.
+    pub outlier_sigmas: f64,
     /// Sigma of the prior on the focal length in the final adjustment, as a fraction of the
     /// nominal focal length (a lens is within a few percent of its label); 0 = no prior.
     pub focal_prior_fraction: f64,
@@ -101,6 +116,9 @@ impl Default for Settings {
             gnss_sigma_m: 0.05,
             georegistration_max_error_m: 3.0,
             gcp_sigma_m: 0.01,
+            gcp_click_sigma_px: 0.5,
+            estimate_observation_sigma: true,
+            outlier_sigmas: 5.0,
             focal_prior_fraction: 0.05,
             use_gcps: true,
             seed: 0,
@@ -190,6 +208,9 @@ pub struct RunReport {
     /// The camera-model choice after the final adjustment's first pass.
     pub camera_model: Option<crate::camera_choice::CameraModelChoice>,
     pub final_rms_px: Option<f64>,
+    /// The tie-point observations' sigma the final adjustment weighted them by after its
+    /// first pass (px; estimated from that pass's residuals when `estimate_observation_sigma`).
+    pub observation_sigma_px: Option<f64>,
     /// The final adjustment in the world frame (iterations, costs, RMS, seconds): the first
     /// pass, one with the chosen camera model when the choice changed it, and one after the
     /// final filter when it dropped anything.
@@ -285,6 +306,7 @@ pub fn run(dataset: &Path, out: &Path, settings: &Settings) -> RunReport {
         georegistration: None,
         camera_model: None,
         final_rms_px: None,
+        observation_sigma_px: None,
         final_adjustment: Vec::new(),
         peak_memory_mib: None,
         settings: settings.clone(),
@@ -571,7 +593,7 @@ fn run_inner(
         }
     }
     if georegistered {
-        add_control_points(&mut p, &control, s.gcp_sigma_m);
+        add_control_points(&mut p, &control, s.gcp_sigma_m, s.gcp_click_sigma_px);
     } else {
         // No world frame: hold the first pose and the scale.
         p.fixed_poses[0] = true;
@@ -582,7 +604,7 @@ fn run_inner(
         let f0 = 0.5 * (fx + fy);
         p.focal_priors.insert(0, (f0, s.focal_prior_fraction * f0));
     }
-    let final_options = BundleOptions {
+    let mut final_options = BundleOptions {
         intrinsics: s.final_intrinsics,
         max_iterations: 50,
         function_tolerance: s.final_function_tolerance,
@@ -594,6 +616,21 @@ fn run_inner(
     }
     let mut br = bundle_adjust(&mut p, &final_options);
     report.final_adjustment.push(br.clone());
+    // The pass again when the tie points' weight or the camera model changed.
+    let mut again = false;
+    if s.estimate_observation_sigma {
+        let intrinsics = crate::bundle::refined_params(&p.cameras[0], final_options.intrinsics);
+        if let Some((sigma, _)) = crate::bundle::residual_sigma_px(&p, intrinsics.len()) {
+            // Quantised 8-bit images of noise-free scenes still leave 0.02-0.03 px.
+            let sigma = sigma.max(0.01);
+            // The robust loss keeps its scale in pixels.
+            let old = final_options.observation_sigma_px;
+            final_options.loss = final_options.loss.scaled(old / sigma);
+            final_options.observation_sigma_px = sigma;
+            report.observation_sigma_px = Some(sigma);
+            again = true;
+        }
+    }
     if s.choose_camera_model
         && let Some(choice) = crate::camera_choice::choose(
             &p,
@@ -605,10 +642,13 @@ fn run_inner(
         if choice.chosen != choice.fitted {
             let model = CameraModel::from_name(&choice.chosen).expect("a model of the chain");
             p.cameras[0] = crate::camera_choice::convert(&p.cameras[0], model);
-            br = bundle_adjust(&mut p, &final_options);
-            report.final_adjustment.push(br.clone());
+            again = true;
         }
         report.camera_model = Some(choice);
+    }
+    if again {
+        br = bundle_adjust(&mut p, &final_options);
+        report.final_adjustment.push(br.clone());
     }
     if s.per_image_intrinsics {
         let shared = p.cameras[0].clone();
@@ -628,12 +668,16 @@ fn run_inner(
     // As COLMAP ends: drop what the refined cameras reproject badly and points whose rays
     // became too parallel (far, unstable points), then adjust once more without them.
     let mut model = model;
+    let max_error_px = match report.observation_sigma_px {
+        Some(sigma) => s.mapper.filter_max_error_px.min(s.outlier_sigmas * sigma),
+        None => s.mapper.filter_max_error_px,
+    };
     let dropped = filter_final(
         &mut p,
         &mut model.points,
         &features,
         &index,
-        s.mapper.filter_max_error_px,
+        max_error_px,
         s.mapper.triangulation.min_angle_deg,
     );
     if dropped > 0 {
@@ -855,11 +899,12 @@ fn control_gcps(
 
 /// Control GCPs as points with priors at their surveyed coordinates (sigma m), observed where
 /// the dataset says they were clicked.
-fn add_control_points(p: &mut Problem, control: &[ControlGcp], sigma: f64) {
+fn add_control_points(p: &mut Problem, control: &[ControlGcp], sigma: f64, click_sigma_px: f64) {
     for (surveyed, mine) in control {
         let pi = p.points.len();
         p.points.push(*surveyed);
         p.point_priors.insert(pi, (*surveyed, sigma));
+        p.point_sigma_px.insert(pi, click_sigma_px);
         for &(a, xy) in mine {
             p.observations.push(Observation {
                 image: a,

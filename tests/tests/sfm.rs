@@ -86,6 +86,10 @@ fn rust_pipeline_reconstructs_uas_seed_ci() {
         "mean reprojection error {} px",
         tracks.reprojection_error_mean_px
     );
+    // The tie points are weighted by the sigma their residuals show: the paper's image noise
+    // leaves refined features at a few tenths of a pixel.
+    let sigma = run.observation_sigma_px.expect("the sigma was estimated");
+    assert!((0.1..0.6).contains(&sigma), "observation sigma {sigma} px");
     let refinement = run.refinement.as_ref().expect("the refinement ran");
     assert!(
         refinement.refined * 2 > refinement.observations,
