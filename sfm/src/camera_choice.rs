@@ -161,12 +161,14 @@ fn effect_px(camera: &Camera, simple: &Camera, observed: &[glam::DVec2]) -> f64 
 }
 
 /// Tests the simpler models for camera 0 of `p`, fitted under `mode` by the adjustment that
-/// gave `report`. `None` when nothing was refined or no covariance is known.
+/// gave `report`, which weighted the observations by `weighted_sigma_px`. `None` when nothing
+/// was refined or no covariance is known.
 pub fn choose(
     p: &Problem,
     report: &BundleReport,
     mode: IntrinsicsMode,
     tolerance_px: f64,
+    weighted_sigma_px: f64,
 ) -> Option<CameraModelChoice> {
     let camera = p.cameras.first()?;
     let cov = report.intrinsics_covariance.first()?.as_ref()?;
@@ -196,7 +198,8 @@ pub fn choose(
         }
         let c = DMatrix::from_fn(rows.len(), refined.len(), |i, j| rows[i][j]);
         let ct = &c * &theta;
-        let v = &c * cov * c.transpose() * (sigma * sigma);
+        // The covariance is in units of the weighting sigma: rescaled to the residuals' own.
+        let v = &c * cov * c.transpose() * (sigma / weighted_sigma_px).powi(2);
         let statistic = v
             .cholesky()
             .map_or(f64::INFINITY, |ch| ct.dot(&ch.solve(&ct)));
@@ -249,7 +252,7 @@ mod tests {
             ..Default::default()
         };
         let r = bundle_adjust(&mut p, &o);
-        choose(&p, &r, IntrinsicsMode::All, 0.0).expect("intrinsics were refined")
+        choose(&p, &r, IntrinsicsMode::All, 0.0, 1.0).expect("intrinsics were refined")
     }
 
     #[test]

@@ -616,8 +616,7 @@ fn run_inner(
     }
     let mut br = bundle_adjust(&mut p, &final_options);
     report.final_adjustment.push(br.clone());
-    // The pass again when the tie points' weight or the camera model changed.
-    let mut again = false;
+    let mut model = model;
     if s.estimate_observation_sigma {
         let intrinsics = crate::bundle::refined_params(&p.cameras[0], final_options.intrinsics);
         if let Some((sigma, _)) = crate::bundle::residual_sigma_px(&p, intrinsics.len()) {
@@ -628,7 +627,18 @@ fn run_inner(
             final_options.loss = final_options.loss.scaled(old / sigma);
             final_options.observation_sigma_px = sigma;
             report.observation_sigma_px = Some(sigma);
-            again = true;
+            // Blunders out at the images' own precision before the camera model is judged
+            // on the residuals.
+            filter_final(
+                &mut p,
+                &mut model.points,
+                &features,
+                &index,
+                s.mapper.filter_max_error_px.min(s.outlier_sigmas * sigma),
+                s.mapper.triangulation.min_angle_deg,
+            );
+            br = bundle_adjust(&mut p, &final_options);
+            report.final_adjustment.push(br.clone());
         }
     }
     if s.choose_camera_model
@@ -637,18 +647,16 @@ fn run_inner(
             &br,
             final_options.intrinsics,
             s.camera_model_tolerance_px,
+            final_options.observation_sigma_px,
         )
     {
         if choice.chosen != choice.fitted {
             let model = CameraModel::from_name(&choice.chosen).expect("a model of the chain");
             p.cameras[0] = crate::camera_choice::convert(&p.cameras[0], model);
-            again = true;
+            br = bundle_adjust(&mut p, &final_options);
+            report.final_adjustment.push(br.clone());
         }
         report.camera_model = Some(choice);
-    }
-    if again {
-        br = bundle_adjust(&mut p, &final_options);
-        report.final_adjustment.push(br.clone());
     }
     if s.per_image_intrinsics {
         let shared = p.cameras[0].clone();
@@ -667,7 +675,6 @@ fn run_inner(
     }
     // As COLMAP ends: drop what the refined cameras reproject badly and points whose rays
     // became too parallel (far, unstable points), then adjust once more without them.
-    let mut model = model;
     let max_error_px = match report.observation_sigma_px {
         Some(sigma) => s.mapper.filter_max_error_px.min(s.outlier_sigmas * sigma),
         None => s.mapper.filter_max_error_px,
