@@ -1236,6 +1236,22 @@ pub(crate) mod tests {
         }
     }
 
+    /// Adjusts focal lengths and radial terms by least squares from a start more than 5 px
+    /// off to an exact fit.
+    fn converge_focal_radial(p: &mut Problem) -> BundleReport {
+        let r = bundle_adjust(
+            p,
+            &BundleOptions {
+                intrinsics: IntrinsicsMode::FocalRadial,
+                loss: Loss::Trivial,
+                ..Default::default()
+            },
+        );
+        assert!(r.initial_rms_px > 5.0, "{r:?}");
+        assert!(r.final_rms_px < 1e-6, "{r:?}");
+        r
+    }
+
     #[test]
     fn converges_from_a_perturbed_start_to_the_truth() {
         let truth = synthetic_problem();
@@ -1249,16 +1265,7 @@ pub(crate) mod tests {
         p.cameras[0].params[0] *= 1.01;
         p.cameras[0].params[1] *= 1.01;
         p.cameras[0].params[4] = 0.0;
-        let r = bundle_adjust(
-            &mut p,
-            &BundleOptions {
-                intrinsics: IntrinsicsMode::FocalRadial,
-                loss: Loss::Trivial,
-                ..Default::default()
-            },
-        );
-        assert!(r.initial_rms_px > 5.0, "{r:?}");
-        assert!(r.final_rms_px < 1e-6, "{r:?}");
+        let r = converge_focal_radial(&mut p);
         for (a, b) in p.poses.iter().zip(&truth.poses) {
             assert!((a.camera_center() - b.camera_center()).length() < 1e-6);
         }
@@ -1300,16 +1307,7 @@ pub(crate) mod tests {
             c.params[..2].fill(900.0);
             c.params[4] = -0.03;
         }
-        let r = bundle_adjust(
-            &mut p,
-            &BundleOptions {
-                intrinsics: IntrinsicsMode::FocalRadial,
-                loss: Loss::Trivial,
-                ..Default::default()
-            },
-        );
-        assert!(r.initial_rms_px > 5.0, "{r:?}");
-        assert!(r.final_rms_px < 1e-6, "{r:?}");
+        let r = converge_focal_radial(&mut p);
         // Exact to 1e-6 relative, as the shared camera's test (focal length and flying height
         // trade off over nearly flat ground); the cameras are 10 px and 0.005 apart.
         for (a, b) in p.cameras.iter().zip(&truth.cameras) {
