@@ -205,15 +205,16 @@ pub struct RunReport {
     pub refinement: Option<crate::refine::RefineReport>,
     /// How the model reached the world frame.
     pub georegistration: Option<Georegistration>,
-    /// The camera-model choice after the final adjustment's first pass.
+    /// The camera-model choice, on the pass with the estimated sigma (else the first).
     pub camera_model: Option<crate::camera_choice::CameraModelChoice>,
     pub final_rms_px: Option<f64>,
     /// The tie-point observations' sigma the final adjustment weighted them by after its
     /// first pass (px; estimated from that pass's residuals when `estimate_observation_sigma`).
     pub observation_sigma_px: Option<f64>,
     /// The final adjustment in the world frame (iterations, costs, RMS, seconds): the first
-    /// pass, one with the chosen camera model when the choice changed it, and one after the
-    /// final filter when it dropped anything.
+    /// pass; one with the estimated sigma; one with the chosen camera model when the choice
+    /// changed it; one with a camera per image when asked; one after the final filter when it
+    /// dropped anything.
     pub final_adjustment: Vec<crate::bundle::BundleReport>,
     /// Peak resident memory of the process (MiB, Linux `VmHWM`), `None` where unknown.
     pub peak_memory_mib: Option<f64>,
@@ -756,7 +757,8 @@ fn run_inner(
 /// The final filter: in `points` (the model's, which are `p.points[..points.len()]`; GCPs follow
 /// them in `p`), drops observations reprojecting worse than `max_error_px` with the adjusted
 /// cameras, then points left with fewer than two, or whose widest pair of rays is under
-/// `min_angle_deg`. `p` is rebuilt to match (GCP points, observations and priors kept, renumbered).
+/// `min_angle_deg`. `p` is rebuilt to match (GCP points, observations, priors and sigmas kept,
+/// renumbered).
 /// Returns how many observations were dropped (those of dropped points included).
 fn filter_final(
     p: &mut Problem,
@@ -824,10 +826,15 @@ fn filter_final(
         }
     }
     new_xyz.extend_from_slice(&p.points[n_model..]);
-    p.point_priors = std::mem::take(&mut p.point_priors)
-        .into_iter()
-        .map(|(k, v)| (k - n_model + gcp_base, v))
-        .collect();
+    // Everything keyed by GCP point follows its point.
+    fn renumber<V>(m: &mut BTreeMap<usize, V>, from: usize, to: usize) {
+        *m = std::mem::take(m)
+            .into_iter()
+            .map(|(k, v)| (k - from + to, v))
+            .collect();
+    }
+    renumber(&mut p.point_priors, n_model, gcp_base);
+    renumber(&mut p.point_sigma_px, n_model, gcp_base);
     p.points = new_xyz;
     p.observations = observations;
     *points = kept_points;
@@ -925,6 +932,57 @@ fn add_control_points(p: &mut Problem, control: &[ControlGcp], sigma: f64, click
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The final filter renumbers the GCP points behind the model points it keeps: their
+    /// priors and their own observation sigma must follow them.
+    #[test]
+    fn the_final_filter_keeps_each_gcps_prior_and_sigma_on_it() {
+        let mut p = crate::bundle::synthetic_problem();
+        let n = p.points.len();
+        // Model points 0..n as tracks of their exact observations; point 0's observation in
+        // one image is 10 px off, so it is dropped along with its track if that leaves < 2.
+        let mut features: Vec<FeatureSet> = (0..p.poses.len())
+            .map(|_| FeatureSet {
+                keypoints: Vec::new(),
+                descriptor_len: 0,
+                float_descriptors: Vec::new(),
+                binary_descriptors: Vec::new(),
+            })
+            .collect();
+        let mut points: Vec<crate::mapper::MapPoint> = (0..n)
+            .map(|i| crate::mapper::MapPoint {
+                xyz: p.points[i],
+                track: Vec::new(),
+            })
+            .collect();
+        for o in &p.observations {
+            let f = &mut features[o.image];
+            points[o.point].track.push((o.image, f.keypoints.len()));
+            let off = if o.point == 0 { 10.0 } else { 0.0 };
+            f.keypoints.push(crate::features::Keypoint {
+                x: (o.xy.x + off) as f32,
+                y: o.xy.y as f32,
+                scale: 1.0,
+                orientation: 0.0,
+                response: 1.0,
+            });
+        }
+        // A GCP after the model points.
+        let gcp = p.points[1] + DVec3::new(0.0, 0.0, 0.01);
+        p.points.push(gcp);
+        p.point_priors.insert(n, (gcp, 0.01));
+        p.point_sigma_px.insert(n, 0.5);
+        let index: BTreeMap<usize, usize> = (0..p.poses.len()).map(|i| (i, i)).collect();
+        // Points seen twice or more stay, but point 0.
+        let kept = points.iter().skip(1).filter(|m| m.track.len() >= 2).count();
+        let dropped = filter_final(&mut p, &mut points, &features, &index, 4.0, 0.0);
+        assert!(dropped > 0);
+        assert_eq!(points.len(), kept);
+        assert_eq!(p.points.len(), kept + 1);
+        assert_eq!(p.point_priors.keys().copied().collect::<Vec<_>>(), [kept]);
+        assert_eq!(p.point_sigma_px.keys().copied().collect::<Vec<_>>(), [kept]);
+        assert_eq!(p.points[kept], gcp);
+    }
 
     #[test]
     fn presets_parse_and_differ_from_the_default() {
