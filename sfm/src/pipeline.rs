@@ -618,6 +618,8 @@ fn run_inner(
     let mut br = bundle_adjust(&mut p, &final_options);
     report.final_adjustment.push(br.clone());
     let mut model = model;
+    // The final filter's bound: COLMAP's fixed one, or tighter at the images' own precision.
+    let mut max_error_px = s.mapper.filter_max_error_px;
     if s.estimate_observation_sigma {
         let intrinsics = crate::bundle::refined_params(&p.cameras[0], final_options.intrinsics);
         if let Some((sigma, _)) = crate::bundle::residual_sigma_px(&p, intrinsics.len()) {
@@ -628,6 +630,7 @@ fn run_inner(
             final_options.loss = final_options.loss.scaled(old / sigma);
             final_options.observation_sigma_px = sigma;
             report.observation_sigma_px = Some(sigma);
+            max_error_px = max_error_px.min(s.outlier_sigmas * sigma);
             // Blunders out at the images' own precision before the camera model is judged
             // on the residuals.
             filter_final(
@@ -635,7 +638,7 @@ fn run_inner(
                 &mut model.points,
                 &features,
                 &index,
-                s.mapper.filter_max_error_px.min(s.outlier_sigmas * sigma),
+                max_error_px,
                 s.mapper.triangulation.min_angle_deg,
             );
             br = bundle_adjust(&mut p, &final_options);
@@ -676,10 +679,6 @@ fn run_inner(
     }
     // As COLMAP ends: drop what the refined cameras reproject badly and points whose rays
     // became too parallel (far, unstable points), then adjust once more without them.
-    let max_error_px = match report.observation_sigma_px {
-        Some(sigma) => s.mapper.filter_max_error_px.min(s.outlier_sigmas * sigma),
-        None => s.mapper.filter_max_error_px,
-    };
     let dropped = filter_final(
         &mut p,
         &mut model.points,
