@@ -9,7 +9,7 @@
 //! noise, random room poses) from `derive_seed(seed, [stage])`. Images are rendered one after
 //! another, each in parallel over tiles, so the output does not depend on the thread count.
 
-use crate::def::{FlightDef, GENERATOR_VERSION, SceneDef, SceneFile, sha256_hex};
+use crate::def::{FlightDef, GENERATOR_VERSION, SceneDef, SceneFile};
 use crate::degrade::{DegradationRecord, degrade};
 use crate::flight::{self, Sensor};
 use crate::noise::derive_seed;
@@ -57,28 +57,7 @@ impl std::fmt::Display for DatasetError {
 
 impl std::error::Error for DatasetError {}
 
-#[derive(Debug, Clone, Serialize, serde::Deserialize, PartialEq)]
-pub struct Manifest {
-    pub scene: String,
-    pub scene_version: u32,
-    pub scene_hash: String,
-    pub preset: String,
-    pub preset_hash: String,
-    pub seed: u64,
-    pub generator_version: String,
-    pub images: usize,
-    pub width: u64,
-    pub height: u64,
-    pub camera_model: String,
-    /// Median over the images of (median true depth / focal length): metres per pixel.
-    pub gsd_m: f64,
-    /// The flight plan's nominal GSD at this preset's resolution (grid flights).
-    pub nominal_gsd_m: Option<f64>,
-    /// The area of interest of a grid flight: `[x_min, y_min, x_max, y_max]` (m).
-    pub aoi_m: Option<[f64; 4]>,
-    /// Every other file (relative path) and its sha256.
-    pub files: BTreeMap<String, String>,
-}
+pub use ::dataset::Manifest;
 
 /// The camera of a resolved definition (COLMAP model, principal point at the centre).
 pub fn camera_of(def: &SceneDef) -> Camera {
@@ -331,7 +310,7 @@ fn write_dataset(
     std::fs::create_dir_all(root).map_err(|e| io(root, e))?;
     let mut depths_over_f = Vec::new();
     let mut visibility: BTreeMap<String, BTreeMap<u32, u32>> = BTreeMap::new();
-    let mut observations = String::from("image,gcp_id,u_px,v_px\n");
+    let mut observations = String::from("image,label,u_px,v_px\n");
     let mut gnss = String::from("image,x_m,y_m,z_m\n");
     let (f, _) = camera.focal();
     for (i, im) in images.iter().enumerate() {
@@ -440,7 +419,7 @@ fn write_dataset(
             degradations: record,
             invalid_samples: out.invalid_samples,
         };
-        put(root, &format!("images/{stem}.json"), &json_bytes(&rec))?;
+        put(root, &format!("gt/applied/{stem}.json"), &json_bytes(&rec))?;
         progress(i + 1, images.len());
     }
 
@@ -475,7 +454,13 @@ fn write_dataset(
         let sigma = def.gcps.as_ref().map_or(0.0, |g| g.survey_sigma_m);
         let mut rng = StdRng::seed_from_u64(derive_seed(req.seed, &[STAGE_SURVEY]));
         let normal = rand_distr::StandardNormal;
-        let mut csv = String::from("id,x_m,y_m,z_m,surveyed_x_m,surveyed_y_m,surveyed_z_m,role\n");
+        // The surveyed coordinates (what a user has) apart from the true ones (truth: gt/).
+        let mut surveyed = String::from("label,x_m,y_m,z_m,role");
+        if sigma > 0.0 {
+            surveyed.push_str(",sigma_xy_m,sigma_z_m");
+        }
+        surveyed.push('\n');
+        let mut truth = String::from("label,x_m,y_m,z_m\n");
         for g in &world.gcps {
             let n = DVec3::new(rng.sample(normal), rng.sample(normal), rng.sample(normal));
             let s = g.xyz + n * sigma;
@@ -483,13 +468,15 @@ fn write_dataset(
                 GcpRole::Control => "control",
                 GcpRole::Check => "check",
             };
-            let _ = writeln!(
-                csv,
-                "{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{role}",
-                g.id, g.xyz.x, g.xyz.y, g.xyz.z, s.x, s.y, s.z
-            );
+            let _ = write!(surveyed, "{},{:.6},{:.6},{:.6},{role}", g.id, s.x, s.y, s.z);
+            if sigma > 0.0 {
+                let _ = write!(surveyed, ",{sigma:.6},{sigma:.6}");
+            }
+            surveyed.push('\n');
+            let _ = writeln!(truth, "{},{:.6},{:.6},{:.6}", g.id, g.xyz.x, g.xyz.y, g.xyz.z);
         }
-        put(root, "gcp/gcps.csv", csv.as_bytes())?;
+        put(root, "gcp/gcps.csv", surveyed.as_bytes())?;
+        put(root, "gt/gcps.csv", truth.as_bytes())?;
         put(root, "gcp/observations.csv", observations.as_bytes())?;
     }
     if def.gnss.is_some() {
@@ -526,8 +513,7 @@ fn write_dataset(
         readme(def, req, &camera, images.len(), gsd_m).as_bytes(),
     )?;
 
-    let mut files = BTreeMap::new();
-    hash_tree(root, root, &mut files).map_err(|e| io(root, e))?;
+    let files = ::dataset::manifest::hash_files(root).map_err(|e| io(root, e))?;
     let manifest = Manifest {
         scene: def.id.clone(),
         scene_version: def.version,
@@ -582,51 +568,9 @@ fn json_bytes<T: Serialize>(v: &T) -> Vec<u8> {
     s
 }
 
-fn hash_tree(root: &Path, dir: &Path, out: &mut BTreeMap<String, String>) -> std::io::Result<()> {
-    let mut entries: Vec<_> = std::fs::read_dir(dir)?.collect::<Result<_, _>>()?;
-    entries.sort_by_key(|e| e.file_name());
-    for e in entries {
-        let p = e.path();
-        if e.file_type()?.is_dir() {
-            hash_tree(root, &p, out)?;
-        } else {
-            let rel = p.strip_prefix(root).expect("under root");
-            let rel = rel
-                .components()
-                .map(|c| c.as_os_str().to_string_lossy())
-                .collect::<Vec<_>>()
-                .join("/");
-            out.insert(rel, sha256_hex(&std::fs::read(&p)?));
-        }
-    }
-    Ok(())
-}
-
-/// Checks a dataset folder against its manifest: every listed file present with its hash, no
-/// file unlisted. Returns the problems found.
+/// A dataset against its manifest (`dataset::manifest::verify`): the problems found.
 pub fn verify(dir: &Path) -> Result<Vec<String>, DatasetError> {
-    let path = dir.join("manifest.json");
-    let text = std::fs::read_to_string(&path)
-        .map_err(|e| DatasetError(format!("cannot read {}: {e}", path.display())))?;
-    let m: Manifest = serde_json::from_str(&text)
-        .map_err(|e| DatasetError(format!("{} is not a dataset manifest: {e}", path.display())))?;
-    let mut actual = BTreeMap::new();
-    hash_tree(dir, dir, &mut actual).map_err(|e| io(dir, e))?;
-    actual.remove("manifest.json");
-    let mut problems = Vec::new();
-    for (f, h) in &m.files {
-        match actual.get(f) {
-            None => problems.push(format!("{f}: missing")),
-            Some(a) if a != h => problems.push(format!("{f}: sha256 differs from the manifest")),
-            _ => {}
-        }
-    }
-    for f in actual.keys() {
-        if !m.files.contains_key(f) {
-            problems.push(format!("{f}: not in the manifest"));
-        }
-    }
-    Ok(problems)
+    ::dataset::manifest::verify(dir).map_err(|e| DatasetError(e.to_string()))
 }
 
 /// A reproducible .tar.gz of the folder under `leaf/`: sorted entries, zero times and owners.
@@ -636,9 +580,7 @@ fn write_archive(dir: &Path, leaf: &str, to: &Path) -> std::io::Result<()> {
         .mtime(0)
         .write(file, flate2::Compression::default());
     let mut tar = tar::Builder::new(gz);
-    let mut files = BTreeMap::new();
-    hash_tree(dir, dir, &mut files)?;
-    for rel in files.keys() {
+    for rel in &::dataset::manifest::list_files(dir)? {
         let bytes = std::fs::read(dir.join(rel))?;
         let mut h = tar::Header::new_gnu();
         h.set_size(bytes.len() as u64);
@@ -668,16 +610,22 @@ camera model {model}, ground sampling distance about {gsd:.4} m/px.
 
 ## Files
 - `images/IMG_NNNN.png`: 8-bit sRGB (IEC 61966-2-1), what the camera wrote (degradations applied).
-- `images/IMG_NNNN.json`: planned and true pose, pose noise, sun, render seed, degradations.
 - `gt/cameras.txt`, `gt/images.txt`, `gt/points3D.txt`: the true COLMAP model (text).
 - `gt/mesh.ply`: the true surface, binary little-endian PLY, world coordinates. Face k is the
   renderer's triangle k; `gt/objects.json` names the face ranges.
 - `gt/depth/IMG_NNNN.npy`: z-depth (m) through each pixel centre, float32 (height, width),
   `inf` where the ray hits nothing.
 - `gt/visibility.json`: per image, the faces seen through pixel centres and their pixel counts.
-- `gcp/gcps.csv`: GCP id, true X Y Z (centre of the target's top face), surveyed X Y Z, role.
-- `gcp/observations.csv`: image, GCP id, pixel position (projection plus click noise).
-- `priors/gnss.csv`: camera centres as a GNSS receiver reported them (with noise).
+- `gt/gcps.csv`: GCP label, true X Y Z (centre of the target's top face).
+- `gt/applied/IMG_NNNN.json`: planned and true pose, pose noise, sun, render seed, degradations.
+- `gcp/gcps.csv`: GCP label, surveyed X Y Z, role (control: for the adjustment; check: held
+  out), and the survey's one-sigma accuracy `sigma_xy_m`, `sigma_z_m` where it has one.
+- `gcp/observations.csv`: image, GCP label, pixel position (projection plus click noise).
+- `priors/gnss.csv`: camera centres as a GNSS receiver reported them (with noise); optional
+  columns `sigma_xy_m`, `sigma_z_m` state the accuracy the receiver claims.
+
+Every CSV has a header row and is read by column name. A method reads only `images/`,
+`priors/` and `gcp/`; the truth is under `gt/` alone.
 - `priors/cameras.txt`: the nominal camera (EXIF-like focal length, centred principal point, no
   distortion), COLMAP text format: what a user knows before calibrating.
 - `manifest.json`: scene, version, hashes, seed, and the sha256 of every file.

@@ -19,7 +19,7 @@ use std::path::Path;
 /// Version of the generators (terrain, textures, flight planner, degradations, writer). Bump it
 /// when a change alters what any scene renders; the committed hashes then change and every
 /// scene's version must be bumped with them.
-pub const GENERATOR_VERSION: &str = "bench-scenes/2";
+pub const GENERATOR_VERSION: &str = "bench-scenes/3";
 
 /// The presets every scene must define.
 pub const REQUIRED_PRESETS: [&str; 3] = ["ci", "standard", "full"];
@@ -984,7 +984,4 @@ pub(crate) fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
-/// sha256 of bytes, hex.
-pub fn sha256_hex(bytes: &[u8]) -> String {
-    hex(&Sha256::digest(bytes))
-}
+pub use ::dataset::manifest::sha256_hex;

@@ -2,13 +2,13 @@
 
 use crate::run::check::{self, Baseline};
 use crate::run::leaderboard::Row;
-use crate::run::methods::{self, MethodSpec, Status};
+use crate::run::methods::MethodSpec;
 use crate::run::output::{self, Leaderboard};
 use crate::run::{self as runner, RunOptions, suite};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 /// Options of `bench run`.
 #[derive(Debug, Clone, Default)]
@@ -24,6 +24,8 @@ pub struct RunArgs {
     pub cache: Option<PathBuf>,
     pub fresh: bool,
     pub time_limit_s: Option<f64>,
+    /// Skip the cached datasets' sha256 check.
+    pub no_verify: bool,
 }
 
 fn fail(what: &str, e: impl std::fmt::Display) -> ExitCode {
@@ -177,6 +179,7 @@ pub fn run(a: &RunArgs) -> ExitCode {
         cache: cache_dir(a.cache.as_deref()),
         shard,
         fresh: a.fresh,
+        verify: !a.no_verify,
     };
     let start = Instant::now();
     let result = run_with_progress(&o);
@@ -262,86 +265,6 @@ pub fn merge(out: &Path, shards: &[PathBuf], check_against: Option<&Path>) -> Ex
     ExitCode::SUCCESS
 }
 
-/// `bench reconstruct DATASET --method M [--settings S] [--seed N] --out DIR`.
-pub fn reconstruct(
-    dataset: &Path,
-    method: &str,
-    settings: &str,
-    seed: u64,
-    out: &Path,
-    time_limit_s: f64,
-) -> ExitCode {
-    if method == "rust" {
-        let mut s = match sfm::pipeline::Settings::preset(settings) {
-            Ok(s) => s,
-            Err(e) => return fail("reconstruct", e),
-        };
-        s.seed = seed;
-        let r = sfm::pipeline::run(dataset, out, &s);
-        println!(
-            "{}: {}/{} images registered, {} points, {:.1} s (features {:.1}, matching {:.1}, verification {:.1}, mapping {:.1}, adjustment {:.1}){}",
-            r.status,
-            r.registered,
-            r.images,
-            r.points,
-            r.seconds.total,
-            r.seconds.features,
-            r.seconds.matching,
-            r.seconds.verification,
-            r.seconds.mapping,
-            r.seconds.adjustment,
-            r.error.as_ref().map_or(String::new(), |e| format!(": {e}"))
-        );
-        return if r.status == "ok" {
-            ExitCode::SUCCESS
-        } else {
-            ExitCode::from(1)
-        };
-    }
-    let spec = match MethodSpec::parse(&format!("{method}:{settings}")) {
-        Ok(s) => s,
-        Err(e) => return fail("reconstruct", e),
-    };
-    if !dataset.join("manifest.json").exists() {
-        return fail(
-            "reconstruct",
-            format!(
-                "{} is not a dataset folder (no manifest.json); make one with `bench render`",
-                dataset.display()
-            ),
-        );
-    }
-    let work = out.with_extension("work");
-    let r = methods::reconstruct(
-        &spec,
-        &methods::Job {
-            dataset,
-            out,
-            work: &work,
-            seed,
-            deadline: Instant::now() + Duration::from_secs_f64(time_limit_s),
-        },
-    );
-    let s = &r.seconds;
-    println!(
-        "{}: {:.1} s (features {:.1}, matching {:.1}, mapping {:.1}, adjustment {:.1}), peak memory {} MiB{}; logs in {}",
-        r.status.name(),
-        s.total,
-        s.features,
-        s.matching,
-        s.mapping,
-        s.adjustment,
-        r.peak_memory_mib.map_or("-".into(), |m| format!("{m:.0}")),
-        r.error.as_ref().map_or(String::new(), |e| format!(": {e}")),
-        work.display()
-    );
-    match r.status {
-        Status::Ok => ExitCode::SUCCESS,
-        Status::Skipped => ExitCode::from(2),
-        _ => ExitCode::from(1),
-    }
-}
-
 /// Options of `bench sweep`.
 #[derive(Debug, Clone, Default)]
 pub struct SweepArgs {
@@ -356,6 +279,8 @@ pub struct SweepArgs {
     pub cache: Option<PathBuf>,
     pub fresh: bool,
     pub time_limit_s: f64,
+    /// Skip the cached datasets' sha256 check.
+    pub no_verify: bool,
 }
 
 /// `bench sweep SCENE --factor F --values ...`.
@@ -420,6 +345,7 @@ pub fn sweep(a: &SweepArgs) -> ExitCode {
         cache: cache_dir(a.cache.as_deref()),
         shard: None,
         fresh: a.fresh,
+        verify: !a.no_verify,
     };
     let result = run_with_progress(&o);
     let report = runner::sweep::summarise(

@@ -51,6 +51,9 @@ struct RunCli {
     /// Per-job time limit in seconds (overrides the suite's).
     #[arg(long)]
     time_limit: Option<f64>,
+    /// Use cached datasets without checking them against their manifest's sha256.
+    #[arg(long)]
+    no_verify: bool,
 }
 
 #[derive(Subcommand)]
@@ -107,6 +110,9 @@ enum Command {
         /// Per-job time limit (s).
         #[arg(long, default_value_t = 600.0)]
         time_limit: f64,
+        /// Use cached datasets without checking them against their manifest's sha256.
+        #[arg(long)]
+        no_verify: bool,
     },
     /// List the benchmark scenes: id, version, content hash, description.
     List {
@@ -187,6 +193,13 @@ enum Command {
         /// External methods: kill the method after this many seconds.
         #[arg(long, default_value_t = 3600.0)]
         time_limit: f64,
+        /// Replace an existing --out folder.
+        #[arg(long)]
+        force: bool,
+        /// Read the dataset without checking it against its manifest's sha256 (for a
+        /// dataset edited on purpose).
+        #[arg(long)]
+        no_verify: bool,
     },
     /// Score a reconstruction (a COLMAP model folder, text or binary, optional dense.ply and
     /// run.json) against a dataset's ground truth.
@@ -208,6 +221,9 @@ enum Command {
         /// Map cell size in GSD multiples.
         #[arg(long)]
         cell_gsd: Option<f64>,
+        /// Read the dataset without checking it against its manifest's sha256.
+        #[arg(long)]
+        no_verify: bool,
     },
 }
 
@@ -229,6 +245,7 @@ fn main() -> ExitCode {
             cache: r.cache,
             fresh: r.fresh,
             time_limit_s: r.time_limit,
+            no_verify: r.no_verify,
         }),
         Command::Merge { shards, out, check } => {
             bench::commands::merge(&out, &shards, check.as_deref())
@@ -245,6 +262,7 @@ fn main() -> ExitCode {
             cache,
             fresh,
             time_limit,
+            no_verify,
         } => bench::commands::sweep(&bench::commands::SweepArgs {
             scene,
             factor,
@@ -257,6 +275,7 @@ fn main() -> ExitCode {
             cache,
             fresh,
             time_limit_s: time_limit,
+            no_verify,
         }),
         Command::List { json } => bench::scenes::list(json),
         Command::Render {
@@ -274,7 +293,18 @@ fn main() -> ExitCode {
             seed,
             out,
             time_limit,
-        } => bench::commands::reconstruct(&dataset, &method, &settings, seed, &out, time_limit),
+            force,
+            no_verify,
+        } => bench::reconstruct::reconstruct(&bench::reconstruct::ReconstructArgs {
+            dataset,
+            method,
+            settings,
+            seed,
+            out,
+            time_limit_s: time_limit,
+            force,
+            no_verify,
+        }),
         Command::Score {
             dataset,
             recon,
@@ -282,6 +312,7 @@ fn main() -> ExitCode {
             figures,
             cell_m,
             cell_gsd,
+            no_verify,
         } => bench::score::run(
             &dataset,
             &recon,
@@ -291,6 +322,7 @@ fn main() -> ExitCode {
                 (_, Some(g)) => bench::score::Cell::Gsd(g),
                 (m, None) => bench::score::Cell::Metres(m.unwrap_or(0.5)),
             },
+            !no_verify,
         ),
         Command::Validate {
             json,

@@ -125,9 +125,10 @@ pub fn run(
     json: Option<&Path>,
     figures: Option<&Path>,
     cell: Cell,
+    verify: bool,
 ) -> ExitCode {
     let result = (|| -> Result<ScoreReport, ScoreError> {
-        let truth = Truth::load(dataset)?;
+        let truth = Truth::load_checked(dataset, verify)?;
         let recon = Recon::load(recon)?;
         let distance = MeshDistance::new(&truth.mesh.vertices, &truth.mesh.faces);
         let (report, cloud) = evaluate::score(&truth, &recon, &distance, &ScoreOptions::default())?;

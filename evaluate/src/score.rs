@@ -185,7 +185,7 @@ pub struct CloudScore {
 
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct CheckPoint {
-    pub id: u32,
+    pub label: String,
     pub role: GcpRole,
     pub observations: usize,
     pub error_m: [f64; 3],
@@ -658,7 +658,7 @@ pub fn score(
             let rays: Vec<(DVec3, DVec3)> = truth
                 .observations
                 .iter()
-                .filter(|o| o.gcp == g.id)
+                .filter(|o| o.label == g.label)
                 .filter_map(|o| {
                     let im = est_by_name.get(o.image.as_str())?;
                     let cam = recon.model.cameras.get(&im.camera_id)?;
@@ -676,7 +676,7 @@ pub fn score(
             if let Some(x) = triangulate_rays(&rays) {
                 let e = x - g.xyz;
                 gcp_points.push(CheckPoint {
-                    id: g.id,
+                    label: g.label.clone(),
                     role: g.role,
                     observations: rays.len(),
                     error_m: e.to_array(),

@@ -1,6 +1,6 @@
 //! A dataset folder's ground truth, read as any user of the published dataset would read it.
 
-use geometry::{DVec2, DVec3, PlyData, Reconstruction};
+use geometry::{DVec3, PlyData, Reconstruction};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -16,26 +16,14 @@ impl std::fmt::Display for ScoreError {
 
 impl std::error::Error for ScoreError {}
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum GcpRole {
-    Control,
-    Check,
-}
+pub use dataset::{GcpObservation, GcpRole};
 
+/// A GCP's true position (`gt/gcps.csv`) with its role in the survey (`gcp/gcps.csv`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct GcpTruth {
-    pub id: u32,
+    pub label: String,
     pub xyz: DVec3,
     pub role: GcpRole,
-}
-
-/// One GCP image observation: image name, GCP id, pixel position.
-#[derive(Debug, Clone, PartialEq)]
-pub struct GcpObservation {
-    pub image: String,
-    pub gcp: u32,
-    pub xy: DVec2,
 }
 
 /// What a dataset knows to be true.
@@ -64,22 +52,30 @@ fn read(path: &Path) -> Result<String, ScoreError> {
     })
 }
 
-fn bad(path: &Path, line: usize, what: &str) -> ScoreError {
-    ScoreError(format!("{}:{}: {what}", path.display(), line + 1))
+fn dataset_error(e: dataset::DatasetError) -> ScoreError {
+    ScoreError(e.to_string())
 }
 
 impl Truth {
+    /// Reads a dataset's truth; `verify` first checks what it reads against the manifest's
+    /// sha256 (everything but `images/`).
+    pub fn load_checked(dir: &Path, verify: bool) -> Result<Truth, ScoreError> {
+        if verify {
+            dataset::manifest::check(dir, dataset::manifest::Scope::Truth).map_err(dataset_error)?;
+        }
+        Truth::load(dir)
+    }
+
     pub fn load(dir: &Path) -> Result<Truth, ScoreError> {
-        let manifest_path = dir.join("manifest.json");
-        let manifest: serde_json::Value = serde_json::from_str(&read(&manifest_path)?)
-            .map_err(|e| ScoreError(format!("{}: {e}", manifest_path.display())))?;
-        let gsd_m = manifest["gsd_m"]
-            .as_f64()
-            .ok_or_else(|| ScoreError(format!("{}: no number `gsd_m`", manifest_path.display())))?;
-        let aoi_m = manifest["aoi_m"].as_array().and_then(|a| {
-            let v: Vec<f64> = a.iter().filter_map(|x| x.as_f64()).collect();
-            (v.len() == 4).then(|| [v[0], v[1], v[2], v[3]])
-        });
+        let manifest = dataset::Manifest::read(dir).map_err(dataset_error)?;
+        let gsd_m = manifest.gsd_m;
+        if !(gsd_m.is_finite() && gsd_m > 0.0) {
+            return Err(ScoreError(format!(
+                "{}: `gsd_m` is {gsd_m}; give the ground sampling distance in metres per pixel (> 0)",
+                dir.join("manifest.json").display()
+            )));
+        }
+        let aoi_m = manifest.aoi_m;
         let model = Reconstruction::read(&dir.join("gt")).map_err(|e| ScoreError(e.to_string()))?;
         let mesh_path = dir.join("gt/mesh.ply");
         let mesh = PlyData::read(&mesh_path)
@@ -90,44 +86,13 @@ impl Truth {
                 mesh_path.display()
             )));
         }
-        let mut gcps = Vec::new();
-        let mut observations = Vec::new();
-        let gcp_path = dir.join("gcp/gcps.csv");
-        if gcp_path.exists() {
-            for (i, line) in read(&gcp_path)?.lines().enumerate().skip(1) {
-                let f: Vec<&str> = line.split(',').collect();
-                if f.len() != 8 {
-                    return Err(bad(&gcp_path, i, "expected 8 comma-separated fields"));
-                }
-                let num = |k: usize| -> Result<f64, ScoreError> {
-                    f[k].parse().map_err(|_| bad(&gcp_path, i, "not a number"))
-                };
-                gcps.push(GcpTruth {
-                    id: f[0].parse().map_err(|_| bad(&gcp_path, i, "bad GCP id"))?,
-                    xyz: DVec3::new(num(1)?, num(2)?, num(3)?),
-                    role: match f[7] {
-                        "control" => GcpRole::Control,
-                        "check" => GcpRole::Check,
-                        _ => return Err(bad(&gcp_path, i, "role must be control or check")),
-                    },
-                });
-            }
-            let obs_path = dir.join("gcp/observations.csv");
-            for (i, line) in read(&obs_path)?.lines().enumerate().skip(1) {
-                let f: Vec<&str> = line.split(',').collect();
-                if f.len() != 4 {
-                    return Err(bad(&obs_path, i, "expected image,gcp_id,u_px,v_px"));
-                }
-                let num = |k: usize| -> Result<f64, ScoreError> {
-                    f[k].parse().map_err(|_| bad(&obs_path, i, "not a number"))
-                };
-                observations.push(GcpObservation {
-                    image: f[0].to_string(),
-                    gcp: f[1].parse().map_err(|_| bad(&obs_path, i, "bad GCP id"))?,
-                    xy: DVec2::new(num(2)?, num(3)?),
-                });
-            }
+        if let Some(i) = mesh.vertices.iter().position(|v| !v.iter().all(|x| x.is_finite())) {
+            return Err(ScoreError(format!(
+                "{}: vertex {i} is not finite; the true surface must be a valid mesh",
+                mesh_path.display()
+            )));
         }
+        let (gcps, observations) = read_gcps(dir, &model)?;
         let vis_path = dir.join("gt/visibility.json");
         let visibility = if vis_path.exists() {
             serde_json::from_str(&read(&vis_path)?)
@@ -217,4 +182,73 @@ pub fn read_npy_f32(b: &[u8]) -> Option<(usize, usize, Vec<f32>)> {
         .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
         .collect();
     (data.len() == w * h).then_some((w, h, data))
+}
+
+/// The GCPs' true positions with their roles, and their image observations (checked against
+/// the true images' sizes). The truth is `gt/gcps.csv`; a dataset that keeps it beside the
+/// surveyed columns of `gcp/gcps.csv` (`x_m` with `surveyed_x_m`) is read as well; one with
+/// surveyed coordinates only is scored against them, as a field survey is.
+fn read_gcps(
+    dir: &Path,
+    model: &Reconstruction,
+) -> Result<(Vec<GcpTruth>, Vec<GcpObservation>), ScoreError> {
+    use dataset::csv::Table;
+    use dataset::inputs::{LABEL, SURVEYED_X, X, Y, Z};
+    let surveyed = dataset::inputs::read_gcps(dir).map_err(dataset_error)?;
+    let gt_path = dir.join("gt/gcps.csv");
+    let legacy_path = dir.join("gcp/gcps.csv");
+    let truth_file = if gt_path.exists() {
+        Some(Table::read(&gt_path, "label,x_m,y_m,z_m: the true GCP positions").map_err(dataset_error)?)
+    } else if legacy_path.exists() {
+        let t = Table::read(&legacy_path, "the GCPs").map_err(dataset_error)?;
+        t.column(SURVEYED_X).is_some().then_some(t)
+    } else {
+        None
+    };
+    let mut true_xyz: BTreeMap<String, DVec3> = BTreeMap::new();
+    if let Some(t) = &truth_file {
+        let rows = || -> Result<Vec<(String, DVec3)>, dataset::DatasetError> {
+            let (label, x, y, z) = (t.require(LABEL)?, t.require(X)?, t.require(Y)?, t.require(Z)?);
+            t.rows()
+                .map(|r| {
+                    let p = DVec3::new(r.finite(x)?, r.finite(y)?, r.finite(z)?);
+                    Ok((r.text(label)?.to_string(), p))
+                })
+                .collect()
+        };
+        for (l, p) in rows().map_err(dataset_error)? {
+            true_xyz.insert(l, p);
+        }
+    }
+    let gcps = surveyed
+        .iter()
+        .map(|g| {
+            let xyz = match &truth_file {
+                None => Ok(g.xyz),
+                Some(t) => true_xyz.get(&g.label).copied().ok_or_else(|| {
+                    ScoreError(format!(
+                        "{}: no true position for GCP `{}` of gcp/gcps.csv; add a row for it",
+                        t.path.display(),
+                        g.label
+                    ))
+                }),
+            }?;
+            Ok(GcpTruth {
+                label: g.label.clone(),
+                xyz,
+                role: g.role,
+            })
+        })
+        .collect::<Result<Vec<_>, ScoreError>>()?;
+    let sizes: BTreeMap<String, (u64, u64)> = model
+        .images
+        .values()
+        .filter_map(|im| {
+            let c = model.cameras.get(&im.camera_id)?;
+            Some((im.name.clone(), (c.width, c.height)))
+        })
+        .collect();
+    let observations =
+        dataset::inputs::read_observations(dir, &surveyed, &sizes).map_err(dataset_error)?;
+    Ok((gcps, observations))
 }

@@ -100,17 +100,47 @@ pub enum ModelFormat {
 impl Reconstruction {
     /// Reads a model folder, binary if `cameras.bin` exists, else text.
     pub fn read(dir: &Path) -> Result<Self, ModelError> {
-        if dir.join("cameras.bin").exists() {
-            Self::read_binary(dir)
+        let (rec, ext) = if dir.join("cameras.bin").exists() {
+            (Self::read_binary(dir)?, "bin")
         } else if dir.join("cameras.txt").exists() {
-            Self::read_text(dir)
+            (Self::read_text(dir)?, "txt")
         } else {
             Err(err(
                 dir,
                 None,
                 "not a COLMAP model folder: it has neither cameras.bin nor cameras.txt (point at the folder holding cameras/images/points3D)",
+            ))?
+        };
+        rec.check_finite(dir, ext)?;
+        Ok(rec)
+    }
+
+    /// Every pose, point and observation finite, every rotation a unit quaternion's: a model
+    /// with NaN in it is a failed run, not a result to score.
+    pub fn check_finite(&self, dir: &Path, ext: &str) -> Result<(), ModelError> {
+        let fail = |file: &str, m: String| {
+            Err(err(
+                &dir.join(format!("{file}.{ext}")),
+                None,
+                format!("{m} (the model is invalid: the method that wrote it failed)"),
             ))
+        };
+        for im in self.images.values() {
+            let p = &im.cam_from_world;
+            let q = p.rotation;
+            if !(q.is_finite() && p.translation.is_finite() && (q.length() - 1.0).abs() < 1e-3) {
+                return fail("images", format!("image {} ({}) has a non-finite or non-unit pose", im.id.0, im.name));
+            }
+            if im.points2d.iter().any(|x| !x.xy.is_finite()) {
+                return fail("images", format!("image {} ({}) has a non-finite 2-D point", im.id.0, im.name));
+            }
         }
+        for (id, pt) in &self.points3d {
+            if !pt.xyz.is_finite() || !pt.error.is_finite() {
+                return fail("points3D", format!("point {} is not finite", id.0));
+            }
+        }
+        Ok(())
     }
 
     pub fn write(&self, dir: &Path, format: ModelFormat) -> io::Result<()> {
@@ -132,35 +162,8 @@ impl Reconstruction {
 
     pub fn read_text(dir: &Path) -> Result<Self, ModelError> {
         let mut rec = Reconstruction::default();
-        let path = dir.join("cameras.txt");
-        for (line_no, line) in data_lines(&path)? {
-            let t: Vec<&str> = line.split_whitespace().collect();
-            if t.len() < 4 {
-                return Err(err(
-                    &path,
-                    Some(line_no),
-                    "expected CAMERA_ID MODEL WIDTH HEIGHT PARAMS[]",
-                ));
-            }
-            let id = CameraId(parse(&path, line_no, t[0], "CAMERA_ID")?);
-            let model = CameraModel::from_name(t[1]).ok_or_else(|| {
-                err(&path, Some(line_no), format!("unsupported camera model {:?}; supported: SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL, RADIAL, OPENCV, FULL_OPENCV", t[1]))
-            })?;
-            let width = parse(&path, line_no, t[2], "WIDTH")?;
-            let height = parse(&path, line_no, t[3], "HEIGHT")?;
-            let params = t[4..]
-                .iter()
-                .map(|s| parse::<f64>(&path, line_no, s, "PARAMS"))
-                .collect::<Result<Vec<_>, _>>()?;
-            let camera = Camera {
-                id,
-                model,
-                width,
-                height,
-                params,
-            };
-            camera.check().map_err(|m| err(&path, Some(line_no), m))?;
-            rec.cameras.insert(id, camera);
+        for camera in read_cameras_text(&dir.join("cameras.txt"))? {
+            rec.cameras.insert(camera.id, camera);
         }
 
         let path = dir.join("images.txt");
@@ -539,6 +542,42 @@ fn io_err(path: &Path) -> impl Fn(io::Error) -> ModelError + '_ {
     move |e| err(path, None, format!("truncated or unreadable: {e}"))
 }
 
+/// A COLMAP `cameras.txt` (the model's, or a dataset's nominal `priors/cameras.txt`), every
+/// camera checked.
+pub fn read_cameras_text(path: &Path) -> Result<Vec<Camera>, ModelError> {
+    let mut cameras = Vec::new();
+    for (line_no, line) in data_lines(path)? {
+        let t: Vec<&str> = line.split_whitespace().collect();
+        if t.len() < 4 {
+            return Err(err(
+                path,
+                Some(line_no),
+                "expected CAMERA_ID MODEL WIDTH HEIGHT PARAMS[]",
+            ));
+        }
+        let id = CameraId(parse(path, line_no, t[0], "CAMERA_ID")?);
+        let model = CameraModel::from_name(t[1]).ok_or_else(|| {
+            err(path, Some(line_no), format!("unsupported camera model {:?}; supported: SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL, RADIAL, OPENCV, FULL_OPENCV", t[1]))
+        })?;
+        let width = parse(path, line_no, t[2], "WIDTH")?;
+        let height = parse(path, line_no, t[3], "HEIGHT")?;
+        let params = t[4..]
+            .iter()
+            .map(|s| parse::<f64>(path, line_no, s, "PARAMS"))
+            .collect::<Result<Vec<_>, _>>()?;
+        let camera = Camera {
+            id,
+            model,
+            width,
+            height,
+            params,
+        };
+        camera.check().map_err(|m| err(path, Some(line_no), m))?;
+        cameras.push(camera);
+    }
+    Ok(cameras)
+}
+
 fn open(path: &Path) -> Result<BufReader<std::fs::File>, ModelError> {
     std::fs::File::open(path)
         .map(BufReader::new)
@@ -565,6 +604,14 @@ fn parse<T: std::str::FromStr>(
     s: &str,
     what: &str,
 ) -> Result<T, ModelError> {
+    let l = s.to_ascii_lowercase();
+    if l.contains("nan") || l.contains("inf") {
+        return Err(err(
+            path,
+            Some(line),
+            format!("{what} is {s:?}, not a finite number (the model is invalid: the method that wrote it failed)"),
+        ));
+    }
     s.parse()
         .map_err(|_| err(path, Some(line), format!("cannot parse {what} from {s:?}")))
 }

@@ -4,14 +4,13 @@
 //! Invariant: this crate sees only what a real user has (images, GNSS priors, GCP coordinates
 //! and observations) and never reads ground truth.
 //!
-//! Built so far (issue 5 is in progress): [`image`] (grey images), [`features::sift`] and
-//! [`matching`] (GEMM brute force with ratio test and cross check, binary Hamming matching,
-//! exhaustive / sequential / GNSS-spatial pair selection), [`estimators`] (8-point F,
-//! 4-point H, 5-point E, P3P, LO-RANSAC), [`two_view`] (COLMAP-like choice among E, F, H)
-//! [`triangulation`] (multi-view DLT with cheirality, angle and reprojection checks) and
-//! [`bundle`] (Levenberg-Marquardt with analytic Jacobians, Schur complement, robust losses,
-//! intrinsics modes, GNSS and GCP priors) and [`refine`] (least-squares matching of each
-//! track's patches to one reference before the final adjustment).
+//! Stages ([`stages`], run in order by [`pipeline::run`]): the inputs read and checked by the
+//! `dataset` crate; [`features`] (SIFT with RootSIFT, ORB); [`matching`] (GEMM brute force with
+//! ratio test and cross check, Hamming, exhaustive / sequential / GNSS-spatial pairs);
+//! [`two_view`] (E, F or H as COLMAP chooses, on [`estimators`]: 8-point F, 4-point H, 5-point
+//! E, P3P, LO-RANSAC); [`mapper`] (incremental, with [`triangulation`] and [`bundle`]);
+//! [`refine`] (least-squares matching of each track); georegistration; the final adjustment
+//! with [`camera_choice`]; the COLMAP model out. [`settings`]: every option and the presets.
 
 pub mod bundle;
 pub mod camera_choice;
@@ -22,5 +21,7 @@ pub mod mapper;
 pub mod matching;
 pub mod pipeline;
 pub mod refine;
+pub mod settings;
+pub mod stages;
 pub mod triangulation;
 pub mod two_view;

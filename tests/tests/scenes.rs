@@ -455,7 +455,7 @@ fn gcp_observations_agree_with_the_depth_maps_and_true_cameras() {
     let by_name: std::collections::BTreeMap<&str, &geometry::Image> =
         gt.images.values().map(|i| (i.name.as_str(), i)).collect();
     let gcps: std::collections::BTreeMap<u32, DVec3> =
-        std::fs::read_to_string(ds.join("gcp/gcps.csv"))
+        std::fs::read_to_string(ds.join("gt/gcps.csv"))
             .unwrap()
             .lines()
             .skip(1)

@@ -9,12 +9,12 @@ fn rust_pipeline_reconstructs_uas_seed_ci() {
     let ds = dataset("uas-seed", "ci", 1);
     let out = scratch("sfm-uas-seed-ci").join("recon");
     let run = sfm::pipeline::run(ds, &out, &sfm::pipeline::Settings::default());
-    assert_eq!(run.status, "ok", "{:?}", run.error);
-    assert!(run.georegistered);
+    assert_eq!(run.summary.status, "ok", "{:?}", run.summary.error);
+    assert!(run.summary.georegistered);
     assert!(
-        run.peak_memory_mib.is_some_and(|m| m > 10.0),
+        run.summary.peak_memory_mib.is_some_and(|m| m > 10.0),
         "{:?}",
-        run.peak_memory_mib
+        run.summary.peak_memory_mib
     );
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
@@ -64,7 +64,7 @@ fn rust_pipeline_reconstructs_uas_seed_ci() {
         r.check_points_rmse_m.unwrap(),
         r.points,
         r.tracks.as_ref().unwrap().reprojection_error_median_px,
-        run.seconds.total
+        run.summary.seconds.total
     );
     assert_eq!(r.registered, r.images);
     assert!(
@@ -88,9 +88,9 @@ fn rust_pipeline_reconstructs_uas_seed_ci() {
     );
     // The tie points are weighted by the sigma their residuals show: the paper's image noise
     // leaves refined features at a few tenths of a pixel.
-    let sigma = run.observation_sigma_px.expect("the sigma was estimated");
+    let sigma = run.stages.final_adjustment.observation_sigma_px.expect("the sigma was estimated");
     assert!((0.1..0.6).contains(&sigma), "observation sigma {sigma} px");
-    let refinement = run.refinement.as_ref().expect("the refinement ran");
+    let refinement = run.stages.refinement.as_ref().expect("the refinement ran");
     assert!(
         refinement.refined * 2 > refinement.observations,
         "{refinement:?}"
@@ -99,6 +99,8 @@ fn rust_pipeline_reconstructs_uas_seed_ci() {
     // uas-seed's lens has barrel distortion (k1 -0.04) and tangential terms too small to show
     // at this resolution: the choice keeps a radial model, not a pinhole.
     let choice = run
+        .stages
+        .final_adjustment
         .camera_model
         .as_ref()
         .expect("the camera model was chosen");
@@ -120,7 +122,7 @@ fn initial_pair_bounds_relax_on_small_images() {
     let ds = dataset("uas-seed", "ci", 1);
     let out = scratch("sfm-uas-seed-ci-low").join("recon");
     let run = sfm::pipeline::run(ds, &out, &sfm::pipeline::Settings::preset("low").unwrap());
-    assert_eq!(run.status, "ok", "{:?}", run.error);
+    assert_eq!(run.summary.status, "ok", "{:?}", run.summary.error);
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
     let bounds = &json["mapper"]["init_bounds"];
@@ -154,15 +156,15 @@ fn a_featureless_dataset_fails_with_a_reason_not_a_panic() {
     .unwrap();
     let out = dir.join("recon");
     let run = sfm::pipeline::run(&dir, &out, &sfm::pipeline::Settings::default());
-    assert_eq!(run.status, "failed");
-    let e = run.error.unwrap();
+    assert_eq!(run.summary.status, "failed");
+    let e = run.summary.error.unwrap();
     assert!(e.contains("no initial pair"), "{e}");
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
     assert_eq!(json["status"], "failed");
     // A folder without images: one clear error naming it.
     let run = sfm::pipeline::run(&dir.join("nothing"), &dir.join("r2"), &Default::default());
-    assert!(run.error.unwrap().contains("nothing/images"));
+    assert!(run.summary.error.unwrap().contains("nothing/images"));
 }
 
 /// The model written is the same, byte for byte, whatever the thread count (matching,
@@ -180,8 +182,8 @@ fn reconstruction_is_byte_identical_at_one_and_three_threads() {
             .install(|| sfm::pipeline::run(ds, &out, &settings))
     };
     let (a, b) = (dir.join("one"), dir.join("three"));
-    assert_eq!(run_in(1, a.clone()).status, "ok");
-    assert_eq!(run_in(3, b.clone()).status, "ok");
+    assert_eq!(run_in(1, a.clone()).summary.status, "ok");
+    assert_eq!(run_in(3, b.clone()).summary.status, "ok");
     for f in ["cameras.txt", "images.txt", "points3D.txt"] {
         let (x, y) = (
             std::fs::read(a.join(f)).unwrap(),
@@ -202,8 +204,8 @@ fn control_gcps_georegister_a_flight_without_gnss() {
     std::fs::remove_file(dir.join("priors/gnss.csv")).unwrap();
     let out = dir.with_file_name("recon");
     let run = sfm::pipeline::run(&dir, &out, &sfm::pipeline::Settings::default());
-    assert_eq!(run.status, "ok", "{:?}", run.error);
-    let geo = run.georegistration.as_ref().expect("georegistered");
+    assert_eq!(run.summary.status, "ok", "{:?}", run.summary.error);
+    let geo = run.stages.georegistration.as_ref().expect("georegistered");
     assert_eq!(geo.source, "gcp");
     assert!(geo.inliers >= 3, "{geo:?}");
     let truth = Truth::load(&dir).unwrap();
@@ -226,7 +228,7 @@ fn per_image_intrinsics_give_every_image_its_own_camera() {
     let out = scratch("sfm-per-image").join("recon");
     let settings = sfm::pipeline::Settings::preset("per-image-intrinsics").unwrap();
     let run = sfm::pipeline::run(ds, &out, &settings);
-    assert_eq!(run.status, "ok", "{:?}", run.error);
+    assert_eq!(run.summary.status, "ok", "{:?}", run.summary.error);
     let truth = Truth::load(ds).unwrap();
     let recon = Recon::load(&out).unwrap();
     assert_eq!(recon.model.cameras.len(), recon.model.images.len());

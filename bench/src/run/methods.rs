@@ -183,40 +183,7 @@ impl Status {
     }
 }
 
-/// Wall seconds per stage, as every method reports them. COLMAP verifies inside its matcher, so
-/// its `verification` is 0 and `matching` holds both; its `adjustment` is the georegistration
-/// (model_aligner), its bundle adjustments being inside `mapping`.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
-pub struct StageSeconds {
-    pub features: f64,
-    pub matching: f64,
-    pub verification: f64,
-    pub mapping: f64,
-    pub adjustment: f64,
-    pub total: f64,
-}
-
-/// `run.json` as every method writes it (the Rust pipeline writes more keys; they are kept in
-/// its file and not needed here).
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
-pub struct RunJson {
-    pub method: String,
-    pub settings_name: String,
-    pub seed: u64,
-    pub status: String,
-    pub error: Option<String>,
-    pub georegistered: bool,
-    pub seconds: StageSeconds,
-    pub images: usize,
-    pub registered: usize,
-    pub points: usize,
-    /// Registered images of every model the mapper made, largest first (the largest is scored).
-    pub models: Vec<usize>,
-    pub peak_memory_mib: Option<f64>,
-    pub tool_version: Option<String>,
-}
+pub use dataset::run_json::{RunJson, StageSeconds};
 
 /// What the runner needs from one reconstruction.
 #[derive(Debug, Clone, PartialEq)]
@@ -387,6 +354,8 @@ fn run_rust(spec: &MethodSpec, job: &Job) -> Result<Success, Failure> {
         .arg(job.dataset)
         .args(["--method", "rust", "--settings", &spec.settings])
         .args(["--seed", &job.seed.to_string()])
+        // The runner verified the dataset and owns the job's folder.
+        .args(["--force", "--no-verify"])
         .arg("--out")
         .arg(job.out);
     let log = job.work.join("rust.log");
@@ -429,41 +398,32 @@ struct DatasetInfo {
 }
 
 fn dataset_info(dataset: &Path) -> Result<DatasetInfo, String> {
-    let path = dataset.join("manifest.json");
-    let text = std::fs::read_to_string(&path).map_err(|e| {
-        format!(
-            "cannot read {}: {e} (a dataset folder from `bench render`)",
-            path.display()
-        )
-    })?;
-    let m: serde_json::Value =
-        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
-    let camera_model = m["camera_model"].as_str().unwrap_or("OPENCV").to_string();
-    let nominal = sfm::pipeline::nominal_camera(dataset)?;
-    let camera = sfm::pipeline::widen_camera(&nominal, &camera_model)?;
+    let inputs = dataset::Inputs::read(dataset)?;
+    // The model a user would ask COLMAP to fit: the one the dataset's camera is known by.
+    let camera_model = if dataset.join("manifest.json").exists() {
+        Some(dataset::Manifest::read(dataset)?.camera_model)
+    } else {
+        None
+    }
+    .filter(|m| !m.is_empty())
+    .unwrap_or_else(|| "OPENCV".into());
+    let camera = sfm::pipeline::widen_camera(&inputs.camera, &camera_model)?;
     let camera_params = camera
         .params
         .iter()
         .map(|p| format!("{p}"))
         .collect::<Vec<_>>()
         .join(",");
-    let mut gnss = Vec::new();
-    if let Ok(text) = std::fs::read_to_string(dataset.join("priors/gnss.csv")) {
-        for line in text.lines().skip(1) {
-            let f: Vec<&str> = line.split(',').collect();
-            if f.len() >= 4 {
-                let v: Vec<f64> = f[1..4].iter().filter_map(|x| x.parse().ok()).collect();
-                if v.len() == 3 {
-                    gnss.push((f[0].to_string(), [v[0], v[1], v[2]]));
-                }
-            }
-        }
-    }
+    let gnss = inputs
+        .gnss
+        .iter()
+        .map(|g| (g.image.clone(), g.xyz.to_array()))
+        .collect();
     Ok(DatasetInfo {
         camera_model,
         width: camera.width,
         height: camera.height,
-        images: m["images"].as_u64().unwrap_or(0) as usize,
+        images: inputs.images.len(),
         camera_params,
         gnss,
     })

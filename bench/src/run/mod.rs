@@ -42,6 +42,8 @@ pub struct RunOptions {
     pub shard: Option<(usize, usize)>,
     /// Ignore finished jobs in the cache and run everything again.
     pub fresh: bool,
+    /// Check each cached dataset against its manifest's sha256 before it is used.
+    pub verify: bool,
 }
 
 /// A finished run.
@@ -88,7 +90,13 @@ fn build_fingerprint(method: &MethodSpec) -> String {
 
 /// Renders (or finds) the dataset of one scene preset and seed in the cache. A preset
 /// `BASE+FACTOR=VALUE` is a sweep's one-factor variant of preset BASE.
-pub fn dataset_for(cache: &Path, scene: &str, preset: &str, seed: u64) -> Result<PathBuf, String> {
+pub fn dataset_for(
+    cache: &Path,
+    scene: &str,
+    preset: &str,
+    seed: u64,
+    verify: bool,
+) -> Result<PathBuf, String> {
     let mut file = catalog::find(scene).map_err(|e| e.to_string())?;
     if let Some((base, change)) = preset.split_once('+') {
         let (factor, value) = change
@@ -112,6 +120,9 @@ pub fn dataset_for(cache: &Path, scene: &str, preset: &str, seed: u64) -> Result
             .is_some_and(|m| m.preset_hash == hash && m.seed == seed)
     };
     if valid(&dir) {
+        if verify {
+            verify_once(&dir)?;
+        }
         return Ok(dir);
     }
     let req = RenderRequest {
@@ -128,6 +139,24 @@ pub fn dataset_for(cache: &Path, scene: &str, preset: &str, seed: u64) -> Result
         Err(_) if valid(&dir) => Ok(dir),
         Err(e) => Err(format!("rendering {scene} {preset} seed {seed}: {e}")),
     }
+}
+
+/// A cached dataset against its manifest, once per process: a file edited or damaged since
+/// it was rendered must not be scored as the scene.
+fn verify_once(dir: &Path) -> Result<(), String> {
+    static VERIFIED: std::sync::Mutex<std::collections::BTreeSet<PathBuf>> =
+        std::sync::Mutex::new(std::collections::BTreeSet::new());
+    if VERIFIED.lock().expect("not poisoned").contains(dir) {
+        return Ok(());
+    }
+    dataset::manifest::check(dir, dataset::manifest::Scope::All).map_err(|e| {
+        format!(
+            "{e} (the dataset cache; delete {} to render it again)",
+            dir.display()
+        )
+    })?;
+    VERIFIED.lock().expect("not poisoned").insert(dir.to_path_buf());
+    Ok(())
 }
 
 /// Truth and its distance structure, kept while consecutive jobs share a dataset.
@@ -259,7 +288,7 @@ fn run_job(
     truth: &mut Option<TruthCache>,
 ) -> Row {
     let version = scene_version(&job.scene);
-    let dataset = match dataset_for(&o.cache, &job.scene, &job.preset, job.seed) {
+    let dataset = match dataset_for(&o.cache, &job.scene, &job.preset, job.seed, o.verify) {
         Ok(d) => d,
         Err(e) => return Row::new(job, version, Status::Failed, Some(e)),
     };

@@ -1,0 +1,167 @@
+//! `bench reconstruct DATASET --method M [--settings S] [--seed N] --out DIR [--force]
+//! [--no-verify]`: one method on one dataset. The dataset's inputs are checked against its
+//! manifest first; the reconstruction is written into a temporary folder beside `DIR` and
+//! renamed to it at the end, so `DIR` holds exactly one model and never half of one.
+
+use crate::run::methods::Status;
+use crate::run::methods::{self, MethodSpec};
+use dataset::run_json::RunJson;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+/// Options of `bench reconstruct`.
+#[derive(Debug, Clone)]
+pub struct ReconstructArgs {
+    pub dataset: PathBuf,
+    pub method: String,
+    pub settings: String,
+    pub seed: u64,
+    pub out: PathBuf,
+    pub time_limit_s: f64,
+    /// Replace an existing `out`.
+    pub force: bool,
+    /// Skip the manifest's sha256 check (for a dataset edited on purpose).
+    pub no_verify: bool,
+}
+
+fn fail(e: impl std::fmt::Display) -> ExitCode {
+    eprintln!("bench reconstruct: {e}");
+    ExitCode::from(2)
+}
+
+/// `out` is not the dataset, not inside it and not a dataset itself; it exists only with
+/// `force`. Returns the temporary folder to write into (created: its parent is writable).
+pub fn prepare_out(dataset: &Path, out: &Path, force: bool) -> Result<PathBuf, String> {
+    let abs = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+    let (ds, o) = (abs(dataset), abs(out));
+    let ds = ds.canonicalize().unwrap_or(ds);
+    let parent = o.parent().map(Path::to_path_buf).unwrap_or_default();
+    let o_real = parent.canonicalize().unwrap_or(parent.clone()).join(o.file_name().unwrap_or_default());
+    if o_real.starts_with(&ds) {
+        return Err(format!(
+            "--out {} is inside the dataset {}: a dataset is never written into; give a folder outside it",
+            out.display(),
+            dataset.display()
+        ));
+    }
+    if out.join("manifest.json").exists() {
+        return Err(format!(
+            "--out {} is a dataset (it has a manifest.json); give a new folder for the reconstruction",
+            out.display()
+        ));
+    }
+    if out.exists() && !force {
+        return Err(format!(
+            "--out {} exists; pass --force to replace it, or give a new folder",
+            out.display()
+        ));
+    }
+    std::fs::create_dir_all(&parent)
+        .map_err(|e| format!("cannot create {}: {e}", parent.display()))?;
+    let name = o.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+    let partial = parent.join(format!(".{name}.partial-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&partial);
+    std::fs::create_dir(&partial).map_err(|e| {
+        format!("cannot write the reconstruction beside {}: {e} (is the folder writable?)", out.display())
+    })?;
+    Ok(partial)
+}
+
+/// Moves the finished `partial` folder to `out` (replacing it when it exists: `--force`).
+fn finish_out(partial: &Path, out: &Path) -> Result<(), String> {
+    if out.exists() {
+        std::fs::remove_dir_all(out).map_err(|e| format!("cannot replace {}: {e}", out.display()))?;
+    }
+    std::fs::rename(partial, out).map_err(|e| format!("cannot move the reconstruction to {}: {e}", out.display()))
+}
+
+pub fn reconstruct(a: &ReconstructArgs) -> ExitCode {
+    let spec = match MethodSpec::parse(&format!("{}:{}", a.method, a.settings)) {
+        Ok(s) => s,
+        Err(e) => return fail(e),
+    };
+    if !a.no_verify
+        && let Err(e) = dataset::manifest::check(&a.dataset, dataset::manifest::Scope::Inputs)
+    {
+        return fail(e);
+    }
+    let partial = match prepare_out(&a.dataset, &a.out, a.force) {
+        Ok(p) => p,
+        Err(e) => return fail(e),
+    };
+    let code = if a.method == "rust" {
+        reconstruct_rust(a, &partial)
+    } else {
+        reconstruct_external(a, &spec, &partial)
+    };
+    match finish_out(&partial, &a.out) {
+        Ok(()) => code,
+        Err(e) => {
+            let _ = std::fs::remove_dir_all(&partial);
+            fail(e)
+        }
+    }
+}
+
+fn reconstruct_rust(a: &ReconstructArgs, out: &Path) -> ExitCode {
+    let mut s = match sfm::pipeline::Settings::preset(&a.settings) {
+        Ok(s) => s,
+        Err(e) => return fail(e),
+    };
+    s.seed = a.seed;
+    let r = sfm::pipeline::run(&a.dataset, out, &s).summary;
+    // The preset's name is the runner's word for it; the pipeline knows only its values.
+    if let Ok(mut json) = RunJson::read(out) {
+        json.settings_name = a.settings.clone();
+        let _ = json.write(out);
+    }
+    let t = &r.seconds;
+    println!(
+        "{}: {}/{} images registered, {} points, {:.1} s (features {:.1}, matching {:.1}, verification {:.1}, mapping {:.1}, adjustment {:.1}){}",
+        r.status,
+        r.registered,
+        r.images,
+        r.points,
+        t.total,
+        t.features,
+        t.matching,
+        t.verification,
+        t.mapping,
+        t.adjustment,
+        r.error.as_ref().map_or(String::new(), |e| format!(": {e}"))
+    );
+    if r.status == "ok" { ExitCode::SUCCESS } else { ExitCode::from(1) }
+}
+
+fn reconstruct_external(a: &ReconstructArgs, spec: &MethodSpec, out: &Path) -> ExitCode {
+    let work = a.out.with_extension("work");
+    let r = methods::reconstruct(
+        spec,
+        &methods::Job {
+            dataset: &a.dataset,
+            out,
+            work: &work,
+            seed: a.seed,
+            deadline: Instant::now() + Duration::from_secs_f64(a.time_limit_s),
+        },
+    );
+    let s = &r.seconds;
+    println!(
+        "{}: {:.1} s (features {:.1}, matching {:.1}, mapping {:.1}, adjustment {:.1}), peak memory {} MiB{}; logs in {}",
+        r.status.name(),
+        s.total,
+        s.features,
+        s.matching,
+        s.mapping,
+        s.adjustment,
+        r.peak_memory_mib.map_or("-".into(), |m| format!("{m:.0}")),
+        r.error.as_ref().map_or(String::new(), |e| format!(": {e}")),
+        work.display()
+    );
+    match r.status {
+        Status::Ok => ExitCode::SUCCESS,
+        Status::Skipped => ExitCode::from(2),
+        _ => ExitCode::from(1),
+    }
+}

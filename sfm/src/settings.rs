@@ -1,0 +1,200 @@
+//! Every setting of a run of the pipeline, and the presets (`sfm/settings.toml`): partial
+//! overrides deep-merged over the defaults.
+
+use crate::bundle::IntrinsicsMode;
+use crate::features::sift::SiftOptions;
+use crate::mapper::MapperOptions;
+use crate::matching::MatchOptions;
+use crate::two_view::TwoViewOptions;
+
+/// Every setting of a run; presets are data (`sfm/settings.toml`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Settings {
+    /// Feature family: SIFT or ORB.
+    pub features: FeatureKind,
+    pub sift: SiftOptions,
+    pub orb: crate::features::orb::OrbOptions,
+    /// Halve the images this many times before extracting (positions are scaled back).
+    pub downsample: u32,
+    pub matching: MatchOptions,
+    /// Nearest neighbours by GNSS prior; 0 matches all pairs.
+    pub spatial_neighbors: usize,
+    pub two_view: TwoViewOptions,
+    pub mapper: MapperOptions,
+    /// Least-squares refinement of the mapped tracks' observations before the final adjustment.
+    pub refine: crate::refine::RefineOptions,
+    /// Camera model refined in the final adjustment (the prior is PINHOLE).
+    pub final_intrinsics: IntrinsicsMode,
+    /// Model to refine: PINHOLE, SIMPLE_RADIAL, RADIAL or OPENCV.
+    pub camera_model: String,
+    /// After the final adjustment has fitted `camera_model`, fall back to the simplest model of
+    /// the chain OPENCV > RADIAL > SIMPLE_RADIAL > SIMPLE_PINHOLE whose constraints the data
+    /// do not reject (`camera_choice`), and adjust again with it.
+    pub choose_camera_model: bool,
+    /// ... also taking a simpler model when what it drops moves the observations by less than
+    /// this (px RMS; `camera_choice` says why).
+    pub camera_model_tolerance_px: f64,
+    /// After the shared camera's final passes (and its model's choice), give every image a
+    /// camera of its own, started from the shared one with the same focal prior, and adjust
+    /// again: COLMAP's `single_camera = false`, for images whose intrinsics may differ (a
+    /// zoom lens, several cameras). For one fixed camera it only adds unknowns.
+    pub per_image_intrinsics: bool,
+    /// The final adjustment's function tolerance. The robust loss is minimised by
+    /// reweighting, which converges linearly: near the optimum each Gauss-Newton step gains
+    /// 1e-5 to 1e-4 of the cost. 1e-6 ran uas-seed ci's first final pass 44 iterations for
+    /// 0.1 % of cost, with the same camera centres, check points and reprojection errors on
+    /// every ci scene and on uas-seed standard as 1e-4.
+    pub final_function_tolerance: f64,
+    pub gnss_sigma_m: f64,
+    /// A GNSS prior (or a control GCP, without GNSS) farther than this from the model's point
+    /// under the georegistration's Sim3 is an outlier (m): it sets no prior. Generous, because
+    /// the model is not yet adjusted to the priors and may bend by a metre over a long strip.
+    pub georegistration_max_error_m: f64,
+    pub gcp_sigma_m: f64,
+    /// Sigma of the GCPs' image observations (px): how precisely the targets were clicked
+    /// (Metashape's marker projection accuracy, 0.5 px by default there too).
+    pub gcp_click_sigma_px: f64,
+    /// After the final adjustment's first pass, weight the tie points by the sigma their
+    /// residuals show (robust, corrected for the degrees of freedom) instead of the assumed
+    /// `mapper.bundle.observation_sigma_px`, and adjust again: the a-posteriori variance factor
+    /// of a photogrammetric adjustment. The images are weighted against the GNSS, GCP and
+    /// focal-length priors by it; refined features at 0.05 px weighted as 1 px let 3 cm of
+    /// GNSS noise bend the block.
+    pub estimate_observation_sigma: bool,
+    /// With the sigma estimated, the final filter also drops observations farther than this
+    /// many sigmas (a 2-D Gaussian's norm passes 5 sigma once in 270 000): blunder detection
+    /// at the images' own precision, where COLMAP's fixed 4 px keeps mismatches of 0.5-4 px
+    /// when the features are good to 0.05 px.
+    pub outlier_sigmas: f64,
+    /// Sigma of the prior on the focal length in the final adjustment, as a fraction of the
+    /// nominal focal length (a lens is within a few percent of its label); 0 = no prior.
+    pub focal_prior_fraction: f64,
+    pub use_gcps: bool,
+    /// Seed of every random draw (RANSAC per pair, registration); `bench run --seeds N` varies it.
+    pub seed: u64,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings {
+            features: FeatureKind::Sift,
+            sift: SiftOptions::default(),
+            orb: Default::default(),
+            downsample: 0,
+            matching: MatchOptions::default(),
+            spatial_neighbors: 12,
+            two_view: TwoViewOptions::default(),
+            mapper: MapperOptions::default(),
+            refine: Default::default(),
+            final_intrinsics: IntrinsicsMode::All,
+            camera_model: "OPENCV".into(),
+            final_function_tolerance: 1e-4,
+            choose_camera_model: true,
+            camera_model_tolerance_px: 0.1,
+            per_image_intrinsics: false,
+            gnss_sigma_m: 0.05,
+            georegistration_max_error_m: 3.0,
+            gcp_sigma_m: 0.01,
+            gcp_click_sigma_px: 0.5,
+            estimate_observation_sigma: true,
+            outlier_sigmas: 5.0,
+            focal_prior_fraction: 0.05,
+            use_gcps: true,
+            seed: 0,
+        }
+    }
+}
+
+/// The presets file, compiled in.
+pub const PRESETS_TOML: &str = include_str!("../settings.toml");
+
+impl Settings {
+    /// The names of the presets in `sfm/settings.toml`.
+    pub fn preset_names() -> Vec<String> {
+        let t: toml::Table = toml::from_str(PRESETS_TOML).expect("sfm/settings.toml parses");
+        t.keys().cloned().collect()
+    }
+
+    /// A preset: its overrides deep-merged over the defaults, then parsed (unknown keys and
+    /// wrong types are errors naming the preset).
+    pub fn preset(name: &str) -> Result<Settings, String> {
+        let all: toml::Table =
+            toml::from_str(PRESETS_TOML).map_err(|e| format!("sfm/settings.toml: {e}"))?;
+        let Some(toml::Value::Table(over)) = all.get(name) else {
+            return Err(format!(
+                "no settings preset `{name}`; the presets are: {}",
+                all.keys().cloned().collect::<Vec<_>>().join(", ")
+            ));
+        };
+        let mut base = toml::Table::try_from(Settings::default()).map_err(|e| e.to_string())?;
+        merge(&mut base, over);
+        toml::Value::Table(base)
+            .try_into()
+            .map_err(|e: toml::de::Error| {
+                format!("sfm/settings.toml [{name}]: {}", e.to_string().trim())
+            })
+    }
+}
+
+fn merge(base: &mut toml::Table, over: &toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
+            _ => {
+                base.insert(k.clone(), v.clone());
+            }
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FeatureKind {
+    Sift,
+    Orb,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_parse_and_differ_from_the_default() {
+        let names = Settings::preset_names();
+        for want in [
+            "default",
+            "fast",
+            "accurate",
+            "orb",
+            "global-ba",
+            "no-gcp",
+            "pinhole-only",
+            "over-parameterised",
+            "per-image-intrinsics",
+        ] {
+            assert!(names.iter().any(|n| n == want), "{want} missing");
+        }
+        assert_eq!(Settings::preset("default").unwrap(), Settings::default());
+        let fast = Settings::preset("fast").unwrap();
+        assert_eq!((fast.downsample, fast.sift.max_features), (1, 2048));
+        assert_eq!(Settings::preset("orb").unwrap().features, FeatureKind::Orb);
+        assert!(!Settings::preset("no-gcp").unwrap().use_gcps);
+        assert!(!Settings::default().per_image_intrinsics);
+        assert!(
+            Settings::preset("per-image-intrinsics")
+                .unwrap()
+                .per_image_intrinsics
+        );
+        assert_eq!(Settings::default().mapper.local_ba_images, 6);
+        assert_eq!(
+            Settings::preset("global-ba")
+                .unwrap()
+                .mapper
+                .local_ba_images,
+            0
+        );
+        let e = Settings::preset("nope").unwrap_err();
+        assert!(e.contains("nope") && e.contains("accurate"), "{e}");
+    }
+}

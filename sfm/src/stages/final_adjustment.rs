@@ -1,0 +1,312 @@
+//! Stage 8: the final adjustment in the world frame, in passes: the points alone (the
+//! refined observations moved), the whole block; the tie points re-weighted by the sigma
+//! their residuals show and the blunders beyond it dropped; the camera model chosen (and the
+//! block adjusted with it if it changed); optionally a camera per image; and as COLMAP ends,
+//! the final filter and one more pass.
+
+use super::block::Block;
+use crate::bundle::{BundleOptions, BundleReport, Observation, Problem, bundle_adjust};
+use crate::camera_choice::CameraModelChoice;
+use crate::features::FeatureSet;
+use crate::settings::Settings;
+use geometry::{Camera, CameraId, CameraModel, DVec2, DVec3};
+use std::collections::BTreeMap;
+
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct FinalAdjustmentReport {
+    /// The camera-model choice, on the pass with the estimated sigma (else the first).
+    pub camera_model: Option<CameraModelChoice>,
+    pub final_rms_px: Option<f64>,
+    /// The tie-point observations' sigma the final adjustment weighted them by after its
+    /// first pass (px; estimated from that pass's residuals when `estimate_observation_sigma`).
+    pub observation_sigma_px: Option<f64>,
+    /// Every pass (iterations, costs, RMS, seconds): the first; one with the estimated sigma;
+    /// one with the chosen camera model when the choice changed it; one with a camera per
+    /// image when asked; one after the final filter when it dropped anything.
+    pub passes: Vec<BundleReport>,
+}
+
+/// The passes' shared state: the options (re-weighted as the sigma is estimated) and the
+/// final filter's bound.
+struct Passes<'a> {
+    block: &'a mut Block,
+    features: &'a [FeatureSet],
+    options: BundleOptions,
+    max_error_px: f64,
+    min_angle_deg: f64,
+    report: FinalAdjustmentReport,
+}
+
+pub fn run(
+    block: &mut Block,
+    features: &[FeatureSet],
+    nominal: &Camera,
+    s: &Settings,
+) -> FinalAdjustmentReport {
+    if s.focal_prior_fraction > 0.0 {
+        let (fx, fy) = nominal.focal();
+        let f0 = 0.5 * (fx + fy);
+        block.problem.focal_priors.insert(0, (f0, s.focal_prior_fraction * f0));
+    }
+    let options = BundleOptions {
+        intrinsics: s.final_intrinsics,
+        max_iterations: 50,
+        function_tolerance: s.final_function_tolerance,
+        ..s.mapper.bundle.clone()
+    };
+    if s.refine.enabled {
+        // The refined observations moved: the points first, cameras held.
+        crate::bundle::adjust_points(&mut block.problem, &options, 5);
+    }
+    let mut passes = Passes {
+        block,
+        features,
+        options,
+        // COLMAP's fixed bound, or tighter at the images' own precision once it is estimated.
+        max_error_px: s.mapper.filter_max_error_px,
+        min_angle_deg: s.mapper.triangulation.min_angle_deg,
+        report: FinalAdjustmentReport::default(),
+    };
+    let mut br = passes.adjust();
+    if s.estimate_observation_sigma
+        && let Some(b) = passes.reweight(s.outlier_sigmas)
+    {
+        br = b;
+    }
+    if s.choose_camera_model {
+        br = passes.choose_camera_model(br, s.camera_model_tolerance_px);
+    }
+    if s.per_image_intrinsics {
+        br = passes.camera_per_image();
+    }
+    // As COLMAP ends: drop what the refined cameras reproject badly and points whose rays
+    // became too parallel (far, unstable points), then adjust once more without them.
+    if passes.filter() > 0 {
+        br = passes.adjust();
+    }
+    passes.report.final_rms_px = Some(br.final_rms_px);
+    passes.report
+}
+
+impl Passes<'_> {
+    fn adjust(&mut self) -> BundleReport {
+        let br = bundle_adjust(&mut self.block.problem, &self.options);
+        self.report.passes.push(br.clone());
+        br
+    }
+
+    fn filter(&mut self) -> usize {
+        let b = &mut *self.block;
+        filter_final(
+            &mut b.problem,
+            &mut b.points,
+            self.features,
+            &b.index,
+            self.max_error_px,
+            self.min_angle_deg,
+        )
+    }
+
+    /// The tie points weighted by the sigma their residuals show, the blunders beyond
+    /// `outlier_sigmas` of it dropped before the camera model is judged, and a pass.
+    fn reweight(&mut self, outlier_sigmas: f64) -> Option<BundleReport> {
+        let p = &self.block.problem;
+        let intrinsics = crate::bundle::refined_params(&p.cameras[0], self.options.intrinsics);
+        let (sigma, _) = crate::bundle::residual_sigma_px(p, intrinsics.len())?;
+        // Quantised 8-bit images of noise-free scenes still leave 0.02-0.03 px.
+        let sigma = sigma.max(0.01);
+        // The robust loss keeps its scale in pixels.
+        let old = self.options.observation_sigma_px;
+        self.options.loss = self.options.loss.scaled(old / sigma);
+        self.options.observation_sigma_px = sigma;
+        self.report.observation_sigma_px = Some(sigma);
+        self.max_error_px = self.max_error_px.min(outlier_sigmas * sigma);
+        self.filter();
+        Some(self.adjust())
+    }
+
+    /// The simplest camera model the data do not reject (`camera_choice`); a pass with it
+    /// when it differs from the fitted one.
+    fn choose_camera_model(&mut self, br: BundleReport, tolerance_px: f64) -> BundleReport {
+        let Some(choice) = crate::camera_choice::choose(
+            &self.block.problem,
+            &br,
+            self.options.intrinsics,
+            tolerance_px,
+            self.options.observation_sigma_px,
+        ) else {
+            return br;
+        };
+        let mut br = br;
+        if choice.chosen != choice.fitted {
+            let model = CameraModel::from_name(&choice.chosen).expect("a model of the chain");
+            let p = &mut self.block.problem;
+            p.cameras[0] = crate::camera_choice::convert(&p.cameras[0], model);
+            br = self.adjust();
+        }
+        self.report.camera_model = Some(choice);
+        br
+    }
+
+    /// A camera per image, started from the shared one with its focal prior, and a pass.
+    fn camera_per_image(&mut self) -> BundleReport {
+        let n = self.block.images.len();
+        let p = &mut self.block.problem;
+        let shared = p.cameras[0].clone();
+        p.cameras = (0..n)
+            .map(|a| Camera {
+                id: CameraId(a as u32 + 1),
+                ..shared.clone()
+            })
+            .collect();
+        p.pose_camera = (0..n).collect();
+        if let Some(prior) = p.focal_priors.get(&0).copied() {
+            p.focal_priors = (0..n).map(|a| (a, prior)).collect();
+        }
+        self.adjust()
+    }
+}
+
+/// The final filter: in `points` (the model's, which are `p.points[..points.len()]`; GCPs follow
+/// them in `p`), drops observations reprojecting worse than `max_error_px` with the adjusted
+/// cameras, then points left with fewer than two, or whose widest pair of rays is under
+/// `min_angle_deg`. `p` is rebuilt to match (GCP points, observations, priors and sigmas kept,
+/// renumbered).
+/// Returns how many observations were dropped (those of dropped points included).
+fn filter_final(
+    p: &mut Problem,
+    points: &mut Vec<crate::mapper::MapPoint>,
+    features: &[FeatureSet],
+    index: &BTreeMap<usize, usize>,
+    max_error_px: f64,
+    min_angle_deg: f64,
+) -> usize {
+    let n_model = points.len();
+    let before: usize = points.iter().map(|m| m.track.len()).sum();
+    let mut kept_points = Vec::with_capacity(n_model);
+    let mut new_xyz = Vec::with_capacity(p.points.len());
+    for (pi, mut m) in std::mem::take(points).into_iter().enumerate() {
+        let x = p.points[pi];
+        m.track.retain(|&(i, k)| {
+            let kp = &features[i].keypoints[k];
+            let a = index[&i];
+            p.cameras[p.pose_camera[a]]
+                .img_from_cam(p.poses[a].transform_point(x))
+                .is_some_and(|q| {
+                    (q - DVec2::new(kp.x as f64, kp.y as f64)).length() <= max_error_px
+                })
+        });
+        if m.track.len() < 2 {
+            continue;
+        }
+        let rays: Vec<DVec3> = m
+            .track
+            .iter()
+            .map(|&(i, _)| (x - p.poses[index[&i]].camera_center()).normalize())
+            .collect();
+        let min_cos = rays
+            .iter()
+            .enumerate()
+            .flat_map(|(a, r)| rays[a + 1..].iter().map(move |q| r.dot(*q)))
+            .fold(1.0f64, f64::min);
+        if min_cos.clamp(-1.0, 1.0).acos().to_degrees() < min_angle_deg {
+            continue;
+        }
+        m.xyz = x;
+        new_xyz.push(x);
+        kept_points.push(m);
+    }
+    let after: usize = kept_points.iter().map(|m| m.track.len()).sum();
+    // Rebuild the problem: model points first, then the GCP points renumbered.
+    let gcp_base = kept_points.len();
+    let mut observations = Vec::with_capacity(after + p.observations.len());
+    for (pi, m) in kept_points.iter().enumerate() {
+        for &(i, k) in &m.track {
+            let kp = &features[i].keypoints[k];
+            observations.push(Observation {
+                image: index[&i],
+                point: pi,
+                xy: DVec2::new(kp.x as f64, kp.y as f64),
+            });
+        }
+    }
+    for o in &p.observations {
+        if o.point >= n_model {
+            observations.push(Observation {
+                point: o.point - n_model + gcp_base,
+                ..*o
+            });
+        }
+    }
+    new_xyz.extend_from_slice(&p.points[n_model..]);
+    // Everything keyed by GCP point follows its point.
+    fn renumber<V>(m: &mut BTreeMap<usize, V>, from: usize, to: usize) {
+        *m = std::mem::take(m)
+            .into_iter()
+            .map(|(k, v)| (k - from + to, v))
+            .collect();
+    }
+    renumber(&mut p.point_priors, n_model, gcp_base);
+    renumber(&mut p.point_sigma_px, n_model, gcp_base);
+    p.points = new_xyz;
+    p.observations = observations;
+    *points = kept_points;
+    before - after
+}
+
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The final filter renumbers the GCP points behind the model points it keeps: their
+    /// priors and their own observation sigma must follow them.
+    #[test]
+    fn the_final_filter_keeps_each_gcps_prior_and_sigma_on_it() {
+        let mut p = crate::bundle::synthetic_problem();
+        let n = p.points.len();
+        // Model points 0..n as tracks of their exact observations; point 0's observation in
+        // one image is 10 px off, so it is dropped along with its track if that leaves < 2.
+        let mut features: Vec<FeatureSet> = (0..p.poses.len())
+            .map(|_| FeatureSet {
+                keypoints: Vec::new(),
+                descriptor_len: 0,
+                float_descriptors: Vec::new(),
+                binary_descriptors: Vec::new(),
+            })
+            .collect();
+        let mut points: Vec<crate::mapper::MapPoint> = (0..n)
+            .map(|i| crate::mapper::MapPoint {
+                xyz: p.points[i],
+                track: Vec::new(),
+            })
+            .collect();
+        for o in &p.observations {
+            let f = &mut features[o.image];
+            points[o.point].track.push((o.image, f.keypoints.len()));
+            let off = if o.point == 0 { 10.0 } else { 0.0 };
+            f.keypoints.push(crate::features::Keypoint {
+                x: (o.xy.x + off) as f32,
+                y: o.xy.y as f32,
+                scale: 1.0,
+                orientation: 0.0,
+                response: 1.0,
+            });
+        }
+        // A GCP after the model points.
+        let gcp = p.points[1] + DVec3::new(0.0, 0.0, 0.01);
+        p.points.push(gcp);
+        p.point_priors.insert(n, (gcp, 0.01));
+        p.point_sigma_px.insert(n, 0.5);
+        let index: BTreeMap<usize, usize> = (0..p.poses.len()).map(|i| (i, i)).collect();
+        // Points seen twice or more stay, but point 0.
+        let kept = points.iter().skip(1).filter(|m| m.track.len() >= 2).count();
+        let dropped = filter_final(&mut p, &mut points, &features, &index, 4.0, 0.0);
+        assert!(dropped > 0);
+        assert_eq!(points.len(), kept);
+        assert_eq!(p.points.len(), kept + 1);
+        assert_eq!(p.point_priors.keys().copied().collect::<Vec<_>>(), [kept]);
+        assert_eq!(p.point_sigma_px.keys().copied().collect::<Vec<_>>(), [kept]);
+        assert_eq!(p.points[kept], gcp);
+    }
+}

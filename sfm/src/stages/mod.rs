@@ -1,0 +1,16 @@
+//! The pipeline's stages in the order they run, each a function of its inputs and the run's
+//! [`Settings`](crate::settings::Settings), returning what the next stage needs and a report
+//! for `run.json` (as COLMAP's controllers): [`inputs`], [`extraction`], [`matching`],
+//! [`verification`], [`mapping`], [`refinement`], [`georegistration`],
+//! [`final_adjustment`], [`export`]. [`block`] is the adjustment problem the last four share.
+
+pub mod block;
+pub mod export;
+pub mod extraction;
+pub mod final_adjustment;
+pub mod georegistration;
+pub mod inputs;
+pub mod mapping;
+pub mod matching;
+pub mod refinement;
+pub mod verification;
