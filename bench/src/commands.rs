@@ -181,6 +181,7 @@ pub fn run(a: &RunArgs) -> ExitCode {
         fresh: a.fresh,
         verify: !a.no_verify,
     };
+    crate::interrupt::on_interrupt_say("run", &o.cache);
     let start = Instant::now();
     let result = run_with_progress(&o);
     let mut board = Leaderboard {
@@ -347,6 +348,7 @@ pub fn sweep(a: &SweepArgs) -> ExitCode {
         fresh: a.fresh,
         verify: !a.no_verify,
     };
+    crate::interrupt::on_interrupt_say("sweep", &o.cache);
     let result = run_with_progress(&o);
     let report = runner::sweep::summarise(
         &a.scene,

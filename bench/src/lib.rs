@@ -10,6 +10,7 @@
 //!   page and regression baselines; [`commands`] is its command-line face.
 
 pub mod commands;
+pub mod interrupt;
 pub mod reconstruct;
 pub mod run;
 pub mod scenes;

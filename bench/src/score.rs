@@ -173,6 +173,12 @@ pub fn summary(r: &evaluate::ScoreReport) -> String {
         opt(r.camera_center_median_m, "m"),
         opt(r.rotation_error_median_deg, "deg"),
     );
+    if r.unknown_images > 0 {
+        s += &format!(
+            "note: {} image(s) of the reconstruction are not in the dataset and were not scored\n",
+            r.unknown_images
+        );
+    }
     s += &format!(
         "AUC {}\n",
         r.auc

@@ -216,6 +216,8 @@ pub struct Tracks {
 pub struct ScoreReport {
     pub images: usize,
     pub registered: usize,
+    /// Images of the reconstruction that the dataset does not have (not scored).
+    pub unknown_images: usize,
     pub gsd_m: f64,
     pub camera_center_rmse_m: Option<f64>,
     pub camera_center_median_m: Option<f64>,
@@ -582,6 +584,14 @@ pub fn score(
         .values()
         .filter(|i| true_by_name.contains_key(i.name.as_str()))
         .collect();
+    let unknown_images = recon.model.images.len() - registered.len();
+    if registered.is_empty() && unknown_images > 0 {
+        let first = recon.model.images.values().next().map_or("", |i| i.name.as_str());
+        return Err(ScoreError(format!(
+            "none of the reconstruction's {unknown_images} images (e.g. `{first}`) is an image of the dataset {}; score a reconstruction of this dataset",
+            truth.dir.display()
+        )));
+    }
     let src: Vec<DVec3> = registered
         .iter()
         .map(|i| i.cam_from_world.camera_center())
@@ -621,69 +631,10 @@ pub fn score(
             Some(intrinsics_error(t, c))
         })
         .collect();
-
-    let samples = completeness_samples(truth, opts.completeness_spacing_gsd * truth.gsd_m);
-    let sparse: Vec<DVec3> = match &to_frame {
-        Some(s) => recon
-            .model
-            .points3d
-            .values()
-            .map(|p| s.transform_point(p.xyz))
-            .collect(),
-        None => Vec::new(),
-    };
-    let (sparse_score, sparse_d) = cloud_score(truth, &sparse, distance, &samples, opts);
-    let dense = match (&recon.dense, &to_frame) {
-        (Some(ply), Some(s)) => {
-            let pts: Vec<DVec3> = ply
-                .vertices
-                .iter()
-                .map(|v| s.transform_point(DVec3::from(*v)))
-                .collect();
-            Some(cloud_score(truth, &pts, distance, &samples, opts).0)
-        }
-        _ => None,
-    };
-
-    // GCPs: triangulated from their observations with the estimated cameras in the frame.
-    let est_by_name: BTreeMap<&str, &geometry::Image> = recon
-        .model
-        .images
-        .values()
-        .map(|i| (i.name.as_str(), i))
-        .collect();
-    let mut gcp_points = Vec::new();
-    if let Some(frame) = &to_frame {
-        for g in &truth.gcps {
-            let rays: Vec<(DVec3, DVec3)> = truth
-                .observations
-                .iter()
-                .filter(|o| o.label == g.label)
-                .filter_map(|o| {
-                    let im = est_by_name.get(o.image.as_str())?;
-                    let cam = recon.model.cameras.get(&im.camera_id)?;
-                    let t = &truth.model.cameras[&true_by_name.get(o.image.as_str())?.camera_id];
-                    let scale = cam.width as f64 / t.width as f64;
-                    let u = cam.cam_from_img(o.xy * scale).ok()?;
-                    let pose = frame.transform_pose(&im.cam_from_world);
-                    let world_from_cam = pose.inverse();
-                    Some((
-                        world_from_cam.translation,
-                        world_from_cam.transform_vector(u.extend(1.0).normalize()),
-                    ))
-                })
-                .collect();
-            if let Some(x) = triangulate_rays(&rays) {
-                let e = x - g.xyz;
-                gcp_points.push(CheckPoint {
-                    label: g.label.clone(),
-                    role: g.role,
-                    observations: rays.len(),
-                    error_m: e.to_array(),
-                });
-            }
-        }
-    }
+    let (sparse, sparse_score, sparse_d, dense) = clouds(truth, recon, distance, opts, &to_frame);
+    let gcp_points = to_frame
+        .as_ref()
+        .map_or_else(Vec::new, |f| gcp_points(truth, recon, f, &true_by_name));
     let check_points = rmse_of(&gcp_points, GcpRole::Check);
     let control_points = rmse_of(&gcp_points, GcpRole::Control);
 
@@ -691,6 +642,7 @@ pub fn score(
     let report = ScoreReport {
         images: truth.model.images.len(),
         registered: registered.len(),
+        unknown_images,
         gsd_m: truth.gsd_m,
         camera_center_rmse_m: poses.camera_center_rmse_m,
         camera_center_median_m: poses.camera_center_median_m,
@@ -729,6 +681,87 @@ pub fn score(
             signed_distance_m: sparse_d,
         },
     ))
+}
+
+/// The sparse points (in the scoring frame) and their score and signed distances, and the
+/// dense cloud's score; nothing without a frame.
+fn clouds(
+    truth: &Truth,
+    recon: &Recon,
+    distance: &MeshDistance,
+    opts: &ScoreOptions,
+    to_frame: &Option<Sim3>,
+) -> (Vec<DVec3>, CloudScore, Vec<f64>, Option<CloudScore>) {
+    let samples = completeness_samples(truth, opts.completeness_spacing_gsd * truth.gsd_m);
+    let sparse: Vec<DVec3> = match to_frame {
+        Some(s) => recon
+            .model
+            .points3d
+            .values()
+            .map(|p| s.transform_point(p.xyz))
+            .collect(),
+        None => Vec::new(),
+    };
+    let (sparse_score, sparse_d) = cloud_score(truth, &sparse, distance, &samples, opts);
+    let dense = match (&recon.dense, to_frame) {
+        (Some(ply), Some(s)) => {
+            let pts: Vec<DVec3> = ply
+                .vertices
+                .iter()
+                .map(|v| s.transform_point(DVec3::from(*v)))
+                .collect();
+            Some(cloud_score(truth, &pts, distance, &samples, opts).0)
+        }
+        _ => None,
+    };
+    (sparse, sparse_score, sparse_d, dense)
+}
+
+/// The GCPs triangulated from their observations with the estimated cameras in `frame`,
+/// against their true positions.
+fn gcp_points(
+    truth: &Truth,
+    recon: &Recon,
+    frame: &Sim3,
+    true_by_name: &BTreeMap<&str, &geometry::Image>,
+) -> Vec<CheckPoint> {
+    let est_by_name: BTreeMap<&str, &geometry::Image> = recon
+        .model
+        .images
+        .values()
+        .map(|i| (i.name.as_str(), i))
+        .collect();
+    let mut gcp_points = Vec::new();
+    for g in &truth.gcps {
+        let rays: Vec<(DVec3, DVec3)> = truth
+            .observations
+            .iter()
+            .filter(|o| o.label == g.label)
+            .filter_map(|o| {
+                let im = est_by_name.get(o.image.as_str())?;
+                let cam = recon.model.cameras.get(&im.camera_id)?;
+                let t = &truth.model.cameras[&true_by_name.get(o.image.as_str())?.camera_id];
+                let scale = cam.width as f64 / t.width as f64;
+                let u = cam.cam_from_img(o.xy * scale).ok()?;
+                let pose = frame.transform_pose(&im.cam_from_world);
+                let world_from_cam = pose.inverse();
+                Some((
+                    world_from_cam.translation,
+                    world_from_cam.transform_vector(u.extend(1.0).normalize()),
+                ))
+            })
+            .collect();
+        if let Some(x) = triangulate_rays(&rays) {
+            let e = x - g.xyz;
+            gcp_points.push(CheckPoint {
+                label: g.label.clone(),
+                role: g.role,
+                observations: rays.len(),
+                error_m: e.to_array(),
+            });
+        }
+    }
+    gcp_points
 }
 
 /// Track consistency (from the true depth of every observed pixel) and reprojection errors.
