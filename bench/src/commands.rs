@@ -1,8 +1,9 @@
 //! `bench run`, `bench merge` and `bench reconstruct`: argument handling, progress, exit codes.
 
 use crate::run::check::{self, Baseline};
+use crate::run::job::{MethodSpec, Status};
 use crate::run::leaderboard::Row;
-use crate::run::methods::{self, MethodSpec, Status};
+use crate::run::methods;
 use crate::run::output::{self, Leaderboard};
 use crate::run::{self as runner, RunOptions, suite};
 use std::io::IsTerminal;

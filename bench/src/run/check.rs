@@ -12,8 +12,8 @@
 //! 23-of-24 model of checker-room ci in one run and none in the next, from the same dataset).
 //! Such a row's failure is listed as unstable, not judged a regression.
 
+use super::job::Status;
 use super::leaderboard::{METRICS, Row};
-use super::methods::Status;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -241,8 +241,7 @@ pub fn check(baseline: &Baseline, rows: &[Row], expected: &[String]) -> CheckRep
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::run::methods::MethodSpec;
-    use crate::run::suite::JobKey;
+    use crate::run::job::{JobKey, MethodSpec};
 
     fn row(label: &str, err: f64, status: Status) -> Row {
         let job = JobKey {

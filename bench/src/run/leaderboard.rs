@@ -5,8 +5,7 @@
 //! the Sim3-aligned camera-centre RMSE; failures last. Time is not part of the rank: it is the
 //! other axis of the speed-against-accuracy chart.
 
-use super::methods::Status;
-use super::suite::JobKey;
+use super::job::{JobKey, Status};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
@@ -692,7 +691,7 @@ pub fn fmt_opt(v: Option<f64>, digits: usize) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::run::methods::MethodSpec;
+    use crate::run::job::MethodSpec;
 
     fn row(scene: &str, label: &str, seed: u64, time: f64, err: f64, reg: usize) -> Row {
         let job = JobKey {

@@ -11,6 +11,7 @@
 //!
 //! Presets of the external methods: `bench/methods.toml`.
 
+use super::job::{MethodSpec, Status};
 use super::process::{self, Exit, Outcome};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -25,13 +26,7 @@ const PYCOLMAP_ADAPTER: &str = include_str!("../../adapters/pycolmap_adapter.py"
 /// The method families.
 pub const METHODS: [&str; 3] = ["rust", "colmap", "pycolmap"];
 
-/// `METHOD:PRESET`, for example `rust:default` or `colmap:fast`.
-#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-pub struct MethodSpec {
-    pub method: String,
-    pub settings: String,
-}
-
+// Parsing is here, not in job.rs, because it checks the presets this module owns.
 impl MethodSpec {
     /// Parses and checks that the preset exists; errors list what does.
     pub fn parse(s: &str) -> Result<MethodSpec, String> {
@@ -55,16 +50,6 @@ impl MethodSpec {
             }
         }
         Ok(spec)
-    }
-
-    pub fn label(&self) -> String {
-        format!("{}:{}", self.method, self.settings)
-    }
-}
-
-impl std::fmt::Display for MethodSpec {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}:{}", self.method, self.settings)
     }
 }
 
@@ -158,28 +143,6 @@ impl ExternalPreset {
             ));
         }
         Ok(p)
-    }
-}
-
-/// How a job ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Status {
-    Ok,
-    Failed,
-    Timeout,
-    /// The method is not installed here.
-    Skipped,
-}
-
-impl Status {
-    pub fn name(self) -> &'static str {
-        match self {
-            Status::Ok => "ok",
-            Status::Failed => "failed",
-            Status::Timeout => "timeout",
-            Status::Skipped => "skipped",
-        }
     }
 }
 

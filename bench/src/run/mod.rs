@@ -11,6 +11,7 @@
 pub mod charts;
 pub mod check;
 pub mod html;
+pub mod job;
 pub mod leaderboard;
 pub mod methods;
 pub mod output;
@@ -22,13 +23,13 @@ use bench_scenes::catalog;
 use bench_scenes::dataset::{Manifest, RenderRequest, render_dataset};
 use evaluate::distance::MeshDistance;
 use evaluate::{Recon, ScoreOptions, Truth};
+use job::{JobKey, MethodSpec, Status};
 use leaderboard::Row;
-use methods::{MethodSpec, Status};
 use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
-use suite::{JobKey, Suite};
+use suite::Suite;
 
 /// What `bench run` was asked to do.
 pub struct RunOptions {

@@ -1,6 +1,8 @@
 //! Suites as data (`bench/suites.toml`) and the job matrix they expand to.
 
-use super::methods::MethodSpec;
+use super::check::Tolerance;
+use super::job::{JobKey, MethodSpec};
+use super::leaderboard::METRICS;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -21,7 +23,7 @@ pub struct SuiteDef {
     /// Regression tolerances (metric name -> tolerance), optional; the defaults are
     /// [`super::check::default_tolerances`].
     #[serde(default)]
-    pub tolerances: BTreeMap<String, super::check::Tolerance>,
+    pub tolerances: BTreeMap<String, Tolerance>,
     /// Tables of leaderboard.md, in order: `ranking` (the default) and `table6` (the paper's
     /// Table 6: time, points, mean and std of the signed surface error per method and setting).
     #[serde(default = "ranking")]
@@ -43,37 +45,6 @@ pub struct Suite {
     pub def: SuiteDef,
     pub scenes: Vec<String>,
     pub methods: Vec<MethodSpec>,
-}
-
-/// One job of the matrix.
-#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
-pub struct JobKey {
-    pub scene: String,
-    pub preset: String,
-    /// Render seed and method seed.
-    pub seed: u64,
-    pub method: MethodSpec,
-}
-
-impl JobKey {
-    /// `scene/preset/sSEED/method:settings`: a row's name in messages and baselines.
-    pub fn name(&self) -> String {
-        format!(
-            "{}/{}/s{}/{}",
-            self.scene,
-            self.preset,
-            self.seed,
-            self.method.label()
-        )
-    }
-
-    /// A file-name-safe form of [`JobKey::name`].
-    pub fn slug(&self) -> String {
-        format!(
-            "{}-{}-s{}-{}-{}",
-            self.scene, self.preset, self.seed, self.method.method, self.method.settings
-        )
-    }
 }
 
 /// The names of the suites in `bench/suites.toml`.
@@ -148,14 +119,10 @@ pub fn resolve(file: &str, name: &str, def: SuiteDef) -> Result<Suite, String> {
         }
     }
     for k in def.tolerances.keys() {
-        if !super::leaderboard::METRICS.iter().any(|m| m.key == k) {
+        if !METRICS.iter().any(|m| m.key == k) {
             return Err(err(format!(
                 "tolerance for unknown metric `{k}`; the metrics are: {}",
-                super::leaderboard::METRICS
-                    .iter()
-                    .map(|m| m.key)
-                    .collect::<Vec<_>>()
-                    .join(", ")
+                METRICS.iter().map(|m| m.key).collect::<Vec<_>>().join(", ")
             )));
         }
     }

@@ -6,9 +6,8 @@
 //! an image unregistered, or has a headline error (check-point RMSE where the scene has check
 //! points, else camera-centre RMSE) above the tolerance in GSD.
 
+use super::job::{JobKey, MethodSpec, Status};
 use super::leaderboard::{self, Row};
-use super::methods::{MethodSpec, Status};
-use super::suite::JobKey;
 use evaluate::figures::{SERIES_COLOURS as COLOURS, svg_err};
 use plotters::prelude::*;
 use serde::Serialize;
