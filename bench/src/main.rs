@@ -53,6 +53,39 @@ struct RunCli {
     time_limit: Option<f64>,
 }
 
+#[derive(clap::Args)]
+struct ValidateCli {
+    /// Write the full report as JSON to this file.
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// The paper's sizes: full sensor resolution, 100 images per camera, 1000 control boards (hours).
+    #[arg(long)]
+    full: bool,
+    /// Folder for the figures (PNG).
+    #[arg(long, default_value = "results/validation")]
+    figures: PathBuf,
+    /// Rendered images per camera (default 16, or 100 with --full).
+    #[arg(long)]
+    images: Option<usize>,
+    /// Keep drawing images (in batches of 8) until each camera has this many matched corners.
+    #[arg(long)]
+    min_corners: Option<usize>,
+    /// Upper bound on the images per camera.
+    #[arg(long)]
+    max_images: Option<usize>,
+    /// Fraction of the paper's pixel counts per axis (default 0.0625, or 1 with --full).
+    #[arg(long)]
+    scale: Option<f64>,
+    /// Warped checkerboards in the detector control (default 1000).
+    #[arg(long)]
+    control_images: Option<usize>,
+    /// Radiance samples per pixel of the projection renders.
+    #[arg(long)]
+    spp: Option<u32>,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Run a suite and write the leaderboard (the default: the standard suite).
@@ -136,37 +169,7 @@ enum Command {
         archive: bool,
     },
     /// Run the renderer validation experiments of the paper's section 3.
-    Validate {
-        /// Write the full report as JSON to this file.
-        #[arg(long)]
-        json: Option<PathBuf>,
-        /// The paper's sizes: full sensor resolution, 100 images per camera, 1000 control boards (hours).
-        #[arg(long)]
-        full: bool,
-        /// Folder for the figures (PNG).
-        #[arg(long, default_value = "results/validation")]
-        figures: PathBuf,
-        /// Rendered images per camera (default 16, or 100 with --full).
-        #[arg(long)]
-        images: Option<usize>,
-        /// Keep drawing images (in batches of 8) until each camera has this many matched corners.
-        #[arg(long)]
-        min_corners: Option<usize>,
-        /// Upper bound on the images per camera.
-        #[arg(long)]
-        max_images: Option<usize>,
-        /// Fraction of the paper's pixel counts per axis (default 0.0625, or 1 with --full).
-        #[arg(long)]
-        scale: Option<f64>,
-        /// Warped checkerboards in the detector control (default 1000).
-        #[arg(long)]
-        control_images: Option<usize>,
-        /// Radiance samples per pixel of the projection renders.
-        #[arg(long)]
-        spp: Option<u32>,
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-    },
+    Validate(ValidateCli),
     /// Reconstruct a dataset with one method: rust, colmap or pycolmap.
     Reconstruct {
         /// The dataset folder.
@@ -292,90 +295,91 @@ fn main() -> ExitCode {
                 (m, None) => bench::score::Cell::Metres(m.unwrap_or(0.5)),
             },
         ),
-        Command::Validate {
-            json,
-            full,
-            figures,
-            images,
-            min_corners,
-            max_images,
-            scale,
-            control_images,
-            spp,
-            seed,
-        } => {
-            let mut o = if full {
-                bench::validate::ValidateOptions::full()
-            } else {
-                bench::validate::ValidateOptions::quick()
-            };
-            if let Some(n) = images {
-                o.images_per_camera = n;
-            }
-            if let Some(n) = min_corners {
-                o.min_corners_per_camera = n;
-            }
-            if let Some(n) = max_images {
-                o.max_images_per_camera = n;
-            }
-            if let Some(s) = scale {
-                if !(s > 0.0 && s <= 1.0) {
-                    eprintln!("bench validate: --scale must be in (0, 1], got {s}");
-                    return ExitCode::from(2);
-                }
-                o.pixel_scale = s;
-            }
-            if let Some(n) = control_images {
-                o.control_images = n;
-            }
-            if let Some(n) = spp {
-                if n == 0 {
-                    eprintln!("bench validate: --spp must be at least 1");
-                    return ExitCode::from(2);
-                }
-                o.samples_per_pixel = n;
-            }
-            o.seed = seed;
-            o.figures_dir = Some(figures);
-            // A bar on a terminal (one step per experiment); nothing in pipes and CI, where the
-            // tables on stdout are the output.
-            let bar = indicatif::ProgressBar::new(bench::validate::STAGES as u64);
-            bar.set_style(
-                indicatif::ProgressStyle::with_template(
-                    "{elapsed_precise} [{bar:30}] {pos}/{len} {msg}",
-                )
-                .expect("valid template")
-                .progress_chars("=> "),
-            );
-            bar.set_message("projection, first camera");
-            let report = bench::validate::run(&o, &mut |line| {
-                bar.println(line);
-                bar.inc(1);
-            });
-            bar.finish_and_clear();
-            println!("{}", bench::validate::format_tables(&report));
-            if let Some(path) = json {
-                let text = serde_json::to_string_pretty(&report).expect("report serialises");
-                if let Err(e) = geometry::colmap::write_atomic(&path, text.as_bytes()) {
-                    eprintln!("bench validate: cannot write {}: {e}", path.display());
-                    return ExitCode::from(1);
-                }
-            }
-            if report.passed {
-                ExitCode::SUCCESS
-            } else {
-                eprintln!(
-                    "bench validate: FAILED: {}",
-                    report
-                        .checks
-                        .iter()
-                        .filter(|c| !c.passed)
-                        .map(|c| format!("{} ({})", c.name, c.detail))
-                        .collect::<Vec<_>>()
-                        .join("; ")
-                );
-                ExitCode::from(1)
-            }
+        Command::Validate(v) => validate(v),
+    }
+}
+
+/// `bench validate`: the experiments with a progress bar, the tables on stdout, exit 1 on a
+/// failed pass criterion.
+fn validate(v: ValidateCli) -> ExitCode {
+    let o = match validate_options(&v) {
+        Ok(o) => o,
+        Err(e) => {
+            eprintln!("bench validate: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    // A bar on a terminal (one step per experiment); nothing in pipes and CI, where the tables
+    // on stdout are the output.
+    let bar = indicatif::ProgressBar::new(bench::validate::STAGES as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} {msg}")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    bar.set_message("projection, first camera");
+    let report = bench::validate::run(&o, &mut |line| {
+        bar.println(line);
+        bar.inc(1);
+    });
+    bar.finish_and_clear();
+    println!("{}", bench::validate::format_tables(&report));
+    if let Some(path) = v.json {
+        let text = serde_json::to_string_pretty(&report).expect("report serialises");
+        if let Err(e) = geometry::colmap::write_atomic(&path, text.as_bytes()) {
+            eprintln!("bench validate: cannot write {}: {e}", path.display());
+            return ExitCode::from(1);
         }
     }
+    if report.passed {
+        ExitCode::SUCCESS
+    } else {
+        eprintln!(
+            "bench validate: FAILED: {}",
+            report
+                .checks
+                .iter()
+                .filter(|c| !c.passed)
+                .map(|c| format!("{} ({})", c.name, c.detail))
+                .collect::<Vec<_>>()
+                .join("; ")
+        );
+        ExitCode::from(1)
+    }
+}
+
+/// The quick or full sizes with the command line's overrides, each checked.
+fn validate_options(v: &ValidateCli) -> Result<bench::validate::ValidateOptions, String> {
+    let mut o = if v.full {
+        bench::validate::ValidateOptions::full()
+    } else {
+        bench::validate::ValidateOptions::quick()
+    };
+    if let Some(n) = v.images {
+        o.images_per_camera = n;
+    }
+    if let Some(n) = v.min_corners {
+        o.min_corners_per_camera = n;
+    }
+    if let Some(n) = v.max_images {
+        o.max_images_per_camera = n;
+    }
+    if let Some(s) = v.scale {
+        if !(s > 0.0 && s <= 1.0) {
+            return Err(format!("--scale must be in (0, 1], got {s}"));
+        }
+        o.pixel_scale = s;
+    }
+    if let Some(n) = v.control_images {
+        o.control_images = n;
+    }
+    if let Some(n) = v.spp {
+        if n == 0 {
+            return Err("--spp must be at least 1".into());
+        }
+        o.samples_per_pixel = n;
+    }
+    o.seed = v.seed;
+    o.figures_dir = Some(v.figures.clone());
+    Ok(o)
 }

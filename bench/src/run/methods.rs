@@ -475,35 +475,82 @@ fn run_colmap(spec: &MethodSpec, job: &Job) -> Result<Success, Failure> {
         .map_err(|e| (Status::Failed, e, StageSeconds::default(), None))?;
     let info = dataset_info(job.dataset)
         .map_err(|e| (Status::Failed, e, StageSeconds::default(), None))?;
-    let db = job.work.join("database.db");
-    let sparse = job.work.join("sparse");
-    let aligned = job.work.join("aligned");
-    for d in [&sparse, &aligned] {
-        let _ = std::fs::remove_dir_all(d);
-        let _ = std::fs::create_dir_all(d);
+    let mut colmap = ColmapRun::start(job);
+    colmap.extract_features(&info, &p)?;
+    if !info.gnss.is_empty() {
+        colmap.write_priors(&info)?;
     }
-    let _ = std::fs::remove_file(&db);
-    let mut seconds = StageSeconds::default();
-    let mut peak = None;
-    let seed = job.seed.to_string();
-    let colmap = |args: &[&str], extra: &[(&str, &Path)]| {
+    colmap.match_features(&info, &p)?;
+    colmap.map()?;
+    let (model_dir, model, sizes) = colmap.choose_model()?;
+    let aligned = if info.gnss.is_empty() {
+        None
+    } else {
+        colmap.align(&info, &p, &model_dir)?
+    };
+    colmap.copy_model(aligned.as_deref().unwrap_or(&model_dir))?;
+    let json = RunJson {
+        georegistered: aligned.is_some(),
+        images: info.images,
+        registered: model.images.len(),
+        points: model.points3d.len(),
+        models: sizes,
+        ..Default::default()
+    };
+    Ok((colmap.seconds, colmap.peak_memory_mib, json))
+}
+
+/// One job's COLMAP stages: its scratch database and model folders, and the seconds and peak
+/// memory of the stages run so far (a failure reports them).
+struct ColmapRun<'a> {
+    job: &'a Job<'a>,
+    seed: String,
+    database: PathBuf,
+    sparse: PathBuf,
+    aligned: PathBuf,
+    seconds: StageSeconds,
+    peak_memory_mib: Option<f64>,
+}
+
+impl<'a> ColmapRun<'a> {
+    /// Empties what an earlier run of the job left, so COLMAP never resumes from it.
+    fn start(job: &'a Job<'a>) -> Self {
+        let run = ColmapRun {
+            job,
+            seed: job.seed.to_string(),
+            database: job.work.join("database.db"),
+            sparse: job.work.join("sparse"),
+            aligned: job.work.join("aligned"),
+            seconds: StageSeconds::default(),
+            peak_memory_mib: None,
+        };
+        for d in [&run.sparse, &run.aligned] {
+            let _ = std::fs::remove_dir_all(d);
+            let _ = std::fs::create_dir_all(d);
+        }
+        let _ = std::fs::remove_file(&run.database);
+        run
+    }
+
+    /// `colmap ARGS` with path options, the job's seed, and no display needed.
+    fn command(&self, args: &[&str], paths: &[(&str, &Path)]) -> Command {
         let mut c = Command::new("colmap");
         c.args(args);
-        for (k, v) in extra {
+        for (k, v) in paths {
             c.arg(k).arg(v);
         }
-        c.args(["--random_seed", &seed])
+        c.args(["--random_seed", &self.seed])
             .env("QT_QPA_PLATFORM", "offscreen");
         c
-    };
-    let stage = |name: &str,
-                 cmd: Command,
-                 seconds: &mut StageSeconds,
-                 peak: &mut Option<f64>|
-     -> Result<(), Failure> {
-        let log = job.work.join(format!("{name}.log"));
-        let o = process::run(cmd, &log, job.deadline);
-        *peak = max_opt(*peak, o.peak_memory_mib);
+    }
+
+    /// Runs one stage under the job's deadline, its log in `NAME.log`, and books its time
+    /// under the stage of [`StageSeconds`] it belongs to.
+    fn stage(&mut self, name: &str, cmd: Command) -> Result<(), Failure> {
+        let log = self.job.work.join(format!("{name}.log"));
+        let o = process::run(cmd, &log, self.job.deadline);
+        self.peak_memory_mib = max_opt(self.peak_memory_mib, o.peak_memory_mib);
+        let seconds = &mut self.seconds;
         seconds.total += o.seconds;
         match name {
             "feature_extractor" => seconds.features += o.seconds,
@@ -517,40 +564,47 @@ fn run_colmap(spec: &MethodSpec, job: &Job) -> Result<Success, Failure> {
             Err((
                 failure_status(&o),
                 o.describe(&format!("colmap {name}"), &log),
-                seconds.clone(),
-                *peak,
+                self.seconds.clone(),
+                self.peak_memory_mib,
             ))
         }
-    };
-    let size = max_image_size(&info, &p).to_string();
-    let features = p.max_num_features.to_string();
-    let first_octave = p.first_octave.to_string();
-    stage(
-        "feature_extractor",
-        {
-            let mut c = colmap(
-                &["feature_extractor"],
-                &[
-                    ("--database_path", &db),
-                    ("--image_path", &job.dataset.join("images")),
-                ],
-            );
-            c.args(["--ImageReader.camera_model", &info.camera_model])
-                .args(["--ImageReader.single_camera", "1"])
-                .args(["--ImageReader.camera_params", &info.camera_params])
-                .args(["--SiftExtraction.use_gpu", "0"])
-                .args(["--SiftExtraction.max_image_size", &size])
-                .args(["--SiftExtraction.max_num_features", &features])
-                .args(["--SiftExtraction.first_octave", &first_octave]);
-            c
-        },
-        &mut seconds,
-        &mut peak,
-    )?;
-    let spatial = use_spatial(&info, &p);
-    if !info.gnss.is_empty() {
-        // COLMAP 3.8 reads position priors from the database's images table (spatial matcher).
-        let priors = job.work.join("priors.csv");
+    }
+
+    fn failed(&self, error: String) -> Failure {
+        (
+            Status::Failed,
+            error,
+            self.seconds.clone(),
+            self.peak_memory_mib,
+        )
+    }
+
+    /// SIFT with the manifest's camera model, one camera for all images.
+    fn extract_features(&mut self, info: &DatasetInfo, p: &ExternalPreset) -> Result<(), Failure> {
+        let size = max_image_size(info, p).to_string();
+        let features = p.max_num_features.to_string();
+        let first_octave = p.first_octave.to_string();
+        let mut c = self.command(
+            &["feature_extractor"],
+            &[
+                ("--database_path", &self.database),
+                ("--image_path", &self.job.dataset.join("images")),
+            ],
+        );
+        c.args(["--ImageReader.camera_model", &info.camera_model])
+            .args(["--ImageReader.single_camera", "1"])
+            .args(["--ImageReader.camera_params", &info.camera_params])
+            .args(["--SiftExtraction.use_gpu", "0"])
+            .args(["--SiftExtraction.max_image_size", &size])
+            .args(["--SiftExtraction.max_num_features", &features])
+            .args(["--SiftExtraction.first_octave", &first_octave]);
+        self.stage("feature_extractor", c)
+    }
+
+    /// The GNSS priors into the database: COLMAP 3.8 reads position priors from its images
+    /// table (the spatial matcher).
+    fn write_priors(&mut self, info: &DatasetInfo) -> Result<(), Failure> {
+        let priors = self.job.work.join("priors.csv");
         let text: String = info
             .gnss
             .iter()
@@ -566,51 +620,66 @@ fn run_colmap(spec: &MethodSpec, job: &Job) -> Result<Success, Failure> {
              \x20   db.execute('UPDATE images SET prior_tx=?, prior_ty=?, prior_tz=? WHERE name=?',(float(x),float(y),float(z),n))\n\
              db.commit()\n",
         ])
-        .arg(&db)
+        .arg(&self.database)
         .arg(&priors);
-        stage("priors", c, &mut seconds, &mut peak)?;
+        self.stage("priors", c)
     }
-    let neighbors = p.spatial_neighbors.to_string();
-    let matcher = if spatial {
-        let mut c = colmap(&["spatial_matcher"], &[("--database_path", &db)]);
-        c.args(["--SiftMatching.use_gpu", "0"])
-            .args(["--SpatialMatching.is_gps", "0"])
-            .args(["--SpatialMatching.ignore_z", "0"])
-            .args(["--SpatialMatching.max_num_neighbors", &neighbors])
-            .args(["--SpatialMatching.max_distance", "1e9"]);
-        ("spatial_matcher", c)
-    } else {
-        let mut c = colmap(&["exhaustive_matcher"], &[("--database_path", &db)]);
-        c.args(["--SiftMatching.use_gpu", "0"]);
-        ("exhaustive_matcher", c)
-    };
-    stage(matcher.0, matcher.1, &mut seconds, &mut peak)?;
-    stage(
-        "mapper",
-        colmap(
+
+    /// The spatial matcher over the GNSS positions where the preset asks for it, else exhaustive.
+    fn match_features(&mut self, info: &DatasetInfo, p: &ExternalPreset) -> Result<(), Failure> {
+        let (name, c) = if use_spatial(info, p) {
+            let neighbors = p.spatial_neighbors.to_string();
+            let mut c = self.command(&["spatial_matcher"], &[("--database_path", &self.database)]);
+            c.args(["--SiftMatching.use_gpu", "0"])
+                .args(["--SpatialMatching.is_gps", "0"])
+                .args(["--SpatialMatching.ignore_z", "0"])
+                .args(["--SpatialMatching.max_num_neighbors", &neighbors])
+                .args(["--SpatialMatching.max_distance", "1e9"]);
+            ("spatial_matcher", c)
+        } else {
+            let mut c = self.command(
+                &["exhaustive_matcher"],
+                &[("--database_path", &self.database)],
+            );
+            c.args(["--SiftMatching.use_gpu", "0"]);
+            ("exhaustive_matcher", c)
+        };
+        self.stage(name, c)
+    }
+
+    /// The incremental mapper, one model per connected component under `sparse/`.
+    fn map(&mut self) -> Result<(), Failure> {
+        let c = self.command(
             &["mapper"],
             &[
-                ("--database_path", &db),
-                ("--image_path", &job.dataset.join("images")),
-                ("--output_path", &sparse),
+                ("--database_path", &self.database),
+                ("--image_path", &self.job.dataset.join("images")),
+                ("--output_path", &self.sparse),
             ],
-        ),
-        &mut seconds,
-        &mut peak,
-    )?;
-    let Some((model_dir, model, sizes)) = largest_model(&sparse) else {
-        return Err((
-            Status::Failed,
-            "colmap mapper made no model (too few verified matches or no initial pair)".into(),
-            seconds,
-            peak,
-        ));
-    };
-    // Georegistration from the GNSS priors.
-    let mut georegistered = false;
-    let mut final_dir = model_dir.clone();
-    if !info.gnss.is_empty() {
-        let refs = job.work.join("gnss_ref.txt");
+        );
+        self.stage("mapper", c)
+    }
+
+    /// The largest model is the one scored; the sizes of all of them go into run.json.
+    fn choose_model(
+        &self,
+    ) -> Result<(PathBuf, geometry::colmap::Reconstruction, Vec<usize>), Failure> {
+        largest_model(&self.sparse).ok_or_else(|| {
+            self.failed(
+                "colmap mapper made no model (too few verified matches or no initial pair)".into(),
+            )
+        })
+    }
+
+    /// Georegistration of `model_dir` to the GNSS priors: the aligned model's folder, or `None`
+    /// where model_aligner found no alignment and wrote nothing.
+    fn align(
+        &mut self,
+        info: &DatasetInfo,
+        p: &ExternalPreset,
+        model_dir: &Path,
+    ) -> Result<Option<PathBuf>, Failure> {
+        let refs = self.job.work.join("gnss_ref.txt");
         let text: String = info
             .gnss
             .iter()
@@ -618,11 +687,11 @@ fn run_colmap(spec: &MethodSpec, job: &Job) -> Result<Success, Failure> {
             .collect();
         let _ = std::fs::write(&refs, text);
         let max_error = p.alignment_max_error_m.to_string();
-        let mut c = colmap(
+        let mut c = self.command(
             &["model_aligner"],
             &[
-                ("--input_path", &model_dir),
-                ("--output_path", &aligned),
+                ("--input_path", model_dir),
+                ("--output_path", &self.aligned),
                 ("--ref_images_path", &refs),
             ],
         );
@@ -630,41 +699,33 @@ fn run_colmap(spec: &MethodSpec, job: &Job) -> Result<Success, Failure> {
             .args(["--alignment_type", "custom"])
             .args(["--robust_alignment", "1"])
             .args(["--robust_alignment_max_error", &max_error]);
-        stage("model_aligner", c, &mut seconds, &mut peak)?;
-        if aligned.join("images.bin").exists() || aligned.join("images.txt").exists() {
-            georegistered = true;
-            final_dir = aligned.clone();
-        }
+        self.stage("model_aligner", c)?;
+        let wrote =
+            self.aligned.join("images.bin").exists() || self.aligned.join("images.txt").exists();
+        Ok(wrote.then(|| self.aligned.clone()))
     }
-    let copy = (|| -> std::io::Result<()> {
-        std::fs::create_dir_all(job.out)?;
-        for f in ["cameras", "images", "points3D"] {
-            for ext in ["bin", "txt"] {
-                let src = final_dir.join(format!("{f}.{ext}"));
-                if src.exists() {
-                    std::fs::copy(&src, job.out.join(format!("{f}.{ext}")))?;
+
+    /// The chosen model's files (binary or text) into the reconstruction folder.
+    fn copy_model(&self, from: &Path) -> Result<(), Failure> {
+        let copy = || -> std::io::Result<()> {
+            std::fs::create_dir_all(self.job.out)?;
+            for f in ["cameras", "images", "points3D"] {
+                for ext in ["bin", "txt"] {
+                    let src = from.join(format!("{f}.{ext}"));
+                    if src.exists() {
+                        std::fs::copy(&src, self.job.out.join(format!("{f}.{ext}")))?;
+                    }
                 }
             }
-        }
-        Ok(())
-    })();
-    if let Err(e) = copy {
-        return Err((
-            Status::Failed,
-            format!("cannot copy the model into {}: {e}", job.out.display()),
-            seconds,
-            peak,
-        ));
+            Ok(())
+        };
+        copy().map_err(|e| {
+            self.failed(format!(
+                "cannot copy the model into {}: {e}",
+                self.job.out.display()
+            ))
+        })
     }
-    let json = RunJson {
-        georegistered,
-        images: info.images,
-        registered: model.images.len(),
-        points: model.points3d.len(),
-        models: sizes,
-        ..Default::default()
-    };
-    Ok((seconds, peak, json))
 }
 
 fn run_pycolmap(spec: &MethodSpec, job: &Job) -> Result<Success, Failure> {

@@ -161,37 +161,8 @@ pub const STAGES: usize = PAPER_CAMERAS.len() + 5;
 /// Runs every experiment, reporting one line per finished stage to `log`.
 pub fn run(options: &ValidateOptions, log: &mut dyn FnMut(&str)) -> ValidationReport {
     let room = checker_room();
-    let mut projection = Vec::new();
-    let mut figure1 = None;
-    let cameras: Vec<Camera> = PAPER_CAMERAS
-        .iter()
-        .enumerate()
-        .map(|(k, &(hfov, w, h))| {
-            let width = ((w as f64 * options.pixel_scale).round() as u64).max(16);
-            let height = ((h as f64 * options.pixel_scale).round() as u64).max(16);
-            Camera::pinhole_from_hfov(CameraId(k as u32 + 1), width, height, hfov)
-        })
-        .collect();
-    for (k, camera) in cameras.iter().enumerate() {
-        let (hfov, width, height) = (PAPER_CAMERAS[k].0, camera.width, camera.height);
-        let (stats, fig) = projection_experiment(&room, camera, options, k as u64);
-        log(&format!(
-            "projection: hFOV {:>4.1} deg {}x{}: {} corners in {} images, mean dx {:+.4} dy {:+.4} px, var dx {:.4} dy {:.4} px^2",
-            hfov,
-            width,
-            height,
-            stats.corners,
-            stats.images,
-            stats.mean_dx_px,
-            stats.mean_dy_px,
-            stats.var_dx_px2,
-            stats.var_dy_px2
-        ));
-        if k == PAPER_CAMERAS.len() - 1 {
-            figure1 = Some(fig);
-        }
-        projection.push(stats);
-    }
+    let cameras = paper_cameras(options.pixel_scale);
+    let (projection, figure1) = projection_experiments(&room, &cameras, options, log);
     let (control, control_per_camera) = detector_control(options, &cameras);
     log(&format!(
         "detector control: {} corners in {} boards, mean dx {:+.4} dy {:+.4} px, var dx {:.4} dy {:.4} px^2",
@@ -226,8 +197,96 @@ pub fn run(options: &ValidateOptions, log: &mut dyn FnMut(&str)) -> ValidationRe
         texture.bilinear_mismatched_pixels
     ));
 
+    let checks = pass_criteria(&projection, &control_per_camera, &rt, &psf, &texture);
+    let passed = checks.iter().all(|c| c.passed);
+
+    if let Some(dir) = &options.figures_dir {
+        if let Err(e) = write_figures(dir, figure1, &psf_images, &texture_images) {
+            log(&format!(
+                "warning: could not write figures to {}: {e}",
+                dir.display()
+            ));
+        } else {
+            log(&format!("figures written to {}", dir.display()));
+        }
+    } else {
+        log("figures: none requested");
+    }
+
+    ValidationReport {
+        pixel_scale: options.pixel_scale,
+        samples_per_pixel: options.samples_per_pixel,
+        seed: options.seed,
+        projection,
+        detector_control: control,
+        detector_control_per_camera: control_per_camera,
+        roundtrip_max_px: rt.max_px,
+        roundtrip_max_hit_error_m: rt.max_hit_m,
+        roundtrip_points: rt.points,
+        roundtrip_models: rt.models,
+        psf,
+        texture,
+        checks,
+        passed,
+    }
+}
+
+/// The cameras of Table 2 at `pixel_scale` of their pixel counts (at least 16 px a side).
+fn paper_cameras(pixel_scale: f64) -> Vec<Camera> {
+    PAPER_CAMERAS
+        .iter()
+        .enumerate()
+        .map(|(k, &(hfov, w, h))| {
+            let width = ((w as f64 * pixel_scale).round() as u64).max(16);
+            let height = ((h as f64 * pixel_scale).round() as u64).max(16);
+            Camera::pinhole_from_hfov(CameraId(k as u32 + 1), width, height, hfov)
+        })
+        .collect()
+}
+
+/// Table 2: the projection experiment with each camera, one log line per camera; Figure 1 is
+/// the widest camera's first image with corners in view.
+fn projection_experiments(
+    room: &Scene,
+    cameras: &[Camera],
+    options: &ValidateOptions,
+    log: &mut dyn FnMut(&str),
+) -> (Vec<CornerStats>, Option<Figure1>) {
+    let mut projection = Vec::new();
+    let mut figure1 = None;
+    for (k, camera) in cameras.iter().enumerate() {
+        let (hfov, width, height) = (PAPER_CAMERAS[k].0, camera.width, camera.height);
+        let (stats, fig) = projection_experiment(room, camera, options, k as u64);
+        log(&format!(
+            "projection: hFOV {:>4.1} deg {}x{}: {} corners in {} images, mean dx {:+.4} dy {:+.4} px, var dx {:.4} dy {:.4} px^2",
+            hfov,
+            width,
+            height,
+            stats.corners,
+            stats.images,
+            stats.mean_dx_px,
+            stats.mean_dy_px,
+            stats.var_dx_px2,
+            stats.var_dy_px2
+        ));
+        if k == PAPER_CAMERAS.len() - 1 {
+            figure1 = Some(fig);
+        }
+        projection.push(stats);
+    }
+    (projection, figure1)
+}
+
+/// The pass criteria of section 3, one [`Check`] each.
+fn pass_criteria(
+    projection: &[CornerStats],
+    control_per_camera: &[CornerStats],
+    rt: &RoundTrip,
+    psf: &Psf,
+    texture: &TextureCheck,
+) -> Vec<Check> {
     let mut checks = Vec::new();
-    for (s, control) in projection.iter().zip(&control_per_camera) {
+    for (s, control) in projection.iter().zip(control_per_camera) {
         let ok = s.corners > 0 && s.mean_dx_px.abs() <= 0.02 && s.mean_dy_px.abs() <= 0.02;
         checks.push(Check {
             name: format!("projection bias hFOV {:.1}", s.hfov_deg),
@@ -281,37 +340,7 @@ pub fn run(options: &ValidateOptions, log: &mut dyn FnMut(&str)) -> ValidationRe
             texture.nearest_mismatched_pixels, texture.compared_pixels
         ),
     });
-    let passed = checks.iter().all(|c| c.passed);
-
-    if let Some(dir) = &options.figures_dir {
-        if let Err(e) = write_figures(dir, figure1, &psf_images, &texture_images) {
-            log(&format!(
-                "warning: could not write figures to {}: {e}",
-                dir.display()
-            ));
-        } else {
-            log(&format!("figures written to {}", dir.display()));
-        }
-    } else {
-        log("figures: none requested");
-    }
-
-    ValidationReport {
-        pixel_scale: options.pixel_scale,
-        samples_per_pixel: options.samples_per_pixel,
-        seed: options.seed,
-        projection,
-        detector_control: control,
-        detector_control_per_camera: control_per_camera,
-        roundtrip_max_px: rt.max_px,
-        roundtrip_max_hit_error_m: rt.max_hit_m,
-        roundtrip_points: rt.points,
-        roundtrip_models: rt.models,
-        psf,
-        texture,
-        checks,
-        passed,
-    }
+    checks
 }
 
 // ------------------------------------------------------------------------- the checker room
