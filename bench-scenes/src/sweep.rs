@@ -5,39 +5,120 @@
 //! manifest). Its content hash differs from the preset's, so its datasets are cached apart.
 
 use crate::def::{FlightDef, SceneError, SceneFile};
+use std::fmt;
 
-/// The factors, what each sets, and the unit of its values.
-pub const FACTORS: &[(&str, &str)] = &[
-    (
-        "noise",
-        "Gaussian image noise sigma on the [0, 1] scale (degradations.noise_variance = sigma^2)",
-    ),
-    (
-        "blur",
-        "Gaussian blur sigma in pixels (degradations.blur_sigma_px)",
-    ),
-    (
-        "contrast",
-        "texture contrast: every texture's contrast multiplied by the value (1 = the scene's)",
-    ),
-    (
-        "overlap",
-        "forward overlap and sidelap of a grid flight, as a fraction (flight.forward_overlap, flight.sidelap)",
-    ),
-    (
-        "images",
-        "image count of an orbit (spread over its rings in proportion) or room flight; grid flights: use overlap",
-    ),
-    (
-        "gcps",
-        "GCP count (gcps.count); check points are the scene's check ids that remain, at least one GCP stays control",
-    ),
-    (
-        "pose-noise",
-        "pose noise sigma in metres per axis (pose_noise.position_sigma_m)",
-    ),
-    ("gnss", "GNSS receiver noise sigma in metres (gnss.sigma_m)"),
+/// A factor a sweep varies: what it sets, and the values it takes.
+#[derive(Debug)]
+pub struct Factor {
+    pub name: &'static str,
+    pub description: &'static str,
+    pub allowed: Allowed,
+}
+
+/// The values a factor takes: those the scene schema accepts for the key it sets, less those at
+/// which no method can reconstruct by construction (no texture, no overlap, one image), which
+/// say nothing about a method.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Allowed {
+    /// `lo <= value <= hi`.
+    Closed(f64, f64),
+    /// `lo < value <= hi`.
+    AboveUpTo(f64, f64),
+    /// Whole numbers `lo..=hi`.
+    Whole(u32, u32),
+}
+
+impl Allowed {
+    pub fn admits(self, value: f64) -> bool {
+        match self {
+            Allowed::Closed(lo, hi) => value >= lo && value <= hi,
+            Allowed::AboveUpTo(lo, hi) => value > lo && value <= hi,
+            Allowed::Whole(lo, hi) => {
+                value.fract() == 0.0 && value >= lo as f64 && value <= hi as f64
+            }
+        }
+    }
+}
+
+impl fmt::Display for Allowed {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Allowed::Closed(lo, hi) => write!(f, "[{lo}, {hi}]"),
+            Allowed::AboveUpTo(lo, hi) => write!(f, "({lo}, {hi}]"),
+            Allowed::Whole(lo, hi) => write!(f, "whole numbers {lo}..={hi}"),
+        }
+    }
+}
+
+/// The factors, in the order `bench sweep --help` lists them.
+pub const FACTORS: &[Factor] = &[
+    Factor {
+        name: "noise",
+        description: "Gaussian image noise sigma on the [0, 1] scale (degradations.noise_variance = sigma^2)",
+        // The schema's noise variance is at most 0.25.
+        allowed: Allowed::Closed(0.0, 0.5),
+    },
+    Factor {
+        name: "blur",
+        description: "Gaussian blur sigma in pixels (degradations.blur_sigma_px)",
+        allowed: Allowed::Closed(0.0, 20.0),
+    },
+    Factor {
+        name: "contrast",
+        description: "texture contrast: every texture's contrast multiplied by the value (1 = the scene's)",
+        // A texture's contrast is at most 4; zero erases every texture, a negative value inverts it.
+        allowed: Allowed::AboveUpTo(0.0, 4.0),
+    },
+    Factor {
+        name: "overlap",
+        description: "forward overlap and sidelap of a grid flight, as a fraction (flight.forward_overlap, flight.sidelap)",
+        // Without overlap no two images see the same ground; the schema stops at 0.95.
+        allowed: Allowed::AboveUpTo(0.0, 0.95),
+    },
+    Factor {
+        name: "images",
+        description: "image count of an orbit (spread over its rings in proportion) or room flight; grid flights: use overlap",
+        // Two images are the fewest that can be matched.
+        allowed: Allowed::Whole(2, 10000),
+    },
+    Factor {
+        name: "gcps",
+        description: "GCP count (gcps.count); check points are the scene's check ids that remain, at least one GCP stays control",
+        allowed: Allowed::Whole(1, 100),
+    },
+    Factor {
+        name: "pose-noise",
+        description: "pose noise sigma in metres per axis (pose_noise.position_sigma_m)",
+        allowed: Allowed::Closed(0.0, 100.0),
+    },
+    Factor {
+        name: "gnss",
+        description: "GNSS receiver noise sigma in metres (gnss.sigma_m)",
+        allowed: Allowed::Closed(0.0, 100.0),
+    },
 ];
+
+/// The factor named `factor`, with `value` checked against its range: the checks that need no
+/// scene, so a sweep can make them before it renders anything.
+pub fn check_value(factor: &str, value: f64) -> Result<&'static Factor, String> {
+    let Some(f) = FACTORS.iter().find(|f| f.name == factor) else {
+        return Err(format!(
+            "unknown sweep factor `{factor}`; the factors are: {}",
+            FACTORS
+                .iter()
+                .map(|f| f.name)
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    };
+    if !f.allowed.admits(value) {
+        return Err(format!(
+            "sweep factor `{factor}`: {value} is out of range; allowed {}",
+            f.allowed
+        ));
+    }
+    Ok(f)
+}
 
 /// `preset` of `file` with `factor` set to `value`: a scene file holding that one preset.
 pub fn variant(
@@ -50,12 +131,8 @@ pub fn variant(
         file: file.file.clone(),
         message,
     };
+    check_value(factor, value).map_err(err)?;
     let mut def = file.preset(preset)?.clone();
-    if !value.is_finite() {
-        return Err(err(format!(
-            "sweep value {value} for {factor} is not a number"
-        )));
-    }
     match factor {
         "noise" => def.degradations.noise_variance = value * value,
         "blur" => def.degradations.blur_sigma_px = value,
@@ -81,13 +158,7 @@ pub fn variant(
             }
         },
         "images" => {
-            let n = value.round();
-            if n < 1.0 || (n - value).abs() > 1e-9 {
-                return Err(err(format!(
-                    "images must be a whole number >= 1, got {value}"
-                )));
-            }
-            let n = n as u32;
+            let n = value as u32;
             match &mut def.flight {
                 FlightDef::Orbit { rings, .. } => {
                     let total: u32 = rings.iter().map(|r| r.count).sum();
@@ -102,6 +173,15 @@ pub fn variant(
                         r.count = share.max(1);
                         left = left.saturating_sub(share);
                     }
+                    // Each ring keeps an image, so the rings may hold more than asked for: refuse
+                    // rather than render a count other than the variant's name says.
+                    let made: u32 = rings.iter().map(|r| r.count).sum();
+                    if made != n {
+                        return Err(err(format!(
+                            "images = {n} cannot be spread over the {k} rings of scene `{}` (each keeps at least one image): it would make {made}",
+                            def.id
+                        )));
+                    }
                 }
                 FlightDef::Room { count, .. } => *count = n,
                 _ => {
@@ -113,16 +193,11 @@ pub fn variant(
             }
         }
         "gcps" => {
-            let n = value.round();
-            if n < 1.0 || (n - value).abs() > 1e-9 {
-                return Err(err(format!(
-                    "gcps must be a whole number >= 1, got {value}"
-                )));
-            }
+            let n = value as u32;
             let Some(g) = def.gcps.as_mut() else {
                 return Err(err(format!("scene `{}` has no GCPs", def.id)));
             };
-            g.count = n as u32;
+            g.count = n;
             g.check.retain(|&id| id <= g.count);
             if g.check.len() as u32 >= g.count {
                 // Keep at least one control point.
@@ -136,12 +211,7 @@ pub fn variant(
                 return Err(err(format!("scene `{}` has no GNSS priors", def.id)));
             }
         },
-        _ => {
-            return Err(err(format!(
-                "unknown sweep factor `{factor}`; the factors are: {}",
-                FACTORS.iter().map(|f| f.0).collect::<Vec<_>>().join(", ")
-            )));
-        }
+        _ => unreachable!("check_value admits only the FACTORS"),
     }
     let problems = def.problems();
     if !problems.is_empty() {
@@ -203,7 +273,82 @@ mod tests {
         );
         let e = variant(&f, "ci", "images", 10.0).unwrap_err().to_string();
         assert!(e.contains("sweep overlap instead"), "{e}");
-        let e = variant(&f, "ci", "overlap", 1.5).unwrap_err().to_string();
-        assert!(e.contains("invalid scene") && e.contains("overlap"), "{e}");
+        // A value the factor admits can still break a scene's own limits: a texture's contrast
+        // is at most 4.
+        let mut strong = f.clone();
+        for t in strong.presets.get_mut("ci").unwrap().textures.values_mut() {
+            t.contrast = 2.0;
+        }
+        let e = variant(&strong, "ci", "contrast", 3.0)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("invalid scene") && e.contains("contrast"), "{e}");
+    }
+
+    #[test]
+    fn every_factor_refuses_values_outside_its_range() {
+        let grid = catalog::find("uas-seed").unwrap();
+        let orbit = catalog::find("facade-orbit").unwrap();
+        let bad: &[(&str, f64, &str)] = &[
+            // Squared into the noise variance, -0.1 would render as +0.1.
+            ("noise", -0.1, "[0, 0.5]"),
+            ("noise", 0.6, "[0, 0.5]"),
+            ("blur", -1.0, "[0, 20]"),
+            ("contrast", -0.5, "(0, 4]"),
+            ("contrast", 0.0, "(0, 4]"),
+            ("contrast", 5.0, "(0, 4]"),
+            ("overlap", 0.0, "(0, 0.95]"),
+            ("overlap", 1.5, "(0, 0.95]"),
+            ("images", 1.0, "whole numbers 2..=10000"),
+            ("images", 12.5, "whole numbers 2..=10000"),
+            ("gcps", 0.0, "whole numbers 1..=100"),
+            ("pose-noise", -0.01, "[0, 100]"),
+            ("gnss", -0.5, "[0, 100]"),
+            ("gnss", f64::NAN, "[0, 100]"),
+            ("blur", f64::INFINITY, "[0, 20]"),
+        ];
+        for &(factor, value, range) in bad {
+            let e = check_value(factor, value).unwrap_err();
+            assert!(
+                e.contains(&format!(
+                    "`{factor}`: {value} is out of range; allowed {range}"
+                )),
+                "{e}"
+            );
+            let file = if factor == "images" { &orbit } else { &grid };
+            let e = variant(file, "ci", factor, value).unwrap_err().to_string();
+            assert!(e.contains(&format!("`{factor}`: {value}")), "{e}");
+        }
+        let good: &[(&str, f64)] = &[
+            ("noise", 0.0),
+            ("noise", 0.5),
+            ("blur", 20.0),
+            ("contrast", 4.0),
+            ("overlap", 0.95),
+            ("images", 2.0),
+            ("gcps", 1.0),
+            ("pose-noise", 0.0),
+            ("gnss", 100.0),
+        ];
+        for &(factor, value) in good {
+            let file = if factor == "images" { &orbit } else { &grid };
+            variant(file, "ci", factor, value).unwrap();
+        }
+    }
+
+    #[test]
+    fn images_that_the_rings_cannot_hold_are_refused() {
+        let mut f = catalog::find("facade-orbit").unwrap();
+        let FlightDef::Orbit { rings, .. } = &mut f.presets.get_mut("ci").unwrap().flight else {
+            panic!("facade-orbit orbits");
+        };
+        // 10 images in proportion to rings of 1 and 47: the small ring's share rounds to 0.
+        let mut small = rings[0].clone();
+        small.count = 1;
+        rings[0].count = 47;
+        rings.insert(0, small);
+        let e = variant(&f, "ci", "images", 10.0).unwrap_err().to_string();
+        assert!(e.contains("images = 10") && e.contains("make 11"), "{e}");
+        assert!(variant(&f, "ci", "images", 48.0).is_ok());
     }
 }

@@ -371,7 +371,12 @@ pub fn sweep(a: &SweepArgs) -> ExitCode {
             "--values: give at least one value, for example --values 0,0.05,0.1",
         );
     }
-    // Every variant must be a valid scene before anything runs.
+    // Every value in its factor's range, then every variant a valid scene, before anything runs.
+    for &v in &a.values {
+        if let Err(e) = bench_scenes::sweep::check_value(&a.factor, v) {
+            return fail("sweep", e);
+        }
+    }
     for &v in &a.values {
         if let Err(e) = bench_scenes::sweep::variant(&file, &a.preset, &a.factor, v) {
             return fail("sweep", e);

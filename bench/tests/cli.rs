@@ -101,3 +101,29 @@ fn score_rejects_missing_folders_with_one_line() {
         "{err}"
     );
 }
+
+#[test]
+fn sweep_rejects_a_value_out_of_its_factors_range_before_rendering() {
+    let cache = std::env::temp_dir().join(format!("bench-cli-sweep-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&cache);
+    let out = bench(&[
+        "sweep",
+        "uas-seed",
+        "--factor",
+        "noise",
+        "--values",
+        "0,-0.1",
+        "--cache",
+        &cache.to_string_lossy(),
+        "--out",
+        &cache.join("out").to_string_lossy(),
+    ]);
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.contains("`noise`: -0.1 is out of range; allowed [0, 0.5]"),
+        "{err}"
+    );
+    assert!(!cache.exists(), "nothing is rendered or written");
+}

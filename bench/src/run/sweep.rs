@@ -164,8 +164,8 @@ pub fn summarise(
         factor: factor.into(),
         factor_description: bench_scenes::sweep::FACTORS
             .iter()
-            .find(|f| f.0 == factor)
-            .map(|f| f.1.to_string())
+            .find(|f| f.name == factor)
+            .map(|f| f.description.to_string())
             .unwrap_or_default(),
         values: values.to_vec(),
         tolerance_gsd,
