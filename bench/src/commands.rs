@@ -1,8 +1,8 @@
 //! `bench run`, `bench merge` and `bench reconstruct`: argument handling, progress, exit codes.
 
 use crate::run::check::{self, Baseline};
+use crate::run::job::MethodSpec;
 use crate::run::leaderboard::Row;
-use crate::run::methods::MethodSpec;
 use crate::run::output::{self, Leaderboard};
 use crate::run::{self as runner, RunOptions, suite};
 use std::io::IsTerminal;
@@ -296,7 +296,12 @@ pub fn sweep(a: &SweepArgs) -> ExitCode {
             "--values: give at least one value, for example --values 0,0.05,0.1",
         );
     }
-    // Every variant must be a valid scene before anything runs.
+    // Every value in its factor's range, then every variant a valid scene, before anything runs.
+    for &v in &a.values {
+        if let Err(e) = bench_scenes::sweep::check_value(&a.factor, v) {
+            return fail("sweep", e);
+        }
+    }
     for &v in &a.values {
         if let Err(e) = bench_scenes::sweep::variant(&file, &a.preset, &a.factor, v) {
             return fail("sweep", e);

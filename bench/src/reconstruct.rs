@@ -3,8 +3,9 @@
 //! manifest first; the reconstruction is written into a temporary folder beside `DIR` and
 //! renamed to it at the end, so `DIR` holds exactly one model and never half of one.
 
-use crate::run::methods::Status;
-use crate::run::methods::{self, MethodSpec};
+use crate::run::job::Status;
+use crate::run::job::MethodSpec;
+use crate::run::methods;
 use dataset::run_json::RunJson;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
