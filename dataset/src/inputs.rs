@@ -318,3 +318,83 @@ pub fn read_observations(
     }
     Ok(out)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A folder with two 4 x 3 PNG images and the given files.
+    fn folder(name: &str, files: &[(&str, &str)]) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("dataset-inputs-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(dir.join("images")).unwrap();
+        for n in ["a.png", "b.png"] {
+            image::GrayImage::new(4, 3).save(dir.join("images").join(n)).unwrap();
+        }
+        for (rel, text) in files {
+            let p = dir.join(rel);
+            std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+            std::fs::write(p, text).unwrap();
+        }
+        dir
+    }
+
+    const CAMERA: (&str, &str) = ("priors/cameras.txt", "1 PINHOLE 4 3 5 5 2 1.5\n");
+
+    #[test]
+    fn a_file_with_true_and_surveyed_columns_gives_the_surveyed_ones_only() {
+        let dir = folder(
+            "legacy",
+            &[
+                CAMERA,
+                (
+                    "gcp/gcps.csv",
+                    "id,x_m,y_m,z_m,surveyed_x_m,surveyed_y_m,surveyed_z_m,role\nGCP01,1,2,3,1.5,2.5,3.5,control\n7,0,0,0,0.1,0.2,0.3,check\n",
+                ),
+                ("gcp/observations.csv", "image,gcp_id,u_px,v_px\na.png,GCP01,1,2\nb.png,7,4,3\n"),
+            ],
+        );
+        let inputs = Inputs::read(&dir).unwrap();
+        assert_eq!(inputs.gcps[0].label, "GCP01");
+        assert_eq!(inputs.gcps[0].xyz, DVec3::new(1.5, 2.5, 3.5));
+        assert_eq!(inputs.gcps[1].role, GcpRole::Check);
+        assert_eq!(inputs.observations.len(), 2);
+        assert_eq!(inputs.camera_source, CameraSource::Nominal);
+    }
+
+    #[test]
+    fn inconsistent_inputs_name_the_file_line_and_fix() {
+        let cases: &[(&[(&str, &str)], &str)] = &[
+            (&[CAMERA, ("priors/gnss.csv", "image,x_m,y_m\na.png,1,2\n")], "gnss.csv:1, no column `z_m`"),
+            (&[CAMERA, ("priors/gnss.csv", "image,x_m,y_m,z_m\nc.png,1,2,3\n")], "gnss.csv:2, column `image`: no image `c.png`"),
+            (&[CAMERA, ("priors/gnss.csv", "image,x_m,y_m,z_m\na.png,1,NaN,3\n")], "gnss.csv:2, column `y_m`: `NaN` is not a finite number"),
+            (&[CAMERA, ("priors/gnss.csv", "image,x_m,y_m,z_m,sigma_xy_m\na.png,1,2,3,-1\n")], "not a positive accuracy"),
+            (&[("priors/cameras.txt", "1 PINHOLE 5 3 5 5 2 1.5\n")], "a.png: 4 x 3 px, but"),
+            (&[("priors/cameras.txt", "1 FISHEYE 4 3 5 5 2 1.5\n")], "FISHEYE"),
+            (
+                &[CAMERA, ("gcp/gcps.csv", "label,x_m,y_m,z_m,role\nG1,0,0,0,control\n"), ("gcp/observations.csv", "image,label,u_px,v_px\na.png,G1,4.5,1\n")],
+                "observations.csv:2, column `u_px`: (4.5, 1) is outside the 4 x 3 px image",
+            ),
+            (
+                &[CAMERA, ("gcp/gcps.csv", "label,x_m,y_m,z_m,role\nG1,0,0,0,control\n"), ("gcp/observations.csv", "image,label,u_px,v_px\na.png,G2,1,1\n")],
+                "no GCP `G2`",
+            ),
+            (&[CAMERA, ("gcp/gcps.csv", "label,x_m,y_m,z_m,role\nG1,0,0,0,surveyed\n")], "role `surveyed`"),
+            (&[CAMERA, ("gcp/gcps.csv", "label,x_m,y_m,z_m\nG1,0,0,0\nG1,1,1,1\n")], "a second GCP `G1`"),
+        ];
+        for (k, (files, want)) in cases.iter().enumerate() {
+            let dir = folder(&format!("bad{k}"), files);
+            let e = Inputs::read(&dir).unwrap_err().to_string();
+            assert!(e.contains(want), "case {k}: {e}");
+            assert!(e.contains("; "), "case {k} says no fix: {e}");
+        }
+    }
+
+    #[test]
+    fn without_a_nominal_camera_colmaps_guess_is_used() {
+        let dir = folder("guess", &[]);
+        let inputs = Inputs::read(&dir).unwrap();
+        assert_eq!(inputs.camera_source, CameraSource::Guessed);
+        assert_eq!(inputs.camera.focal(), (4.8, 4.8));
+    }
+}

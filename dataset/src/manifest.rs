@@ -163,3 +163,33 @@ pub fn check(dir: &Path, scope: Scope) -> Result<(), DatasetError> {
         )),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn check_finds_an_edited_file_within_its_scope_only() {
+        let dir = std::env::temp_dir().join(format!("dataset-manifest-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        for (rel, text) in [("images/a.png", "a"), ("gt/images.txt", "t"), ("priors/gnss.csv", "g")] {
+            std::fs::create_dir_all(dir.join(rel).parent().unwrap()).unwrap();
+            std::fs::write(dir.join(rel), text).unwrap();
+        }
+        let m = Manifest {
+            gsd_m: 0.01,
+            files: hash_files(&dir).unwrap(),
+            ..Default::default()
+        };
+        std::fs::write(dir.join("manifest.json"), serde_json::to_string(&m).unwrap()).unwrap();
+        assert!(check(&dir, Scope::All).is_ok());
+        std::fs::write(dir.join("gt/images.txt"), "edited").unwrap();
+        assert!(check(&dir, Scope::Inputs).is_ok(), "a method's check never reads gt/");
+        let e = check(&dir, Scope::Truth).unwrap_err().to_string();
+        assert!(e.contains("gt/images.txt") && e.contains("--no-verify"), "{e}");
+        std::fs::write(dir.join("priors/gnss.csv"), "edited").unwrap();
+        let e = check(&dir, Scope::Inputs).unwrap_err().to_string();
+        assert!(e.contains("priors/gnss.csv"), "{e}");
+        assert_eq!(verify(&dir).unwrap().len(), 2);
+    }
+}
