@@ -213,13 +213,18 @@ pub fn summary(r: &evaluate::ScoreReport) -> String {
         );
     }
     if let Some(t) = &r.tracks {
+        let purity = match t.consistent_fraction {
+            Some(f) => format!(
+                "{} judged, {:.1} % see one surface point (within {:.3} m)",
+                t.tracks,
+                100.0 * f,
+                t.tolerance_m
+            ),
+            None => "track purity not available: no gt/depth".into(),
+        };
         s += &format!(
-            "tracks: {} judged, {:.1} % see one surface point (within {:.3} m); reprojection error median {:.3} px, p95 {:.3} px\n",
-            t.tracks,
-            100.0 * t.consistent_fraction,
-            t.tolerance_m,
-            t.reprojection_error_median_px,
-            t.reprojection_error_p95_px
+            "tracks: {purity}; reprojection error median {:.3} px, p95 {:.3} px\n",
+            t.reprojection_error_median_px, t.reprojection_error_p95_px
         );
     }
     s

@@ -203,8 +203,9 @@ pub struct CheckPoints {
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Tracks {
     pub tracks: usize,
-    /// Tracks whose observations all see one true surface point (within the tolerance).
-    pub consistent_fraction: f64,
+    /// Tracks whose observations all see one true surface point (within the tolerance);
+    /// `None` (not available) for a dataset without true depth maps (`gt/depth/`).
+    pub consistent_fraction: Option<f64>,
     pub tolerance_m: f64,
     pub reprojection_error_mean_px: f64,
     pub reprojection_error_median_px: f64,
@@ -779,10 +780,11 @@ fn track_diagnostics(
         .values()
         .map(|i| (i.name.as_str(), i))
         .collect();
-    // Depth maps of the images that observe something.
+    // Depth maps of the images that observe something, where the dataset has them.
+    let has_depth = truth.dir.join("gt/depth").is_dir();
     let mut depth: BTreeMap<ImageId, (usize, usize, Vec<f32>)> = BTreeMap::new();
     for im in recon.model.images.values() {
-        if true_by_name.contains_key(im.name.as_str()) && !im.points2d.is_empty() {
+        if has_depth && true_by_name.contains_key(im.name.as_str()) && !im.points2d.is_empty() {
             depth.insert(im.id, truth.depth(&im.name)?);
         }
     }
@@ -851,11 +853,13 @@ fn track_diagnostics(
     };
     Ok(Some(Tracks {
         tracks: judged.len(),
-        consistent_fraction: if judged.is_empty() {
-            0.0
-        } else {
-            judged.iter().filter(|c| **c).count() as f64 / judged.len() as f64
-        },
+        consistent_fraction: has_depth.then(|| {
+            if judged.is_empty() {
+                0.0
+            } else {
+                judged.iter().filter(|c| **c).count() as f64 / judged.len() as f64
+            }
+        }),
         tolerance_m: tol,
         reprojection_error_mean_px: mean,
         reprojection_error_median_px: pick(0.5),

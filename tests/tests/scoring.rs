@@ -530,7 +530,7 @@ fn track_diagnostics_and_intrinsics_errors_are_what_was_put_in() {
         evaluate::score(&t, &recon(m.clone(), true), &md, &ScoreOptions::default()).unwrap();
     let tr = r.tracks.as_ref().unwrap();
     assert!(tr.tracks > 100, "{tr:?}");
-    assert_eq!(tr.consistent_fraction, 1.0, "{tr:?}");
+    assert_eq!(tr.consistent_fraction, Some(1.0), "{tr:?}");
     assert!(tr.reprojection_error_p95_px < 1e-6, "{tr:?}");
 
     // Every 4th track gets one observation of another point 10 m away: those are inconsistent.
@@ -553,7 +553,7 @@ fn track_diagnostics_and_intrinsics_errors_are_what_was_put_in() {
     let tr = r.tracks.as_ref().unwrap();
     let want = 1.0 - bad as f64 / tr.tracks as f64;
     assert!(
-        (tr.consistent_fraction - want).abs() < 1e-9,
+        (tr.consistent_fraction.unwrap() - want).abs() < 1e-9,
         "{} vs {want}",
         tr.consistent_fraction
     );
