@@ -111,6 +111,12 @@ pub fn check_value(factor: &str, value: f64) -> Result<&'static Factor, String> 
                 .join(", ")
         ));
     };
+    if !value.is_finite() {
+        return Err(format!(
+            "sweep factor `{factor}`: {value} is not a number; give values in {}",
+            f.allowed
+        ));
+    }
     if !f.allowed.admits(value) {
         return Err(format!(
             "sweep factor `{factor}`: {value} is out of range; allowed {}",

@@ -82,9 +82,19 @@ pub fn reconstruct(a: &ReconstructArgs) -> ExitCode {
         Ok(s) => s,
         Err(e) => return fail(e),
     };
+    if !a.dataset.is_dir() {
+        return fail(format!(
+            "{}: no such folder; give a dataset folder (images/, and optionally priors/ and gcp/)",
+            a.dataset.display()
+        ));
+    }
     if !a.no_verify
         && let Err(e) = dataset::manifest::check(&a.dataset, dataset::manifest::Scope::Inputs)
     {
+        return fail(e);
+    }
+    // Bad inputs are refused before anything is written (every method reads the same ones).
+    if let Err(e) = dataset::Inputs::read(&a.dataset) {
         return fail(e);
     }
     let partial = match prepare_out(&a.dataset, &a.out, a.force) {
@@ -118,7 +128,7 @@ fn reconstruct_rust(a: &ReconstructArgs, out: &Path) -> ExitCode {
         let _ = json.write(out);
     }
     let t = &r.seconds;
-    println!(
+    let line = format!(
         "{}: {}/{} images registered, {} points, {:.1} s (features {:.1}, matching {:.1}, verification {:.1}, mapping {:.1}, adjustment {:.1}){}",
         r.status,
         r.registered,
@@ -132,7 +142,13 @@ fn reconstruct_rust(a: &ReconstructArgs, out: &Path) -> ExitCode {
         t.adjustment,
         r.error.as_ref().map_or(String::new(), |e| format!(": {e}"))
     );
-    if r.status == "ok" { ExitCode::SUCCESS } else { ExitCode::from(1) }
+    if r.status == "ok" {
+        println!("{line}");
+        ExitCode::SUCCESS
+    } else {
+        eprintln!("bench reconstruct: {line}");
+        ExitCode::from(1)
+    }
 }
 
 fn reconstruct_external(a: &ReconstructArgs, spec: &MethodSpec, out: &Path) -> ExitCode {
@@ -148,7 +164,7 @@ fn reconstruct_external(a: &ReconstructArgs, spec: &MethodSpec, out: &Path) -> E
         },
     );
     let s = &r.seconds;
-    println!(
+    let line = format!(
         "{}: {:.1} s (features {:.1}, matching {:.1}, mapping {:.1}, adjustment {:.1}), peak memory {} MiB{}; logs in {}",
         r.status.name(),
         s.total,
@@ -160,6 +176,11 @@ fn reconstruct_external(a: &ReconstructArgs, spec: &MethodSpec, out: &Path) -> E
         r.error.as_ref().map_or(String::new(), |e| format!(": {e}")),
         work.display()
     );
+    if r.status == Status::Ok {
+        println!("{line}");
+    } else {
+        eprintln!("bench reconstruct: {line}");
+    }
     match r.status {
         Status::Ok => ExitCode::SUCCESS,
         Status::Skipped => ExitCode::from(2),

@@ -73,6 +73,14 @@ pub fn render(
             return ExitCode::from(2);
         }
     };
+    if let Some(f) = out.ancestors().skip(1).find(|a| a.is_file()) {
+        eprintln!(
+            "bench render: --out {}: {} is a file, not a folder; give --out a path under a folder",
+            out.display(),
+            f.display()
+        );
+        return ExitCode::from(2);
+    }
     let req = RenderRequest {
         scene: &file,
         preset,

@@ -270,7 +270,7 @@ fn free_cases() -> Vec<Case> {
                 "sweep", "uas-seed", "--factor", "noise", "--values", "-0.1", "--methods",
                 "rust:fast", "--out", "{dir}/sweep", "--cache", "{dir}/cache",
             ],
-            expect: Refused(&["noise", "-0.1", "[0, 1]|>= 0|non-negative|negative"]),
+            expect: Refused(&["noise", "-0.1", "allowed [0, "]),
         },
         Case {
             name: "sweep-nan-value",

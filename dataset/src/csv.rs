@@ -25,6 +25,8 @@ impl Table {
     pub fn read(path: &Path, what: &str) -> Result<Table, DatasetError> {
         let text = std::fs::read_to_string(path)
             .map_err(|e| DatasetError::unreadable(path, e, &format!("it should hold {what}")))?;
+        // A spreadsheet's "CSV UTF-8" starts with a byte-order mark.
+        let text = text.strip_prefix('\u{feff}').unwrap_or(&text);
         let mut lines = text
             .lines()
             .enumerate()
@@ -51,6 +53,13 @@ impl Table {
                 .at_line(line));
             }
             rows.push((line, fields));
+        }
+        if rows.is_empty() {
+            return Err(DatasetError::new(
+                path,
+                "a header and no rows",
+                format!("add one row per entry ({what}) or remove the file"),
+            ));
         }
         Ok(Table {
             path: path.to_path_buf(),

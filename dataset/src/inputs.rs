@@ -129,6 +129,27 @@ fn is_image(p: &Path) -> bool {
     })
 }
 
+/// A PNG without its closing IEND chunk, or a JPEG without its end-of-image marker near the
+/// end: a copy that stopped short (read from the file's last bytes, not decoded).
+fn is_truncated(path: &Path) -> bool {
+    use std::io::{Read, Seek, SeekFrom};
+    let Ok(mut f) = std::fs::File::open(path) else {
+        return false;
+    };
+    let len = f.metadata().map_or(0, |m| m.len());
+    let tail_len = len.min(64);
+    let mut tail = vec![0u8; tail_len as usize];
+    if f.seek(SeekFrom::Start(len - tail_len)).is_err() || f.read_exact(&mut tail).is_err() {
+        return true;
+    }
+    let ext = path.extension().and_then(|x| x.to_str()).unwrap_or("").to_ascii_lowercase();
+    match ext.as_str() {
+        "png" => !tail.ends_with(&[0, 0, 0, 0, b'I', b'E', b'N', b'D', 0xAE, 0x42, 0x60, 0x82]),
+        "jpg" | "jpeg" => !tail.windows(2).any(|w| w == [0xFF, 0xD9]),
+        _ => false,
+    }
+}
+
 /// `images/`: every PNG, JPEG or TIFF in name order, with its size.
 pub fn read_images(dir: &Path) -> Result<Vec<ImageFile>, DatasetError> {
     let folder = dir.join("images");
@@ -153,6 +174,13 @@ pub fn read_images(dir: &Path) -> Result<Vec<ImageFile>, DatasetError> {
             let (width, height) = image::image_dimensions(&path).map_err(|e| {
                 DatasetError::new(&path, format!("not a readable image: {e}"), "replace or remove the file")
             })?;
+            if is_truncated(&path) {
+                return Err(DatasetError::new(
+                    &path,
+                    "the file is cut short (no end-of-image marker)",
+                    "copy it again from the camera or remove it",
+                ));
+            }
             Ok(ImageFile {
                 name: path.file_name().unwrap().to_string_lossy().to_string(),
                 path,

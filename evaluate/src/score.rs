@@ -65,7 +65,14 @@ impl Recon {
                 dir.display()
             )));
         }
-        let model = Reconstruction::read(dir).map_err(|e| ScoreError(e.to_string()))?;
+        let model = Reconstruction::read(dir).map_err(|e| {
+            let invalid = e.message.contains("finite");
+            ScoreError(if invalid {
+                format!("{e} (the reconstruction is invalid: the method that wrote it failed or the file was damaged)")
+            } else {
+                e.to_string()
+            })
+        })?;
         let dense_path = dir.join("dense.ply");
         let dense =
             if dense_path.exists() {
@@ -589,7 +596,7 @@ pub fn score(
     if registered.is_empty() && unknown_images > 0 {
         let first = recon.model.images.values().next().map_or("", |i| i.name.as_str());
         return Err(ScoreError(format!(
-            "none of the reconstruction's {unknown_images} images (e.g. `{first}`) is an image of the dataset {}; score a reconstruction of this dataset",
+            "the reconstruction's images.txt: none of its {unknown_images} images (e.g. `{first}`) is an image of the dataset {}; score a reconstruction of this dataset",
             truth.dir.display()
         )));
     }

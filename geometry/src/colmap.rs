@@ -122,7 +122,7 @@ impl Reconstruction {
             Err(err(
                 &dir.join(format!("{file}.{ext}")),
                 None,
-                format!("{m} (the model is invalid: the method that wrote it failed)"),
+                m,
             ))
         };
         for im in self.images.values() {
@@ -609,7 +609,7 @@ fn parse<T: std::str::FromStr>(
         return Err(err(
             path,
             Some(line),
-            format!("{what} is {s:?}, not a finite number (the model is invalid: the method that wrote it failed)"),
+            format!("{what} is {s:?}, not a finite number"),
         ));
     }
     s.parse()
