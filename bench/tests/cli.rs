@@ -127,3 +127,35 @@ fn sweep_rejects_a_value_out_of_its_factors_range_before_rendering() {
     );
     assert!(!cache.exists(), "nothing is rendered or written");
 }
+
+/// Ctrl-C during `bench run` says what was kept and how to resume, exits 130 and writes no
+/// results folder.
+#[test]
+fn an_interrupted_run_says_how_to_resume() {
+    let dir = std::env::temp_dir().join(format!("bench-interrupt-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let child = Command::new(env!("CARGO_BIN_EXE_bench"))
+        .args(["run", "--suite", "ci", "--methods", "rust:default"])
+        .arg("--out")
+        .arg(dir.join("results"))
+        .arg("--cache")
+        .arg(dir.join("cache"))
+        .stderr(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The first dataset takes seconds to render: the signal arrives mid-run.
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    // SAFETY: kill(2) on our own child's pid.
+    assert_eq!(unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) }, 0);
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{stderr}");
+    assert!(
+        stderr.contains("interrupted") && stderr.contains("resumes"),
+        "{stderr}"
+    );
+    assert!(!dir.join("results").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
