@@ -554,7 +554,7 @@ fn track_diagnostics_and_intrinsics_errors_are_what_was_put_in() {
     let want = 1.0 - bad as f64 / tr.tracks as f64;
     assert!(
         (tr.consistent_fraction.unwrap() - want).abs() < 1e-9,
-        "{} vs {want}",
+        "{:?} vs {want}",
         tr.consistent_fraction
     );
 
@@ -571,4 +571,82 @@ fn track_diagnostics_and_intrinsics_errors_are_what_was_put_in() {
         i.intrinsics_rms_px > 0.5 && i.intrinsics_rms_px < 3.6,
         "{i:?}"
     );
+}
+
+/// A dataset made by hand in the documented layout, as a user outside the project would: no
+/// depth maps, no visibility, no objects, GCPs labelled with text. It scores; the metrics that
+/// need what is missing say so (track purity `null`).
+#[test]
+fn a_hand_made_dataset_without_depth_maps_and_with_text_labels_scores() {
+    use geometry::{Camera, CameraId, CameraModel, DVec2, Image, ImageId, Rigid3};
+    let dir = scratch("hand-made-dataset");
+    let camera = Camera::new(CameraId(1), CameraModel::Pinhole, 640, 480, vec![500.0, 500.0, 320.0, 240.0]).unwrap();
+    // Four nadir images 50 m above a flat 200 m square (camera z down, x east, y south).
+    let down = DQuat::from_rotation_x(std::f64::consts::PI);
+    let centres = [(-10.0, -10.0), (10.0, -10.0), (-10.0, 10.0), (10.0, 10.0)];
+    let mut gt = Reconstruction::default();
+    gt.cameras.insert(camera.id, camera.clone());
+    for (k, (x, y)) in centres.iter().enumerate() {
+        let c = DVec3::new(*x, *y, 50.0);
+        let pose = Rigid3::new(down, -(down * c));
+        let id = ImageId(k as u32 + 1);
+        gt.images.insert(id, Image { id, camera_id: camera.id, name: format!("DJI_{:04}.JPG", k + 1), cam_from_world: pose, points2d: vec![] });
+    }
+    gt.write_text(&dir.join("gt")).unwrap();
+    let mesh = PlyData {
+        vertices: vec![[-100.0, -100.0, 0.0], [100.0, -100.0, 0.0], [100.0, 100.0, 0.0], [-100.0, 100.0, 0.0]],
+        normals: None,
+        colors: None,
+        faces: vec![[0, 1, 2], [0, 2, 3]],
+    };
+    mesh.write(&dir.join("gt/mesh.ply"), PlyFormat::BinaryLittleEndian).unwrap();
+    std::fs::write(dir.join("manifest.json"), r#"{"gsd_m": 0.1}"#).unwrap();
+    let gcps = [("GCP01", -5.0, -5.0, "control"), ("GCP02", 5.0, -5.0, "control"), ("GCP03", 0.0, 5.0, "control"), ("CP-A", 2.0, 1.0, "check")];
+    std::fs::create_dir_all(dir.join("gcp")).unwrap();
+    let mut surveyed = String::from("label,x_m,y_m,z_m,role\n");
+    let mut truth_csv = String::from("label,x_m,y_m,z_m\n");
+    let mut obs = String::from("image,label,u_px,v_px\n");
+    for (label, x, y, role) in gcps {
+        surveyed += &format!("{label},{x},{y},0.01,{role}\n");
+        truth_csv += &format!("{label},{x},{y},0\n");
+        for im in gt.images.values() {
+            let xy: DVec2 = camera.img_from_cam(im.cam_from_world.transform_point(DVec3::new(x, y, 0.0))).unwrap();
+            obs += &format!("{},{label},{},{}\n", im.name, xy.x, xy.y);
+        }
+    }
+    std::fs::write(dir.join("gcp/gcps.csv"), surveyed).unwrap();
+    std::fs::write(dir.join("gt/gcps.csv"), truth_csv).unwrap();
+    std::fs::write(dir.join("gcp/observations.csv"), obs).unwrap();
+
+    let truth = Truth::load_checked(&dir, true).unwrap();
+    assert_eq!(truth.gcps.len(), 4);
+    assert_eq!(truth.gcps[3].label, "CP-A");
+    // The reconstruction: the true poses and points on the surface, observed in two images.
+    let recon_dir = dir.join("recon");
+    let mut model = gt.clone();
+    for (k, p) in [DVec3::new(1.0, 2.0, 0.0), DVec3::new(-3.0, 4.0, 0.0)].iter().enumerate() {
+        let mut track = Vec::new();
+        for id in [ImageId(1), ImageId(4)] {
+            let im = model.images.get_mut(&id).unwrap();
+            let xy = camera.img_from_cam(im.cam_from_world.transform_point(*p)).unwrap();
+            track.push(geometry::TrackElement { image_id: id, point2d_idx: im.points2d.len() as u32 });
+            im.points2d.push(geometry::Point2D { xy, point3d_id: Some(Point3DId(k as u64 + 1)) });
+        }
+        model.points3d.insert(Point3DId(k as u64 + 1), Point3D { xyz: *p, color: [0; 3], error: 0.0, track });
+    }
+    model.write_text(&recon_dir).unwrap();
+    let recon = Recon::load(&recon_dir).unwrap();
+    let md = MeshDistance::new(&truth.mesh.vertices, &truth.mesh.faces);
+    let (r, _) = evaluate::score(&truth, &recon, &md, &ScoreOptions::default()).unwrap();
+    assert_eq!((r.registered, r.images, r.unknown_images), (4, 4, 0));
+    assert!(r.camera_center_rmse_m.unwrap() < 1e-9);
+    assert!(r.check_points_rmse_m.unwrap() < 1e-6, "{:?}", r.check_points);
+    assert_eq!(r.check_points.as_ref().unwrap().count, 1);
+    let tracks = r.tracks.as_ref().unwrap();
+    assert_eq!(tracks.consistent_fraction, None);
+    let json = serde_json::to_value(&r).unwrap();
+    assert!(json["tracks"]["consistent_fraction"].is_null());
+    assert_eq!(json["gcp_points"][3]["label"], "CP-A");
+    let text = bench::score::summary(&r);
+    assert!(text.contains("not available: no gt/depth"), "{text}");
 }
