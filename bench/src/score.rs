@@ -159,6 +159,36 @@ fn opt(v: Option<f64>, unit: &str) -> String {
     v.map_or("-".into(), |x| format!("{x:.4} {unit}"))
 }
 
+/// Metashape's "Control points" / "Check points" tables: each GCP's error per axis, its
+/// total, the images it was triangulated from and its clicks' reprojection error.
+fn gcp_table(r: &evaluate::ScoreReport) -> String {
+    if r.gcp_points.is_empty() {
+        return String::new();
+    }
+    let mut s = format!(
+        "{:<12} {:<7} {:>9} {:>9} {:>9} {:>9} {:>6} {:>9}\n",
+        "GCP", "role", "X err m", "Y err m", "Z err m", "total m", "images", "reproj px"
+    );
+    for p in &r.gcp_points {
+        let [x, y, z] = p.error_m;
+        s += &format!(
+            "{:<12} {:<7} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {:>6} {:>9.3}\n",
+            p.label,
+            match p.role {
+                evaluate::truth::GcpRole::Control => "control",
+                evaluate::truth::GcpRole::Check => "check",
+            },
+            x,
+            y,
+            z,
+            (x * x + y * y + z * z).sqrt(),
+            p.observations,
+            p.reprojection_px
+        );
+    }
+    s
+}
+
 /// The report's headline numbers as a few lines of text.
 pub fn summary(r: &evaluate::ScoreReport) -> String {
     let mut s = format!(
@@ -211,7 +241,15 @@ pub fn summary(r: &evaluate::ScoreReport) -> String {
             "check points ({}): RMSE X {:.4} Y {:.4} Z {:.4} 3D {:.4} m\n",
             c.count, c.rmse_x_m, c.rmse_y_m, c.rmse_z_m, c.rmse_m
         );
+        s += &format!(
+            "ASPRS (2023): RMSE_H {:.4} m, RMSE_V {:.4} m from {} check point(s){}\n",
+            c.rmse_horizontal_m,
+            c.rmse_vertical_m,
+            c.count,
+            if c.count < 30 { " (the standard asks for at least 30)" } else { "" }
+        );
     }
+    s += &gcp_table(r);
     if let Some(t) = &r.tracks {
         let purity = match t.consistent_fraction {
             Some(f) => format!(

@@ -194,8 +194,12 @@ pub struct CloudScore {
 pub struct CheckPoint {
     pub label: String,
     pub role: GcpRole,
+    /// Images it was triangulated from (Metashape's "projections").
     pub observations: usize,
+    /// Triangulated minus true position (m).
     pub error_m: [f64; 3],
+    /// RMS distance of its clicks to the triangulated point's projections (px).
+    pub reprojection_px: f64,
 }
 
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -204,6 +208,10 @@ pub struct CheckPoints {
     pub rmse_y_m: f64,
     pub rmse_z_m: f64,
     pub rmse_m: f64,
+    /// ASPRS (2023) RMSE_H: sqrt(RMSE_x^2 + RMSE_y^2).
+    pub rmse_horizontal_m: f64,
+    /// ASPRS (2023) RMSE_V: RMSE_z.
+    pub rmse_vertical_m: f64,
     pub count: usize,
 }
 
@@ -568,6 +576,8 @@ fn rmse_of(points: &[CheckPoint], role: GcpRole) -> Option<CheckPoints> {
         rmse_y_m: axis(1),
         rmse_z_m: axis(2),
         rmse_m: (axis(0).powi(2) + axis(1).powi(2) + axis(2).powi(2)).sqrt(),
+        rmse_horizontal_m: (axis(0).powi(2) + axis(1).powi(2)).sqrt(),
+        rmse_vertical_m: axis(2),
         count: e.len(),
     })
 }
@@ -741,7 +751,8 @@ fn gcp_points(
         .collect();
     let mut gcp_points = Vec::new();
     for g in &truth.gcps {
-        let rays: Vec<(DVec3, DVec3)> = truth
+        // (camera, pose in the frame, click in the camera's pixels) of each observation.
+        let views: Vec<(&geometry::Camera, Rigid3, DVec2)> = truth
             .observations
             .iter()
             .filter(|o| o.label == g.label)
@@ -750,8 +761,13 @@ fn gcp_points(
                 let cam = recon.model.cameras.get(&im.camera_id)?;
                 let t = &truth.model.cameras[&true_by_name.get(o.image.as_str())?.camera_id];
                 let scale = cam.width as f64 / t.width as f64;
-                let u = cam.cam_from_img(o.xy * scale).ok()?;
-                let pose = frame.transform_pose(&im.cam_from_world);
+                Some((cam, frame.transform_pose(&im.cam_from_world), o.xy * scale))
+            })
+            .collect();
+        let rays: Vec<(DVec3, DVec3)> = views
+            .iter()
+            .filter_map(|(cam, pose, xy)| {
+                let u = cam.cam_from_img(*xy).ok()?;
                 let world_from_cam = pose.inverse();
                 Some((
                     world_from_cam.translation,
@@ -761,11 +777,18 @@ fn gcp_points(
             .collect();
         if let Some(x) = triangulate_rays(&rays) {
             let e = x - g.xyz;
+            let r2: Vec<f64> = views
+                .iter()
+                .filter_map(|(cam, pose, xy)| {
+                    Some((cam.img_from_cam(pose.transform_point(x))? - *xy).length_squared())
+                })
+                .collect();
             gcp_points.push(CheckPoint {
                 label: g.label.clone(),
                 role: g.role,
                 observations: rays.len(),
                 error_m: e.to_array(),
+                reprojection_px: (r2.iter().sum::<f64>() / r2.len().max(1) as f64).sqrt(),
             });
         }
     }

@@ -649,4 +649,8 @@ fn a_hand_made_dataset_without_depth_maps_and_with_text_labels_scores() {
     assert_eq!(json["gcp_points"][3]["label"], "CP-A");
     let text = bench::score::summary(&r);
     assert!(text.contains("not available: no gt/depth"), "{text}");
+    // The surveyor's per-point table and the ASPRS figures.
+    assert!(text.contains("CP-A") && text.contains("check") && text.contains("GCP01"), "{text}");
+    assert!(text.contains("RMSE_H") && text.contains("at least 30"), "{text}");
+    assert!(r.gcp_points.iter().all(|p| p.reprojection_px < 1e-6 && p.observations == 4));
 }
