@@ -16,14 +16,16 @@ use std::path::{Path, PathBuf};
 /// Files and folders, relative to this crate, per group.
 const COMMON: &[&str] = &[
     "../geometry/src",
+    "../dataset/src",
     "../evaluate/src",
+    "src/run/job.rs",
     "src/run/methods.rs",
     "src/run/mod.rs",
     "src/run/process.rs",
     "src/run/leaderboard.rs",
     "src/score.rs",
 ];
-const RUST: &[&str] = &["../sfm/src"];
+const RUST: &[&str] = &["../sfm/src", "src/reconstruct.rs"];
 const EXTERNAL: &[&str] = &["adapters"];
 
 fn files(p: &Path, out: &mut Vec<PathBuf>) {
