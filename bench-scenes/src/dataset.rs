@@ -473,7 +473,11 @@ fn write_dataset(
                 let _ = write!(surveyed, ",{sigma:.6},{sigma:.6}");
             }
             surveyed.push('\n');
-            let _ = writeln!(truth, "{},{:.6},{:.6},{:.6}", g.id, g.xyz.x, g.xyz.y, g.xyz.z);
+            let _ = writeln!(
+                truth,
+                "{},{:.6},{:.6},{:.6}",
+                g.id, g.xyz.x, g.xyz.y, g.xyz.z
+            );
         }
         put(root, "gcp/gcps.csv", surveyed.as_bytes())?;
         put(root, "gt/gcps.csv", truth.as_bytes())?;

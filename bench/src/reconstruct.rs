@@ -3,8 +3,8 @@
 //! manifest first; the reconstruction is written into a temporary folder beside `DIR` and
 //! renamed to it at the end, so `DIR` holds exactly one model and never half of one.
 
-use crate::run::job::Status;
 use crate::run::job::MethodSpec;
+use crate::run::job::Status;
 use crate::run::methods;
 use dataset::run_json::RunJson;
 use std::path::{Path, PathBuf};
@@ -38,7 +38,10 @@ pub fn prepare_out(dataset: &Path, out: &Path, force: bool) -> Result<PathBuf, S
     let (ds, o) = (abs(dataset), abs(out));
     let ds = ds.canonicalize().unwrap_or(ds);
     let parent = o.parent().map(Path::to_path_buf).unwrap_or_default();
-    let o_real = parent.canonicalize().unwrap_or(parent.clone()).join(o.file_name().unwrap_or_default());
+    let o_real = parent
+        .canonicalize()
+        .unwrap_or(parent.clone())
+        .join(o.file_name().unwrap_or_default());
     if o_real.starts_with(&ds) {
         return Err(format!(
             "--out {} is inside the dataset {}: a dataset is never written into; give a folder outside it",
@@ -60,11 +63,17 @@ pub fn prepare_out(dataset: &Path, out: &Path, force: bool) -> Result<PathBuf, S
     }
     std::fs::create_dir_all(&parent)
         .map_err(|e| format!("cannot create {}: {e}", parent.display()))?;
-    let name = o.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+    let name = o
+        .file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_default();
     let partial = parent.join(format!(".{name}.partial-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&partial);
     std::fs::create_dir(&partial).map_err(|e| {
-        format!("cannot write the reconstruction beside {}: {e} (is the folder writable?)", out.display())
+        format!(
+            "cannot write the reconstruction beside {}: {e} (is the folder writable?)",
+            out.display()
+        )
     })?;
     Ok(partial)
 }
@@ -72,9 +81,11 @@ pub fn prepare_out(dataset: &Path, out: &Path, force: bool) -> Result<PathBuf, S
 /// Moves the finished `partial` folder to `out` (replacing it when it exists: `--force`).
 fn finish_out(partial: &Path, out: &Path) -> Result<(), String> {
     if out.exists() {
-        std::fs::remove_dir_all(out).map_err(|e| format!("cannot replace {}: {e}", out.display()))?;
+        std::fs::remove_dir_all(out)
+            .map_err(|e| format!("cannot replace {}: {e}", out.display()))?;
     }
-    std::fs::rename(partial, out).map_err(|e| format!("cannot move the reconstruction to {}: {e}", out.display()))
+    std::fs::rename(partial, out)
+        .map_err(|e| format!("cannot move the reconstruction to {}: {e}", out.display()))
 }
 
 pub fn reconstruct(a: &ReconstructArgs) -> ExitCode {

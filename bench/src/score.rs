@@ -246,7 +246,11 @@ pub fn summary(r: &evaluate::ScoreReport) -> String {
             c.rmse_horizontal_m,
             c.rmse_vertical_m,
             c.count,
-            if c.count < 30 { " (the standard asks for at least 30)" } else { "" }
+            if c.count < 30 {
+                " (the standard asks for at least 30)"
+            } else {
+                ""
+            }
         );
     }
     s += &gcp_table(r);

@@ -86,7 +86,9 @@ fn source_dataset() -> &'static Path {
     DS.get_or_init(|| {
         let ds = scratch().join("source/uas-seed-ci");
         let out = Command::new(bench_exe())
-            .args(["render", "uas-seed", "--preset", "ci", "--seed", "1", "--out"])
+            .args([
+                "render", "uas-seed", "--preset", "ci", "--seed", "1", "--out",
+            ])
             .arg(&ds)
             .output()
             .unwrap();
@@ -146,7 +148,13 @@ fn edit_lines(dir: &Path, rel: &str, f: impl Fn(usize, &str) -> Option<String>) 
 
 /// Line `n` of `dir/rel` replaced by `line`.
 fn set_line(dir: &Path, rel: &str, n: usize, line: &str) {
-    edit_lines(dir, rel, |i, l| Some(if i == n { line.to_string() } else { l.to_string() }));
+    edit_lines(dir, rel, |i, l| {
+        Some(if i == n {
+            line.to_string()
+        } else {
+            l.to_string()
+        })
+    });
 }
 
 /// Field `col` (from 0) of line `n` of the CSV `dir/rel` set to `value`.
@@ -182,7 +190,11 @@ fn reseal(ds: &Path) {
     let mut m: serde_json::Value = serde_json::from_str(&read(ds, "manifest.json")).unwrap();
     let files = dataset::manifest::hash_files(ds).unwrap();
     m["files"] = serde_json::to_value(files).unwrap();
-    write(ds, "manifest.json", serde_json::to_string_pretty(&m).unwrap());
+    write(
+        ds,
+        "manifest.json",
+        serde_json::to_string_pretty(&m).unwrap(),
+    );
 }
 
 /// A dataset copy with one file edited by `f`, manifest resealed.
@@ -207,15 +219,22 @@ fn recon_with(dir: &Path, f: impl FnOnce(&Path)) {
 fn png(w: u32, h: u32) -> Vec<u8> {
     let img = image::RgbImage::from_pixel(w, h, image::Rgb([128, 128, 128]));
     let mut bytes = Vec::new();
-    img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)
-        .unwrap();
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .unwrap();
     bytes
 }
 
 /// The GCP labels `1`, `2`, ... as `GCP01`, `GCP02`, ... in every file that names them.
 fn text_gcp_labels(ds: &Path) {
     let relabel = |v: &str| format!("GCP{:02}", v.parse::<u32>().unwrap());
-    for (rel, col) in [("gcp/gcps.csv", 0), ("gt/gcps.csv", 0), ("gcp/observations.csv", 1)] {
+    for (rel, col) in [
+        ("gcp/gcps.csv", 0),
+        ("gt/gcps.csv", 0),
+        ("gcp/observations.csv", 1),
+    ] {
         edit_lines(ds, rel, |i, l| {
             let mut f: Vec<String> = l.split(',').map(str::to_string).collect();
             if i > 1 {
@@ -267,8 +286,18 @@ fn free_cases() -> Vec<Case> {
             name: "sweep-negative-noise",
             setup: |_| {},
             args: &[
-                "sweep", "uas-seed", "--factor", "noise", "--values", "-0.1", "--methods",
-                "rust:fast", "--out", "{dir}/sweep", "--cache", "{dir}/cache",
+                "sweep",
+                "uas-seed",
+                "--factor",
+                "noise",
+                "--values",
+                "-0.1",
+                "--methods",
+                "rust:fast",
+                "--out",
+                "{dir}/sweep",
+                "--cache",
+                "{dir}/cache",
             ],
             expect: Refused(&["noise", "-0.1", "allowed [0, "]),
         },
@@ -276,8 +305,18 @@ fn free_cases() -> Vec<Case> {
             name: "sweep-nan-value",
             setup: |_| {},
             args: &[
-                "sweep", "uas-seed", "--factor", "blur", "--values", "NaN", "--methods",
-                "rust:fast", "--out", "{dir}/sweep", "--cache", "{dir}/cache",
+                "sweep",
+                "uas-seed",
+                "--factor",
+                "blur",
+                "--values",
+                "NaN",
+                "--methods",
+                "rust:fast",
+                "--out",
+                "{dir}/sweep",
+                "--cache",
+                "{dir}/cache",
             ],
             expect: Refused(&["blur", "NaN", "not a number"]),
         },
@@ -285,8 +324,18 @@ fn free_cases() -> Vec<Case> {
             name: "sweep-unknown-factor",
             setup: |_| {},
             args: &[
-                "sweep", "uas-seed", "--factor", "wind", "--values", "1", "--methods",
-                "rust:fast", "--out", "{dir}/sweep", "--cache", "{dir}/cache",
+                "sweep",
+                "uas-seed",
+                "--factor",
+                "wind",
+                "--values",
+                "1",
+                "--methods",
+                "rust:fast",
+                "--out",
+                "{dir}/sweep",
+                "--cache",
+                "{dir}/cache",
             ],
             expect: Refused(&["wind", "noise"]),
         },
@@ -294,8 +343,16 @@ fn free_cases() -> Vec<Case> {
             name: "sweep-unknown-scene",
             setup: |_| {},
             args: &[
-                "sweep", "no-such-scene", "--factor", "noise", "--values", "0.1", "--out",
-                "{dir}/sweep", "--cache", "{dir}/cache",
+                "sweep",
+                "no-such-scene",
+                "--factor",
+                "noise",
+                "--values",
+                "0.1",
+                "--out",
+                "{dir}/sweep",
+                "--cache",
+                "{dir}/cache",
             ],
             expect: Refused(&["no-such-scene", "uas-seed"]),
         },
@@ -314,15 +371,30 @@ fn free_cases() -> Vec<Case> {
         Case {
             name: "run-unknown-suite",
             setup: |_| {},
-            args: &["run", "--suite", "nope", "--out", "{dir}/res", "--cache", "{dir}/cache"],
+            args: &[
+                "run",
+                "--suite",
+                "nope",
+                "--out",
+                "{dir}/res",
+                "--cache",
+                "{dir}/cache",
+            ],
             expect: Refused(&["`nope`", "bench/suites.toml", "ci, "]),
         },
         Case {
             name: "run-suite-file-missing",
             setup: |_| {},
             args: &[
-                "run", "--suite-file", "{dir}/suites.toml", "--suite", "ci", "--out", "{dir}/res",
-                "--cache", "{dir}/cache",
+                "run",
+                "--suite-file",
+                "{dir}/suites.toml",
+                "--suite",
+                "ci",
+                "--out",
+                "{dir}/res",
+                "--cache",
+                "{dir}/cache",
             ],
             expect: Refused(&["suites.toml", "cannot read"]),
         },
@@ -330,8 +402,15 @@ fn free_cases() -> Vec<Case> {
             name: "run-check-baseline-missing",
             setup: |_| {},
             args: &[
-                "run", "--suite", "ci", "--check", "{dir}/baseline.json", "--out", "{dir}/res",
-                "--cache", "{dir}/cache",
+                "run",
+                "--suite",
+                "ci",
+                "--check",
+                "{dir}/baseline.json",
+                "--out",
+                "{dir}/res",
+                "--cache",
+                "{dir}/cache",
             ],
             expect: Refused(&["baseline.json", "--update-baseline"]),
         },
@@ -339,45 +418,111 @@ fn free_cases() -> Vec<Case> {
             name: "run-check-baseline-not-json",
             setup: |d| write(d, "baseline.json", "{\"suite\": \"ci\", "),
             args: &[
-                "run", "--suite", "ci", "--check", "{dir}/baseline.json", "--out", "{dir}/res",
-                "--cache", "{dir}/cache",
+                "run",
+                "--suite",
+                "ci",
+                "--check",
+                "{dir}/baseline.json",
+                "--out",
+                "{dir}/res",
+                "--cache",
+                "{dir}/cache",
             ],
             expect: Refused(&["baseline.json", "line 1|EOF"]),
         },
         Case {
             name: "run-shard-3-of-2",
             setup: |_| {},
-            args: &["run", "--suite", "ci", "--shard", "3/2", "--out", "{dir}/res", "--cache", "{dir}/cache"],
+            args: &[
+                "run",
+                "--suite",
+                "ci",
+                "--shard",
+                "3/2",
+                "--out",
+                "{dir}/res",
+                "--cache",
+                "{dir}/cache",
+            ],
             expect: Refused(&["--shard 3/2", "1 <= I <= N"]),
         },
         Case {
             name: "run-shard-0-of-2",
             setup: |_| {},
-            args: &["run", "--suite", "ci", "--shard", "0/2", "--out", "{dir}/res", "--cache", "{dir}/cache"],
+            args: &[
+                "run",
+                "--suite",
+                "ci",
+                "--shard",
+                "0/2",
+                "--out",
+                "{dir}/res",
+                "--cache",
+                "{dir}/cache",
+            ],
             expect: Refused(&["--shard 0/2", "1 <= I <= N"]),
         },
         Case {
             name: "run-shard-not-a-fraction",
             setup: |_| {},
-            args: &["run", "--suite", "ci", "--shard", "half", "--out", "{dir}/res", "--cache", "{dir}/cache"],
+            args: &[
+                "run",
+                "--suite",
+                "ci",
+                "--shard",
+                "half",
+                "--out",
+                "{dir}/res",
+                "--cache",
+                "{dir}/cache",
+            ],
             expect: Refused(&["--shard half", "I/N"]),
         },
         Case {
             name: "run-seeds-zero",
             setup: |_| {},
-            args: &["run", "--suite", "ci", "--seeds", "0", "--out", "{dir}/res", "--cache", "{dir}/cache"],
+            args: &[
+                "run",
+                "--suite",
+                "ci",
+                "--seeds",
+                "0",
+                "--out",
+                "{dir}/res",
+                "--cache",
+                "{dir}/cache",
+            ],
             expect: Refused(&["--seeds", "at least 1"]),
         },
         Case {
             name: "run-negative-time-limit",
             setup: |_| {},
-            args: &["run", "--suite", "ci", "--time-limit=-5", "--out", "{dir}/res", "--cache", "{dir}/cache"],
+            args: &[
+                "run",
+                "--suite",
+                "ci",
+                "--time-limit=-5",
+                "--out",
+                "{dir}/res",
+                "--cache",
+                "{dir}/cache",
+            ],
             expect: Refused(&["--time-limit", "positive"]),
         },
         Case {
             name: "run-unknown-method",
             setup: |_| {},
-            args: &["run", "--suite", "ci", "--methods", "meshroom", "--out", "{dir}/res", "--cache", "{dir}/cache"],
+            args: &[
+                "run",
+                "--suite",
+                "ci",
+                "--methods",
+                "meshroom",
+                "--out",
+                "{dir}/res",
+                "--cache",
+                "{dir}/cache",
+            ],
             expect: Refused(&["meshroom", "rust"]),
         },
         Case {
@@ -405,7 +550,11 @@ fn dataset_cases() -> Vec<Case> {
         },
         Case {
             name: "gnss-garbage-line",
-            setup: |d| ds_with(d, |d| set_line(d, GNSS, 3, "IMG_0002.png -20.64 -12.32 38.68")),
+            setup: |d| {
+                ds_with(d, |d| {
+                    set_line(d, GNSS, 3, "IMG_0002.png -20.64 -12.32 38.68")
+                })
+            },
             args: RECONSTRUCT,
             expect: Refused(&["priors/gnss.csv:3", "header's columns"]),
         },
@@ -413,13 +562,22 @@ fn dataset_cases() -> Vec<Case> {
             name: "gnss-unknown-image",
             setup: |d| ds_with(d, |d| set_field(d, GNSS, 3, 0, "IMG_9999.png")),
             args: RECONSTRUCT,
-            expect: Refused(&["priors/gnss.csv:3", "IMG_9999.png", "remove the row|correct the name"]),
+            expect: Refused(&[
+                "priors/gnss.csv:3",
+                "IMG_9999.png",
+                "remove the row|correct the name",
+            ]),
         },
         Case {
             name: "gnss-nan",
             setup: |d| ds_with(d, |d| set_field(d, GNSS, 3, 1, "NaN")),
             args: RECONSTRUCT,
-            expect: Refused(&["priors/gnss.csv:3", "x_m", "NaN", "measured value|remove the row"]),
+            expect: Refused(&[
+                "priors/gnss.csv:3",
+                "x_m",
+                "NaN",
+                "measured value|remove the row",
+            ]),
         },
         Case {
             name: "gnss-not-a-number",
@@ -431,7 +589,11 @@ fn dataset_cases() -> Vec<Case> {
             name: "gnss-duplicate-image",
             setup: |d| ds_with(d, |d| set_field(d, GNSS, 3, 0, "IMG_0001.png")),
             args: RECONSTRUCT,
-            expect: Refused(&["priors/gnss.csv:3", "IMG_0001.png", "one position per image"]),
+            expect: Refused(&[
+                "priors/gnss.csv:3",
+                "IMG_0001.png",
+                "one position per image",
+            ]),
         },
         Case {
             name: "gnss-empty-file",
@@ -444,7 +606,11 @@ fn dataset_cases() -> Vec<Case> {
             name: "gnss-header-only",
             setup: |d| ds_with(d, |d| write(d, GNSS, "image,x_m,y_m,z_m\n")),
             args: RECONSTRUCT,
-            expect: Refused(&["priors/gnss.csv", "no rows|no row|no data|only a header|header only", "remove|delete"]),
+            expect: Refused(&[
+                "priors/gnss.csv",
+                "no rows|no row|no data|only a header|header only",
+                "remove|delete",
+            ]),
         },
         Case {
             // Careless but fine: columns in another order, CRLF line ends, a comment, an
@@ -483,11 +649,14 @@ fn dataset_cases() -> Vec<Case> {
             setup: |d| {
                 ds_with(d, |d| {
                     edit_lines(d, GNSS, |i, l| {
-                        Some(format!("{l},{}", match i {
-                            1 => "sigma_xy_m",
-                            3 => "-0.05",
-                            _ => "0.05",
-                        }))
+                        Some(format!(
+                            "{l},{}",
+                            match i {
+                                1 => "sigma_xy_m",
+                                3 => "-0.05",
+                                _ => "0.05",
+                            }
+                        ))
                     })
                 })
             },
@@ -543,7 +712,11 @@ fn dataset_cases() -> Vec<Case> {
             name: "observation-outside-image",
             setup: |d| ds_with(d, |d| set_field(d, OBS, 2, 2, "700.5")),
             args: RECONSTRUCT,
-            expect: Refused(&["gcp/observations.csv:2", "u_px", "outside the 600 x 400 px image"]),
+            expect: Refused(&[
+                "gcp/observations.csv:2",
+                "u_px",
+                "outside the 600 x 400 px image",
+            ]),
         },
         Case {
             name: "observation-negative-coordinate",
@@ -555,7 +728,11 @@ fn dataset_cases() -> Vec<Case> {
             name: "observation-unknown-image",
             setup: |d| ds_with(d, |d| set_field(d, OBS, 2, 0, "IMG_9999.png")),
             args: RECONSTRUCT,
-            expect: Refused(&["gcp/observations.csv:2", "IMG_9999.png", "correct the name|remove the row"]),
+            expect: Refused(&[
+                "gcp/observations.csv:2",
+                "IMG_9999.png",
+                "correct the name|remove the row",
+            ]),
         },
         Case {
             name: "observation-unknown-gcp",
@@ -623,19 +800,31 @@ fn dataset_cases() -> Vec<Case> {
         // priors/cameras.txt
         Case {
             name: "camera-unknown-model",
-            setup: |d| ds_with(d, |d| set_line(d, CAMS, 3, "1 FISHEYE_PRO 600 400 413.79 413.79 300 200")),
+            setup: |d| {
+                ds_with(d, |d| {
+                    set_line(d, CAMS, 3, "1 FISHEYE_PRO 600 400 413.79 413.79 300 200")
+                })
+            },
             args: RECONSTRUCT,
             expect: Refused(&["priors/cameras.txt", "FISHEYE_PRO", "PINHOLE"]),
         },
         Case {
             name: "camera-wrong-parameter-count",
-            setup: |d| ds_with(d, |d| set_line(d, CAMS, 3, "1 PINHOLE 600 400 413.79 300 200")),
+            setup: |d| {
+                ds_with(d, |d| {
+                    set_line(d, CAMS, 3, "1 PINHOLE 600 400 413.79 300 200")
+                })
+            },
             args: RECONSTRUCT,
             expect: Refused(&["priors/cameras.txt", "PINHOLE", "parameter|params"]),
         },
         Case {
             name: "camera-nan-focal",
-            setup: |d| ds_with(d, |d| set_line(d, CAMS, 3, "1 PINHOLE 600 400 NaN NaN 300 200")),
+            setup: |d| {
+                ds_with(d, |d| {
+                    set_line(d, CAMS, 3, "1 PINHOLE 600 400 NaN NaN 300 200")
+                })
+            },
             args: RECONSTRUCT,
             expect: Refused(&["priors/cameras.txt", "NaN|finite"]),
         },
@@ -714,9 +903,14 @@ fn dataset_cases() -> Vec<Case> {
             name: "manifest-gsd-zero-score",
             setup: |d| {
                 let d = ds(d);
-                let mut m: serde_json::Value = serde_json::from_str(&read(&d, "manifest.json")).unwrap();
+                let mut m: serde_json::Value =
+                    serde_json::from_str(&read(&d, "manifest.json")).unwrap();
                 m["gsd_m"] = 0.0.into();
-                write(&d, "manifest.json", serde_json::to_string_pretty(&m).unwrap());
+                write(
+                    &d,
+                    "manifest.json",
+                    serde_json::to_string_pretty(&m).unwrap(),
+                );
             },
             args: SCORE_GT,
             expect: Refused(&["manifest.json", "gsd_m", "metres per pixel"]),
@@ -735,7 +929,11 @@ fn dataset_cases() -> Vec<Case> {
         },
         Case {
             name: "truth-gcp-missing",
-            setup: |d| ds_with(d, |d| edit_lines(d, "gt/gcps.csv", |i, l| (i != 3).then(|| l.to_string()))),
+            setup: |d| {
+                ds_with(d, |d| {
+                    edit_lines(d, "gt/gcps.csv", |i, l| (i != 3).then(|| l.to_string()))
+                })
+            },
             args: SCORE_GT,
             expect: Refused(&["gt/gcps.csv", "`2`", "add a row"]),
         },
@@ -746,7 +944,11 @@ fn dataset_cases() -> Vec<Case> {
                 recon_with(d, |r| {
                     // Image 1 gets one 2-D point, seen by a point at NaN.
                     edit_lines(r, "images.txt", |i, l| {
-                        Some(if i == 6 { "263.2 181.3 1".to_string() } else { l.to_string() })
+                        Some(if i == 6 {
+                            "263.2 181.3 1".to_string()
+                        } else {
+                            l.to_string()
+                        })
                     });
                     let t = read(r, "points3D.txt") + "1 NaN 1.0 2.0 128 128 128 0.5 1 0\n";
                     write(r, "points3D.txt", t);
@@ -771,7 +973,11 @@ fn dataset_cases() -> Vec<Case> {
                 })
             },
             args: SCORE_RECON,
-            expect: Refused(&["recon/images.txt:5", "not a finite number|non-finite", "failed"]),
+            expect: Refused(&[
+                "recon/images.txt:5",
+                "not a finite number|non-finite",
+                "failed",
+            ]),
         },
         Case {
             // A reconstruction of another dataset.
@@ -812,7 +1018,13 @@ fn dataset_cases() -> Vec<Case> {
                 ds(d);
                 write(d, "somefile", "not a folder\n");
             },
-            args: &["score", "{ds}", "{ds}/gt", "--json", "{dir}/somefile/score.json"],
+            args: &[
+                "score",
+                "{ds}",
+                "{ds}/gt",
+                "--json",
+                "{dir}/somefile/score.json",
+            ],
             expect: Refused(&["somefile", "cannot write"]),
         },
         // bench reconstruct's arguments.
@@ -840,7 +1052,14 @@ fn dataset_cases() -> Vec<Case> {
             setup: |d| {
                 ds(d);
             },
-            args: &["reconstruct", "{ds}", "--settings", "fast", "--out", "{ds}/images/recon"],
+            args: &[
+                "reconstruct",
+                "{ds}",
+                "--settings",
+                "fast",
+                "--out",
+                "{ds}/images/recon",
+            ],
             expect: Refused(&["inside the dataset", "outside"]),
         },
         Case {
@@ -848,7 +1067,15 @@ fn dataset_cases() -> Vec<Case> {
             setup: |d| {
                 ds(d);
             },
-            args: &["reconstruct", "{ds}", "--settings", "fast", "--out", "{ds}", "--force"],
+            args: &[
+                "reconstruct",
+                "{ds}",
+                "--settings",
+                "fast",
+                "--out",
+                "{ds}",
+                "--force",
+            ],
             expect: Refused(&["--out", "dataset", "give a"]),
         },
         Case {
@@ -857,7 +1084,15 @@ fn dataset_cases() -> Vec<Case> {
                 ds(d);
                 link_tree(source_dataset(), &d.join("other"));
             },
-            args: &["reconstruct", "{ds}", "--settings", "fast", "--out", "{dir}/other", "--force"],
+            args: &[
+                "reconstruct",
+                "{ds}",
+                "--settings",
+                "fast",
+                "--out",
+                "{dir}/other",
+                "--force",
+            ],
             expect: Refused(&["other", "is a dataset", "new folder"]),
         },
         Case {
@@ -866,7 +1101,14 @@ fn dataset_cases() -> Vec<Case> {
                 ds(d);
                 write(d, "somefile", "not a folder\n");
             },
-            args: &["reconstruct", "{ds}", "--settings", "fast", "--out", "{dir}/somefile/out"],
+            args: &[
+                "reconstruct",
+                "{ds}",
+                "--settings",
+                "fast",
+                "--out",
+                "{dir}/somefile/out",
+            ],
             expect: Refused(&["somefile", "cannot create|writable"]),
         },
         Case {
@@ -874,7 +1116,14 @@ fn dataset_cases() -> Vec<Case> {
             setup: |d| {
                 ds(d);
             },
-            args: &["reconstruct", "{ds}", "--method", "meshroom", "--out", "{dir}/out"],
+            args: &[
+                "reconstruct",
+                "{ds}",
+                "--method",
+                "meshroom",
+                "--out",
+                "{dir}/out",
+            ],
             expect: Refused(&["meshroom", "rust, colmap"]),
         },
         Case {
@@ -882,7 +1131,14 @@ fn dataset_cases() -> Vec<Case> {
             setup: |d| {
                 ds(d);
             },
-            args: &["reconstruct", "{ds}", "--settings", "turbo", "--out", "{dir}/out"],
+            args: &[
+                "reconstruct",
+                "{ds}",
+                "--settings",
+                "turbo",
+                "--out",
+                "{dir}/out",
+            ],
             expect: Refused(&["turbo", "fast"]),
         },
         Case {
@@ -890,7 +1146,16 @@ fn dataset_cases() -> Vec<Case> {
             setup: |d| {
                 ds(d);
             },
-            args: &["reconstruct", "{ds}", "--method", "colmap", "--settings", "turbo", "--out", "{dir}/out"],
+            args: &[
+                "reconstruct",
+                "{ds}",
+                "--method",
+                "colmap",
+                "--settings",
+                "turbo",
+                "--out",
+                "{dir}/out",
+            ],
             expect: Refused(&["turbo", "bench/methods.toml"]),
         },
     ]
@@ -902,11 +1167,18 @@ fn dataset_cases() -> Vec<Case> {
 /// Every path under `dir` (folders too) with its size and modification time.
 fn snapshot(dir: &Path) -> BTreeMap<PathBuf, (u64, Option<SystemTime>)> {
     fn walk(dir: &Path, out: &mut BTreeMap<PathBuf, (u64, Option<SystemTime>)>) {
-        let Ok(entries) = std::fs::read_dir(dir) else { return };
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            return;
+        };
         for e in entries.flatten() {
             let p = e.path();
-            let Ok(m) = std::fs::symlink_metadata(&p) else { continue };
-            out.insert(p.clone(), (if m.is_dir() { 0 } else { m.len() }, m.modified().ok()));
+            let Ok(m) = std::fs::symlink_metadata(&p) else {
+                continue;
+            };
+            out.insert(
+                p.clone(),
+                (if m.is_dir() { 0 } else { m.len() }, m.modified().ok()),
+            );
             if m.is_dir() {
                 walk(&p, out);
             }
@@ -974,7 +1246,10 @@ fn judge(c: &Case, root: &Path) -> Result<f64, String> {
     std::fs::create_dir_all(&dir).unwrap();
     (c.setup)(&dir);
     let before = snapshot(&dir);
-    let (d, ds) = (dir.display().to_string(), dir.join("ds").display().to_string());
+    let (d, ds) = (
+        dir.display().to_string(),
+        dir.join("ds").display().to_string(),
+    );
     let args: Vec<String> = c
         .args
         .iter()
@@ -996,7 +1271,10 @@ fn judge(c: &Case, root: &Path) -> Result<f64, String> {
     }
     let partials: Vec<_> = after
         .keys()
-        .filter(|p| p.file_name().is_some_and(|n| n.to_string_lossy().contains(".partial")))
+        .filter(|p| {
+            p.file_name()
+                .is_some_and(|n| n.to_string_lossy().contains(".partial"))
+        })
         .collect();
     // (A process killed at the timeout leaves its temporaries: the timeout is the finding.)
     if !partials.is_empty() && !o.timed_out {
@@ -1021,7 +1299,11 @@ fn judge(c: &Case, root: &Path) -> Result<f64, String> {
             }
             let created: Vec<_> = after.keys().filter(|p| !before.contains_key(*p)).collect();
             if !created.is_empty() {
-                let shown: Vec<_> = created.iter().take(4).map(|p| p.strip_prefix(&dir).unwrap()).collect();
+                let shown: Vec<_> = created
+                    .iter()
+                    .take(4)
+                    .map(|p| p.strip_prefix(&dir).unwrap())
+                    .collect();
                 problems.push(format!("{} path(s) written: {shown:?}", created.len()));
             }
             let changed: Vec<_> = before
@@ -1105,5 +1387,8 @@ fn hostile_datasets() {
     run_table("datasets", dataset_cases());
     // Every case worked on links to the rendered dataset: none may have changed it.
     let problems = dataset::manifest::verify(source_dataset()).unwrap();
-    assert!(problems.is_empty(), "the source dataset was changed: {problems:?}");
+    assert!(
+        problems.is_empty(),
+        "the source dataset was changed: {problems:?}"
+    );
 }

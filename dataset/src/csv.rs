@@ -123,7 +123,12 @@ pub struct Row<'a> {
 
 impl Row<'_> {
     /// An error at this row and column.
-    pub fn error(&self, c: Column, what: impl Into<String>, fix: impl Into<String>) -> DatasetError {
+    pub fn error(
+        &self,
+        c: Column,
+        what: impl Into<String>,
+        fix: impl Into<String>,
+    ) -> DatasetError {
         DatasetError::new(&self.table.path, what, fix)
             .at_line(self.line)
             .in_column(c.name)
@@ -180,7 +185,10 @@ mod tests {
     fn table(text: &str) -> Result<Table, DatasetError> {
         let dir = std::env::temp_dir().join(format!("dataset-csv-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let p = dir.join(format!("{:x}.csv", text.len() * 7919 + text.bytes().map(|b| b as usize).sum::<usize>()));
+        let p = dir.join(format!(
+            "{:x}.csv",
+            text.len() * 7919 + text.bytes().map(|b| b as usize).sum::<usize>()
+        ));
         std::fs::write(&p, text).unwrap();
         Table::read(&p, "a test")
     }
@@ -204,10 +212,25 @@ mod tests {
         assert!(e.contains(":3:") && e.contains("header has 2"), "{e}");
         let t = table("image,x_m\na.png,NaN\nb.png,abc\nc.png,\n").unwrap();
         let x = t.require(&["x_m"]).unwrap();
-        let errs: Vec<String> = t.rows().map(|r| r.finite(x).unwrap_err().to_string()).collect();
-        assert!(errs[0].contains(":2, column `x_m`: `NaN` is not a finite number"), "{}", errs[0]);
-        assert!(errs[1].contains(":3, column `x_m`: `abc` is not a number"), "{}", errs[1]);
-        assert!(errs[2].contains(":4, column `x_m`: empty value"), "{}", errs[2]);
+        let errs: Vec<String> = t
+            .rows()
+            .map(|r| r.finite(x).unwrap_err().to_string())
+            .collect();
+        assert!(
+            errs[0].contains(":2, column `x_m`: `NaN` is not a finite number"),
+            "{}",
+            errs[0]
+        );
+        assert!(
+            errs[1].contains(":3, column `x_m`: `abc` is not a number"),
+            "{}",
+            errs[1]
+        );
+        assert!(
+            errs[2].contains(":4, column `x_m`: empty value"),
+            "{}",
+            errs[2]
+        );
         let e = t.require(&["z_m", "z"]).unwrap_err().to_string();
         assert!(e.contains("no column `z_m`") && e.contains("z_m, z"), "{e}");
     }

@@ -10,7 +10,15 @@ use std::path::{Path, PathBuf};
 
 /// The header names each column goes by (ours first, then what other tools write).
 pub const IMAGE: &[&str] = &["image", "image_name", "filename", "file", "name"];
-pub const LABEL: &[&str] = &["label", "id", "gcp", "gcp_id", "gcp_label", "marker", "name"];
+pub const LABEL: &[&str] = &[
+    "label",
+    "id",
+    "gcp",
+    "gcp_id",
+    "gcp_label",
+    "marker",
+    "name",
+];
 pub const X: &[&str] = &["x_m", "x", "easting", "east"];
 pub const Y: &[&str] = &["y_m", "y", "northing", "north"];
 pub const Z: &[&str] = &["z_m", "z", "altitude", "height", "elevation"];
@@ -142,7 +150,11 @@ fn is_truncated(path: &Path) -> bool {
     if f.seek(SeekFrom::Start(len - tail_len)).is_err() || f.read_exact(&mut tail).is_err() {
         return true;
     }
-    let ext = path.extension().and_then(|x| x.to_str()).unwrap_or("").to_ascii_lowercase();
+    let ext = path
+        .extension()
+        .and_then(|x| x.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
     match ext.as_str() {
         "png" => !tail.ends_with(&[0, 0, 0, 0, b'I', b'E', b'N', b'D', 0xAE, 0x42, 0x60, 0x82]),
         "jpg" | "jpeg" => !tail.windows(2).any(|w| w == [0xFF, 0xD9]),
@@ -164,7 +176,10 @@ pub fn read_images(dir: &Path) -> Result<Vec<ImageFile>, DatasetError> {
     if paths.len() < 2 {
         return Err(DatasetError::new(
             &folder,
-            format!("{} image(s); a reconstruction needs at least two", paths.len()),
+            format!(
+                "{} image(s); a reconstruction needs at least two",
+                paths.len()
+            ),
             "put the photographs (PNG, JPEG or TIFF) in images/",
         ));
     }
@@ -172,7 +187,11 @@ pub fn read_images(dir: &Path) -> Result<Vec<ImageFile>, DatasetError> {
         .into_iter()
         .map(|path| {
             let (width, height) = image::image_dimensions(&path).map_err(|e| {
-                DatasetError::new(&path, format!("not a readable image: {e}"), "replace or remove the file")
+                DatasetError::new(
+                    &path,
+                    format!("not a readable image: {e}"),
+                    "replace or remove the file",
+                )
             })?;
             if is_truncated(&path) {
                 return Err(DatasetError::new(
@@ -200,8 +219,12 @@ pub fn read_nominal_camera(
     let path = dir.join("priors/cameras.txt");
     let (camera, source, from) = if path.exists() {
         let cameras = geometry::colmap::read_cameras_text(&path).map_err(|e| {
-            DatasetError::new(&path, e.message.clone(), "write one line: 1 PINHOLE WIDTH HEIGHT FX FY CX CY (COLMAP's cameras.txt)")
-                .at_line(e.line.unwrap_or(1))
+            DatasetError::new(
+                &path,
+                e.message.clone(),
+                "write one line: 1 PINHOLE WIDTH HEIGHT FX FY CX CY (COLMAP's cameras.txt)",
+            )
+            .at_line(e.line.unwrap_or(1))
         })?;
         let [c] = &cameras[..] else {
             return Err(DatasetError::new(
@@ -214,12 +237,28 @@ pub fn read_nominal_camera(
     } else {
         let (w, h) = (images[0].width, images[0].height);
         let f = 1.2 * w.max(h) as f64;
-        let c = Camera::new(CameraId(1), CameraModel::Pinhole, w, h, vec![f, f, w as f64 / 2.0, h as f64 / 2.0])
-            .map_err(|e| DatasetError::new(&images[0].path, e, "check the image"))?;
-        (c, CameraSource::Guessed, images[0].path.display().to_string())
+        let c = Camera::new(
+            CameraId(1),
+            CameraModel::Pinhole,
+            w,
+            h,
+            vec![f, f, w as f64 / 2.0, h as f64 / 2.0],
+        )
+        .map_err(|e| DatasetError::new(&images[0].path, e, "check the image"))?;
+        (
+            c,
+            CameraSource::Guessed,
+            images[0].path.display().to_string(),
+        )
     };
-    let camera = Camera { id: CameraId(1), ..camera };
-    if let Some(im) = images.iter().find(|i| (i.width, i.height) != (camera.width, camera.height)) {
+    let camera = Camera {
+        id: CameraId(1),
+        ..camera
+    };
+    if let Some(im) = images
+        .iter()
+        .find(|i| (i.width, i.height) != (camera.width, camera.height))
+    {
         return Err(DatasetError::new(
             &im.path,
             format!(
@@ -238,7 +277,10 @@ pub fn read_gnss(dir: &Path, images: &BTreeSet<&str>) -> Result<Vec<GnssPrior>, 
     if !path.exists() {
         return Ok(Vec::new());
     }
-    let t = Table::read(&path, "image,x_m,y_m,z_m[,sigma_xy_m,sigma_z_m]: one camera centre per image")?;
+    let t = Table::read(
+        &path,
+        "image,x_m,y_m,z_m[,sigma_xy_m,sigma_z_m]: one camera centre per image",
+    )?;
     let image = t.require(IMAGE)?;
     let xyz = [t.require(X)?, t.require(Y)?, t.require(Z)?];
     let (sxy, sz) = (t.column(SIGMA_XY), t.column(SIGMA_Z));
@@ -247,10 +289,18 @@ pub fn read_gnss(dir: &Path, images: &BTreeSet<&str>) -> Result<Vec<GnssPrior>, 
     for r in t.rows() {
         let name = r.text(image)?;
         if !images.contains(name) {
-            return Err(r.error(image, format!("no image `{name}` in images/"), "remove the row or correct the name"));
+            return Err(r.error(
+                image,
+                format!("no image `{name}` in images/"),
+                "remove the row or correct the name",
+            ));
         }
         if !seen.insert(name.to_string()) {
-            return Err(r.error(image, format!("a second row for `{name}`"), "keep one position per image"));
+            return Err(r.error(
+                image,
+                format!("a second row for `{name}`"),
+                "keep one position per image",
+            ));
         }
         out.push(GnssPrior {
             image: name.to_string(),
@@ -263,7 +313,11 @@ pub fn read_gnss(dir: &Path, images: &BTreeSet<&str>) -> Result<Vec<GnssPrior>, 
 }
 
 fn point(r: &crate::csv::Row, c: [Column; 3]) -> Result<DVec3, DatasetError> {
-    Ok(DVec3::new(r.finite(c[0])?, r.finite(c[1])?, r.finite(c[2])?))
+    Ok(DVec3::new(
+        r.finite(c[0])?,
+        r.finite(c[1])?,
+        r.finite(c[2])?,
+    ))
 }
 
 /// `gcp/gcps.csv`, if there is one: surveyed coordinates (the `surveyed_*` columns where a
@@ -273,7 +327,10 @@ pub fn read_gcps(dir: &Path) -> Result<Vec<SurveyedGcp>, DatasetError> {
     if !path.exists() {
         return Ok(Vec::new());
     }
-    let t = Table::read(&path, "label,x_m,y_m,z_m,role[,sigma_xy_m,sigma_z_m]: one surveyed GCP per row")?;
+    let t = Table::read(
+        &path,
+        "label,x_m,y_m,z_m,role[,sigma_xy_m,sigma_z_m]: one surveyed GCP per row",
+    )?;
     let label = t.require(LABEL)?;
     let xyz = match t.column(SURVEYED_X) {
         Some(x) => [x, t.require(SURVEYED_Y)?, t.require(SURVEYED_Z)?],
@@ -285,14 +342,22 @@ pub fn read_gcps(dir: &Path) -> Result<Vec<SurveyedGcp>, DatasetError> {
     for r in t.rows() {
         let l = r.text(label)?;
         if out.iter().any(|g| g.label == l) {
-            return Err(r.error(label, format!("a second GCP `{l}`"), "give every GCP its own label"));
+            return Err(r.error(
+                label,
+                format!("a second GCP `{l}`"),
+                "give every GCP its own label",
+            ));
         }
         let role = match role.map(|c| r.text(c)).transpose()? {
             None => GcpRole::Control,
             Some(v) if v.eq_ignore_ascii_case("control") => GcpRole::Control,
             Some(v) if v.eq_ignore_ascii_case("check") => GcpRole::Check,
             Some(v) => {
-                return Err(r.error(role.unwrap(), format!("role `{v}`"), "write control (used in the adjustment) or check (held out)"));
+                return Err(r.error(
+                    role.unwrap(),
+                    format!("role `{v}`"),
+                    "write control (used in the adjustment) or check (held out)",
+                ));
             }
         };
         out.push(SurveyedGcp {
@@ -324,11 +389,19 @@ pub fn read_observations(
     for r in t.rows() {
         let name = r.text(image)?;
         let Some(&(w, h)) = sizes.get(name) else {
-            return Err(r.error(image, format!("no image `{name}` in the dataset"), "remove the row or correct the name"));
+            return Err(r.error(
+                image,
+                format!("no image `{name}` in the dataset"),
+                "remove the row or correct the name",
+            ));
         };
         let l = r.text(label)?;
         if !gcps.iter().any(|g| g.label == l) {
-            return Err(r.error(label, format!("no GCP `{l}` in gcp/gcps.csv"), "add the GCP there or remove the row"));
+            return Err(r.error(
+                label,
+                format!("no GCP `{l}` in gcp/gcps.csv"),
+                "add the GCP there or remove the row",
+            ));
         }
         let xy = DVec2::new(r.finite(u)?, r.finite(v)?);
         if !(0.0..=w as f64).contains(&xy.x) || !(0.0..=h as f64).contains(&xy.y) {
@@ -353,11 +426,14 @@ mod tests {
 
     /// A folder with two 4 x 3 PNG images and the given files.
     fn folder(name: &str, files: &[(&str, &str)]) -> PathBuf {
-        let dir = std::env::temp_dir().join(format!("dataset-inputs-{name}-{}", std::process::id()));
+        let dir =
+            std::env::temp_dir().join(format!("dataset-inputs-{name}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(dir.join("images")).unwrap();
         for n in ["a.png", "b.png"] {
-            image::GrayImage::new(4, 3).save(dir.join("images").join(n)).unwrap();
+            image::GrayImage::new(4, 3)
+                .save(dir.join("images").join(n))
+                .unwrap();
         }
         for (rel, text) in files {
             let p = dir.join(rel);
@@ -379,7 +455,10 @@ mod tests {
                     "gcp/gcps.csv",
                     "id,x_m,y_m,z_m,surveyed_x_m,surveyed_y_m,surveyed_z_m,role\nGCP01,1,2,3,1.5,2.5,3.5,control\n7,0,0,0,0.1,0.2,0.3,check\n",
                 ),
-                ("gcp/observations.csv", "image,gcp_id,u_px,v_px\na.png,GCP01,1,2\nb.png,7,4,3\n"),
+                (
+                    "gcp/observations.csv",
+                    "image,gcp_id,u_px,v_px\na.png,GCP01,1,2\nb.png,7,4,3\n",
+                ),
             ],
         );
         let inputs = Inputs::read(&dir).unwrap();
@@ -393,22 +472,81 @@ mod tests {
     #[test]
     fn inconsistent_inputs_name_the_file_line_and_fix() {
         let cases: &[(&[(&str, &str)], &str)] = &[
-            (&[CAMERA, ("priors/gnss.csv", "image,x_m,y_m\na.png,1,2\n")], "gnss.csv:1, no column `z_m`"),
-            (&[CAMERA, ("priors/gnss.csv", "image,x_m,y_m,z_m\nc.png,1,2,3\n")], "gnss.csv:2, column `image`: no image `c.png`"),
-            (&[CAMERA, ("priors/gnss.csv", "image,x_m,y_m,z_m\na.png,1,NaN,3\n")], "gnss.csv:2, column `y_m`: `NaN` is not a finite number"),
-            (&[CAMERA, ("priors/gnss.csv", "image,x_m,y_m,z_m,sigma_xy_m\na.png,1,2,3,-1\n")], "not a positive accuracy"),
-            (&[("priors/cameras.txt", "1 PINHOLE 5 3 5 5 2 1.5\n")], "a.png: 4 x 3 px, but"),
-            (&[("priors/cameras.txt", "1 FISHEYE 4 3 5 5 2 1.5\n")], "FISHEYE"),
             (
-                &[CAMERA, ("gcp/gcps.csv", "label,x_m,y_m,z_m,role\nG1,0,0,0,control\n"), ("gcp/observations.csv", "image,label,u_px,v_px\na.png,G1,4.5,1\n")],
+                &[CAMERA, ("priors/gnss.csv", "image,x_m,y_m\na.png,1,2\n")],
+                "gnss.csv:1, no column `z_m`",
+            ),
+            (
+                &[
+                    CAMERA,
+                    ("priors/gnss.csv", "image,x_m,y_m,z_m\nc.png,1,2,3\n"),
+                ],
+                "gnss.csv:2, column `image`: no image `c.png`",
+            ),
+            (
+                &[
+                    CAMERA,
+                    ("priors/gnss.csv", "image,x_m,y_m,z_m\na.png,1,NaN,3\n"),
+                ],
+                "gnss.csv:2, column `y_m`: `NaN` is not a finite number",
+            ),
+            (
+                &[
+                    CAMERA,
+                    (
+                        "priors/gnss.csv",
+                        "image,x_m,y_m,z_m,sigma_xy_m\na.png,1,2,3,-1\n",
+                    ),
+                ],
+                "not a positive accuracy",
+            ),
+            (
+                &[("priors/cameras.txt", "1 PINHOLE 5 3 5 5 2 1.5\n")],
+                "a.png: 4 x 3 px, but",
+            ),
+            (
+                &[("priors/cameras.txt", "1 FISHEYE 4 3 5 5 2 1.5\n")],
+                "FISHEYE",
+            ),
+            (
+                &[
+                    CAMERA,
+                    ("gcp/gcps.csv", "label,x_m,y_m,z_m,role\nG1,0,0,0,control\n"),
+                    (
+                        "gcp/observations.csv",
+                        "image,label,u_px,v_px\na.png,G1,4.5,1\n",
+                    ),
+                ],
                 "observations.csv:2, column `u_px`: (4.5, 1) is outside the 4 x 3 px image",
             ),
             (
-                &[CAMERA, ("gcp/gcps.csv", "label,x_m,y_m,z_m,role\nG1,0,0,0,control\n"), ("gcp/observations.csv", "image,label,u_px,v_px\na.png,G2,1,1\n")],
+                &[
+                    CAMERA,
+                    ("gcp/gcps.csv", "label,x_m,y_m,z_m,role\nG1,0,0,0,control\n"),
+                    (
+                        "gcp/observations.csv",
+                        "image,label,u_px,v_px\na.png,G2,1,1\n",
+                    ),
+                ],
                 "no GCP `G2`",
             ),
-            (&[CAMERA, ("gcp/gcps.csv", "label,x_m,y_m,z_m,role\nG1,0,0,0,surveyed\n")], "role `surveyed`"),
-            (&[CAMERA, ("gcp/gcps.csv", "label,x_m,y_m,z_m\nG1,0,0,0\nG1,1,1,1\n")], "a second GCP `G1`"),
+            (
+                &[
+                    CAMERA,
+                    (
+                        "gcp/gcps.csv",
+                        "label,x_m,y_m,z_m,role\nG1,0,0,0,surveyed\n",
+                    ),
+                ],
+                "role `surveyed`",
+            ),
+            (
+                &[
+                    CAMERA,
+                    ("gcp/gcps.csv", "label,x_m,y_m,z_m\nG1,0,0,0\nG1,1,1,1\n"),
+                ],
+                "a second GCP `G1`",
+            ),
         ];
         for (k, (files, want)) in cases.iter().enumerate() {
             let dir = folder(&format!("bad{k}"), files);

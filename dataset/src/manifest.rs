@@ -39,11 +39,19 @@ impl Manifest {
     pub fn read(dir: &Path) -> Result<Manifest, DatasetError> {
         let path = dir.join("manifest.json");
         let text = std::fs::read_to_string(&path).map_err(|e| {
-            DatasetError::unreadable(&path, e, "is this a dataset folder (`bench render` writes one)?")
+            DatasetError::unreadable(
+                &path,
+                e,
+                "is this a dataset folder (`bench render` writes one)?",
+            )
         })?;
         serde_json::from_str(&text).map_err(|e| {
-            DatasetError::new(&path, format!("not a dataset manifest: {e}"), "restore it from the published dataset")
-                .at_line(e.line())
+            DatasetError::new(
+                &path,
+                format!("not a dataset manifest: {e}"),
+                "restore it from the published dataset",
+            )
+            .at_line(e.line())
         })
     }
 }
@@ -70,7 +78,10 @@ impl Scope {
 }
 
 pub fn sha256_hex(bytes: &[u8]) -> String {
-    Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
+    Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
 }
 
 /// Every file under `dir` (relative path, `/`-separated) in sorted order, `manifest.json` and
@@ -114,7 +125,8 @@ pub fn hash_files(dir: &Path) -> std::io::Result<BTreeMap<String, String>> {
 /// Returns the problems found, one line each.
 pub fn verify(dir: &Path) -> Result<Vec<String>, DatasetError> {
     let m = Manifest::read(dir)?;
-    let actual = hash_files(dir).map_err(|e| DatasetError::unreadable(dir, e, "check its permissions"))?;
+    let actual =
+        hash_files(dir).map_err(|e| DatasetError::unreadable(dir, e, "check its permissions"))?;
     let mut problems = Vec::new();
     for (f, h) in &m.files {
         match actual.get(f) {
@@ -143,14 +155,23 @@ pub fn check(dir: &Path, scope: Scope) -> Result<(), DatasetError> {
     let listed: Vec<(&String, &String)> = m
         .files
         .iter()
-        .filter(|(f, h)| scope.covers(f) && h.len() == 64 && h.bytes().all(|b| b.is_ascii_hexdigit()))
+        .filter(|(f, h)| {
+            scope.covers(f) && h.len() == 64 && h.bytes().all(|b| b.is_ascii_hexdigit())
+        })
         .collect();
     let bad = listed
         .par_iter()
         .map(|(f, h)| match std::fs::read(dir.join(f)) {
-            Err(e) => Some((f, format!("listed in manifest.json but cannot be read: {e}"))),
-            Ok(b) => (!sha256_hex(&b).eq_ignore_ascii_case(h))
-                .then(|| (f, "its sha256 differs from the one manifest.json lists".to_string())),
+            Err(e) => Some((
+                f,
+                format!("listed in manifest.json but cannot be read: {e}"),
+            )),
+            Ok(b) => (!sha256_hex(&b).eq_ignore_ascii_case(h)).then(|| {
+                (
+                    f,
+                    "its sha256 differs from the one manifest.json lists".to_string(),
+                )
+            }),
         })
         .find_first(|p| p.is_some())
         .flatten();
@@ -172,7 +193,11 @@ mod tests {
     fn check_finds_an_edited_file_within_its_scope_only() {
         let dir = std::env::temp_dir().join(format!("dataset-manifest-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
-        for (rel, text) in [("images/a.png", "a"), ("gt/images.txt", "t"), ("priors/gnss.csv", "g")] {
+        for (rel, text) in [
+            ("images/a.png", "a"),
+            ("gt/images.txt", "t"),
+            ("priors/gnss.csv", "g"),
+        ] {
             std::fs::create_dir_all(dir.join(rel).parent().unwrap()).unwrap();
             std::fs::write(dir.join(rel), text).unwrap();
         }
@@ -181,12 +206,22 @@ mod tests {
             files: hash_files(&dir).unwrap(),
             ..Default::default()
         };
-        std::fs::write(dir.join("manifest.json"), serde_json::to_string(&m).unwrap()).unwrap();
+        std::fs::write(
+            dir.join("manifest.json"),
+            serde_json::to_string(&m).unwrap(),
+        )
+        .unwrap();
         assert!(check(&dir, Scope::All).is_ok());
         std::fs::write(dir.join("gt/images.txt"), "edited").unwrap();
-        assert!(check(&dir, Scope::Inputs).is_ok(), "a method's check never reads gt/");
+        assert!(
+            check(&dir, Scope::Inputs).is_ok(),
+            "a method's check never reads gt/"
+        );
         let e = check(&dir, Scope::Truth).unwrap_err().to_string();
-        assert!(e.contains("gt/images.txt") && e.contains("--no-verify"), "{e}");
+        assert!(
+            e.contains("gt/images.txt") && e.contains("--no-verify"),
+            "{e}"
+        );
         std::fs::write(dir.join("priors/gnss.csv"), "edited").unwrap();
         let e = check(&dir, Scope::Inputs).unwrap_err().to_string();
         assert!(e.contains("priors/gnss.csv"), "{e}");

@@ -49,7 +49,8 @@ impl RunJson {
     /// `DIR/run.json`, if it is there and parses.
     pub fn read(dir: &Path) -> Result<RunJson, String> {
         let path = dir.join("run.json");
-        let text = std::fs::read_to_string(&path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        let text = std::fs::read_to_string(&path)
+            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
         serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
     }
 

@@ -604,7 +604,12 @@ pub fn score(
         .collect();
     let unknown_images = recon.model.images.len() - registered.len();
     if registered.is_empty() && unknown_images > 0 {
-        let first = recon.model.images.values().next().map_or("", |i| i.name.as_str());
+        let first = recon
+            .model
+            .images
+            .values()
+            .next()
+            .map_or("", |i| i.name.as_str());
         return Err(ScoreError(format!(
             "the reconstruction's images.txt: none of its {unknown_images} images (e.g. `{first}`) is an image of the dataset {}; score a reconstruction of this dataset",
             truth.dir.display()

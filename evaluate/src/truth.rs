@@ -61,7 +61,8 @@ impl Truth {
     /// sha256 (everything but `images/`).
     pub fn load_checked(dir: &Path, verify: bool) -> Result<Truth, ScoreError> {
         if verify {
-            dataset::manifest::check(dir, dataset::manifest::Scope::Truth).map_err(dataset_error)?;
+            dataset::manifest::check(dir, dataset::manifest::Scope::Truth)
+                .map_err(dataset_error)?;
         }
         Truth::load(dir)
     }
@@ -86,7 +87,11 @@ impl Truth {
                 mesh_path.display()
             )));
         }
-        if let Some(i) = mesh.vertices.iter().position(|v| !v.iter().all(|x| x.is_finite())) {
+        if let Some(i) = mesh
+            .vertices
+            .iter()
+            .position(|v| !v.iter().all(|x| x.is_finite()))
+        {
             return Err(ScoreError(format!(
                 "{}: vertex {i} is not finite; the true surface must be a valid mesh",
                 mesh_path.display()
@@ -198,7 +203,10 @@ fn read_gcps(
     let gt_path = dir.join("gt/gcps.csv");
     let legacy_path = dir.join("gcp/gcps.csv");
     let truth_file = if gt_path.exists() {
-        Some(Table::read(&gt_path, "label,x_m,y_m,z_m: the true GCP positions").map_err(dataset_error)?)
+        Some(
+            Table::read(&gt_path, "label,x_m,y_m,z_m: the true GCP positions")
+                .map_err(dataset_error)?,
+        )
     } else if legacy_path.exists() {
         let t = Table::read(&legacy_path, "the GCPs").map_err(dataset_error)?;
         t.column(SURVEYED_X).is_some().then_some(t)
@@ -208,7 +216,12 @@ fn read_gcps(
     let mut true_xyz: BTreeMap<String, DVec3> = BTreeMap::new();
     if let Some(t) = &truth_file {
         let rows = || -> Result<Vec<(String, DVec3)>, dataset::DatasetError> {
-            let (label, x, y, z) = (t.require(LABEL)?, t.require(X)?, t.require(Y)?, t.require(Z)?);
+            let (label, x, y, z) = (
+                t.require(LABEL)?,
+                t.require(X)?,
+                t.require(Y)?,
+                t.require(Z)?,
+            );
             t.rows()
                 .map(|r| {
                     let p = DVec3::new(r.finite(x)?, r.finite(y)?, r.finite(z)?);

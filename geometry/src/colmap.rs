@@ -118,21 +118,24 @@ impl Reconstruction {
     /// Every pose, point and observation finite, every rotation a unit quaternion's: a model
     /// with NaN in it is a failed run, not a result to score.
     pub fn check_finite(&self, dir: &Path, ext: &str) -> Result<(), ModelError> {
-        let fail = |file: &str, m: String| {
-            Err(err(
-                &dir.join(format!("{file}.{ext}")),
-                None,
-                m,
-            ))
-        };
+        let fail = |file: &str, m: String| Err(err(&dir.join(format!("{file}.{ext}")), None, m));
         for im in self.images.values() {
             let p = &im.cam_from_world;
             let q = p.rotation;
             if !(q.is_finite() && p.translation.is_finite() && (q.length() - 1.0).abs() < 1e-3) {
-                return fail("images", format!("image {} ({}) has a non-finite or non-unit pose", im.id.0, im.name));
+                return fail(
+                    "images",
+                    format!(
+                        "image {} ({}) has a non-finite or non-unit pose",
+                        im.id.0, im.name
+                    ),
+                );
             }
             if im.points2d.iter().any(|x| !x.xy.is_finite()) {
-                return fail("images", format!("image {} ({}) has a non-finite 2-D point", im.id.0, im.name));
+                return fail(
+                    "images",
+                    format!("image {} ({}) has a non-finite 2-D point", im.id.0, im.name),
+                );
             }
         }
         for (id, pt) in &self.points3d {

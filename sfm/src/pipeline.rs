@@ -9,8 +9,8 @@
 //! in the world frame when georegistered.
 
 use crate::stages::{
-    block::Block, export, extraction, final_adjustment, georegistration, inputs, mapping,
-    matching, refinement, verification,
+    block::Block, export, extraction, final_adjustment, georegistration, inputs, mapping, matching,
+    refinement, verification,
 };
 use dataset::run_json::{RunJson, StageSeconds};
 use std::path::Path;

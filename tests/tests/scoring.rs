@@ -580,7 +580,14 @@ fn track_diagnostics_and_intrinsics_errors_are_what_was_put_in() {
 fn a_hand_made_dataset_without_depth_maps_and_with_text_labels_scores() {
     use geometry::{Camera, CameraId, CameraModel, DVec2, Image, ImageId, Rigid3};
     let dir = scratch("hand-made-dataset");
-    let camera = Camera::new(CameraId(1), CameraModel::Pinhole, 640, 480, vec![500.0, 500.0, 320.0, 240.0]).unwrap();
+    let camera = Camera::new(
+        CameraId(1),
+        CameraModel::Pinhole,
+        640,
+        480,
+        vec![500.0, 500.0, 320.0, 240.0],
+    )
+    .unwrap();
     // Four nadir images 50 m above a flat 200 m square (camera z down, x east, y south).
     let down = DQuat::from_rotation_x(std::f64::consts::PI);
     let centres = [(-10.0, -10.0), (10.0, -10.0), (-10.0, 10.0), (10.0, 10.0)];
@@ -590,18 +597,38 @@ fn a_hand_made_dataset_without_depth_maps_and_with_text_labels_scores() {
         let c = DVec3::new(*x, *y, 50.0);
         let pose = Rigid3::new(down, -(down * c));
         let id = ImageId(k as u32 + 1);
-        gt.images.insert(id, Image { id, camera_id: camera.id, name: format!("DJI_{:04}.JPG", k + 1), cam_from_world: pose, points2d: vec![] });
+        gt.images.insert(
+            id,
+            Image {
+                id,
+                camera_id: camera.id,
+                name: format!("DJI_{:04}.JPG", k + 1),
+                cam_from_world: pose,
+                points2d: vec![],
+            },
+        );
     }
     gt.write_text(&dir.join("gt")).unwrap();
     let mesh = PlyData {
-        vertices: vec![[-100.0, -100.0, 0.0], [100.0, -100.0, 0.0], [100.0, 100.0, 0.0], [-100.0, 100.0, 0.0]],
+        vertices: vec![
+            [-100.0, -100.0, 0.0],
+            [100.0, -100.0, 0.0],
+            [100.0, 100.0, 0.0],
+            [-100.0, 100.0, 0.0],
+        ],
         normals: None,
         colors: None,
         faces: vec![[0, 1, 2], [0, 2, 3]],
     };
-    mesh.write(&dir.join("gt/mesh.ply"), PlyFormat::BinaryLittleEndian).unwrap();
+    mesh.write(&dir.join("gt/mesh.ply"), PlyFormat::BinaryLittleEndian)
+        .unwrap();
     std::fs::write(dir.join("manifest.json"), r#"{"gsd_m": 0.1}"#).unwrap();
-    let gcps = [("GCP01", -5.0, -5.0, "control"), ("GCP02", 5.0, -5.0, "control"), ("GCP03", 0.0, 5.0, "control"), ("CP-A", 2.0, 1.0, "check")];
+    let gcps = [
+        ("GCP01", -5.0, -5.0, "control"),
+        ("GCP02", 5.0, -5.0, "control"),
+        ("GCP03", 0.0, 5.0, "control"),
+        ("CP-A", 2.0, 1.0, "check"),
+    ];
     std::fs::create_dir_all(dir.join("gcp")).unwrap();
     let mut surveyed = String::from("label,x_m,y_m,z_m,role\n");
     let mut truth_csv = String::from("label,x_m,y_m,z_m\n");
@@ -610,7 +637,9 @@ fn a_hand_made_dataset_without_depth_maps_and_with_text_labels_scores() {
         surveyed += &format!("{label},{x},{y},0.01,{role}\n");
         truth_csv += &format!("{label},{x},{y},0\n");
         for im in gt.images.values() {
-            let xy: DVec2 = camera.img_from_cam(im.cam_from_world.transform_point(DVec3::new(x, y, 0.0))).unwrap();
+            let xy: DVec2 = camera
+                .img_from_cam(im.cam_from_world.transform_point(DVec3::new(x, y, 0.0)))
+                .unwrap();
             obs += &format!("{},{label},{},{}\n", im.name, xy.x, xy.y);
         }
     }
@@ -624,15 +653,34 @@ fn a_hand_made_dataset_without_depth_maps_and_with_text_labels_scores() {
     // The reconstruction: the true poses and points on the surface, observed in two images.
     let recon_dir = dir.join("recon");
     let mut model = gt.clone();
-    for (k, p) in [DVec3::new(1.0, 2.0, 0.0), DVec3::new(-3.0, 4.0, 0.0)].iter().enumerate() {
+    for (k, p) in [DVec3::new(1.0, 2.0, 0.0), DVec3::new(-3.0, 4.0, 0.0)]
+        .iter()
+        .enumerate()
+    {
         let mut track = Vec::new();
         for id in [ImageId(1), ImageId(4)] {
             let im = model.images.get_mut(&id).unwrap();
-            let xy = camera.img_from_cam(im.cam_from_world.transform_point(*p)).unwrap();
-            track.push(geometry::TrackElement { image_id: id, point2d_idx: im.points2d.len() as u32 });
-            im.points2d.push(geometry::Point2D { xy, point3d_id: Some(Point3DId(k as u64 + 1)) });
+            let xy = camera
+                .img_from_cam(im.cam_from_world.transform_point(*p))
+                .unwrap();
+            track.push(geometry::TrackElement {
+                image_id: id,
+                point2d_idx: im.points2d.len() as u32,
+            });
+            im.points2d.push(geometry::Point2D {
+                xy,
+                point3d_id: Some(Point3DId(k as u64 + 1)),
+            });
         }
-        model.points3d.insert(Point3DId(k as u64 + 1), Point3D { xyz: *p, color: [0; 3], error: 0.0, track });
+        model.points3d.insert(
+            Point3DId(k as u64 + 1),
+            Point3D {
+                xyz: *p,
+                color: [0; 3],
+                error: 0.0,
+                track,
+            },
+        );
     }
     model.write_text(&recon_dir).unwrap();
     let recon = Recon::load(&recon_dir).unwrap();
@@ -640,7 +688,11 @@ fn a_hand_made_dataset_without_depth_maps_and_with_text_labels_scores() {
     let (r, _) = evaluate::score(&truth, &recon, &md, &ScoreOptions::default()).unwrap();
     assert_eq!((r.registered, r.images, r.unknown_images), (4, 4, 0));
     assert!(r.camera_center_rmse_m.unwrap() < 1e-9);
-    assert!(r.check_points_rmse_m.unwrap() < 1e-6, "{:?}", r.check_points);
+    assert!(
+        r.check_points_rmse_m.unwrap() < 1e-6,
+        "{:?}",
+        r.check_points
+    );
     assert_eq!(r.check_points.as_ref().unwrap().count, 1);
     let tracks = r.tracks.as_ref().unwrap();
     assert_eq!(tracks.consistent_fraction, None);
@@ -650,7 +702,17 @@ fn a_hand_made_dataset_without_depth_maps_and_with_text_labels_scores() {
     let text = bench::score::summary(&r);
     assert!(text.contains("not available: no gt/depth"), "{text}");
     // The surveyor's per-point table and the ASPRS figures.
-    assert!(text.contains("CP-A") && text.contains("check") && text.contains("GCP01"), "{text}");
-    assert!(text.contains("RMSE_H") && text.contains("at least 30"), "{text}");
-    assert!(r.gcp_points.iter().all(|p| p.reprojection_px < 1e-6 && p.observations == 4));
+    assert!(
+        text.contains("CP-A") && text.contains("check") && text.contains("GCP01"),
+        "{text}"
+    );
+    assert!(
+        text.contains("RMSE_H") && text.contains("at least 30"),
+        "{text}"
+    );
+    assert!(
+        r.gcp_points
+            .iter()
+            .all(|p| p.reprojection_px < 1e-6 && p.observations == 4)
+    );
 }

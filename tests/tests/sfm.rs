@@ -88,7 +88,11 @@ fn rust_pipeline_reconstructs_uas_seed_ci() {
     );
     // The tie points are weighted by the sigma their residuals show: the paper's image noise
     // leaves refined features at a few tenths of a pixel.
-    let sigma = run.stages.final_adjustment.observation_sigma_px.expect("the sigma was estimated");
+    let sigma = run
+        .stages
+        .final_adjustment
+        .observation_sigma_px
+        .expect("the sigma was estimated");
     assert!((0.1..0.6).contains(&sigma), "observation sigma {sigma} px");
     let refinement = run.stages.refinement.as_ref().expect("the refinement ran");
     assert!(

@@ -156,7 +156,10 @@ fn verify_once(dir: &Path) -> Result<(), String> {
             dir.display()
         )
     })?;
-    VERIFIED.lock().expect("not poisoned").insert(dir.to_path_buf());
+    VERIFIED
+        .lock()
+        .expect("not poisoned")
+        .insert(dir.to_path_buf());
     Ok(())
 }
 

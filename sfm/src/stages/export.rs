@@ -7,7 +7,11 @@ use geometry::{DVec2, Image, ImageId, Point2D, Point3D, Point3DId, Reconstructio
 use std::collections::BTreeMap;
 use std::path::Path;
 
-pub fn to_reconstruction(block: &Block, features: &[FeatureSet], names: &[String]) -> Reconstruction {
+pub fn to_reconstruction(
+    block: &Block,
+    features: &[FeatureSet],
+    names: &[String],
+) -> Reconstruction {
     let p = &block.problem;
     let mut rec = Reconstruction::default();
     for c in &p.cameras {
@@ -61,7 +65,12 @@ pub fn to_reconstruction(block: &Block, features: &[FeatureSet], names: &[String
     rec
 }
 
-pub fn run(block: &Block, features: &[FeatureSet], names: &[String], out: &Path) -> Result<(), String> {
+pub fn run(
+    block: &Block,
+    features: &[FeatureSet],
+    names: &[String],
+    out: &Path,
+) -> Result<(), String> {
     to_reconstruction(block, features, names)
         .write_text(out)
         .map_err(|e| format!("cannot write the model into {}: {e}", out.display()))

@@ -46,7 +46,10 @@ pub fn run(
     if s.focal_prior_fraction > 0.0 {
         let (fx, fy) = nominal.focal();
         let f0 = 0.5 * (fx + fy);
-        block.problem.focal_priors.insert(0, (f0, s.focal_prior_fraction * f0));
+        block
+            .problem
+            .focal_priors
+            .insert(0, (f0, s.focal_prior_fraction * f0));
     }
     let options = BundleOptions {
         intrinsics: s.final_intrinsics,
@@ -253,7 +256,6 @@ fn filter_final(
     *points = kept_points;
     before - after
 }
-
 
 #[cfg(test)]
 mod tests {

@@ -27,15 +27,31 @@ pub struct Georegistration {
 type ControlGcp = (DVec3, Vec<(usize, DVec2)>);
 
 /// Registers `block` in the world frame and sets its priors; `None` when it stays in its own.
-pub fn run(block: &mut Block, inputs: &Inputs, s: &Settings) -> Result<Option<Georegistration>, String> {
+pub fn run(
+    block: &mut Block,
+    inputs: &Inputs,
+    s: &Settings,
+) -> Result<Option<Georegistration>, String> {
     let names = inputs.image_names();
-    let by_name: BTreeMap<&str, DVec3> = inputs.gnss.iter().map(|g| (g.image.as_str(), g.xyz)).collect();
+    let by_name: BTreeMap<&str, DVec3> = inputs
+        .gnss
+        .iter()
+        .map(|g| (g.image.as_str(), g.xyz))
+        .collect();
     let with_priors: Vec<(usize, DVec3)> = block
         .images
         .iter()
-        .filter_map(|i| by_name.get(names[*i].as_str()).map(|c| (block.index[i], *c)))
+        .filter_map(|i| {
+            by_name
+                .get(names[*i].as_str())
+                .map(|c| (block.index[i], *c))
+        })
         .collect();
-    let control = if s.use_gcps { control_gcps(inputs, &block.index) } else { Vec::new() };
+    let control = if s.use_gcps {
+        control_gcps(inputs, &block.index)
+    } else {
+        Vec::new()
+    };
     let report = if with_priors.len() >= 3 {
         Some(from_gnss(block, &with_priors, s)?)
     } else {
@@ -63,7 +79,11 @@ fn ransac(pairs: &[(DVec3, DVec3)], s: &Settings) -> RansacReport<geometry::Sim3
     )
 }
 
-fn from_gnss(block: &mut Block, with_priors: &[(usize, DVec3)], s: &Settings) -> Result<Georegistration, String> {
+fn from_gnss(
+    block: &mut Block,
+    with_priors: &[(usize, DVec3)],
+    s: &Settings,
+) -> Result<Georegistration, String> {
     let pairs: Vec<(DVec3, DVec3)> = with_priors
         .iter()
         .map(|(a, c)| (block.problem.poses[*a].camera_center(), *c))
@@ -79,7 +99,10 @@ fn from_gnss(block: &mut Block, with_priors: &[(usize, DVec3)], s: &Settings) ->
     block.apply_sim3(&sim);
     for ((a, c), inlier) in with_priors.iter().zip(&rep.inliers) {
         if *inlier {
-            block.problem.position_priors.insert(*a, (*c, s.gnss_sigma_m));
+            block
+                .problem
+                .position_priors
+                .insert(*a, (*c, s.gnss_sigma_m));
         }
     }
     Ok(Georegistration {
@@ -89,7 +112,11 @@ fn from_gnss(block: &mut Block, with_priors: &[(usize, DVec3)], s: &Settings) ->
     })
 }
 
-fn from_control(block: &mut Block, control: &[ControlGcp], s: &Settings) -> Option<Georegistration> {
+fn from_control(
+    block: &mut Block,
+    control: &[ControlGcp],
+    s: &Settings,
+) -> Option<Georegistration> {
     let p = &block.problem;
     let pairs: Vec<(DVec3, DVec3)> = control
         .iter()

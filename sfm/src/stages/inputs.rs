@@ -34,8 +34,16 @@ pub fn run(dataset: &Path) -> Result<(Inputs, InputsReport), String> {
             .iter()
             .filter(|g| g.sigma_xy_m.is_some() || g.sigma_z_m.is_some())
             .count(),
-        control_gcps: inputs.gcps.iter().filter(|g| g.role == GcpRole::Control).count(),
-        check_gcps: inputs.gcps.iter().filter(|g| g.role == GcpRole::Check).count(),
+        control_gcps: inputs
+            .gcps
+            .iter()
+            .filter(|g| g.role == GcpRole::Control)
+            .count(),
+        check_gcps: inputs
+            .gcps
+            .iter()
+            .filter(|g| g.role == GcpRole::Check)
+            .count(),
         gcp_observations: inputs.observations.len(),
     };
     Ok((inputs, report))

@@ -17,7 +17,11 @@ pub struct MatchingReport {
     pub pairs_matched: usize,
 }
 
-pub fn run(inputs: &Inputs, features: &[FeatureSet], s: &Settings) -> (PairMatches, MatchingReport) {
+pub fn run(
+    inputs: &Inputs,
+    features: &[FeatureSet],
+    s: &Settings,
+) -> (PairMatches, MatchingReport) {
     let by_name: BTreeMap<&str, [f64; 3]> = inputs
         .gnss
         .iter()
