@@ -7,7 +7,8 @@ fn main() {
         s.features = sfm::pipeline::FeatureKind::Orb;
         s.matching.max_distance = 64.0;
     }
-    let r = sfm::pipeline::run(std::path::Path::new(&a[0]), std::path::Path::new(&a[1]), &s);
+    let r =
+        sfm::pipeline::run(std::path::Path::new(&a[0]), std::path::Path::new(&a[1]), &s).summary;
     println!(
         "{} {}/{} points {} {:.1} s {:?}",
         r.status, r.registered, r.images, r.points, r.seconds.total, r.error
