@@ -15,12 +15,14 @@ pub enum Cell {
     Gsd(f64),
 }
 
-/// Writes the maps, the histogram and (where the scene has a box) a profile through it.
+/// Writes the maps, the histogram and (where the scene has a box) a profile through it;
+/// `method` (`METHOD:PRESET`, or any name) names the series and picks their colour.
 pub fn write_figures(
     truth: &Truth,
     report: &ScoreReport,
     cloud: &ScoredCloud,
     cell: Cell,
+    method: &str,
     dir: &Path,
 ) -> Result<(), ScoreError> {
     let io =
@@ -75,8 +77,8 @@ pub fn write_figures(
     }
     if let Some(p) = &report.point_to_mesh {
         write_histograms(
-            &[("sparse".to_string(), p.histogram.clone())],
-            "Signed distance to the true surface",
+            &[(method.to_string(), p.histogram.clone())],
+            "Signed distance of the sparse points to the true surface",
             &dir.join("histogram.svg"),
         )
         .map_err(io)?;
@@ -109,6 +111,7 @@ pub fn write_figures(
             half_width,
             (x0, x1),
             &|x| mesh_height(&tris, x, c.y),
+            method,
             &format!("Profile through the cube at y = {:.2} m", c.y),
             &dir.join("profile_cube.svg"),
         )
@@ -133,7 +136,7 @@ pub fn run(
         let distance = MeshDistance::new(&truth.mesh.vertices, &truth.mesh.faces);
         let (report, cloud) = evaluate::score(&truth, &recon, &distance, &ScoreOptions::default())?;
         if let Some(dir) = figures {
-            write_figures(&truth, &report, &cloud, cell, dir)?;
+            write_figures(&truth, &report, &cloud, cell, "reconstruction", dir)?;
         }
         Ok(report)
     })();

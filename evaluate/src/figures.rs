@@ -5,6 +5,8 @@
 //! The PNG labels use a 3 x 5 pixel font drawn here (digits, sign, point, `e`, `m`): the image
 //! crate draws no text and imageproc's needs a font file that a fresh machine does not have.
 
+use crate::chart::ticks::Axis;
+use crate::chart::{self, LegendEntry, Swatch, style, svg_err};
 use crate::score::Histogram;
 use glam::{DVec2, DVec3};
 use plotters::prelude::*;
@@ -286,111 +288,112 @@ pub fn write_map(
     geometry::colmap::write_atomic(path, &bytes)
 }
 
-/// A plotters drawing error as an I/O error (the figure writers return `io::Result`).
-pub fn svg_err(e: impl std::fmt::Display) -> std::io::Error {
-    std::io::Error::other(e.to_string())
-}
-
-/// The line colours of every multi-series chart (matplotlib's first six), shared so one method
-/// keeps its colour from chart to chart.
-pub const SERIES_COLOURS: [RGBColor; 6] = [
-    RGBColor(31, 119, 180),
-    RGBColor(214, 39, 40),
-    RGBColor(44, 160, 44),
-    RGBColor(148, 103, 189),
-    RGBColor(255, 127, 14),
-    RGBColor(23, 190, 207),
-];
-
 /// Signed-error histograms as fractions of each cloud's points, one line per reconstruction
-/// (a single one is drawn as bars), error in millimetres.
+/// (a single one is drawn as bars), error in millimetres. A series is named by its method label
+/// (`rust:default`), which picks its colour ([`chart::style`]).
 pub fn write_histograms(
     series: &[(String, Histogram)],
     title: &str,
     path: &Path,
 ) -> std::io::Result<()> {
+    let edges = series
+        .first()
+        .map(|s| s.1.edges_m.clone())
+        .unwrap_or_else(|| vec![-1e-3, 1e-3]);
+    let frac = |h: &Histogram| -> Vec<f64> {
+        let total = (h.counts.iter().sum::<u64>() + h.below + h.above).max(1) as f64;
+        h.counts.iter().map(|c| *c as f64 / total).collect()
+    };
+    let ymax = series
+        .iter()
+        .flat_map(|(_, h)| frac(h))
+        .fold(0.0f64, f64::max)
+        .max(1e-6)
+        * 1.1;
+    let x = Axis::linear(edges[0] * 1e3, edges[edges.len() - 1] * 1e3, 8);
+    let y = Axis::linear(0.0, ymax, 5);
+    let names: Vec<&str> = series.iter().map(|s| s.0.as_str()).collect();
+    let styles = style::series_styles(&names);
+    let entries: Vec<LegendEntry> = series
+        .iter()
+        .zip(&styles)
+        .map(|((name, _), (s, dash))| LegendEntry {
+            swatch: if series.len() == 1 {
+                Swatch::Bar(s.colour)
+            } else {
+                Swatch::Line {
+                    colour: s.colour,
+                    width: 2,
+                    dash: *dash,
+                }
+            },
+            text: name.clone(),
+        })
+        .collect();
+    let legend_w = chart::legend_width(&entries);
     let mut svg = String::new();
     {
-        let root = SVGBackend::with_string(&mut svg, (800, 480)).into_drawing_area();
+        let root = SVGBackend::with_string(&mut svg, (860, 480)).into_drawing_area();
         root.fill(&WHITE).map_err(svg_err)?;
-        let edges = &series
-            .first()
-            .map(|s| s.1.edges_m.clone())
-            .unwrap_or_else(|| vec![-1.0, 1.0]);
-        let (x0, x1) = (edges[0] * 1e3, edges[edges.len() - 1] * 1e3);
-        let frac = |h: &Histogram| -> Vec<f64> {
-            let total = (h.counts.iter().sum::<u64>() + h.below + h.above).max(1) as f64;
-            h.counts.iter().map(|c| *c as f64 / total).collect()
-        };
-        let ymax = series
-            .iter()
-            .flat_map(|(_, h)| frac(h))
-            .fold(0.0f64, f64::max)
-            .max(1e-6)
-            * 1.1;
-        let mut chart = ChartBuilder::on(&root)
-            .caption(title, ("sans-serif", 20))
+        let mut plot = ChartBuilder::on(&root)
+            .caption(title, chart::font(chart::TITLE_PX))
             .margin(12)
-            .x_label_area_size(40)
+            .margin_right(legend_w + 24)
+            .x_label_area_size(44)
             .y_label_area_size(60)
-            .build_cartesian_2d(x0..x1, 0.0..ymax)
+            .build_cartesian_2d(x, y)
             .map_err(svg_err)?;
-        chart
-            .configure_mesh()
-            .x_desc("signed distance to the true surface (mm)")
-            .y_desc("fraction of points")
-            .draw()
-            .map_err(svg_err)?;
-        for (k, (name, h)) in series.iter().enumerate() {
-            let colour = SERIES_COLOURS[k % SERIES_COLOURS.len()];
+        chart::draw_axes(
+            &mut plot,
+            "signed distance to the true surface (mm)",
+            "fraction of points",
+        )?;
+        for ((_, h), (s, dash)) in series.iter().zip(&styles) {
             let f = frac(h);
+            let colour = s.colour;
             if series.len() == 1 {
-                chart
-                    .draw_series(f.iter().enumerate().map(|(i, v)| {
-                        Rectangle::new(
-                            [(h.edges_m[i] * 1e3, 0.0), (h.edges_m[i + 1] * 1e3, *v)],
-                            colour.mix(0.6).filled(),
-                        )
-                    }))
-                    .map_err(svg_err)?
-                    .label(name.as_str())
-                    .legend(move |(x, y)| {
-                        Rectangle::new([(x, y - 5), (x + 12, y + 5)], colour.filled())
-                    });
-            } else {
-                chart
-                    .draw_series(LineSeries::new(
-                        f.iter()
-                            .enumerate()
-                            .map(|(i, v)| ((h.edges_m[i] + h.edges_m[i + 1]) * 0.5e3, *v)),
-                        colour.stroke_width(2),
-                    ))
-                    .map_err(svg_err)?
-                    .label(name.as_str())
-                    .legend(move |(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 16, y)], colour.stroke_width(2))
-                    });
+                plot.draw_series(f.iter().enumerate().map(|(i, v)| {
+                    Rectangle::new(
+                        [(h.edges_m[i] * 1e3, 0.0), (h.edges_m[i + 1] * 1e3, *v)],
+                        colour.mix(0.6).filled(),
+                    )
+                }))
+                .map_err(svg_err)?;
+                continue;
             }
-        }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
+            let pts: Vec<(f64, f64)> = f
+                .iter()
+                .enumerate()
+                .map(|(i, v)| ((h.edges_m[i] + h.edges_m[i + 1]) * 0.5e3, *v))
+                .collect();
+            match dash {
+                None => plot
+                    .draw_series(LineSeries::new(pts, colour.stroke_width(2)))
+                    .map(|_| ()),
+                Some((d, g)) => plot
+                    .draw_series(DashedLineSeries::new(pts, *d, *g, colour.stroke_width(2)))
+                    .map(|_| ()),
+            }
             .map_err(svg_err)?;
+        }
+        let r = chart::plot_rect(&plot);
+        chart::draw_legend(&root, r.x1 as i32 + 16, r.y0 as i32, &entries)?;
         root.present().map_err(svg_err)?;
     }
     geometry::colmap::write_atomic(path, svg.as_bytes())
 }
 
 /// A vertical profile: reconstructed points within `half_width_m` of the line `y = y0` between
-/// `x_range`, against the true surface along it (`truth(x)` = highest mesh z at (x, y0)).
+/// `x_range`, against the true surface along it (`truth(x)` = highest mesh z at (x, y0)); the
+/// points in the colour of `method` (a `METHOD:PRESET` label).
+#[allow(clippy::too_many_arguments)]
 pub fn write_profile(
     points: &[DVec3],
     y0: f64,
     half_width_m: f64,
     x_range: (f64, f64),
     truth: &dyn Fn(f64) -> Option<f64>,
+    method: &str,
     title: &str,
     path: &Path,
 ) -> std::io::Result<()> {
@@ -414,40 +417,47 @@ pub fn write_profile(
     } else {
         (0.0, 1.0)
     };
+    let x = Axis::linear(x_range.0, x_range.1, 8);
+    let z = Axis::linear(zlo, zhi, 5);
+    let s = style::method_style(method);
+    let entries = [
+        LegendEntry {
+            swatch: Swatch::Line {
+                colour: BLACK,
+                width: 2,
+                dash: None,
+            },
+            text: "true surface".into(),
+        },
+        LegendEntry {
+            swatch: Swatch::Marker {
+                style: s,
+                filled: true,
+                size: 3,
+            },
+            text: format!("{method} (within {half_width_m:.2} m)"),
+        },
+    ];
+    let legend_w = chart::legend_width(&entries);
     let mut svg = String::new();
     {
-        let root = SVGBackend::with_string(&mut svg, (800, 400)).into_drawing_area();
+        let root = SVGBackend::with_string(&mut svg, (860, 400)).into_drawing_area();
         root.fill(&WHITE).map_err(svg_err)?;
-        let mut chart = ChartBuilder::on(&root)
-            .caption(title, ("sans-serif", 20))
+        let mut plot = ChartBuilder::on(&root)
+            .caption(title, chart::font(chart::TITLE_PX))
             .margin(12)
-            .x_label_area_size(40)
+            .margin_right(legend_w + 24)
+            .x_label_area_size(44)
             .y_label_area_size(60)
-            .build_cartesian_2d(x_range.0..x_range.1, zlo..zhi)
+            .build_cartesian_2d(x, z)
             .map_err(svg_err)?;
-        chart
-            .configure_mesh()
-            .x_desc("x (m, east)")
-            .y_desc("z (m)")
-            .draw()
+        chart::draw_axes(&mut plot, "x (m, east)", "z (m)")?;
+        plot.draw_series(LineSeries::new(line, BLACK.stroke_width(2)))
             .map_err(svg_err)?;
-        chart
-            .draw_series(LineSeries::new(line, BLACK.stroke_width(2)))
-            .map_err(svg_err)?
-            .label("true surface")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLACK.stroke_width(2)));
-        let c = SERIES_COLOURS[1];
-        chart
-            .draw_series(near.iter().map(|p| Circle::new(*p, 2, c.filled())))
-            .map_err(svg_err)?
-            .label(format!("reconstructed points within {half_width_m:.2} m"))
-            .legend(move |(x, y)| Circle::new((x + 8, y), 3, c.filled()));
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
+        plot.draw_series(near.iter().map(|p| s.marker(*p, 2, true)))
             .map_err(svg_err)?;
+        let r = chart::plot_rect(&plot);
+        chart::draw_legend(&root, r.x1 as i32 + 16, r.y0 as i32, &entries)?;
         root.present().map_err(svg_err)?;
     }
     geometry::colmap::write_atomic(path, svg.as_bytes())

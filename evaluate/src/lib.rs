@@ -5,7 +5,11 @@
 //! * [`truth`]: a dataset folder's ground truth.
 //! * [`score`]: poses, intrinsics, surface, check points, tracks of one reconstruction.
 //! * [`figures`]: gridded maps (PNG heatmaps), signed-error histograms and a cube profile (SVG).
+//! * [`chart`]: what every SVG chart shares (1-2-5 ticks, the light grid, the colour and marker
+//!   of each method family, point labels clear of points, legends, the empty-chart note); the
+//!   bench crate's leaderboard and sweep charts draw with it too.
 
+pub mod chart;
 pub mod distance;
 pub mod figures;
 pub mod score;

@@ -447,7 +447,15 @@ fn figures_are_written_for_a_scored_cloud() {
     let p = r.point_to_mesh.as_ref().unwrap();
     assert!((p.all.mean_m - 0.025).abs() < 0.003, "{:?}", p.all);
     let dir = scratch("figures");
-    bench::score::write_figures(&t, &r, &cloud, bench::score::Cell::Metres(2.0), &dir).unwrap();
+    bench::score::write_figures(
+        &t,
+        &r,
+        &cloud,
+        bench::score::Cell::Metres(2.0),
+        "rust:default",
+        &dir,
+    )
+    .unwrap();
     for name in ["elevation", "signed_error", "point_count", "error_std"] {
         let img = image::open(dir.join(format!("map_{name}.png"))).unwrap();
         assert!(img.width() > 100 && img.height() > 100, "{name}");

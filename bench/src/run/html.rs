@@ -7,12 +7,25 @@
 //! test reads back from the rendered DOM.
 
 use super::leaderboard::{Aggregate, Row, by_scene};
+use evaluate::chart::style::method_style;
 
 fn esc(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")
         .replace('"', "&quot;")
+}
+
+/// A method's label after its family's marker in its chart colour, so the tables read with
+/// the charts.
+fn method(label: &str) -> String {
+    let s = method_style(label);
+    format!(
+        "<span class=\"m\"><span class=\"mk\" style=\"color:{}\">{}</span> {}</span>",
+        s.hex(),
+        s.glyph(),
+        esc(label)
+    )
 }
 
 fn cell(a: &Aggregate, key: &str, digits: usize) -> String {
@@ -40,6 +53,8 @@ pub fn page(
         img.chart { max-width: 100%; border: 1px solid #ddd; }\n\
         .figs img { height: 140px; margin: 0.2em; border: 1px solid #ddd; }\n\
         small { color: #666; }\n\
+        .m { white-space: nowrap; }\n\
+        .mk { font-size: 0.9em; }\n\
         </style>\n</head>\n";
     s += &format!("<body data-charts=\"{}\">\n", charts.len());
     s += &format!("<h1>{}</h1>\n<p>{}</p>\n", esc(title), esc(description));
@@ -84,7 +99,7 @@ pub fn page(
                 },
                 a.rank_cell(),
                 if a.pareto { " &#9733;" } else { "" },
-                esc(&a.label),
+                method(&a.label),
                 cell(a, "time_s", 1),
                 cell(a, "peak_memory_mib", 0),
                 a.registered_cell(rows),
@@ -104,12 +119,13 @@ pub fn page(
             for a in with_figs {
                 let f = a.figures.as_ref().expect("filtered");
                 s += &format!(
-                    "<div class=\"figs\"><b>{0}</b><br>\
+                    "<div class=\"figs\"><b>{2}</b><br>\
                      <a href=\"{1}/map_signed_error.png\"><img src=\"{1}/map_signed_error.png\" alt=\"signed error map, {0}\" loading=\"lazy\"></a>\
                      <a href=\"{1}/map_point_count.png\"><img src=\"{1}/map_point_count.png\" alt=\"point count map, {0}\" loading=\"lazy\"></a>\
                      <a href=\"{1}/histogram.svg\"><img src=\"{1}/histogram.svg\" alt=\"signed error histogram, {0}\" loading=\"lazy\"></a></div>\n",
                     esc(&a.label),
-                    esc(f)
+                    esc(f),
+                    method(&a.label)
                 );
             }
             s += "</details>\n";

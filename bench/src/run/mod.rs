@@ -387,6 +387,7 @@ fn score_into(
         &report,
         &cloud,
         crate::score::Cell::Gsd(10.0),
+        &row.label(),
         &figures,
     )
     .map_err(|e| e.to_string())?;

@@ -8,7 +8,10 @@
 
 use super::job::{JobKey, MethodSpec, Status};
 use super::leaderboard::{self, Row};
-use evaluate::figures::{SERIES_COLOURS as COLOURS, svg_err};
+use evaluate::chart::labels::Rect;
+use evaluate::chart::style;
+use evaluate::chart::ticks::Axis;
+use evaluate::chart::{self, LegendEntry, Swatch, svg_err};
 use plotters::prelude::*;
 use serde::Serialize;
 use std::path::Path;
@@ -228,99 +231,149 @@ pub fn markdown(r: &SweepReport) -> String {
     s
 }
 
-/// `sweep.svg`: error (GSD, log) against the factor per method; a cross where it breaks.
+/// `sweep.svg`: error (GSD, log) against the factor per method, in its family's colour and
+/// marker (a second preset of a family dashed), hollow where the value is not usable; a cross
+/// and a label where the method breaks.
 pub fn chart(r: &SweepReport, path: &Path) -> std::io::Result<()> {
     let (mut x0, mut x1) = (f64::INFINITY, f64::NEG_INFINITY);
     for v in &r.values {
         x0 = x0.min(*v);
         x1 = x1.max(*v);
     }
-    if !(x1 > x0) {
-        (x0, x1) = (x0 - 1.0, x0 + 1.0);
+    if !x0.is_finite() {
+        (x0, x1) = (0.0, 1.0);
     }
-    let pad = 0.05 * (x1 - x0);
     let errs: Vec<f64> = r
         .methods
         .iter()
         .flat_map(|m| m.points.iter().filter_map(|p| p.error_gsd))
         .filter(|e| *e > 0.0)
-        .chain([r.tolerance_gsd])
         .collect();
-    let e0 = errs.iter().cloned().fold(f64::INFINITY, f64::min) / 2.0;
-    let e1 = errs.iter().cloned().fold(0.0, f64::max) * 2.0;
+    let any_error = !errs.is_empty();
+    let (e0, e1) = errs
+        .iter()
+        .chain([&r.tolerance_gsd])
+        .filter(|e| **e > 0.0)
+        .fold((f64::INFINITY, 0.0f64), |(lo, hi), e| {
+            (lo.min(*e), hi.max(*e))
+        });
+    let x = Axis::linear_padded(x0, x1, 0.05, 8);
+    let y = Axis::log(e0, e1, 1.6, 9);
+    let (top, bottom) = (y.hi, y.lo);
+    let labels: Vec<&str> = r.methods.iter().map(|m| m.label.as_str()).collect();
+    let styles = style::series_styles(&labels);
+    let tol_colour = RGBColor(120, 120, 120);
+    let mut entries = vec![LegendEntry {
+        swatch: Swatch::Line {
+            colour: tol_colour,
+            width: 1,
+            dash: Some((6, 4)),
+        },
+        text: format!("tolerance {} GSD", r.tolerance_gsd),
+    }];
+    for (m, (s, dash)) in r.methods.iter().zip(&styles) {
+        entries.push(LegendEntry {
+            swatch: Swatch::LineMarker {
+                style: *s,
+                dash: *dash,
+            },
+            text: m.label.clone(),
+        });
+    }
+    if r.methods.iter().any(|m| m.breaks_at.is_some()) {
+        entries.push(LegendEntry {
+            swatch: Swatch::Cross(RGBColor(60, 60, 60)),
+            text: "where the method breaks".into(),
+        });
+    }
+    let legend_w = chart::legend_width(&entries);
     let mut svg = String::new();
     {
-        let root = SVGBackend::with_string(&mut svg, (860, 520)).into_drawing_area();
+        let root = SVGBackend::with_string(&mut svg, (860, 540)).into_drawing_area();
         root.fill(&WHITE).map_err(svg_err)?;
-        let mut chart = ChartBuilder::on(&root)
+        let mut plot = ChartBuilder::on(&root)
             .caption(
                 format!("{}: {} against {}", r.scene, r.error_metric, r.factor),
-                ("sans-serif", 20),
+                chart::font(chart::TITLE_PX),
             )
             .margin(14)
-            .x_label_area_size(44)
-            .y_label_area_size(70)
-            .build_cartesian_2d((x0 - pad)..(x1 + pad), (e0..e1).log_scale())
+            .margin_right(legend_w + 30)
+            .x_label_area_size(48)
+            .y_label_area_size(64)
+            .build_cartesian_2d(x.clone(), y)
             .map_err(svg_err)?;
-        chart
-            .configure_mesh()
-            .x_desc(r.factor.as_str())
-            .y_desc(format!("{} (GSD, log)", r.error_metric))
-            .draw()
-            .map_err(svg_err)?;
+        chart::draw_axes(
+            &mut plot,
+            r.factor.as_str(),
+            &format!("{} (GSD, log)", r.error_metric),
+        )?;
         let tol = r.tolerance_gsd;
-        chart
-            .draw_series(LineSeries::new(
-                [(x0 - pad, tol), (x1 + pad, tol)],
-                BLACK.mix(0.4).stroke_width(1),
-            ))
-            .map_err(svg_err)?
-            .label(format!("tolerance {tol} GSD"))
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLACK.mix(0.4)));
-        for (k, m) in r.methods.iter().enumerate() {
-            let c = COLOURS[k % COLOURS.len()];
-            let pts: Vec<(f64, f64)> = m
+        plot.draw_series(DashedLineSeries::new(
+            [(x.lo, tol), (x.hi, tol)],
+            6,
+            4,
+            tol_colour.stroke_width(1),
+        ))
+        .map_err(svg_err)?;
+        let mut dots: Vec<(f64, f64)> = Vec::new();
+        let mut breaks: Vec<((f64, f64), String)> = Vec::new();
+        for (m, (s, dash)) in r.methods.iter().zip(&styles) {
+            let pts: Vec<(f64, f64, bool)> = m
                 .points
                 .iter()
-                .filter_map(|p| Some((p.value, p.error_gsd?)))
+                .filter_map(|p| Some((p.value, p.error_gsd?, p.ok)))
                 .collect();
-            chart
-                .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
-                .map_err(svg_err)?
-                .label(m.label.as_str())
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 16, y)], c.stroke_width(2))
-                });
-            chart
-                .draw_series(pts.iter().map(|p| Circle::new(*p, 4, c.filled())))
+            let line: Vec<(f64, f64)> = pts.iter().map(|p| (p.0, p.1)).collect();
+            match dash {
+                None => plot
+                    .draw_series(LineSeries::new(line, s.colour.stroke_width(2)))
+                    .map(|_| ()),
+                Some((d, g)) => plot
+                    .draw_series(DashedLineSeries::new(
+                        line,
+                        *d,
+                        *g,
+                        s.colour.stroke_width(2),
+                    ))
+                    .map(|_| ()),
+            }
+            .map_err(svg_err)?;
+            plot.draw_series(pts.iter().map(|p| s.marker((p.0, p.1), 5, p.2)))
                 .map_err(svg_err)?;
+            dots.extend(pts.iter().map(|p| (p.0, p.1)));
             if let Some(b) = m.breaks_at {
-                let y = m
+                // A break without an error (the run failed) is marked at the top of the plot.
+                let e = m
                     .points
                     .iter()
                     .find(|p| p.value == b)
                     .and_then(|p| p.error_gsd)
-                    .unwrap_or(e1 / 1.5)
-                    .clamp(e0, e1);
-                chart
-                    .draw_series([Cross::new((b, y), 8, c.stroke_width(3))])
+                    .unwrap_or(top / 1.3)
+                    .clamp(bottom, top);
+                plot.draw_series([Cross::new((b, e), 7, s.colour.stroke_width(3))])
                     .map_err(svg_err)?;
-                chart
-                    .draw_series([Text::new(
-                        format!("{} breaks", m.label),
-                        (b, y),
-                        ("sans-serif", 13).into_font().color(&c),
-                    )])
-                    .map_err(svg_err)?;
+                breaks.push(((b, e), format!("{} breaks", m.label)));
             }
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(svg_err)?;
+        let px = |c: &(f64, f64)| {
+            let (a, b) = plot.backend_coord(c);
+            (a as f64, b as f64)
+        };
+        let obstacles: Vec<Rect> = dots
+            .iter()
+            .map(|d| {
+                let (a, b) = px(d);
+                Rect::around(a, b, 6.0)
+            })
+            .collect();
+        let bounds = chart::plot_rect(&plot);
+        let anchors: Vec<(f64, f64)> = breaks.iter().map(|b| px(&b.0)).collect();
+        let texts: Vec<String> = breaks.iter().map(|b| b.1.clone()).collect();
+        chart::draw_point_labels(&root, &anchors, &texts, 8.0, bounds, &obstacles)?;
+        chart::draw_legend(&root, bounds.x1 as i32 + 18, bounds.y0 as i32, &entries)?;
+        if !any_error {
+            chart::draw_empty_note(&root, bounds, "no method has an error at any value")?;
+        }
         root.present().map_err(svg_err)?;
     }
     geometry::colmap::write_atomic(path, svg.as_bytes())
