@@ -95,7 +95,7 @@ pub fn reconstruct(a: &ReconstructArgs) -> ExitCode {
     };
     if !a.dataset.is_dir() {
         return fail(format!(
-            "{}: no such folder; give a dataset folder (images/, and optionally priors/ and gcp/)",
+            "{}: not a dataset folder (there is no such folder); give a folder with images/ and optionally priors/ and gcp/",
             a.dataset.display()
         ));
     }
