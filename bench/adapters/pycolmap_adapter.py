@@ -23,7 +23,6 @@ third digit, which is why bench's regression check does not hold pycolmap rows t
 tolerances.
 """
 
-import csv
 import json
 import os
 import sys
@@ -101,14 +100,10 @@ def main(config_path):
         ),
     )
 
-    # GNSS priors as COLMAP pose priors (local Cartesian frame, metres).
-    # A scene without GNSS (a turntable) has no priors file: matched exhaustively, not aligned.
-    gnss = {}
-    gnss_path = os.path.join(dataset, "priors", "gnss.csv")
-    if os.path.exists(gnss_path):
-        with open(gnss_path) as f:
-            for row in csv.DictReader(f):
-                gnss[row["image"]] = [float(row["x_m"]), float(row["y_m"]), float(row["z_m"])]
+    # GNSS priors as COLMAP pose priors (local Cartesian frame, metres), as bench's dataset
+    # reader checked them. A scene without GNSS (a turntable) has none: matched exhaustively,
+    # not aligned.
+    gnss = {name: xyz for name, xyz in cfg.get("gnss", [])}
 
     sigma = cfg.get("prior_position_sigma_m")
 

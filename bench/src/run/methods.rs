@@ -721,6 +721,8 @@ fn run_pycolmap(spec: &MethodSpec, job: &Job) -> Result<Success, Failure> {
         "mapper": p.mapper,
         "alignment_max_error_m": p.alignment_max_error_m,
         "prior_position_sigma_m": p.prior_position_sigma_m,
+        // The priors as the dataset reader checked them: the adapter parses no dataset file.
+        "gnss": info.gnss,
     });
     let written = std::fs::write(&script, PYCOLMAP_ADAPTER).and_then(|_| {
         std::fs::write(
