@@ -1,4 +1,4 @@
-//! `bench run`, `bench merge` and `bench reconstruct`: argument handling, progress, exit codes.
+//! `bench run`, `bench merge` and `bench sweep`: argument handling, progress, exit codes.
 
 use crate::run::check::{self, Baseline};
 use crate::run::job::MethodSpec;

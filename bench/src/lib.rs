@@ -5,9 +5,11 @@
 //!   ([`validate::stats`]) they use.
 //! * [`scenes`]: `bench list` and `bench render` over the bench-scenes crate.
 //! * [`score`]: `bench score` over the evaluate crate.
-//! * [`run`]: the leaderboard (`bench run`, `bench merge`): suites as data, the method adapters
-//!   (rust, colmap, pycolmap) in child processes with time limits, outputs, charts, the HTML
-//!   page and regression baselines; [`commands`] is its command-line face.
+//! * [`reconstruct`]: `bench reconstruct`, one method on one dataset.
+//! * [`run`]: the leaderboard (`bench run`, `bench merge`, `bench sweep`): suites as data, the
+//!   method adapters (rust, colmap, pycolmap) in child processes with time limits, outputs,
+//!   charts, the HTML page and regression baselines; [`commands`] is its command-line face and
+//!   [`interrupt`] what Ctrl-C does to it.
 
 pub mod commands;
 pub mod interrupt;

@@ -14,8 +14,7 @@
 //! with refined observations at 0.03 px (noise-free ci scenes) the Wald test finds terms of a
 //! few hundredths of a pixel "significant" (statistic 553 against 29 on corridor for RADIAL),
 //! which fit the renderer's and the matcher's own systematics, not a lens; on the ci pinhole
-//! scenes a SIMPLE_PINHOLE fit had the same reprojection errors and better camera centres
-//! (corridor 1.07 against 1.24 cm, repetitive-texture 3.0 against 3.5 cm).
+//! scenes a SIMPLE_PINHOLE fit has the same reprojection errors and better camera centres.
 
 use crate::bundle::{BundleReport, IntrinsicsMode, Problem, refined_params};
 use geometry::{Camera, CameraModel};

@@ -53,10 +53,8 @@ pub struct MapperOptions {
     pub global_ba_ratio: f64,
     /// The camera parameters the global adjustments refine once the model has
     /// `intrinsics_min_images` images (COLMAP's mapper refines focal length and distortion in
-    /// its global adjustments). Held by default: the final adjustment then starts from 2.96 px
-    /// RMS on uas-seed standard (fast) instead of 1.26, but reaches the same camera centres
-    /// and check points in 15 iterations, while refining them here doubled the mapping time
-    /// (5.1 -> 10.0 s).
+    /// its global adjustments). Held by default: the final adjustment reaches the same camera
+    /// centres and check points without it, and refining them here doubles the mapping time.
     pub global_intrinsics: crate::bundle::IntrinsicsMode,
     pub intrinsics_min_images: usize,
     /// Prior on the focal length (nominal px, sigma px), set by the pipeline from its settings.

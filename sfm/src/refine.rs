@@ -14,12 +14,6 @@
 //! everywhere in the workspace. Images come through a loader (the pipeline keeps them in
 //! memory as 8-bit grey within a budget): each is asked for twice, once for the templates it
 //! holds and once for the observations it refines.
-//!
-//! Measured on uas-seed ci (`bench reconstruct`, true depth maps to judge): refined
-//! observations sit 0.53 px from where the reference's surface point truly projects at the
-//! median (1.3 px as detected); mean reprojection error 0.72 -> 0.46 px, camera centres
-//! 1.9 -> 1.3 cm, check points 1.9 -> 1.2 cm. On the same scene without image noise the
-//! refined observations are within 0.04 px (0.11 as detected).
 
 use crate::features::Keypoint;
 use crate::image::GrayImage;

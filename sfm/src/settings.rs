@@ -40,11 +40,9 @@ pub struct Settings {
     /// again: COLMAP's `single_camera = false`, for images whose intrinsics may differ (a
     /// zoom lens, several cameras). For one fixed camera it only adds unknowns.
     pub per_image_intrinsics: bool,
-    /// The final adjustment's function tolerance. The robust loss is minimised by
-    /// reweighting, which converges linearly: near the optimum each Gauss-Newton step gains
-    /// 1e-5 to 1e-4 of the cost. 1e-6 ran uas-seed ci's first final pass 44 iterations for
-    /// 0.1 % of cost, with the same camera centres, check points and reprojection errors on
-    /// every ci scene and on uas-seed standard as 1e-4.
+    /// The final adjustment's function tolerance, looser than the mapper's: the robust loss is
+    /// minimised by reweighting, which converges linearly, so a tighter bound only adds
+    /// iterations that leave the camera centres, check points and reprojection errors as they are.
     pub final_function_tolerance: f64,
     pub gnss_sigma_m: f64,
     /// A GNSS prior (or a control GCP, without GNSS) farther than this from the model's point

@@ -74,11 +74,9 @@ pub struct BundleOptions {
     /// Observation sigma (px).
     pub observation_sigma_px: f64,
     /// Stop when an accepted step decreases the cost by less than this fraction (Ceres's
-    /// `function_tolerance` and its default). 1e-10 let the final adjustment creep on for its
-    /// 50 iterations (uas-seed ci: cost 2188.14 -> 2188.09 in the second pass). The pipeline's
-    /// final adjustment stops earlier (`Settings::final_function_tolerance`); the mapper's
-    /// adjustments need this one (at 1e-4 the `low` preset on uas-seed ci with seed 0
-    /// registered 12 of 24 images instead of 24).
+    /// `function_tolerance` and its default): tighter only buys iterations, and the mapper's
+    /// adjustments need it this tight to register every image (the pipeline's final adjustment
+    /// stops earlier, at `Settings::final_function_tolerance`).
     pub function_tolerance: f64,
     /// Stop when an accepted step is this small relative to the parameters (Ceres's
     /// `parameter_tolerance`): |dx| <= tol (|x| + tol). Near the optimum the cost is at
