@@ -113,7 +113,7 @@ pub fn check_value(factor: &str, value: f64) -> Result<&'static Factor, String> 
     };
     if !value.is_finite() {
         return Err(format!(
-            "sweep factor `{factor}`: {value} is not a number; give values in {}",
+            "sweep factor `{factor}`: {value} is out of range; allowed {} ({value} is not a number)",
             f.allowed
         ));
     }
