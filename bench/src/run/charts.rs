@@ -104,80 +104,11 @@ pub fn write_pareto(
     };
     let scale = gsd_m.unwrap_or(1.0);
     let unit = if gsd_m.is_some() { "GSD" } else { "m" };
-    let pts: Vec<Point> = aggs
-        .iter()
-        .filter_map(|a| {
-            Some(Point {
-                agg: a,
-                time_s: a.get("time_s")?,
-                error: a.get(key)? / scale,
-            })
-        })
-        .filter(|p| p.time_s > 0.0 && p.error > 0.0)
-        .collect();
-    let failed: Vec<String> = aggs
-        .iter()
-        .filter(|a| !pts.iter().any(|p| std::ptr::eq(p.agg, **a)))
-        .map(|a| {
-            let why = a
-                .statuses
-                .iter()
-                .find(|s| s.as_str() != "ok")
-                .cloned()
-                .unwrap_or_else(|| "no error metric".into());
-            truncate(&format!("not plotted: {}: {why}", a.label), 112)
-        })
-        .collect();
-    let (x, y) = if pts.is_empty() {
-        (Axis::log(1.0, 100.0, 1.0, 9), Axis::log(0.1, 10.0, 1.0, 9))
-    } else {
-        let range = |v: &dyn Fn(&Point) -> f64| {
-            pts.iter()
-                .map(v)
-                .fold((f64::INFINITY, 0.0f64), |(lo, hi), x| {
-                    (lo.min(x), hi.max(x))
-                })
-        };
-        let (t0, t1) = range(&|p| p.time_s);
-        let (e0, e1) = range(&|p| p.error);
-        (Axis::log(t0, t1, 1.3, 9), Axis::log(e0, e1, 1.3, 9))
-    };
+    let pts = plotted(aggs, key, scale);
+    let failed = not_plotted(aggs, &pts);
+    let (x, y) = axes(&pts);
     let on_front = front(&pts);
-    let fams = families(&pts);
-    let mut entries: Vec<LegendEntry> = fams
-        .iter()
-        .map(|f| LegendEntry {
-            swatch: Swatch::Marker {
-                style: style::method_style(f),
-                filled: true,
-                size: MARKER,
-            },
-            text: f.to_string(),
-        })
-        .collect();
-    if on_front.iter().filter(|f| **f).count() > 0 {
-        entries.push(LegendEntry {
-            swatch: Swatch::Line {
-                colour: RGBColor(90, 90, 90),
-                width: 2,
-                dash: None,
-            },
-            text: "Pareto front (large markers)".into(),
-        });
-    }
-    if pts.iter().any(|p| !p.agg.complete) {
-        entries.push(LegendEntry {
-            swatch: Swatch::Marker {
-                style: MethodStyle {
-                    colour: RGBColor(90, 90, 90),
-                    marker: style::MarkerShape::Circle,
-                },
-                filled: false,
-                size: MARKER,
-            },
-            text: "hollow: some images unregistered".into(),
-        });
-    }
+    let entries = legend(&pts, &on_front);
     let legend_w = chart::legend_width(&entries);
     let height =
         PLOT_HEIGHT + NOTE_ROW * failed.len() as u32 + if failed.is_empty() { 0 } else { 8 };
@@ -292,6 +223,94 @@ pub fn write_pareto(
         root.present().map_err(svg_err)?;
     }
     geometry::colmap::write_atomic(path, svg.as_bytes())
+}
+
+/// The rows with a time and an error to plot (the error over `scale`).
+fn plotted<'a>(aggs: &[&'a Aggregate], key: &str, scale: f64) -> Vec<Point<'a>> {
+    aggs.iter()
+        .filter_map(|a| {
+            Some(Point {
+                agg: a,
+                time_s: a.get("time_s")?,
+                error: a.get(key)? / scale,
+            })
+        })
+        .filter(|p| p.time_s > 0.0 && p.error > 0.0)
+        .collect()
+}
+
+/// One note per row that is not plotted, with why.
+fn not_plotted(aggs: &[&Aggregate], pts: &[Point]) -> Vec<String> {
+    aggs.iter()
+        .filter(|a| !pts.iter().any(|p| std::ptr::eq(p.agg, **a)))
+        .map(|a| {
+            let why = a
+                .statuses
+                .iter()
+                .find(|s| s.as_str() != "ok")
+                .cloned()
+                .unwrap_or_else(|| "no error metric".into());
+            truncate(&format!("not plotted: {}: {why}", a.label), 112)
+        })
+        .collect()
+}
+
+/// Log axes around the plotted points (a default decade or two without any).
+fn axes(pts: &[Point]) -> (Axis, Axis) {
+    if pts.is_empty() {
+        (Axis::log(1.0, 100.0, 1.0, 9), Axis::log(0.1, 10.0, 1.0, 9))
+    } else {
+        let range = |v: &dyn Fn(&Point) -> f64| {
+            pts.iter()
+                .map(v)
+                .fold((f64::INFINITY, 0.0f64), |(lo, hi), x| {
+                    (lo.min(x), hi.max(x))
+                })
+        };
+        let (t0, t1) = range(&|p| p.time_s);
+        let (e0, e1) = range(&|p| p.error);
+        (Axis::log(t0, t1, 1.3, 9), Axis::log(e0, e1, 1.3, 9))
+    }
+}
+
+/// The legend: a marker per method family, the front's line, the hollow markers' meaning.
+fn legend(pts: &[Point], on_front: &[bool]) -> Vec<LegendEntry> {
+    let fams = families(&pts);
+    let mut entries: Vec<LegendEntry> = fams
+        .iter()
+        .map(|f| LegendEntry {
+            swatch: Swatch::Marker {
+                style: style::method_style(f),
+                filled: true,
+                size: MARKER,
+            },
+            text: f.to_string(),
+        })
+        .collect();
+    if on_front.iter().filter(|f| **f).count() > 0 {
+        entries.push(LegendEntry {
+            swatch: Swatch::Line {
+                colour: RGBColor(90, 90, 90),
+                width: 2,
+                dash: None,
+            },
+            text: "Pareto front (large markers)".into(),
+        });
+    }
+    if pts.iter().any(|p| !p.agg.complete) {
+        entries.push(LegendEntry {
+            swatch: Swatch::Marker {
+                style: MethodStyle {
+                    colour: RGBColor(90, 90, 90),
+                    marker: style::MarkerShape::Circle,
+                },
+                filled: false,
+                size: MARKER,
+            },
+            text: "hollow: some images unregistered".into(),
+        });
+    }
+    entries
 }
 
 #[cfg(test)]
