@@ -584,7 +584,10 @@ fn write_archive(dir: &Path, leaf: &str, to: &Path) -> std::io::Result<()> {
         .mtime(0)
         .write(file, flate2::Compression::default());
     let mut tar = tar::Builder::new(gz);
-    for rel in &::dataset::manifest::list_files(dir)? {
+    let mut files = ::dataset::manifest::list_files(dir)?;
+    files.push("manifest.json".into());
+    files.sort();
+    for rel in &files {
         let bytes = std::fs::read(dir.join(rel))?;
         let mut h = tar::Header::new_gnu();
         h.set_size(bytes.len() as u64);

@@ -25,13 +25,8 @@ pub struct ObjectInfo {
     pub triangle_count: u32,
 }
 
-/// Whether a GCP is used in the adjustment or held back to check it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum GcpRole {
-    Control,
-    Check,
-}
+/// Whether a GCP is used in the adjustment or held back to check it (the dataset's own word).
+pub use ::dataset::GcpRole;
 
 /// A ground control point: the centre of its target's top face.
 #[derive(Debug, Clone, PartialEq)]

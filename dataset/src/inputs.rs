@@ -474,7 +474,7 @@ mod tests {
         let cases: &[(&[(&str, &str)], &str)] = &[
             (
                 &[CAMERA, ("priors/gnss.csv", "image,x_m,y_m\na.png,1,2\n")],
-                "gnss.csv:1, no column `z_m`",
+                "gnss.csv:1: no column `z_m`",
             ),
             (
                 &[
