@@ -105,15 +105,16 @@ pub fn reconstruct(a: &ReconstructArgs) -> ExitCode {
         return fail(e);
     }
     // Bad inputs are refused before anything is written (every method reads the same ones).
-    if let Err(e) = dataset::Inputs::read(&a.dataset) {
-        return fail(e);
-    }
+    let inputs = match dataset::Inputs::read(&a.dataset) {
+        Ok(i) => i,
+        Err(e) => return fail(e),
+    };
     let partial = match prepare_out(&a.dataset, &a.out, a.force) {
         Ok(p) => p,
         Err(e) => return fail(e),
     };
     let code = if a.method == "rust" {
-        reconstruct_rust(a, &partial)
+        reconstruct_rust(a, inputs, &partial)
     } else {
         reconstruct_external(a, &spec, &partial)
     };
@@ -126,13 +127,13 @@ pub fn reconstruct(a: &ReconstructArgs) -> ExitCode {
     }
 }
 
-fn reconstruct_rust(a: &ReconstructArgs, out: &Path) -> ExitCode {
+fn reconstruct_rust(a: &ReconstructArgs, inputs: dataset::Inputs, out: &Path) -> ExitCode {
     let mut s = match sfm::pipeline::Settings::preset(&a.settings) {
         Ok(s) => s,
         Err(e) => return fail(e),
     };
     s.seed = a.seed;
-    let r = sfm::pipeline::run(&a.dataset, out, &s).summary;
+    let r = sfm::pipeline::run_on(Ok(inputs), out, &s).summary;
     // The preset's name is the runner's word for it; the pipeline knows only its values.
     if let Ok(mut json) = RunJson::read(out) {
         json.settings_name = a.settings.clone();

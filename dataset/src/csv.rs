@@ -161,11 +161,12 @@ impl Row<'_> {
         }
     }
 
-    /// A finite number greater than zero, or `None` where the cell is empty.
-    pub fn positive_or_empty(&self, c: Column) -> Result<Option<f64>, DatasetError> {
-        if self.fields[c.index].is_empty() {
+    /// A stated accuracy: a finite number greater than zero, or `None` where the file has no
+    /// such column or the cell is empty.
+    pub fn accuracy(&self, c: Option<Column>) -> Result<Option<f64>, DatasetError> {
+        let Some(c) = c.filter(|c| !self.fields[c.index].is_empty()) else {
             return Ok(None);
-        }
+        };
         let x = self.finite(c)?;
         if x <= 0.0 {
             return Err(self.error(

@@ -305,8 +305,8 @@ pub fn read_gnss(dir: &Path, images: &BTreeSet<&str>) -> Result<Vec<GnssPrior>, 
         out.push(GnssPrior {
             image: name.to_string(),
             xyz: point(&r, xyz)?,
-            sigma_xy_m: sxy.map(|c| r.positive_or_empty(c)).transpose()?.flatten(),
-            sigma_z_m: sz.map(|c| r.positive_or_empty(c)).transpose()?.flatten(),
+            sigma_xy_m: r.accuracy(sxy)?,
+            sigma_z_m: r.accuracy(sz)?,
         });
     }
     Ok(out)
@@ -364,8 +364,8 @@ pub fn read_gcps(dir: &Path) -> Result<Vec<SurveyedGcp>, DatasetError> {
             label: l.to_string(),
             xyz: point(&r, xyz)?,
             role,
-            sigma_xy_m: sxy.map(|c| r.positive_or_empty(c)).transpose()?.flatten(),
-            sigma_z_m: sz.map(|c| r.positive_or_empty(c)).transpose()?.flatten(),
+            sigma_xy_m: r.accuracy(sxy)?,
+            sigma_z_m: r.accuracy(sz)?,
         });
     }
     Ok(out)

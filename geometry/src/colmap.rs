@@ -568,14 +568,8 @@ pub fn read_cameras_text(path: &Path) -> Result<Vec<Camera>, ModelError> {
             .iter()
             .map(|s| parse::<f64>(path, line_no, s, "PARAMS"))
             .collect::<Result<Vec<_>, _>>()?;
-        let camera = Camera {
-            id,
-            model,
-            width,
-            height,
-            params,
-        };
-        camera.check().map_err(|m| err(path, Some(line_no), m))?;
+        let camera = Camera::new(id, model, width, height, params)
+            .map_err(|m| err(path, Some(line_no), m))?;
         cameras.push(camera);
     }
     Ok(cameras)

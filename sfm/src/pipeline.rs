@@ -53,6 +53,15 @@ pub fn peak_memory_mib() -> Option<f64> {
 
 /// Runs the pipeline on `dataset`, writing the model and `run.json` into `out`.
 pub fn run(dataset: &Path, out: &Path, settings: &Settings) -> RunReport {
+    run_on(dataset::Inputs::read(dataset), out, settings)
+}
+
+/// Runs the pipeline on inputs already read (or the reason they could not be).
+pub fn run_on(
+    inputs: Result<dataset::Inputs, dataset::DatasetError>,
+    out: &Path,
+    settings: &Settings,
+) -> RunReport {
     let t0 = Instant::now();
     let mut report = RunReport {
         summary: RunJson {
@@ -66,7 +75,7 @@ pub fn run(dataset: &Path, out: &Path, settings: &Settings) -> RunReport {
             ..Default::default()
         },
     };
-    match run_stages(dataset, out, settings, &mut report) {
+    match run_stages(inputs, out, settings, &mut report) {
         Ok(()) => report.summary.status = "ok".into(),
         Err(e) => report.summary.error = Some(e),
     }
@@ -87,8 +96,14 @@ fn lap(t: &mut Instant) -> f64 {
     s
 }
 
-fn run_stages(dataset: &Path, out: &Path, s: &Settings, r: &mut RunReport) -> Result<(), String> {
-    let (inputs, inputs_report) = inputs::run(dataset)?;
+fn run_stages(
+    inputs: Result<dataset::Inputs, dataset::DatasetError>,
+    out: &Path,
+    s: &Settings,
+    r: &mut RunReport,
+) -> Result<(), String> {
+    let inputs = inputs?;
+    let inputs_report = inputs::report(&inputs);
     r.summary.images = inputs.images.len();
     r.stages.inputs = Some(inputs_report);
     let seconds: &mut StageSeconds = &mut r.summary.seconds;

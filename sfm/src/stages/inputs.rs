@@ -1,9 +1,9 @@
-//! Stage 1: the dataset's inputs, read and checked once (`dataset::Inputs`): images and their
+//! Stage 1: the dataset's inputs, read and checked once (`dataset::Inputs`, by
+//! [`crate::pipeline::run`] or its caller): images and their
 //! sizes, the nominal camera, GNSS priors, the surveyed control GCPs and their observations.
 
 use dataset::inputs::CameraSource;
 use dataset::{GcpRole, Inputs};
-use std::path::Path;
 
 /// What the pipeline was given.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -21,9 +21,9 @@ pub struct InputsReport {
     pub gcp_observations: usize,
 }
 
-pub fn run(dataset: &Path) -> Result<(Inputs, InputsReport), String> {
-    let inputs = Inputs::read(dataset)?;
-    let report = InputsReport {
+/// What the pipeline was given, counted.
+pub fn report(inputs: &Inputs) -> InputsReport {
+    InputsReport {
         images: inputs.images.len(),
         width: inputs.camera.width,
         height: inputs.camera.height,
@@ -45,6 +45,5 @@ pub fn run(dataset: &Path) -> Result<(Inputs, InputsReport), String> {
             .filter(|g| g.role == GcpRole::Check)
             .count(),
         gcp_observations: inputs.observations.len(),
-    };
-    Ok((inputs, report))
+    }
 }
