@@ -7,7 +7,7 @@
 //! * [`score`]: `bench score` over the evaluate crate.
 //! * [`reconstruct`]: `bench reconstruct`, one method on one dataset.
 //! * [`run`]: the leaderboard (`bench run`, `bench merge`, `bench sweep`): suites as data, the
-//!   method adapters (rust, colmap, pycolmap) in child processes with time limits, outputs,
+//!   method adapters (rust, colmap, pycolmap, openmvg-rs) in child processes with time limits, outputs,
 //!   charts, the HTML page and regression baselines; [`commands`] is its command-line face and
 //!   [`interrupt`] what Ctrl-C does to it.
 

@@ -23,7 +23,7 @@ struct RunCli {
     /// Read the suites from this file (the format of bench/suites.toml) instead.
     #[arg(long)]
     suite_file: Option<PathBuf>,
-    /// Only these methods: families (rust, colmap, pycolmap) or METHOD:PRESET rows; a
+    /// Only these methods: families (rust, colmap, pycolmap, openmvg-rs) or METHOD:PRESET rows; a
     /// METHOD:PRESET the suite lacks is added.
     #[arg(long, value_delimiter = ',')]
     methods: Vec<String>,
@@ -176,11 +176,11 @@ enum Command {
     },
     /// Run the renderer validation experiments of the paper's section 3.
     Validate(ValidateCli),
-    /// Reconstruct a dataset with one method: rust, colmap or pycolmap.
+    /// Reconstruct a dataset with one method: rust, colmap, pycolmap or openmvg-rs.
     Reconstruct {
         /// The dataset folder.
         dataset: PathBuf,
-        /// rust, colmap (COLMAP 3.8 command line) or pycolmap (COLMAP 4.x).
+        /// rust, colmap (COLMAP 3.8 command line), pycolmap (COLMAP 4.x) or openmvg-rs.
         #[arg(long, default_value = "rust")]
         method: String,
         /// A preset: sfm/settings.toml for rust (default, fast, accurate, orb, no-gcp,

@@ -68,7 +68,7 @@ fn families<'a>(pts: &[Point<'a>]) -> Vec<&'a str> {
         }
     }
     let order = |f: &str| {
-        ["rust", "colmap", "pycolmap"]
+        ["rust", "colmap", "pycolmap", "openmvg-rs"]
             .iter()
             .position(|k| *k == f)
             .unwrap_or(usize::MAX)

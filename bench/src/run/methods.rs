@@ -8,6 +8,7 @@
 //!   priors written into the database, exhaustive or spatial matcher, mapper, model_aligner.
 //! - `pycolmap:PRESET`: COLMAP 4.x from PyPI through `bench/adapters/pycolmap_adapter.py` in a
 //!   virtual environment (`scripts/setup.sh` makes it), with its incremental or global mapper.
+//! - `openmvg-rs:PRESET`: openmvg-rs from PyPI, incremental or global (`openmvg.rs`).
 //!
 //! Presets of the external methods: `bench/methods.toml`.
 
@@ -24,7 +25,7 @@ pub const METHODS_TOML: &str = include_str!("../../methods.toml");
 const PYCOLMAP_ADAPTER: &str = include_str!("../../adapters/pycolmap_adapter.py");
 
 /// The method families.
-pub const METHODS: [&str; 3] = ["rust", "colmap", "pycolmap"];
+pub const METHODS: [&str; 4] = ["rust", "colmap", "pycolmap", super::openmvg::METHOD];
 
 // Parsing is here, not in job.rs, because it checks the presets this module owns.
 impl MethodSpec {
@@ -41,6 +42,9 @@ impl MethodSpec {
             }
             "colmap" | "pycolmap" => {
                 ExternalPreset::load(method, settings)?;
+            }
+            super::openmvg::METHOD => {
+                super::openmvg::OpenMvgPreset::load(settings)?;
             }
             _ => {
                 return Err(format!(
@@ -186,6 +190,7 @@ pub fn availability(method: &str) -> Result<String, String> {
                  (pip install pycolmap), or set BENCH_PYCOLMAP_PYTHON to a python that imports it"
                     .into()
             }),
+        super::openmvg::METHOD => super::openmvg::availability(),
         _ => Err(format!("unknown method `{method}`")),
     }
 }
@@ -206,20 +211,36 @@ fn colmap_version(exe: &Path) -> Option<String> {
 /// The python of the pycolmap environment and pycolmap's version: `BENCH_PYCOLMAP_PYTHON`, else
 /// `.venv-pycolmap/bin/python` in the current folder or in the workspace this binary was built in.
 pub fn pycolmap_python() -> Option<(PathBuf, String)> {
+    find_python(
+        "BENCH_PYCOLMAP_PYTHON",
+        ".venv-pycolmap",
+        "import pycolmap; print(pycolmap.__version__)",
+    )
+}
+
+/// The first python that runs `version_script` (printing the package's version): `$env_var`,
+/// else `VENV/bin/python` in the current folder or in the workspace this binary was built in.
+pub(super) fn find_python(
+    env_var: &str,
+    venv: &str,
+    version_script: &str,
+) -> Option<(PathBuf, String)> {
     let mut candidates: Vec<PathBuf> = Vec::new();
-    if let Some(p) = std::env::var_os("BENCH_PYCOLMAP_PYTHON") {
+    if let Some(p) = std::env::var_os(env_var) {
         candidates.push(p.into());
     }
-    candidates.push(PathBuf::from(".venv-pycolmap/bin/python"));
-    candidates.push(Path::new(env!("CARGO_MANIFEST_DIR")).join("../.venv-pycolmap/bin/python"));
+    candidates.push(Path::new(venv).join("bin/python"));
+    candidates.push(
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("..")
+            .join(venv)
+            .join("bin/python"),
+    );
     for c in candidates {
         if !c.exists() {
             continue;
         }
-        let Ok(out) = Command::new(&c)
-            .args(["-c", "import pycolmap; print(pycolmap.__version__)"])
-            .output()
-        else {
+        let Ok(out) = Command::new(&c).args(["-c", version_script]).output() else {
             continue;
         };
         if out.status.success() {
@@ -238,6 +259,7 @@ pub fn reconstruct(spec: &MethodSpec, job: &Job) -> MethodRun {
         (Ok(_), "rust") => run_rust(spec, job),
         (Ok(_), "colmap") => run_colmap(spec, job),
         (Ok(_), "pycolmap") => run_pycolmap(spec, job),
+        (Ok(_), super::openmvg::METHOD) => super::openmvg::run(spec, job),
         _ => unreachable!("MethodSpec::parse admits only known methods"),
     };
     let (run, mut json) = match result {
@@ -277,10 +299,10 @@ pub fn reconstruct(spec: &MethodSpec, job: &Job) -> MethodRun {
     run
 }
 
-type Failure = (Status, String, StageSeconds, Option<f64>);
-type Success = (StageSeconds, Option<f64>, RunJson);
+pub(super) type Failure = (Status, String, StageSeconds, Option<f64>);
+pub(super) type Success = (StageSeconds, Option<f64>, RunJson);
 
-fn failure_status(o: &Outcome) -> Status {
+pub(super) fn failure_status(o: &Outcome) -> Status {
     if o.exit == Exit::TimedOut {
         Status::Timeout
     } else {
@@ -350,17 +372,19 @@ fn run_rust(spec: &MethodSpec, job: &Job) -> Result<Success, Failure> {
     }
 }
 
-/// The manifest keys an external method needs.
-struct DatasetInfo {
+/// What an external method needs of a dataset.
+pub(super) struct DatasetInfo {
+    /// The nominal camera (`priors/cameras.txt`, or COLMAP's guess).
+    pub camera: geometry::Camera,
     camera_model: String,
     width: u64,
     height: u64,
-    images: usize,
+    pub images: usize,
     camera_params: String,
-    gnss: Vec<(String, [f64; 3])>,
+    pub gnss: Vec<(String, [f64; 3])>,
 }
 
-fn dataset_info(dataset: &Path) -> Result<DatasetInfo, String> {
+pub(super) fn dataset_info(dataset: &Path) -> Result<DatasetInfo, String> {
     let inputs = dataset::Inputs::read(dataset)?;
     // The model a user would ask COLMAP to fit: the one the dataset's camera is known by.
     let camera_model = if dataset.join("manifest.json").exists() {
@@ -383,6 +407,7 @@ fn dataset_info(dataset: &Path) -> Result<DatasetInfo, String> {
         .map(|g| (g.image.clone(), g.xyz.to_array()))
         .collect();
     Ok(DatasetInfo {
+        camera: inputs.camera.clone(),
         camera_model,
         width: camera.width,
         height: camera.height,
@@ -809,7 +834,7 @@ mod tests {
         assert_eq!(s.label(), "colmap:fast");
         assert_eq!(MethodSpec::parse("rust").unwrap().settings, "default");
         let e = MethodSpec::parse("meshroom:default").unwrap_err();
-        assert!(e.contains("rust, colmap, pycolmap"), "{e}");
+        assert!(e.contains("rust, colmap, pycolmap, openmvg-rs"), "{e}");
         let e = MethodSpec::parse("colmap:turbo").unwrap_err();
         assert!(e.contains("default") && e.contains("fast"), "{e}");
         let e = MethodSpec::parse("rust:turbo").unwrap_err();

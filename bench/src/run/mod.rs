@@ -14,6 +14,7 @@ pub mod html;
 pub mod job;
 pub mod leaderboard;
 pub mod methods;
+pub mod openmvg;
 pub mod output;
 pub mod process;
 pub mod suite;

@@ -1,6 +1,6 @@
 //! One colour and one marker per method family (the text before `:` in `METHOD:PRESET`), the
 //! same in every chart and on the results page: rust red circles, colmap blue squares, pycolmap
-//! green triangles; any other family a fallback picked by a hash of its name, so it keeps its
+//! green triangles, openmvg-rs orange diamonds; any other family a fallback picked by a hash of its name, so it keeps its
 //! look from run to run.
 
 use plotters::element::{Drawable, PointCollection};
@@ -24,7 +24,7 @@ pub struct MethodStyle {
 }
 
 /// The families the benchmark runs (matplotlib's first colours).
-const FAMILIES: [(&str, MethodStyle); 3] = [
+const FAMILIES: [(&str, MethodStyle); 4] = [
     (
         "rust",
         MethodStyle {
@@ -46,17 +46,23 @@ const FAMILIES: [(&str, MethodStyle); 3] = [
             marker: MarkerShape::TriangleUp,
         },
     ),
+    (
+        "openmvg-rs",
+        MethodStyle {
+            colour: RGBColor(255, 127, 14),
+            marker: MarkerShape::Diamond,
+        },
+    ),
 ];
 
 /// Colours and markers for families not in [`FAMILIES`] (none of theirs).
-const FALLBACK_COLOURS: [RGBColor; 5] = [
+const FALLBACK_COLOURS: [RGBColor; 4] = [
     RGBColor(148, 103, 189),
-    RGBColor(255, 127, 14),
     RGBColor(23, 190, 207),
     RGBColor(140, 86, 75),
     RGBColor(227, 119, 194),
 ];
-const FALLBACK_MARKERS: [MarkerShape; 2] = [MarkerShape::Diamond, MarkerShape::TriangleDown];
+const FALLBACK_MARKERS: [MarkerShape; 1] = [MarkerShape::TriangleDown];
 
 /// The family of a `METHOD:PRESET` label (the whole label when it has no `:`).
 pub fn family(label: &str) -> &str {
@@ -202,8 +208,12 @@ mod tests {
             method_style("colmap").colour,
             method_style("pycolmap").colour
         );
-        let other = method_style("openmvg:default");
-        assert_eq!(other, method_style("openmvg:fast"));
+        assert_eq!(
+            method_style("openmvg-rs:global").marker,
+            MarkerShape::Diamond
+        );
+        let other = method_style("meshroom:default");
+        assert_eq!(other, method_style("meshroom:fast"));
         assert!(FALLBACK_COLOURS.contains(&other.colour));
         assert!(FALLBACK_MARKERS.contains(&other.marker));
         let s = series_styles(&["rust:default", "colmap:fast", "rust:fast"]);
