@@ -4,7 +4,7 @@
 //! - `BENCH_RESULTS_HASH`: what every row shares (the geometry, scoring, the runner, the method
 //!   launchers) and the compiler's version;
 //! - `BENCH_RESULTS_HASH_RUST`: the Rust pipeline (the `rust` rows);
-//! - `BENCH_RESULTS_HASH_EXTERNAL`: the COLMAP / pycolmap adapters.
+//! - `BENCH_RESULTS_HASH_EXTERNAL`: the COLMAP, pycolmap and openmvg-rs adapters.
 //!
 //! The presets files are not hashed whole: each row's key holds its own preset's resolved
 //! settings (run/mod.rs), so editing one preset reruns its rows only. Editing documentation,
@@ -26,7 +26,7 @@ const COMMON: &[&str] = &[
     "src/score.rs",
 ];
 const RUST: &[&str] = &["../sfm/src", "src/reconstruct.rs"];
-const EXTERNAL: &[&str] = &["adapters"];
+const EXTERNAL: &[&str] = &["adapters", "src/run/openmvg.rs"];
 
 fn files(p: &Path, out: &mut Vec<PathBuf>) {
     if p.is_dir() {

@@ -5,7 +5,7 @@ use crate::def::{SceneError, SceneFile};
 use std::path::Path;
 
 /// (file name, text) of every committed scene, in `bench list` order.
-pub const SCENE_FILES: [(&str, &str); 7] = [
+pub const SCENE_FILES: [(&str, &str); 9] = [
     ("uas-seed.toml", include_str!("../scenes/uas-seed.toml")),
     (
         "checker-room.toml",
@@ -25,6 +25,11 @@ pub const SCENE_FILES: [(&str, &str); 7] = [
         include_str!("../scenes/repetitive-texture.toml"),
     ),
     ("turntable.toml", include_str!("../scenes/turntable.toml")),
+    (
+        "uas-consumer-gnss.toml",
+        include_str!("../scenes/uas-consumer-gnss.toml"),
+    ),
+    ("uas-rtk.toml", include_str!("../scenes/uas-rtk.toml")),
 ];
 
 /// The committed record of each scene's version and content hash (see the `hashes_match` test).

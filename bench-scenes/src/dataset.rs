@@ -292,6 +292,32 @@ pub fn render_dataset(
     Ok(manifest)
 }
 
+/// `priors/gnss.csv`'s header (with the stated-accuracy columns where the receiver states
+/// one) and the reported centre of every image, in flight order; nothing without a receiver.
+fn gnss_priors(def: &SceneDef, images: &[PlannedImage], seed: u64) -> (String, Vec<DVec3>) {
+    let Some(g) = &def.gnss else {
+        return (String::new(), Vec::new());
+    };
+    let mut header = String::from("image,x_m,y_m,z_m");
+    if g.reported_sigma_xy_m.is_some() {
+        header += ",sigma_xy_m,sigma_z_m";
+    }
+    let centres: Vec<DVec3> = images
+        .iter()
+        .map(|im| im.cam_from_world.camera_center())
+        .collect();
+    // Each image's white noise from its own stream, as before the receiver model.
+    let white = |i: usize| {
+        let mut rng = StdRng::seed_from_u64(derive_seed(seed, &[i as u64, STAGE_GNSS]));
+        let normal = rand_distr::StandardNormal;
+        DVec3::new(rng.sample(normal), rng.sample(normal), rng.sample(normal))
+    };
+    (
+        header + "\n",
+        crate::gnss::reported_centres(g, &centres, seed, white),
+    )
+}
+
 fn write_dataset(
     req: &RenderRequest,
     def: &SceneDef,
@@ -311,7 +337,7 @@ fn write_dataset(
     let mut depths_over_f = Vec::new();
     let mut visibility: BTreeMap<String, BTreeMap<u32, u32>> = BTreeMap::new();
     let mut observations = String::from("image,label,u_px,v_px\n");
-    let mut gnss = String::from("image,x_m,y_m,z_m\n");
+    let (mut gnss, reported) = gnss_priors(def, &images, req.seed);
     let (f, _) = camera.focal();
     for (i, im) in images.iter().enumerate() {
         let image_seed = derive_seed(req.seed, &[i as u64]);
@@ -395,12 +421,12 @@ fn write_dataset(
                 xy.y + s * dv
             );
         }
-        if let Some(gn) = &def.gnss {
-            let mut rng = StdRng::seed_from_u64(derive_seed(req.seed, &[i as u64, STAGE_GNSS]));
-            let normal = rand_distr::StandardNormal;
-            let n = DVec3::new(rng.sample(normal), rng.sample(normal), rng.sample(normal));
-            let c = center + n * gn.sigma_m;
-            let _ = writeln!(gnss, "{},{:.6},{:.6},{:.6}", im.name, c.x, c.y, c.z);
+        if let (Some(g), Some(c)) = (&def.gnss, reported.get(i)) {
+            let _ = write!(gnss, "{},{:.6},{:.6},{:.6}", im.name, c.x, c.y, c.z);
+            if let (Some(xy), Some(z)) = (g.reported_sigma_xy_m, g.reported_sigma_z_m) {
+                let _ = write!(gnss, ",{xy},{z}");
+            }
+            gnss.push('\n');
         }
         let rec = ImageRecord {
             name: &im.name,
@@ -636,10 +662,11 @@ Every CSV has a header row and is read by column name. A method reads only `imag
 - `priors/cameras.txt`: the nominal camera (EXIF-like focal length, centred principal point, no
   distortion), COLMAP text format: what a user knows before calibrating.
 - `manifest.json`: scene, version, hashes, seed, and the sha256 of every file.
-
+{gnss}
 ## Licence
 Generated data, dedicated to the public domain (CC0 1.0).
 ",
+        gnss = gnss_section(def),
         id = def.id,
         version = def.version,
         preset = req.preset,
@@ -649,6 +676,43 @@ Generated data, dedicated to the public domain (CC0 1.0).
         w = camera.width,
         h = camera.height,
         model = camera.model.name(),
+    )
+}
+
+/// The receiver's error model, for scenes whose receiver does more than white noise per fix.
+fn gnss_section(def: &SceneDef) -> String {
+    let Some(g) = &def.gnss else {
+        return String::new();
+    };
+    let white_only = crate::def::GnssDef {
+        sigma_m: g.sigma_m,
+        ..Default::default()
+    };
+    if *g == white_only {
+        return String::new();
+    }
+    let stated = match (g.reported_sigma_xy_m, g.reported_sigma_z_m) {
+        (Some(xy), Some(z)) => format!("{xy} m horizontal and {z} m vertical per axis"),
+        _ => "nothing".into(),
+    };
+    format!(
+        "
+## GNSS
+`priors/gnss.csv` is the true camera centre plus the receiver's error, per axis (x, y
+horizontal, z vertical) and in flight order: white noise per fix ({} m, {} m); one offset for
+the flight, drawn once ({} m, {} m); a random walk along the flight ({} m, {} m per square-root
+second, at {} m/s ground speed); and a trigger latency of {} s (the fix lies behind the camera
+along its track by speed x latency). The receiver states {stated}, which need not be what it
+delivers.
+",
+        g.sigma_m,
+        g.sigma_z_m.unwrap_or(g.sigma_m),
+        g.bias_xy_m,
+        g.bias_z_m,
+        g.drift_xy_m_per_sqrt_s,
+        g.drift_z_m_per_sqrt_s,
+        g.speed_m_s,
+        g.latency_s,
     )
 }
 

@@ -367,11 +367,71 @@ pub struct PoseNoiseDef {
     pub rotation_sigma_deg: f64,
 }
 
-#[derive(Debug, Clone, Serialize, Deserialize)]
+/// The GNSS receiver: its true error (`gnss.rs` draws it) and the accuracy it reports. Terms
+/// left out are zero and stay out of the scene's hash.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GnssDef {
-    /// Receiver noise per axis on the camera centre (m).
+    /// White noise per image and axis on the camera centre (m); vertical too unless sigma_z_m.
     pub sigma_m: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sigma_z_m: Option<f64>,
+    /// One offset for the whole flight, drawn per axis (m): a datum or base-station error.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub bias_xy_m: f64,
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub bias_z_m: f64,
+    /// Random walk along the flight (m per square-root second): an uncorrected receiver's drift.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub drift_xy_m_per_sqrt_s: f64,
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub drift_z_m_per_sqrt_s: f64,
+    /// Trigger latency (s): the fix is taken this long before the shutter, so it lies behind
+    /// the camera by speed x latency along the track.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub latency_s: f64,
+    /// Ground speed (m/s): the drift's clock and the latency's offset.
+    #[serde(
+        default = "default_speed_m_s",
+        skip_serializing_if = "is_default_speed"
+    )]
+    pub speed_m_s: f64,
+    /// The accuracy the receiver states (priors/gnss.csv's sigma_xy_m and sigma_z_m columns,
+    /// as Metashape's reference pane or a drone's RTK metadata): none, no columns.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reported_sigma_xy_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reported_sigma_z_m: Option<f64>,
+}
+
+impl Default for GnssDef {
+    /// An exact receiver that states nothing.
+    fn default() -> Self {
+        GnssDef {
+            sigma_m: 0.0,
+            sigma_z_m: None,
+            bias_xy_m: 0.0,
+            bias_z_m: 0.0,
+            drift_xy_m_per_sqrt_s: 0.0,
+            drift_z_m_per_sqrt_s: 0.0,
+            latency_s: 0.0,
+            speed_m_s: default_speed_m_s(),
+            reported_sigma_xy_m: None,
+            reported_sigma_z_m: None,
+        }
+    }
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
+fn default_speed_m_s() -> f64 {
+    8.0
+}
+
+fn is_default_speed(v: &f64) -> bool {
+    *v == default_speed_m_s()
 }
 
 /// The paper's light: a sun turned from `sun_start_deg` to `sun_end_deg` about the world x axis
@@ -507,6 +567,39 @@ fn repeat() -> TextureWrap {
     TextureWrap::Repeat
 }
 
+/// A scene file's text with `based_on = "ID"` resolved: the committed scene ID's file, presets
+/// included, deep-merged under this file's keys (a variant of a scene states only what differs).
+fn resolve_based_on(text: &str) -> Result<String, String> {
+    let mut own: toml::Table = toml::from_str(text).map_err(|e| one_line(&e.to_string()))?;
+    let Some(base_id) = own.remove("based_on") else {
+        return Ok(text.to_string());
+    };
+    let base_id = base_id
+        .as_str()
+        .ok_or("`based_on` is the id of a committed scene, a string")?;
+    let Some((_, base_text)) = crate::catalog::SCENE_FILES
+        .iter()
+        .find(|(name, _)| *name == format!("{base_id}.toml"))
+    else {
+        return Err(format!(
+            "`based_on = \"{base_id}\"`: no committed scene has that id"
+        ));
+    };
+    let mut merged: toml::Table = toml::from_str(base_text).map_err(|e| e.to_string())?;
+    if merged.contains_key("based_on") {
+        return Err(format!(
+            "`based_on = \"{base_id}\"`: that scene is itself a variant"
+        ));
+    }
+    for key in ["id", "version", "description"] {
+        if !own.contains_key(key) {
+            return Err(format!("a scene based on `{base_id}` sets its own `{key}`"));
+        }
+    }
+    deep_merge(&mut merged, &own);
+    toml::to_string(&merged).map_err(|e| e.to_string())
+}
+
 /// A scene file, parsed, with every preset resolved and validated.
 #[derive(Debug, Clone)]
 pub struct SceneFile {
@@ -524,6 +617,7 @@ impl SceneFile {
             file: file.to_string(),
             message,
         };
+        let text = &resolve_based_on(text).map_err(err)?;
         let base: SceneDef = toml::from_str(text).map_err(|e| err(one_line(&e.to_string())))?;
         let problems = base.problems();
         if !problems.is_empty() {
@@ -855,6 +949,41 @@ impl SceneDef {
         );
         if let Some(g) = &self.gnss {
             c.range("gnss.sigma_m", g.sigma_m, 0.0, 100.0);
+            c.range("gnss.sigma_z_m", g.sigma_z_m.unwrap_or(0.0), 0.0, 100.0);
+            c.range("gnss.bias_xy_m", g.bias_xy_m, 0.0, 100.0);
+            c.range("gnss.bias_z_m", g.bias_z_m, 0.0, 100.0);
+            c.range(
+                "gnss.drift_xy_m_per_sqrt_s",
+                g.drift_xy_m_per_sqrt_s,
+                0.0,
+                10.0,
+            );
+            c.range(
+                "gnss.drift_z_m_per_sqrt_s",
+                g.drift_z_m_per_sqrt_s,
+                0.0,
+                10.0,
+            );
+            c.range("gnss.latency_s", g.latency_s, 0.0, 10.0);
+            c.range("gnss.speed_m_s", g.speed_m_s, 0.1, 100.0);
+            let stated = [g.reported_sigma_xy_m, g.reported_sigma_z_m];
+            c.range(
+                "gnss.reported_sigma_xy_m",
+                stated[0].unwrap_or(1.0),
+                1e-4,
+                100.0,
+            );
+            c.range(
+                "gnss.reported_sigma_z_m",
+                stated[1].unwrap_or(1.0),
+                1e-4,
+                100.0,
+            );
+            if stated[0].is_some() != stated[1].is_some() {
+                c.fail(
+                    "gnss: give both reported_sigma_xy_m and reported_sigma_z_m, or neither".into(),
+                );
+            }
         }
         let l = &self.lighting;
         c.range("lighting.sun_start_deg", l.sun_start_deg, -89.0, 89.0);

@@ -15,6 +15,7 @@ pub mod dataset;
 pub mod def;
 pub mod degrade;
 pub mod flight;
+pub mod gnss;
 pub mod noise;
 pub mod sweep;
 pub mod textures;

@@ -43,4 +43,9 @@ def main(config_path):
 if __name__ == "__main__":
     if len(sys.argv) != 2:
         sys.exit("usage: openmvg_adapter.py CONFIG.json")
-    main(sys.argv[1])
+    try:
+        main(sys.argv[1])
+    except openmvg_rs.OpenMVGError as e:
+        # openmvg-rs's own failures (no verified pair, no initial pair) as one line, the row's
+        # reason; anything else keeps its traceback.
+        sys.exit(f"openmvg-rs: {type(e).__name__}: {e}")

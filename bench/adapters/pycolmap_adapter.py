@@ -103,8 +103,11 @@ def main(config_path):
     # GNSS priors as COLMAP pose priors (local Cartesian frame, metres), as bench's dataset
     # reader checked them. A scene without GNSS (a turntable) has none: matched exhaustively,
     # not aligned.
-    gnss = {name: xyz for name, xyz in cfg.get("gnss", [])}
+    gnss = {name: xyz for name, xyz, _ in cfg.get("gnss", [])}
+    stated = {name: s for name, _, s in cfg.get("gnss", []) if s}
 
+    # Position priors at the accuracy the GNSS file states per image (horizontal, vertical),
+    # else at the preset's sigma; none when the preset asks for none.
     sigma = cfg.get("prior_position_sigma_m")
 
     def write_priors():
@@ -115,7 +118,8 @@ def main(config_path):
                     prior.position = np.array(gnss[image.name], dtype=np.float64)
                     prior.coordinate_system = pycolmap.PosePriorCoordinateSystem.CARTESIAN
                     if sigma:
-                        prior.position_covariance = np.eye(3) * sigma**2
+                        xy, z = stated.get(image.name, (sigma, sigma))
+                        prior.position_covariance = np.diag([xy**2, xy**2, z**2])
                     prior.corr_data_id = image.data_id
                     db.write_pose_prior(prior)
 

@@ -27,7 +27,7 @@ fn list_json_lists_every_scene_with_version_and_hash() {
         .map(|s| s.id().to_string())
         .collect();
     assert_eq!(ids, committed);
-    assert_eq!(ids.len(), 7);
+    assert_eq!(ids.len(), 9);
     for r in rows.as_array().unwrap() {
         assert!(r["version"].as_u64().unwrap() >= 1);
         assert!(

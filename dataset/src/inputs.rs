@@ -49,7 +49,7 @@ pub struct GnssPrior {
     pub sigma_z_m: Option<f64>,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum GcpRole {
     /// Used in the adjustment.

@@ -16,7 +16,7 @@ use crate::truth::{GcpRole, ScoreError, Truth};
 use geometry::transform::rotation_angle_deg;
 use geometry::{Camera, DVec2, DVec3, ImageId, PlyData, Reconstruction, Rigid3, Sim3};
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -190,7 +190,7 @@ pub struct CloudScore {
     pub surface: Vec<SurfaceScore>,
 }
 
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct CheckPoint {
     pub label: String,
     pub role: GcpRole,

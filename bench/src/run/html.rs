@@ -7,7 +7,9 @@
 //! test reads back from the rendered DOM.
 
 use super::leaderboard::{Aggregate, Row, by_scene};
+use dataset::GcpRole;
 use evaluate::chart::style::method_style;
+use evaluate::score::CheckPoint;
 
 fn esc(s: &str) -> String {
     s.replace('&', "&amp;")
@@ -26,6 +28,86 @@ fn method(label: &str) -> String {
         s.glyph(),
         esc(label)
     )
+}
+
+/// Per row of a scene with surveyed points, Metashape's "Check points" and "Control points"
+/// tables (errors in the method's georegistered frame) and ASPRS (2023) RMSE_H and RMSE_V of
+/// the check points; the first seed's row when there are several.
+fn gcp_tables(these: &[&Aggregate], rows: &[Row]) -> String {
+    let first_rows: Vec<&Row> = these
+        .iter()
+        .filter_map(|a| {
+            rows.iter()
+                .filter(|r| r.scene == a.scene && r.preset == a.preset && r.label() == a.label)
+                .filter(|r| !r.gcp_points.is_empty())
+                .min_by_key(|r| r.seed)
+        })
+        .collect();
+    if first_rows.is_empty() {
+        return String::new();
+    }
+    let mut s = String::from("<details><summary>Control and check points</summary>\n");
+    for r in first_rows {
+        s += &format!(
+            "<p>{} <small>(seed {})</small></p>\n",
+            method(&r.label()),
+            r.seed
+        );
+        for role in [GcpRole::Check, GcpRole::Control] {
+            s += &gcp_table(r, role);
+        }
+    }
+    s + "</details>\n"
+}
+
+fn gcp_table(r: &Row, role: GcpRole) -> String {
+    let pts: Vec<&CheckPoint> = r.gcp_points.iter().filter(|p| p.role == role).collect();
+    if pts.is_empty() {
+        return String::new();
+    }
+    let name = if role == GcpRole::Check {
+        "Check points"
+    } else {
+        "Control points"
+    };
+    let mut s = format!(
+        "<table>\n<tr><th class=\"l\">{name}</th><th>X error (m)</th><th>Y error (m)</th>\
+         <th>Z error (m)</th><th>total (m)</th><th>projections</th><th>error (px)</th></tr>\n"
+    );
+    let ms = |f: &dyn Fn(&CheckPoint) -> f64| {
+        (pts.iter().map(|p| f(p).powi(2)).sum::<f64>() / pts.len() as f64).sqrt()
+    };
+    for p in &pts {
+        let [x, y, z] = p.error_m;
+        s += &format!(
+            "<tr><td class=\"l\">{}</td><td>{x:.4}</td><td>{y:.4}</td><td>{z:.4}</td>\
+             <td>{:.4}</td><td>{}</td><td>{:.2}</td></tr>\n",
+            esc(&p.label),
+            (x * x + y * y + z * z).sqrt(),
+            p.observations,
+            p.reprojection_px
+        );
+    }
+    let (x, y, z) = (
+        ms(&|p| p.error_m[0]),
+        ms(&|p| p.error_m[1]),
+        ms(&|p| p.error_m[2]),
+    );
+    s += &format!(
+        "<tr><th class=\"l\">RMSE</th><th>{x:.4}</th><th>{y:.4}</th><th>{z:.4}</th>\
+         <th>{:.4}</th><th></th><th>{:.2}</th></tr>\n</table>\n",
+        (x * x + y * y + z * z).sqrt(),
+        ms(&|p| p.reprojection_px)
+    );
+    if role == GcpRole::Check {
+        s += &format!(
+            "<p><small>ASPRS (2023): RMSE<sub>H</sub> {:.4} m, RMSE<sub>V</sub> {z:.4} m from {} \
+             check point(s); the standard asks for at least 30.</small></p>\n",
+            (x * x + y * y).sqrt(),
+            pts.len()
+        );
+    }
+    s
 }
 
 fn cell(a: &Aggregate, key: &str, digits: usize) -> String {
@@ -130,6 +212,7 @@ pub fn page(
             }
             s += "</details>\n";
         }
+        s += &gcp_tables(&these, rows);
     }
     s += "<script>\n\
         (function () {\n\
@@ -151,4 +234,47 @@ pub fn page(
         })();\n\
         </script>\n</body>\n</html>\n";
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::run::job::{JobKey, MethodSpec, Status};
+    use crate::run::leaderboard::aggregate;
+
+    fn point(label: &str, role: GcpRole, e: [f64; 3]) -> CheckPoint {
+        CheckPoint {
+            label: label.into(),
+            role,
+            observations: 5,
+            error_m: e,
+            reprojection_px: 0.5,
+        }
+    }
+
+    #[test]
+    fn surveyed_points_get_metashape_tables_and_asprs_figures() {
+        let job = JobKey {
+            scene: "uas-seed".into(),
+            preset: "ci".into(),
+            seed: 1,
+            method: MethodSpec::parse("rust:default").unwrap(),
+        };
+        let mut r = Row::new(&job, 1, Status::Ok, None);
+        r.gcp_points = vec![
+            point("GCP<1>", GcpRole::Check, [0.03, 0.04, 0.0]),
+            point("CP2", GcpRole::Check, [0.03, 0.04, 0.12]),
+            point("C3", GcpRole::Control, [0.01, 0.0, 0.0]),
+        ];
+        let rows = vec![r];
+        let html = page("t", "d", &[], &rows, &aggregate(&rows), &[]);
+        let check = html.find("Check points").expect("a check-point table");
+        let control = html.find("Control points").expect("a control-point table");
+        assert!(check < control, "check points first, as Metashape");
+        assert!(html.contains("GCP&lt;1&gt;"), "labels are escaped");
+        // RMSE_H = sqrt(0.03^2 + 0.04^2) = 0.05; RMSE_V = sqrt((0 + 0.12^2) / 2).
+        assert!(html.contains("RMSE<sub>H</sub> 0.0500 m, RMSE<sub>V</sub> 0.0849 m from 2"));
+        let none = page("t", "d", &[], &rows[..0], &[], &[]);
+        assert!(!none.contains("Control and check points"));
+    }
 }

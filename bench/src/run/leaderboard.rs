@@ -63,6 +63,10 @@ pub struct Row {
     pub reprojection_mean_px: Option<f64>,
     /// Folder of this row's figures, relative to the output folder.
     pub figures: Option<String>,
+    /// Per control and check point: error, projections, reprojection error (Metashape's
+    /// "Control points" / "Check points" tables). In leaderboard.json, not in the CSV.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub gcp_points: Vec<evaluate::score::CheckPoint>,
 }
 
 impl Row {
@@ -111,6 +115,7 @@ impl Row {
             reprojection_median_px: None,
             reprojection_mean_px: None,
             figures: None,
+            gcp_points: Vec::new(),
         }
     }
 
@@ -152,6 +157,7 @@ impl Row {
             self.check_rmse_gsd = Some(c.rmse_m / r.gsd_m);
             self.check_rmse_z_m = Some(c.rmse_z_m);
         }
+        self.gcp_points = r.gcp_points.clone();
         if let Some(t) = &r.tracks {
             self.reprojection_median_px = Some(t.reprojection_error_median_px);
             self.reprojection_mean_px = Some(t.reprojection_error_mean_px);

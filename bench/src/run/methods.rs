@@ -382,6 +382,34 @@ pub(super) struct DatasetInfo {
     pub images: usize,
     camera_params: String,
     pub gnss: Vec<(String, [f64; 3])>,
+    /// Per GNSS prior, the accuracy its file states (horizontal, vertical per axis, m).
+    gnss_sigma_m: Vec<Option<[f64; 2]>>,
+}
+
+impl DatasetInfo {
+    /// The median stated GNSS accuracy (horizontal, vertical per axis, m) over the priors that
+    /// state one.
+    fn stated_gnss_sigma_m(&self) -> Option<[f64; 2]> {
+        let mut s: Vec<[f64; 2]> = self.gnss_sigma_m.iter().flatten().copied().collect();
+        if s.is_empty() {
+            return None;
+        }
+        let mid = s.len() / 2;
+        let mut axis = |k: usize| {
+            s.sort_by(|a, b| a[k].total_cmp(&b[k]));
+            s[mid][k]
+        };
+        Some([axis(0), axis(1)])
+    }
+
+    /// The Sim3 alignment's RANSAC threshold (m): the preset's, widened to 3 sigma of the 3-D
+    /// error the GNSS file states, so that metre-level receivers keep their inliers.
+    pub(super) fn alignment_max_error_m(&self, preset_m: f64) -> f64 {
+        match self.stated_gnss_sigma_m() {
+            Some([xy, z]) => preset_m.max(3.0 * (2.0 * xy * xy + z * z).sqrt()),
+            None => preset_m,
+        }
+    }
 }
 
 pub(super) fn dataset_info(dataset: &Path) -> Result<DatasetInfo, String> {
@@ -406,6 +434,16 @@ pub(super) fn dataset_info(dataset: &Path) -> Result<DatasetInfo, String> {
         .iter()
         .map(|g| (g.image.clone(), g.xyz.to_array()))
         .collect();
+    // One stated sigma serves both axes where the file gives only one.
+    let gnss_sigma_m = inputs
+        .gnss
+        .iter()
+        .map(|g| match (g.sigma_xy_m, g.sigma_z_m) {
+            (Some(xy), Some(z)) => Some([xy, z]),
+            (Some(s), None) | (None, Some(s)) => Some([s, s]),
+            (None, None) => None,
+        })
+        .collect();
     Ok(DatasetInfo {
         camera: inputs.camera.clone(),
         camera_model,
@@ -414,6 +452,7 @@ pub(super) fn dataset_info(dataset: &Path) -> Result<DatasetInfo, String> {
         images: inputs.images.len(),
         camera_params,
         gnss,
+        gnss_sigma_m,
     })
 }
 
@@ -671,7 +710,9 @@ impl<'a> ColmapRun<'a> {
             .map(|(n, x)| format!("{n} {} {} {}\n", x[0], x[1], x[2]))
             .collect();
         let _ = std::fs::write(&refs, text);
-        let max_error = p.alignment_max_error_m.to_string();
+        let max_error = info
+            .alignment_max_error_m(p.alignment_max_error_m)
+            .to_string();
         let mut c = self.command(
             &["model_aligner"],
             &[
@@ -744,10 +785,13 @@ fn run_pycolmap(spec: &MethodSpec, job: &Job) -> Result<Success, Failure> {
         "matcher": if use_spatial(&info, &p) { "spatial" } else { "exhaustive" },
         "spatial_neighbors": p.spatial_neighbors,
         "mapper": p.mapper,
-        "alignment_max_error_m": p.alignment_max_error_m,
+        "alignment_max_error_m": info.alignment_max_error_m(p.alignment_max_error_m),
         "prior_position_sigma_m": p.prior_position_sigma_m,
-        // The priors as the dataset reader checked them: the adapter parses no dataset file.
-        "gnss": info.gnss,
+        // The priors as the dataset reader checked them, each with the accuracy its file
+        // states (or null): the adapter parses no dataset file.
+        "gnss": info.gnss.iter().zip(&info.gnss_sigma_m)
+            .map(|((n, x), s)| serde_json::json!([n, x, s]))
+            .collect::<Vec<_>>(),
     });
     let written = std::fs::write(&script, PYCOLMAP_ADAPTER).and_then(|_| {
         std::fs::write(

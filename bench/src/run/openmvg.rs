@@ -203,7 +203,7 @@ fn georegister(
             Some((im.cam_from_world.camera_center(), *g))
         })
         .collect();
-    let sim3 = world_from_model(&pairs, p.alignment_max_error_m);
+    let sim3 = world_from_model(&pairs, info.alignment_max_error_m(p.alignment_max_error_m));
     if let Some(s) = &sim3 {
         transform(&mut r, s);
     }
