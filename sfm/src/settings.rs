@@ -44,7 +44,9 @@ pub struct Settings {
     /// minimised by reweighting, which converges linearly, so a tighter bound only adds
     /// iterations that leave the camera centres, check points and reprojection errors as they are.
     pub final_function_tolerance: f64,
-    pub gnss_sigma_m: f64,
+    /// The best a GNSS receiver delivers (m, per axis; RTK fixed): the priors' sigma, stated or
+    /// estimated from their residuals, never goes below it.
+    pub gnss_min_sigma_m: f64,
     /// A GNSS prior (or a control GCP, without GNSS) farther than this from the model's point
     /// under the georegistration's Sim3 is an outlier (m): it sets no prior. Generous, because
     /// the model is not yet adjusted to the priors and may bend by a metre over a long strip.
@@ -91,7 +93,7 @@ impl Default for Settings {
             choose_camera_model: true,
             camera_model_tolerance_px: 0.1,
             per_image_intrinsics: false,
-            gnss_sigma_m: 0.05,
+            gnss_min_sigma_m: 0.01,
             georegistration_max_error_m: 3.0,
             gcp_sigma_m: 0.01,
             gcp_click_sigma_px: 0.5,

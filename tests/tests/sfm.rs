@@ -224,6 +224,58 @@ fn control_gcps_georegister_a_flight_without_gnss() {
     );
 }
 
+/// A consumer receiver (metres of bias and drift, uas-consumer-gnss) with ten GCPs: the
+/// priors are weighted as the residuals show them, not as the centimetres a fixed sigma would
+/// claim, so the GCPs hold the ground within a GSD; the same flight with the receiver claiming
+/// 2 cm gets the same weighting.
+#[test]
+fn metre_level_drifting_gnss_is_weighted_as_it_behaves() {
+    let ds = dataset("uas-consumer-gnss", "ci", 1);
+    let claims = scratch("sfm-gnss-claims").join("ds");
+    copy_tree(ds, &claims);
+    // The same fixes, stated as RTK-grade.
+    let gnss = std::fs::read_to_string(ds.join("priors/gnss.csv")).unwrap();
+    let lied: String = gnss
+        .lines()
+        .map(|l| match l.rsplitn(3, ',').nth(2) {
+            Some(head) if !l.starts_with("image") => format!("{head},0.02,0.03\n"),
+            _ => format!("{l}\n"),
+        })
+        .collect();
+    std::fs::write(claims.join("priors/gnss.csv"), lied).unwrap();
+    for dir in [ds, claims.as_path()] {
+        let out = dir.with_file_name("recon-gnss");
+        let run = sfm::pipeline::run(dir, &out, &sfm::pipeline::Settings::default());
+        assert_eq!(run.summary.status, "ok", "{:?}", run.summary.error);
+        let g = run
+            .stages
+            .final_adjustment
+            .gnss
+            .as_ref()
+            .expect("GNSS weighting reported");
+        let [h, v] = g.used_sigma_m.unwrap();
+        assert!(
+            h > 0.3 && v > 0.3,
+            "{}: priors at {h} / {v} m for metres of error",
+            dir.display()
+        );
+        let truth = Truth::load(dir).unwrap();
+        let recon = Recon::load(&out).unwrap();
+        let md = MeshDistance::new(&truth.mesh.vertices, &truth.mesh.faces);
+        let (r, _) = evaluate::score(&truth, &recon, &md, &ScoreOptions::default()).unwrap();
+        let check = r.check_points_rmse_m.unwrap();
+        eprintln!(
+            "{}: check points {check:.4} m, priors at {h:.3} / {v:.3} m",
+            dir.display()
+        );
+        assert!(
+            check < r.gsd_m,
+            "check points {check} m against GSD {} m",
+            r.gsd_m
+        );
+    }
+}
+
 /// A camera per image: every image gets its own in the model, each fitted near the one true
 /// camera, and the flight stays within a GSD at the check points.
 #[test]

@@ -2,7 +2,7 @@
 //! camera vector, the cost, each observation's whitened residual and Jacobians, and the
 //! observations grouped by point and by image.
 
-use super::problem::{BundleOptions, IntrinsicsMode, Problem, refined_params};
+use super::problem::{BundleOptions, IntrinsicsMode, Loss, Problem, refined_params};
 use glam::{DMat3, DVec3};
 use nalgebra::{Matrix3, Vector3};
 use rayon::prelude::*;
@@ -133,8 +133,9 @@ pub(super) fn cost(p: &Problem, o: &BundleOptions) -> (f64, f64, usize) {
         sq += psq;
         n += pn;
     }
-    for (i, (c0, s)) in &p.position_priors {
-        c += 0.5 * ((p.poses[*i].camera_center() - *c0) / *s).length_squared();
+    for (i, prior) in &p.position_priors {
+        let r = prior.whitened(p.poses[*i].camera_center());
+        c += 0.5 * o.prior_loss.eval(r.length_squared()).0;
     }
     for (i, (x0, s)) in &p.point_priors {
         c += 0.5 * ((p.points[*i] - *x0) / *s).length_squared();
@@ -256,6 +257,8 @@ pub(super) fn linearise(p: &Problem, lay: &Layout, o: &BundleOptions) -> Vec<Lin
 pub(super) struct Linearised<'a> {
     pub(super) p: &'a Problem,
     pub(super) lay: &'a Layout,
+    /// The GNSS priors' robust loss (`BundleOptions::prior_loss`).
+    pub(super) prior_loss: Loss,
     /// Per observation, in observation order.
     pub(super) lins: &'a [Lin],
     pub(super) by_point: &'a Groups,

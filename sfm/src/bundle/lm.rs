@@ -50,6 +50,7 @@ pub fn bundle_adjust(p: &mut Problem, o: &BundleOptions) -> BundleReport {
         let obs = Linearised {
             p,
             lay: &lay,
+            prior_loss: o.prior_loss,
             lins: &lins,
             by_point: &by_point,
             by_image: &by_image,

@@ -71,6 +71,9 @@ pub struct BundleOptions {
     pub max_iterations: usize,
     pub intrinsics: IntrinsicsMode,
     pub loss: Loss,
+    /// The robust loss on each GNSS prior's whitened 3-D residual (in sigmas): a fix gone wrong
+    /// (multipath, a wrong time tag) pulls with bounded force, as an image blunder does.
+    pub prior_loss: Loss,
     /// Observation sigma (px).
     pub observation_sigma_px: f64,
     /// Stop when an accepted step decreases the cost by less than this fraction (Ceres's
@@ -98,12 +101,36 @@ impl Default for BundleOptions {
             max_iterations: 50,
             intrinsics: IntrinsicsMode::Fixed,
             loss: Loss::Cauchy { delta: 1.0 },
+            // Gaussian within 3 sigma, linear beyond.
+            prior_loss: Loss::Huber { delta: 3.0 },
             observation_sigma_px: 1.0,
             function_tolerance: 1e-6,
             parameter_tolerance: 1e-9,
             initial_lambda: 1e-4,
             sparse_above: 1500,
         }
+    }
+}
+
+/// A GNSS fix of an image's camera centre with its sigma per axis (m): east, north, up.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PositionPrior {
+    pub centre: DVec3,
+    pub sigma_m: DVec3,
+}
+
+impl PositionPrior {
+    pub fn isotropic(centre: DVec3, sigma_m: f64) -> PositionPrior {
+        PositionPrior {
+            centre,
+            sigma_m: DVec3::splat(sigma_m),
+        }
+    }
+
+    /// The whitened residual of a camera centre.
+    #[inline]
+    pub fn whitened(&self, camera_centre: DVec3) -> DVec3 {
+        (camera_centre - self.centre) / self.sigma_m
     }
 }
 
@@ -128,8 +155,8 @@ pub struct Problem {
     pub fixed_poses: Vec<bool>,
     /// Hold translation coordinate `axis` of image `image` (fixes the scale gauge).
     pub fixed_translation: Option<(usize, usize)>,
-    /// GNSS prior on an image's camera centre: (position, sigma m).
-    pub position_priors: BTreeMap<usize, (DVec3, f64)>,
+    /// GNSS prior on an image's camera centre.
+    pub position_priors: BTreeMap<usize, PositionPrior>,
     /// Surveyed coordinates of a point (a control GCP): (position, sigma m).
     pub point_priors: BTreeMap<usize, (DVec3, f64)>,
     /// Prior on a camera's focal length(s) (`f`, `fx`, `fy`): (nominal px, sigma px). Nadir

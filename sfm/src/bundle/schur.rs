@@ -102,16 +102,21 @@ impl CameraSide {
 
     /// The GNSS priors on the adjusted images' camera centres.
     fn add_position_priors(&mut self, obs: Linearised) {
-        let Linearised { p, lay, .. } = obs;
-        for (i, (c0p, s)) in &p.position_priors {
+        let Linearised {
+            p, lay, prior_loss, ..
+        } = obs;
+        for (i, prior) in &p.position_priors {
             if lay.pose_offset[*i].is_none() {
                 continue;
             }
             let pose = &p.poses[*i];
             let rt = m3(pose.rotation_matrix()).transpose();
-            let r = v3((pose.camera_center() - *c0p) / *s);
-            let jw = -(rt * skew(pose.translation)) / *s;
-            let mut jt = -rt / *s;
+            let white = prior.whitened(pose.camera_center());
+            let r = v3(white);
+            // Rows whitened by each axis's sigma; the whole fix weighted by the robust loss.
+            let inv = nalgebra::Matrix3::from_diagonal(&v3(prior.sigma_m.recip()));
+            let jw = -(inv * rt * skew(pose.translation));
+            let mut jt = -(inv * rt);
             if let Some((img, axis)) = p.fixed_translation
                 && img == *i
             {
@@ -120,8 +125,9 @@ impl CameraSide {
             let mut j = nalgebra::SMatrix::<f64, 3, 6>::zeros();
             j.fixed_view_mut::<3, 3>(0, 0).copy_from(&jw);
             j.fixed_view_mut::<3, 3>(0, 3).copy_from(&jt);
-            self.pose[*i] += j.transpose() * j;
-            self.g_pose[*i] += j.transpose() * r;
+            let (_, w) = prior_loss.eval(white.length_squared());
+            self.pose[*i] += w * (j.transpose() * j);
+            self.g_pose[*i] += w * (j.transpose() * r);
         }
     }
 
@@ -329,6 +335,7 @@ fn pose_rows(obs: Linearised, vinv: &[Option<Matrix3<f64>>]) -> Vec<PoseRow> {
         lins,
         by_point,
         by_image,
+        ..
     } = obs;
     (0..p.poses.len())
         .into_par_iter()

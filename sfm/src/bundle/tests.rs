@@ -83,7 +83,8 @@ fn per_image_intrinsics_converge_to_each_images_own_camera() {
     let mut p = truth.clone();
     perturb(&mut p, 5);
     for (i, pose) in truth.poses.iter().enumerate() {
-        p.position_priors.insert(i, (pose.camera_center(), 0.01));
+        p.position_priors
+            .insert(i, PositionPrior::isotropic(pose.camera_center(), 0.01));
     }
     for c in p.cameras.iter_mut() {
         c.params[..2].fill(900.0);
@@ -141,7 +142,8 @@ fn priors_put_the_solution_in_the_world_frame() {
     let mut p = truth.clone();
     perturb(&mut p, 11);
     for (i, pose) in truth.poses.iter().enumerate() {
-        p.position_priors.insert(i, (pose.camera_center(), 0.01));
+        p.position_priors
+            .insert(i, PositionPrior::isotropic(pose.camera_center(), 0.01));
     }
     p.point_priors.insert(5, (truth.points[5], 0.005));
     let r = bundle_adjust(&mut p, &BundleOptions::default());
@@ -203,7 +205,8 @@ fn the_sparse_factorization_takes_the_dense_ones_steps() {
     perturb(&mut p, 13);
     p.cameras[0].params[4] = 0.0;
     for (i, pose) in truth.poses.iter().enumerate() {
-        p.position_priors.insert(i, (pose.camera_center(), 0.05));
+        p.position_priors
+            .insert(i, PositionPrior::isotropic(pose.camera_center(), 0.05));
     }
     p.point_priors.insert(3, (truth.points[3], 0.01));
     p.focal_priors.insert(0, (900.0, 45.0));

@@ -7,10 +7,13 @@
 //! * [`homography`]: normalised 4-point DLT homography, transfer error.
 //! * [`p3p`]: absolute pose from three bearing-point pairs (Grunert), Kabsch.
 //! * [`sim3`]: the similarity between two frames from three or more point pairs (Umeyama).
+//!
+//! [`lmeds::lmeds`] drives a solver without an inlier threshold and estimates the noise scale.
 
 pub mod essential;
 pub mod fundamental;
 pub mod homography;
+pub mod lmeds;
 pub mod p3p;
 pub mod ransac;
 pub mod sim3;

@@ -17,6 +17,10 @@ pub struct Block {
     pub index: BTreeMap<usize, usize>,
     /// The model's points (`problem.points[..points.len()]`; GCP points follow them there).
     pub points: Vec<MapPoint>,
+    /// The sigma (horizontal, vertical) priors/gnss.csv states for a problem image's fix.
+    pub stated_gnss_sigma: BTreeMap<usize, [f64; 2]>,
+    /// How the GNSS priors are weighted, once georegistered from them.
+    pub gnss: Option<super::gnss_accuracy::GnssAccuracy>,
 }
 
 impl Block {
@@ -51,6 +55,8 @@ impl Block {
             images,
             index,
             points: model.points,
+            stated_gnss_sigma: BTreeMap::new(),
+            gnss: None,
         })
     }
 

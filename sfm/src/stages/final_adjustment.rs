@@ -1,10 +1,12 @@
 //! Stage 8: the final adjustment in the world frame, in passes: the points alone (the
 //! refined observations moved), the whole block; the tie points re-weighted by the sigma
-//! their residuals show and the blunders beyond it dropped; the camera model chosen (and the
+//! their residuals show and the blunders beyond it dropped; the GNSS priors likewise, until
+//! their sigma settles (variance component estimation); the camera model chosen (and the
 //! block adjusted with it if it changed); optionally a camera per image; and as COLMAP ends,
 //! the final filter and one more pass.
 
 use super::block::Block;
+use super::gnss_accuracy::{self, GnssAccuracy};
 use crate::bundle::{BundleOptions, BundleReport, Observation, Problem, bundle_adjust};
 use crate::camera_choice::CameraModelChoice;
 use crate::features::FeatureSet;
@@ -20,7 +22,10 @@ pub struct FinalAdjustmentReport {
     /// The tie-point observations' sigma the final adjustment weighted them by after its
     /// first pass (px; estimated from that pass's residuals when `estimate_observation_sigma`).
     pub observation_sigma_px: Option<f64>,
+    /// The GNSS priors' sigma: stated, estimated per pass, used; priors kept and dropped.
+    pub gnss: Option<GnssAccuracy>,
     /// Every pass (iterations, costs, RMS, seconds): the first; one with the estimated sigma;
+    /// one per re-weighting of the GNSS priors;
     /// one with the chosen camera model when the choice changed it; one with a camera per
     /// image when asked; one after the final filter when it dropped anything.
     pub passes: Vec<BundleReport>,
@@ -76,6 +81,13 @@ pub fn run(
     {
         br = b;
     }
+    for _ in 0..MAX_GNSS_REWEIGHTS {
+        match passes.reweight_gnss(s) {
+            Some(b) => br = b,
+            None => break,
+        }
+    }
+    passes.report.gnss = passes.block.gnss.clone();
     if s.choose_camera_model {
         br = passes.choose_camera_model(br, s.camera_model_tolerance_px);
     }
@@ -91,7 +103,61 @@ pub fn run(
     passes.report
 }
 
+/// GNSS re-weightings at most: variance components settle in two or three.
+const MAX_GNSS_REWEIGHTS: usize = 3;
+
+/// A re-weighting that changes no sigma by more than this fraction (and drops no prior) ends
+/// them.
+const GNSS_SIGMA_SETTLED: f64 = 0.2;
+
 impl Passes<'_> {
+    /// The GNSS priors weighted by the larger of their stated sigma and the one their residuals
+    /// now show, those beyond `outlier_sigmas` dropped, and a pass; `None` once the sigma has
+    /// settled (or with too few priors to estimate it).
+    fn reweight_gnss(&mut self, s: &Settings) -> Option<BundleReport> {
+        let b = &mut *self.block;
+        let p = &mut b.problem;
+        let residuals: Vec<DVec3> = p
+            .position_priors
+            .iter()
+            .map(|(a, prior)| p.poses[*a].camera_center() - prior.centre)
+            .collect();
+        // Without control points the priors hold the datum: a Sim3's 7 unknowns fit them.
+        let absorbed = if p.point_priors.is_empty() { 7 } else { 0 };
+        let estimated = gnss_accuracy::estimate(&residuals, absorbed)?;
+        let control: Vec<f64> = p.point_priors.values().map(|(_, sigma)| *sigma).collect();
+        let floor = gnss_accuracy::floor_m(s.gnss_min_sigma_m, &control, residuals.len());
+        let mut changed = false;
+        for (a, prior) in p.position_priors.iter_mut() {
+            let sigma = gnss_accuracy::axes(gnss_accuracy::used(
+                b.stated_gnss_sigma.get(a).copied(),
+                Some(estimated),
+                floor,
+            ));
+            let rel = ((sigma - prior.sigma_m) / prior.sigma_m)
+                .abs()
+                .max_element();
+            changed |= rel > GNSS_SIGMA_SETTLED;
+            prior.sigma_m = sigma;
+        }
+        let before = p.position_priors.len();
+        let poses = &p.poses;
+        p.position_priors.retain(|a, prior| {
+            prior.whitened(poses[*a].camera_center()).length() <= s.outlier_sigmas
+        });
+        let dropped = before - p.position_priors.len();
+        let g = b.gnss.get_or_insert_with(GnssAccuracy::default);
+        g.estimated_sigma_m.push(estimated);
+        g.used_sigma_m = gnss_accuracy::median_sigma(
+            p.position_priors
+                .values()
+                .map(|q| [q.sigma_m.x, q.sigma_m.z]),
+        );
+        g.priors = p.position_priors.len();
+        g.dropped += dropped;
+        (changed || dropped > 0).then(|| self.adjust())
+    }
+
     fn adjust(&mut self) -> BundleReport {
         let br = bundle_adjust(&mut self.block.problem, &self.options);
         self.report.passes.push(br.clone());

@@ -1,11 +1,15 @@
 //! Stage 7: the block into the world frame. A Sim3 from the model's camera centres to the
-//! GNSS priors, else from the control GCPs triangulated in the model to their surveyed
-//! coordinates; Umeyama inside RANSAC either way (a GNSS fix gone wrong gets no prior). Then
-//! the priors of the adjustment: GNSS centres (the inliers) and control GCPs as points with
-//! their surveyed coordinates; without a world frame, the gauge is held by two images.
+//! GNSS priors, by least median of squares (no threshold: whether the receiver errs by 2 cm or
+//! 3 m is what the residuals tell), else from the control GCPs triangulated in the model to
+//! their surveyed coordinates (Umeyama inside RANSAC). Then the priors of the adjustment: GNSS
+//! centres (the inliers) weighted by the larger of their stated sigma and the one their
+//! residuals show, and control GCPs as points with their surveyed coordinates; without a world
+//! frame, the gauge is held by two images.
 
 use super::block::Block;
-use crate::bundle::Observation;
+use super::gnss_accuracy::{self, GnssAccuracy};
+use crate::bundle::{Observation, PositionPrior};
+use crate::estimators::lmeds::lmeds;
 use crate::estimators::ransac::{RansacOptions, RansacReport, lo_ransac};
 use crate::estimators::sim3::Sim3Estimator;
 use crate::settings::Settings;
@@ -21,7 +25,16 @@ pub struct Georegistration {
     pub source: String,
     pub pairs: usize,
     pub inliers: usize,
+    /// The inlier bound (m): a pair farther apart under the Sim3 sets no prior.
+    pub max_error_m: f64,
 }
+
+/// A GNSS fix of a registered image: problem image, position, stated sigma.
+type Fix = (usize, DVec3, Option<[f64; 2]>);
+
+/// Inliers of the GNSS Sim3 lie within this many robust sigmas (3-D): 3.4 passes a
+/// 3-D Gaussian's norm 99.4 % of the time.
+const GNSS_CUTOFF_SIGMAS: f64 = 3.4;
 
 /// A control GCP: surveyed coordinates and (problem image, clicked pixel) observations.
 type ControlGcp = (DVec3, Vec<(usize, DVec2)>);
@@ -33,18 +46,19 @@ pub fn run(
     s: &Settings,
 ) -> Result<Option<Georegistration>, String> {
     let names = inputs.image_names();
-    let by_name: BTreeMap<&str, DVec3> = inputs
-        .gnss
-        .iter()
-        .map(|g| (g.image.as_str(), g.xyz))
-        .collect();
-    let with_priors: Vec<(usize, DVec3)> = block
+    let by_name: BTreeMap<&str, &dataset::GnssPrior> =
+        inputs.gnss.iter().map(|g| (g.image.as_str(), g)).collect();
+    let with_priors: Vec<Fix> = block
         .images
         .iter()
         .filter_map(|i| {
-            by_name
-                .get(names[*i].as_str())
-                .map(|c| (block.index[i], *c))
+            let g = by_name.get(names[*i].as_str())?;
+            let stated = match (g.sigma_xy_m, g.sigma_z_m) {
+                (Some(xy), Some(z)) => Some([xy, z]),
+                (Some(s), None) | (None, Some(s)) => Some([s, s]),
+                (None, None) => None,
+            };
+            Some((block.index[i], g.xyz, stated))
         })
         .collect();
     let control = if s.use_gcps {
@@ -53,7 +67,8 @@ pub fn run(
         Vec::new()
     };
     let report = if with_priors.len() >= 3 {
-        Some(from_gnss(block, &with_priors, s)?)
+        let control_sigma_m = vec![s.gcp_sigma_m; control.len()];
+        Some(from_gnss(block, &with_priors, &control_sigma_m, s)?)
     } else {
         from_control(block, &control, s)
     };
@@ -68,11 +83,15 @@ pub fn run(
     Ok(report)
 }
 
-fn ransac(pairs: &[(DVec3, DVec3)], s: &Settings) -> RansacReport<geometry::Sim3> {
+fn ransac(
+    pairs: &[(DVec3, DVec3)],
+    max_error_m: f64,
+    s: &Settings,
+) -> RansacReport<geometry::Sim3> {
     lo_ransac::<Sim3Estimator>(
         pairs,
         &RansacOptions {
-            max_error_px: s.georegistration_max_error_m,
+            max_error_px: max_error_m,
             seed: s.seed ^ 0x5133,
             ..Default::default()
         },
@@ -81,34 +100,78 @@ fn ransac(pairs: &[(DVec3, DVec3)], s: &Settings) -> RansacReport<geometry::Sim3
 
 fn from_gnss(
     block: &mut Block,
-    with_priors: &[(usize, DVec3)],
+    fixes: &[Fix],
+    control_sigma_m: &[f64],
     s: &Settings,
 ) -> Result<Georegistration, String> {
-    let pairs: Vec<(DVec3, DVec3)> = with_priors
+    let pairs: Vec<(DVec3, DVec3)> = fixes
         .iter()
-        .map(|(a, c)| (block.problem.poses[*a].camera_center(), *c))
+        .map(|(a, c, _)| (block.problem.poses[*a].camera_center(), *c))
         .collect();
-    let rep = ransac(&pairs, s);
-    let sim = rep.model.filter(|_| rep.num_inliers >= 3).ok_or_else(|| {
-        format!(
-            "the GNSS priors are degenerate (collinear or coincident) or fewer than 3 agree \
-             with the model within georegistration_max_error_m = {} m",
-            s.georegistration_max_error_m
-        )
-    })?;
+    let stated = gnss_accuracy::median_sigma(fixes.iter().filter_map(|f| f.2));
+    // Never tighter than the generous fixed bound nor than 3 sigma of the stated accuracy: the
+    // block is not adjusted yet and may bend by a metre over a long strip.
+    let floor_m = stated.map_or(0.0, |[h, v]| 3.0 * (2.0 * h * h + v * v).sqrt());
+    let floor_m = floor_m.max(s.georegistration_max_error_m);
+    let fit = lmeds::<Sim3Estimator>(&pairs, 3, GNSS_CUTOFF_SIGMAS, floor_m, 500, s.seed ^ 0x5133)
+        .filter(|f| f.num_inliers >= 3);
+    let (sim, inliers, max_error_m, scale) = match fit {
+        Some(f) => (f.model, f.inliers, f.max_error, Some(f.scale)),
+        // Three fixes: no median to speak of; RANSAC at the bound.
+        None => {
+            let rep = ransac(&pairs, floor_m, s);
+            let sim = rep.model.filter(|_| rep.num_inliers >= 3).ok_or_else(|| {
+                format!(
+                    "the GNSS priors are degenerate (collinear or coincident) or fewer than 3 \
+                     agree with the model within {floor_m:.3} m"
+                )
+            })?;
+            (sim, rep.inliers, floor_m, None)
+        }
+    };
     block.apply_sim3(&sim);
-    for ((a, c), inlier) in with_priors.iter().zip(&rep.inliers) {
-        if *inlier {
-            block
-                .problem
-                .position_priors
-                .insert(*a, (*c, s.gnss_sigma_m));
+    let kept: Vec<&Fix> = fixes
+        .iter()
+        .zip(&inliers)
+        .filter(|(_, k)| **k)
+        .map(|(f, _)| f)
+        .collect();
+    let residuals: Vec<DVec3> = kept
+        .iter()
+        .map(|(a, c, _)| block.problem.poses[*a].camera_center() - *c)
+        .collect();
+    // The block's own shape error is in these residuals too: a first, loose estimate that the
+    // final adjustment's passes tighten.
+    let estimated = gnss_accuracy::estimate(&residuals, 7).or(scale.map(|x| [x, x]));
+    let floor = gnss_accuracy::floor_m(s.gnss_min_sigma_m, control_sigma_m, kept.len());
+    for (a, c, own) in &kept {
+        let sigma = gnss_accuracy::used(*own, estimated, floor);
+        block.problem.position_priors.insert(
+            *a,
+            PositionPrior {
+                centre: *c,
+                sigma_m: gnss_accuracy::axes(sigma),
+            },
+        );
+        if let Some(own) = own {
+            block.stated_gnss_sigma.insert(*a, *own);
         }
     }
+    block.gnss = Some(GnssAccuracy {
+        stated_sigma_m: stated,
+        estimated_sigma_m: estimated.into_iter().collect(),
+        used_sigma_m: gnss_accuracy::median_sigma(kept.iter().map(|(a, ..)| {
+            let s = block.problem.position_priors[a].sigma_m;
+            [s.x, s.z]
+        })),
+        priors: kept.len(),
+        dropped: fixes.len() - kept.len(),
+    });
     Ok(Georegistration {
         source: "gnss".into(),
         pairs: pairs.len(),
-        inliers: rep.num_inliers,
+        inliers: kept.len(),
+        max_error_m,
     })
 }
 
@@ -135,13 +198,14 @@ fn from_control(
     if pairs.len() < 3 {
         return None;
     }
-    let rep = ransac(&pairs, s);
+    let rep = ransac(&pairs, s.georegistration_max_error_m, s);
     let sim = rep.model.filter(|_| rep.num_inliers >= 3)?;
     block.apply_sim3(&sim);
     Some(Georegistration {
         source: "gcp".into(),
         pairs: pairs.len(),
         inliers: rep.num_inliers,
+        max_error_m: s.georegistration_max_error_m,
     })
 }
 
