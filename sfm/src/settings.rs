@@ -47,6 +47,10 @@ pub struct Settings {
     /// The best a GNSS receiver delivers (m, per axis; RTK fixed): the priors' sigma, stated or
     /// estimated from their residuals, never goes below it.
     pub gnss_min_sigma_m: f64,
+    /// The GNSS priors' sigma (m) in the final adjustment's first pass where priors/gnss.csv
+    /// states none; the later passes weight them by their residuals, a robust loss bounding
+    /// what metre-level fixes can pull in the first.
+    pub gnss_initial_sigma_m: f64,
     /// A GNSS prior (or a control GCP, without GNSS) farther than this from the model's point
     /// under the georegistration's Sim3 is an outlier (m): it sets no prior. Generous, because
     /// the model is not yet adjusted to the priors and may bend by a metre over a long strip.
@@ -94,6 +98,7 @@ impl Default for Settings {
             camera_model_tolerance_px: 0.1,
             per_image_intrinsics: false,
             gnss_min_sigma_m: 0.01,
+            gnss_initial_sigma_m: 0.05,
             georegistration_max_error_m: 3.0,
             gcp_sigma_m: 0.01,
             gcp_click_sigma_px: 0.5,

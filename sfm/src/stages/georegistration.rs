@@ -115,8 +115,8 @@ fn from_gnss(
     let floor_m = floor_m.max(s.georegistration_max_error_m);
     let fit = lmeds::<Sim3Estimator>(&pairs, 3, GNSS_CUTOFF_SIGMAS, floor_m, 500, s.seed ^ 0x5133)
         .filter(|f| f.num_inliers >= 3);
-    let (sim, inliers, max_error_m, scale) = match fit {
-        Some(f) => (f.model, f.inliers, f.max_error, Some(f.scale)),
+    let (sim, inliers, max_error_m) = match fit {
+        Some(f) => (f.model, f.inliers, f.max_error),
         // Three fixes: no median to speak of; RANSAC at the bound.
         None => {
             let rep = ransac(&pairs, floor_m, s);
@@ -126,7 +126,7 @@ fn from_gnss(
                      agree with the model within {floor_m:.3} m"
                 )
             })?;
-            (sim, rep.inliers, floor_m, None)
+            (sim, rep.inliers, floor_m)
         }
     };
     block.apply_sim3(&sim);
@@ -136,16 +136,14 @@ fn from_gnss(
         .filter(|(_, k)| **k)
         .map(|(f, _)| f)
         .collect();
-    let residuals: Vec<DVec3> = kept
-        .iter()
-        .map(|(a, c, _)| block.problem.poses[*a].camera_center() - *c)
-        .collect();
-    // The block's own shape error is in these residuals too: a first, loose estimate that the
-    // final adjustment's passes tighten.
-    let estimated = gnss_accuracy::estimate(&residuals, 7).or(scale.map(|x| [x, x]));
+    // The first pass weights each fix as its file states, else at gnss_initial_sigma_m; the
+    // final adjustment's passes then re-estimate it. Not from these residuals: they hold the
+    // unadjusted block's bending too (0.9 m vertically on uas-seed standard at the fast preset,
+    // with exact GNSS), and weighting by them would keep the bend the priors should remove.
     let floor = gnss_accuracy::floor_m(s.gnss_min_sigma_m, control_sigma_m, kept.len());
     for (a, c, own) in &kept {
-        let sigma = gnss_accuracy::used(*own, estimated, floor);
+        let first = own.unwrap_or([s.gnss_initial_sigma_m; 2]);
+        let sigma = gnss_accuracy::used(Some(first), None, floor);
         block.problem.position_priors.insert(
             *a,
             PositionPrior {
@@ -159,7 +157,7 @@ fn from_gnss(
     }
     block.gnss = Some(GnssAccuracy {
         stated_sigma_m: stated,
-        estimated_sigma_m: estimated.into_iter().collect(),
+        estimated_sigma_m: Vec::new(),
         used_sigma_m: gnss_accuracy::median_sigma(kept.iter().map(|(a, ..)| {
             let s = block.problem.position_priors[a].sigma_m;
             [s.x, s.z]

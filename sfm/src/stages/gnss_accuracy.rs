@@ -10,8 +10,7 @@ use geometry::DVec3;
 pub struct GnssAccuracy {
     /// Median over the priors that state one; `None` when the file states none.
     pub stated_sigma_m: Option<[f64; 2]>,
-    /// Each estimate from the residuals: the georegistration's Sim3 (the block as the images
-    /// alone shaped it), then each pass of the final adjustment.
+    /// Each estimate from the residuals, one per re-weighting in the final adjustment.
     pub estimated_sigma_m: Vec<[f64; 2]>,
     /// The sigma the last pass weighted the priors by (median over the priors).
     pub used_sigma_m: Option<[f64; 2]>,
