@@ -82,7 +82,7 @@ pub struct ExternalPreset {
     /// pycolmap only: `incremental` or `global`.
     pub mapper: Option<String>,
     /// pycolmap's incremental mapper only: the GNSS priors as position priors in its bundle
-    /// adjustments with this sigma per axis (m), as the Rust pipeline's `gnss_sigma_m`.
+    /// adjustments with this sigma per axis (m) where priors/gnss.csv states none.
     pub prior_position_sigma_m: Option<f64>,
 }
 
