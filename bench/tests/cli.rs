@@ -39,8 +39,10 @@ fn list_json_lists_every_scene_with_version_and_hash() {
         );
         assert_eq!(r["presets"], serde_json::json!(["ci", "full", "standard"]));
     }
+    // A header line and one per scene.
     let table = bench(&["list"]);
-    assert!(String::from_utf8(table.stdout).unwrap().lines().count() == 8);
+    let lines = String::from_utf8(table.stdout).unwrap().lines().count();
+    assert_eq!(lines, ids.len() + 1);
 }
 
 #[test]
