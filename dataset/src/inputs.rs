@@ -49,6 +49,18 @@ pub struct GnssPrior {
     pub sigma_z_m: Option<f64>,
 }
 
+impl GnssPrior {
+    /// The stated accuracy (horizontal, vertical per axis, m); one column serves both axes
+    /// where the file gives only one.
+    pub fn stated_sigma_m(&self) -> Option<[f64; 2]> {
+        match (self.sigma_xy_m, self.sigma_z_m) {
+            (Some(xy), Some(z)) => Some([xy, z]),
+            (Some(s), None) | (None, Some(s)) => Some([s, s]),
+            (None, None) => None,
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum GcpRole {

@@ -560,7 +560,8 @@ pub fn triangulate_rays(rays: &[(DVec3, DVec3)]) -> Option<DVec3> {
     Some(DVec3::new(x.x, x.y, x.z))
 }
 
-fn rmse_of(points: &[CheckPoint], role: GcpRole) -> Option<CheckPoints> {
+/// RMSE per axis, 3-D and ASPRS of the points of one role; `None` without any.
+pub fn rmse_of(points: &[CheckPoint], role: GcpRole) -> Option<CheckPoints> {
     let e: Vec<[f64; 3]> = points
         .iter()
         .filter(|p| p.role == role)

@@ -74,9 +74,6 @@ fn gcp_table(r: &Row, role: GcpRole) -> String {
         "<table>\n<tr><th class=\"l\">{name}</th><th>X error (m)</th><th>Y error (m)</th>\
          <th>Z error (m)</th><th>total (m)</th><th>projections</th><th>error (px)</th></tr>\n"
     );
-    let ms = |f: &dyn Fn(&CheckPoint) -> f64| {
-        (pts.iter().map(|p| f(p).powi(2)).sum::<f64>() / pts.len() as f64).sqrt()
-    };
     for p in &pts {
         let [x, y, z] = p.error_m;
         s += &format!(
@@ -88,23 +85,18 @@ fn gcp_table(r: &Row, role: GcpRole) -> String {
             p.reprojection_px
         );
     }
-    let (x, y, z) = (
-        ms(&|p| p.error_m[0]),
-        ms(&|p| p.error_m[1]),
-        ms(&|p| p.error_m[2]),
-    );
+    let rmse = evaluate::score::rmse_of(&r.gcp_points, role).expect("points of this role");
+    let px = (pts.iter().map(|p| p.reprojection_px.powi(2)).sum::<f64>() / pts.len() as f64).sqrt();
     s += &format!(
-        "<tr><th class=\"l\">RMSE</th><th>{x:.4}</th><th>{y:.4}</th><th>{z:.4}</th>\
-         <th>{:.4}</th><th></th><th>{:.2}</th></tr>\n</table>\n",
-        (x * x + y * y + z * z).sqrt(),
-        ms(&|p| p.reprojection_px)
+        "<tr><th class=\"l\">RMSE</th><th>{:.4}</th><th>{:.4}</th><th>{:.4}</th>\
+         <th>{:.4}</th><th></th><th>{px:.2}</th></tr>\n</table>\n",
+        rmse.rmse_x_m, rmse.rmse_y_m, rmse.rmse_z_m, rmse.rmse_m
     );
     if role == GcpRole::Check {
         s += &format!(
-            "<p><small>ASPRS (2023): RMSE<sub>H</sub> {:.4} m, RMSE<sub>V</sub> {z:.4} m from {} \
+            "<p><small>ASPRS (2023): RMSE<sub>H</sub> {:.4} m, RMSE<sub>V</sub> {:.4} m from {} \
              check point(s); the standard asks for at least 30.</small></p>\n",
-            (x * x + y * y).sqrt(),
-            pts.len()
+            rmse.rmse_horizontal_m, rmse.rmse_vertical_m, rmse.count
         );
     }
     s

@@ -390,16 +390,7 @@ impl DatasetInfo {
     /// The median stated GNSS accuracy (horizontal, vertical per axis, m) over the priors that
     /// state one.
     fn stated_gnss_sigma_m(&self) -> Option<[f64; 2]> {
-        let mut s: Vec<[f64; 2]> = self.gnss_sigma_m.iter().flatten().copied().collect();
-        if s.is_empty() {
-            return None;
-        }
-        let mid = s.len() / 2;
-        let mut axis = |k: usize| {
-            s.sort_by(|a, b| a[k].total_cmp(&b[k]));
-            s[mid][k]
-        };
-        Some([axis(0), axis(1)])
+        sfm::stages::gnss_accuracy::median_sigma(self.gnss_sigma_m.iter().flatten().copied())
     }
 
     /// The Sim3 alignment's RANSAC threshold (m): the preset's, widened to 3 sigma of the 3-D
@@ -434,16 +425,7 @@ pub(super) fn dataset_info(dataset: &Path) -> Result<DatasetInfo, String> {
         .iter()
         .map(|g| (g.image.clone(), g.xyz.to_array()))
         .collect();
-    // One stated sigma serves both axes where the file gives only one.
-    let gnss_sigma_m = inputs
-        .gnss
-        .iter()
-        .map(|g| match (g.sigma_xy_m, g.sigma_z_m) {
-            (Some(xy), Some(z)) => Some([xy, z]),
-            (Some(s), None) | (None, Some(s)) => Some([s, s]),
-            (None, None) => None,
-        })
-        .collect();
+    let gnss_sigma_m = inputs.gnss.iter().map(|g| g.stated_sigma_m()).collect();
     Ok(DatasetInfo {
         camera: inputs.camera.clone(),
         camera_model,

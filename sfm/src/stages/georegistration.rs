@@ -53,12 +53,7 @@ pub fn run(
         .iter()
         .filter_map(|i| {
             let g = by_name.get(names[*i].as_str())?;
-            let stated = match (g.sigma_xy_m, g.sigma_z_m) {
-                (Some(xy), Some(z)) => Some([xy, z]),
-                (Some(s), None) | (None, Some(s)) => Some([s, s]),
-                (None, None) => None,
-            };
-            Some((block.index[i], g.xyz, stated))
+            Some((block.index[i], g.xyz, g.stated_sigma_m()))
         })
         .collect();
     let control = if s.use_gcps {
