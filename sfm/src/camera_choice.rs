@@ -45,6 +45,9 @@ pub struct CameraModelChoice {
     pub sigma_px: f64,
     pub observations: usize,
     pub tests: Vec<ModelTest>,
+    /// Whether the chosen model keeps the nominal focal length: the data do not show it wrong
+    /// (a nadir block at one height without GCPs trades focal length against depth freely).
+    pub nominal_focal: bool,
 }
 
 /// The models simpler than `m` that it contains, simplest first.
@@ -168,6 +171,7 @@ pub fn choose(
     mode: IntrinsicsMode,
     tolerance_px: f64,
     weighted_sigma_px: f64,
+    nominal_focal_px: Option<f64>,
 ) -> Option<CameraModelChoice> {
     let camera = p.cameras.first()?;
     let cov = report.intrinsics_covariance.first()?.as_ref()?;
@@ -189,19 +193,25 @@ pub fn choose(
         sigma_px: sigma,
         observations: n,
         tests: Vec::new(),
+        nominal_focal: false,
     };
+    // The Wald statistic of the constraints `rows theta = d`; the covariance is in units of the
+    // weighting sigma, rescaled to the residuals' own.
+    let wald = |rows: &[Vec<f64>], d: &[f64]| {
+        let c = DMatrix::from_fn(rows.len(), refined.len(), |i, j| rows[i][j]);
+        let ct = &c * &theta - DVector::from_column_slice(d);
+        let v = &c * cov * c.transpose() * (sigma / weighted_sigma_px).powi(2);
+        v.cholesky()
+            .map_or(f64::INFINITY, |ch| ct.dot(&ch.solve(&ct)))
+    };
+    let mut chosen_rows: Vec<Vec<f64>> = Vec::new();
+    let mut chosen_statistic = 0.0;
     for target in simpler_models(camera.model) {
         let rows = constraints(camera.model, &refined, target);
         if rows.is_empty() {
             continue;
         }
-        let c = DMatrix::from_fn(rows.len(), refined.len(), |i, j| rows[i][j]);
-        let ct = &c * &theta;
-        // The covariance is in units of the weighting sigma: rescaled to the residuals' own.
-        let v = &c * cov * c.transpose() * (sigma / weighted_sigma_px).powi(2);
-        let statistic = v
-            .cholesky()
-            .map_or(f64::INFINITY, |ch| ct.dot(&ch.solve(&ct)));
+        let statistic = wald(&rows, &vec![0.0; rows.len()]);
         let threshold = rows.len() as f64 * (n as f64).ln();
         let effect = effect_px(camera, &convert(camera, target), &observed);
         let accepted = statistic < threshold || effect < tolerance_px;
@@ -215,7 +225,36 @@ pub fn choose(
         });
         if accepted {
             choice.chosen = target.name().to_string();
+            (chosen_rows, chosen_statistic) = (rows, statistic);
             break;
+        }
+    }
+    // The nominal focal length, tested as one more constraint on the chosen model (the
+    // statistic's increase is chi-square with one degree of freedom under it).
+    if let Some(f0) = nominal_focal_px {
+        let names = camera.model.param_names();
+        let focal: Vec<usize> = (0..refined.len())
+            .filter(|&j| names[refined[j]].starts_with('f'))
+            .collect();
+        if !focal.is_empty() {
+            let mut row = vec![0.0; refined.len()];
+            focal.iter().for_each(|&j| row[j] = 1.0 / focal.len() as f64);
+            let mut rows = chosen_rows.clone();
+            rows.push(row);
+            let mut d = vec![0.0; chosen_rows.len()];
+            d.push(f0);
+            let statistic = wald(&rows, &d) - chosen_statistic;
+            let threshold = (n as f64).ln();
+            let accepted = statistic < threshold;
+            choice.tests.push(ModelTest {
+                model: format!("{} at the nominal focal length", choice.chosen),
+                constraints: 1,
+                statistic,
+                threshold,
+                effect_px: 0.0,
+                accepted,
+            });
+            choice.nominal_focal = accepted;
         }
     }
     Some(choice)
@@ -251,7 +290,7 @@ mod tests {
             ..Default::default()
         };
         let r = bundle_adjust(&mut p, &o);
-        choose(&p, &r, IntrinsicsMode::All, 0.0, 1.0).expect("intrinsics were refined")
+        choose(&p, &r, IntrinsicsMode::All, 0.0, 1.0, None).expect("intrinsics were refined")
     }
 
     #[test]

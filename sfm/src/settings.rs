@@ -71,6 +71,9 @@ pub struct Settings {
     /// at the images' own precision, where COLMAP's fixed 4 px keeps mismatches of 0.5-4 px
     /// when the features are good to 0.05 px.
     pub outlier_sigmas: f64,
+    /// The final filter drops points whose log depth is this many robust sigmas off their
+    /// neighbours' in most images that see them (0: no depth test).
+    pub depth_outlier_sigmas: f64,
     /// Sigma of the prior on the focal length in the final adjustment, as a fraction of the
     /// nominal focal length (a lens is within a few percent of its label); 0 = no prior.
     pub focal_prior_fraction: f64,
@@ -104,6 +107,7 @@ impl Default for Settings {
             gcp_click_sigma_px: 0.5,
             estimate_observation_sigma: true,
             outlier_sigmas: 5.0,
+            depth_outlier_sigmas: 5.0,
             focal_prior_fraction: 0.05,
             use_gcps: true,
             seed: 0,

@@ -32,6 +32,17 @@ pub struct SiftOptions {
     pub root_sift: bool,
     /// Keep features spread over a `grid x grid` partition of the image (0 or 1: no grid).
     pub grid: usize,
+    /// Features an image should give (0: no adaptation). Where a cell of the `target_grid`
+    /// holds fewer than its share above `peak_threshold`, weaker extrema are admitted there,
+    /// down to `noise_sigmas` times the image noise's standard deviation in their DoG level.
+    pub target_features: usize,
+    /// Cells per side of the partition the target is spread over.
+    pub target_grid: usize,
+    /// The weakest extremum admitted, in standard deviations of the DoG level's noise.
+    pub noise_sigmas: f32,
+    /// With `first_octave` 0: start over with the upsampled first octave when the image gives
+    /// fewer than half the target (small or faint images).
+    pub auto_upsample: bool,
 }
 
 impl Default for SiftOptions {
@@ -46,6 +57,10 @@ impl Default for SiftOptions {
             max_orientations: 2,
             root_sift: true,
             grid: 0,
+            target_features: 1024,
+            target_grid: 4,
+            noise_sigmas: 5.0,
+            auto_upsample: true,
         }
     }
 }
@@ -157,9 +172,9 @@ struct Octave {
     dog: Vec<GrayImage>,
 }
 
-fn scale_space(img: &GrayImage, o: &SiftOptions) -> Vec<Octave> {
+fn scale_space(img: &GrayImage, o: &SiftOptions, first_octave: i32) -> Vec<Octave> {
     let s = o.levels_per_octave;
-    let (mut base, mut step, input_sigma) = if o.first_octave < 0 {
+    let (mut base, mut step, input_sigma) = if first_octave < 0 {
         (upsample2(img), 0.5f32, 2.0 * INPUT_SIGMA)
     } else {
         (img.clone(), 1.0f32, INPUT_SIGMA)
@@ -200,6 +215,49 @@ fn scale_space(img: &GrayImage, o: &SiftOptions) -> Vec<Octave> {
     octaves
 }
 
+/// Standard deviation of the image noise (Immerkær 1996: the mean absolute response to a
+/// Laplacian-difference mask that cancels smooth image content), at least the 8-bit
+/// quantisation's 1 / (255 sqrt 12). Texture inflates it, which only makes the floor safer.
+pub fn noise_sigma(img: &GrayImage) -> f32 {
+    const QUANTISATION: f32 = 1.0 / (255.0 * 3.464_101_6);
+    let (w, h) = (img.width, img.height);
+    if w < 3 || h < 3 {
+        return QUANTISATION;
+    }
+    let mut sum = 0f64;
+    for y in 1..h - 1 {
+        let (up, row, down) = (
+            &img.data[(y - 1) * w..y * w],
+            &img.data[y * w..(y + 1) * w],
+            &img.data[(y + 1) * w..(y + 2) * w],
+        );
+        for x in 1..w - 1 {
+            let corners = up[x - 1] + up[x + 1] + down[x - 1] + down[x + 1];
+            let sides = up[x] + down[x] + row[x - 1] + row[x + 1];
+            sum += (corners - 2.0 * sides + 4.0 * row[x]).abs() as f64;
+        }
+    }
+    let sigma = (std::f64::consts::FRAC_PI_2.sqrt() * sum / (6.0 * ((w - 2) * (h - 2)) as f64)) as f32;
+    sigma.max(QUANTISATION)
+}
+
+/// Standard deviation of DoG level `l` of an octave whose pixels are `step` input pixels wide,
+/// for white input noise of unit standard deviation: the difference of two Gaussians of blur
+/// a and b (input pixels, the blur assumed present in the input taken off, since the noise
+/// did not go through it) has energy 1 / (4 pi a^2) + 1 / (4 pi b^2) - 1 / (pi (a^2 + b^2)).
+fn dog_noise(o: &SiftOptions, step: f32, l: usize) -> f32 {
+    let k = 2f32.powf(1.0 / o.levels_per_octave as f32);
+    let blur = |level: usize| {
+        let total = o.sigma0 * k.powi(level as i32) * step;
+        (total * total - INPUT_SIGMA * INPUT_SIGMA).max(0.25)
+    };
+    let (a2, b2) = (blur(l), blur(l + 1));
+    let pi = std::f32::consts::PI;
+    (1.0 / (4.0 * pi * a2) + 1.0 / (4.0 * pi * b2) - 1.0 / (pi * (a2 + b2)))
+        .max(0.0)
+        .sqrt()
+}
+
 /// A refined extremum in octave coordinates.
 struct Extremum {
     octave: usize,
@@ -208,6 +266,8 @@ struct Extremum {
     /// Fractional level in [0, s + 1].
     level: f32,
     response: f32,
+    /// |response| over the standard deviation of the image noise in this DoG level.
+    snr: f32,
 }
 
 fn is_extremum(dog: &[GrayImage], l: usize, x: usize, y: usize) -> bool {
@@ -238,6 +298,7 @@ fn refine(
     x0: usize,
     y0: usize,
     o: &SiftOptions,
+    threshold: f32,
 ) -> Option<Extremum> {
     let dog = &oct.dog;
     let (w, h) = (dog[0].width, dog[0].height);
@@ -273,7 +334,7 @@ fn refine(
         );
         if mx == 0 && my == 0 && ml == 0 {
             let response = v + 0.5 * (g[0] * off[0] + g[1] * off[1] + g[2] * off[2]);
-            if response.abs() < o.peak_threshold {
+            if response.abs() < threshold {
                 return None;
             }
             let (tr, det) = (hxx + hyy, hxx * hyy - hxy * hxy);
@@ -287,6 +348,7 @@ fn refine(
                 y: y as f32 + off[1],
                 level: l as f32 + off[2],
                 response,
+                snr: 0.0,
             });
         }
         let (nx, ny, nl) = (x as i32 + mx, y as i32 + my, l as i32 + ml);
@@ -561,25 +623,142 @@ fn normalize_descriptor(d: &mut [f32; DESCRIPTOR_LEN], root: bool) {
     }
 }
 
+/// What the detector did on one image.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Detection {
+    /// The image noise's estimated standard deviation ([0, 1] scale).
+    pub noise_sigma: f32,
+    /// Extrema admitted below `peak_threshold` to reach the target.
+    pub weak: usize,
+    /// Whether the upsampled first octave was used to reach the target.
+    pub upsampled: bool,
+}
+
 /// Detects and describes SIFT features of a grey image in [0, 1].
 pub fn extract(img: &GrayImage, o: &SiftOptions) -> FeatureSet {
-    let octaves = scale_space(img, o);
-    let mut found: Vec<Extremum> = Vec::new();
+    extract_with_detection(img, o).0
+}
+
+/// [`extract`], and what the detector did to reach the target.
+pub fn extract_with_detection(img: &GrayImage, o: &SiftOptions) -> (FeatureSet, Detection) {
+    let noise = noise_sigma(img);
+    let (f, d) = extract_from(img, o, o.first_octave, noise);
+    if o.auto_upsample && o.first_octave == 0 && f.len() < o.target_features / 2 {
+        let (g, e) = extract_from(img, o, -1, noise);
+        if g.len() > f.len() {
+            return (
+                g,
+                Detection {
+                    upsampled: true,
+                    ..e
+                },
+            );
+        }
+    }
+    (f, d)
+}
+
+/// The refined extrema of every octave: those above `peak_threshold` (found as without a
+/// target), then the weaker ones the target admits.
+fn detect(
+    octaves: &[Octave],
+    o: &SiftOptions,
+    noise: f32,
+    width: usize,
+    height: usize,
+) -> (Vec<Extremum>, usize) {
+    let mut strong: Vec<Extremum> = Vec::new();
+    let mut weak: Vec<Extremum> = Vec::new();
+    let pre = 0.8 * o.peak_threshold;
     for (oi, oct) in octaves.iter().enumerate() {
         let (w, h) = (oct.dog[0].width, oct.dog[0].height);
-        let pre = 0.8 * o.peak_threshold;
         for l in 1..oct.dog.len() - 1 {
+            let sd = noise * dog_noise(o, oct.step, l);
+            let floor = if o.target_features > 0 {
+                (o.noise_sigmas * sd).min(o.peak_threshold)
+            } else {
+                o.peak_threshold
+            };
             for y in 1..h - 1 {
                 for x in 1..w - 1 {
-                    if oct.dog[l].at(x, y).abs() > pre && is_extremum(&oct.dog, l, x, y) {
-                        if let Some(e) = refine(oct, oi, l, x, y, o) {
-                            found.push(e);
+                    let v = oct.dog[l].at(x, y).abs();
+                    if v > 0.8 * floor
+                        && is_extremum(&oct.dog, l, x, y)
+                        && let Some(mut e) = refine(oct, oi, l, x, y, o, floor)
+                    {
+                        e.snr = e.response.abs() / sd.max(f32::MIN_POSITIVE);
+                        // Split by the sample that started the search, so that the strong set
+                        // is exactly what the fixed threshold finds.
+                        if v > pre && e.response.abs() >= o.peak_threshold {
+                            strong.push(e);
+                        } else {
+                            weak.push(e);
                         }
                     }
                 }
             }
         }
     }
+    let steps: Vec<f32> = octaves.iter().map(|oct| oct.step).collect();
+    let admitted = admit(&mut strong, weak, &steps, o, width, height);
+    (strong, admitted)
+}
+
+/// Admits weak extrema (highest signal-to-noise first) into the cells of the target grid that
+/// hold fewer than their share of the target; none when every cell has its share.
+fn admit(
+    found: &mut Vec<Extremum>,
+    mut weak: Vec<Extremum>,
+    steps: &[f32],
+    o: &SiftOptions,
+    width: usize,
+    height: usize,
+) -> usize {
+    if o.target_features == 0 || weak.is_empty() {
+        return 0;
+    }
+    let g = o.target_grid.max(1);
+    let share = o.target_features.div_ceil(g * g);
+    let cell = |e: &Extremum| {
+        let step = steps[e.octave];
+        let cx = (((e.x * step + 0.5) / width as f32 * g as f32) as usize).min(g - 1);
+        let cy = (((e.y * step + 0.5) / height as f32 * g as f32) as usize).min(g - 1);
+        cy * g + cx
+    };
+    let mut count = vec![0usize; g * g];
+    for e in found.iter() {
+        count[cell(e)] += 1;
+    }
+    if found.len() >= o.target_features && count.iter().all(|&c| c >= share) {
+        return 0;
+    }
+    weak.sort_by(|a, b| {
+        b.snr
+            .total_cmp(&a.snr)
+            .then(a.octave.cmp(&b.octave))
+            .then(a.y.total_cmp(&b.y))
+            .then(a.x.total_cmp(&b.x))
+    });
+    let mut admitted = 0;
+    for e in weak {
+        let c = cell(&e);
+        if count[c] < share {
+            count[c] += 1;
+            found.push(e);
+            admitted += 1;
+        }
+    }
+    admitted
+}
+
+fn extract_from(
+    img: &GrayImage,
+    o: &SiftOptions,
+    first_octave: i32,
+    noise: f32,
+) -> (FeatureSet, Detection) {
+    let octaves = scale_space(img, o, first_octave);
+    let (mut found, weak) = detect(&octaves, o, noise, img.width, img.height);
     // Strongest first (ties by position, so the order is total), then the grid and count cap.
     found.sort_by(|a, b| {
         b.response
@@ -637,12 +816,18 @@ pub fn extract(img: &GrayImage, o: &SiftOptions) -> FeatureSet {
         let e = &found[i];
         float_descriptors.extend_from_slice(&descriptor(gradients_of(e), e, angle, o));
     }
-    FeatureSet {
+    let features = FeatureSet {
         keypoints: keep.iter().map(|&i| keypoints[i]).collect(),
         descriptor_len: DESCRIPTOR_LEN,
         float_descriptors,
         binary_descriptors: Vec::new(),
-    }
+    };
+    let detection = Detection {
+        noise_sigma: noise,
+        weak,
+        upsampled: first_octave < 0,
+    };
+    (features, detection)
 }
 
 #[cfg(test)]

@@ -29,6 +29,19 @@ pub struct FinalAdjustmentReport {
     /// one with the chosen camera model when the choice changed it; one with a camera per
     /// image when asked; one after the final filter when it dropped anything.
     pub passes: Vec<BundleReport>,
+    /// The model points the final filters dropped, by reason, over every filter pass.
+    pub points_filtered: PointFilterReport,
+}
+
+/// Model points dropped by the final filters.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct PointFilterReport {
+    /// Left with fewer than two observations within the reprojection bound.
+    pub reprojection: usize,
+    /// Whose widest pair of rays is under the triangulation angle.
+    pub angle: usize,
+    /// Whose depth their neighbours in the images contradict (`depth_outliers`).
+    pub depth: usize,
 }
 
 /// The passes' shared state: the options (re-weighted as the sigma is estimated) and the
@@ -39,6 +52,9 @@ struct Passes<'a> {
     options: BundleOptions,
     max_error_px: f64,
     min_angle_deg: f64,
+    depth_fence_sigmas: f64,
+    /// The nominal camera's focal length (px; the mean of fx and fy).
+    nominal_focal_px: f64,
     report: FinalAdjustmentReport,
 }
 
@@ -73,6 +89,8 @@ pub fn run(
         // COLMAP's fixed bound, or tighter at the images' own precision once it is estimated.
         max_error_px: s.mapper.filter_max_error_px,
         min_angle_deg: s.mapper.triangulation.min_angle_deg,
+        depth_fence_sigmas: s.depth_outlier_sigmas,
+        nominal_focal_px: 0.5 * (nominal.focal().0 + nominal.focal().1),
         report: FinalAdjustmentReport::default(),
     };
     let mut br = passes.adjust();
@@ -102,6 +120,11 @@ pub fn run(
     passes.report.final_rms_px = Some(br.final_rms_px);
     passes.report
 }
+
+/// The focal length's prior sigma (a fraction of it) once the data accept the nominal one: held
+/// to 0.001 % (0.4 mm of ground at 40 m), a prior rather than a fixed parameter so that every
+/// camera model keeps its other terms free.
+const NOMINAL_FOCAL_HOLD: f64 = 1e-5;
 
 /// GNSS re-weightings at most: variance components settle in two or three.
 const MAX_GNSS_REWEIGHTS: usize = 3;
@@ -173,6 +196,8 @@ impl Passes<'_> {
             &b.index,
             self.max_error_px,
             self.min_angle_deg,
+            self.depth_fence_sigmas,
+            &mut self.report.points_filtered,
         )
     }
 
@@ -203,14 +228,25 @@ impl Passes<'_> {
             self.options.intrinsics,
             tolerance_px,
             self.options.observation_sigma_px,
+            Some(self.nominal_focal_px),
         ) else {
             return br;
         };
         let mut br = br;
-        if choice.chosen != choice.fitted {
+        if choice.chosen != choice.fitted || choice.nominal_focal {
             let model = CameraModel::from_name(&choice.chosen).expect("a model of the chain");
             let p = &mut self.block.problem;
             p.cameras[0] = crate::camera_choice::convert(&p.cameras[0], model);
+            if choice.nominal_focal {
+                let f0 = self.nominal_focal_px;
+                let cam = &mut p.cameras[0];
+                for (k, name) in cam.model.param_names().iter().enumerate() {
+                    if name.starts_with('f') {
+                        cam.params[k] = f0;
+                    }
+                }
+                p.focal_priors.insert(0, (f0, NOMINAL_FOCAL_HOLD * f0));
+            }
             br = self.adjust();
         }
         self.report.camera_model = Some(choice);
@@ -249,13 +285,24 @@ fn filter_final(
     index: &BTreeMap<usize, usize>,
     max_error_px: f64,
     min_angle_deg: f64,
+    depth_fence_sigmas: f64,
+    report: &mut PointFilterReport,
 ) -> usize {
     let n_model = points.len();
     let before: usize = points.iter().map(|m| m.track.len()).sum();
+    let depth_outlier = if depth_fence_sigmas > 0.0 {
+        super::depth_outliers::depth_outliers(p, points, features, index, depth_fence_sigmas)
+    } else {
+        vec![false; n_model]
+    };
     let mut kept_points = Vec::with_capacity(n_model);
     let mut new_xyz = Vec::with_capacity(p.points.len());
     for (pi, mut m) in std::mem::take(points).into_iter().enumerate() {
         let x = p.points[pi];
+        if depth_outlier[pi] {
+            report.depth += 1;
+            continue;
+        }
         m.track.retain(|&(i, k)| {
             let kp = &features[i].keypoints[k];
             let a = index[&i];
@@ -266,6 +313,7 @@ fn filter_final(
                 })
         });
         if m.track.len() < 2 {
+            report.reprojection += 1;
             continue;
         }
         let rays: Vec<DVec3> = m
@@ -279,6 +327,7 @@ fn filter_final(
             .flat_map(|(a, r)| rays[a + 1..].iter().map(move |q| r.dot(*q)))
             .fold(1.0f64, f64::min);
         if min_cos.clamp(-1.0, 1.0).acos().to_degrees() < min_angle_deg {
+            report.angle += 1;
             continue;
         }
         m.xyz = x;
@@ -369,7 +418,9 @@ mod tests {
         let index: BTreeMap<usize, usize> = (0..p.poses.len()).map(|i| (i, i)).collect();
         // Points seen twice or more stay, but point 0.
         let kept = points.iter().skip(1).filter(|m| m.track.len() >= 2).count();
-        let dropped = filter_final(&mut p, &mut points, &features, &index, 4.0, 0.0);
+        let mut report = PointFilterReport::default();
+        let dropped = filter_final(&mut p, &mut points, &features, &index, 4.0, 0.0, 0.0, &mut report);
+        assert_eq!((report.reprojection, report.angle, report.depth), (n - kept, 0, 0));
         assert!(dropped > 0);
         assert_eq!(points.len(), kept);
         assert_eq!(p.points.len(), kept + 1);

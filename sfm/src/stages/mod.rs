@@ -3,9 +3,11 @@
 //! for `run.json` (as COLMAP's controllers): [`inputs`], [`extraction`], [`matching`],
 //! [`verification`], [`mapping`], [`refinement`], [`georegistration`],
 //! [`final_adjustment`], [`export`]. [`block`] is the adjustment problem the last four share;
-//! [`gnss_accuracy`] how much its GNSS priors are trusted.
+//! [`gnss_accuracy`] how much its GNSS priors are trusted; [`depth_outliers`] the points the
+//! final filter drops for a depth their neighbours contradict.
 
 pub mod block;
+pub mod depth_outliers;
 pub mod export;
 pub mod extraction;
 pub mod final_adjustment;
