@@ -268,6 +268,10 @@ mod tests {
     /// The synthetic problem's observations with seeded Gaussian noise, re-rendered through
     /// `truth_camera`; adjusted as OPENCV (all terms), then the choice made.
     fn choose_for(truth_camera: Camera) -> CameraModelChoice {
+        choose_with_nominal(truth_camera, None)
+    }
+
+    fn choose_with_nominal(truth_camera: Camera, nominal_px: Option<f64>) -> CameraModelChoice {
         let mut p = synthetic_problem();
         let mut s = 5u64;
         let mut gauss = || {
@@ -290,7 +294,7 @@ mod tests {
             ..Default::default()
         };
         let r = bundle_adjust(&mut p, &o);
-        choose(&p, &r, IntrinsicsMode::All, 0.0, 1.0, None).expect("intrinsics were refined")
+        choose(&p, &r, IntrinsicsMode::All, 0.0, 1.0, nominal_px).expect("intrinsics were refined")
     }
 
     #[test]
@@ -313,6 +317,19 @@ mod tests {
         let c = choose_for(pinhole);
         assert_eq!(c.chosen, "SIMPLE_PINHOLE", "{c:?}");
         assert!((c.sigma_px - 0.3).abs() < 0.05, "{c:?}");
+    }
+
+    #[test]
+    fn the_nominal_focal_length_is_kept_unless_the_data_reject_it() {
+        let pinhole = convert(&synthetic_problem().cameras[0], CameraModel::SimplePinhole);
+        let c = choose_with_nominal(pinhole.clone(), Some(900.0));
+        assert!(c.nominal_focal, "{c:?}");
+        // 3 % off: the block's relief and rotations show it.
+        let c = choose_with_nominal(pinhole, Some(927.0));
+        assert!(!c.nominal_focal, "{c:?}");
+        assert_eq!(c.chosen, "SIMPLE_PINHOLE");
+        let last = c.tests.last().unwrap();
+        assert!(last.model.contains("nominal") && last.statistic > last.threshold, "{c:?}");
     }
 
     #[test]

@@ -942,6 +942,103 @@ mod tests {
         blob_image(w, h, &blobs)
     }
 
+    /// Seeded Gaussian noise of `sigma` added to `img`.
+    fn noisy(img: &GrayImage, sigma: f32, seed: u64) -> GrayImage {
+        let mut s = seed;
+        let mut u = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((s >> 11) as f64 / (1u64 << 53) as f64).max(1e-12)
+        };
+        let data = img
+            .data
+            .iter()
+            .map(|v| {
+                let (a, b) = (u(), u());
+                v + sigma * ((-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()) as f32
+            })
+            .collect();
+        GrayImage {
+            width: img.width,
+            height: img.height,
+            data,
+        }
+    }
+
+    #[test]
+    fn the_noise_estimate_and_the_dog_noise_model_match_white_noise() {
+        let flat = GrayImage {
+            width: 200,
+            height: 160,
+            data: vec![0.5; 200 * 160],
+        };
+        let img = noisy(&flat, 0.02, 11);
+        let est = noise_sigma(&img);
+        assert!((est / 0.02 - 1.0).abs() < 0.05, "{est}");
+        // A noise-free image is at the 8-bit quantisation's noise.
+        assert!((noise_sigma(&flat) - 1.0 / (255.0 * 12f32.sqrt())).abs() < 1e-6);
+        // Each DoG level's standard deviation as the model predicts (octaves 0 and 1).
+        let o = SiftOptions::default();
+        let octaves = scale_space(&img, &o, 0);
+        for (oi, oct) in octaves.iter().take(2).enumerate() {
+            for l in 1..3 {
+                let d = &oct.dog[l];
+                let (w, h) = (d.width, d.height);
+                // Away from the clamped edges.
+                let inner: Vec<f32> = (10..h - 10)
+                    .flat_map(|y| (10..w - 10).map(move |x| (x, y)))
+                    .map(|(x, y)| d.at(x, y))
+                    .collect();
+                let sd = (inner.iter().map(|v| v * v).sum::<f32>() / inner.len() as f32).sqrt();
+                let model = 0.02 * dog_noise(&o, oct.step, l);
+                assert!((sd / model - 1.0).abs() < 0.15, "octave {oi} level {l}: {sd} vs {model}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_faint_image_reaches_the_target_and_a_strong_one_is_detected_as_without_it() {
+        let strong = texture(320, 240, 5);
+        let fixed = SiftOptions {
+            target_features: 0,
+            ..SiftOptions::default()
+        };
+        let adaptive = SiftOptions {
+            target_features: 256,
+            ..SiftOptions::default()
+        };
+        // Every cell holds its share of a target of 64: nothing changes.
+        let met = SiftOptions {
+            target_features: 64,
+            ..SiftOptions::default()
+        };
+        let (a, d) = extract_with_detection(&strong, &met);
+        assert_eq!((d.weak, d.upsampled), (0, false));
+        assert_eq!(a, extract(&strong, &fixed));
+        // The same texture at 5 % of its contrast, with noise of 0.002.
+        let faint = noisy(
+            &GrayImage {
+                data: strong.data.iter().map(|v| 0.5 + 0.05 * (v - 0.2)).collect(),
+                ..strong.clone()
+            },
+            0.002,
+            3,
+        );
+        let before = extract(&faint, &fixed).len();
+        let (b, d) = extract_with_detection(&faint, &adaptive);
+        eprintln!("faint: {before} features at the fixed threshold, {} adapted ({d:?})", b.len());
+        assert!(before < 64, "{before}");
+        assert!(b.len() >= 200 && d.weak > 0, "{} {d:?}", b.len());
+        // Spread: every cell of the 4 x 4 target grid holds some.
+        let mut cells = [0usize; 16];
+        for k in &b.keypoints {
+            let (cx, cy) = ((k.x / 320.0 * 4.0) as usize, (k.y / 240.0 * 4.0) as usize);
+            cells[cy.min(3) * 4 + cx.min(3)] += 1;
+        }
+        assert!(cells.iter().all(|&c| c > 0), "{cells:?}");
+    }
+
     #[test]
     fn features_survive_a_quarter_turn() {
         let img = texture(256, 192, 3);
