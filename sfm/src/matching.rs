@@ -249,11 +249,9 @@ pub enum PairSelection {
     /// Each image with the next `overlap` images in name order (video, a single strip).
     Sequential { overlap: usize },
     /// Each image with its `neighbors` nearest by GNSS camera-centre prior (a k-d tree), and
-    /// any others within `max_distance_m` (0: no radius).
-    Spatial {
-        neighbors: usize,
-        max_distance_m: f64,
-    },
+    /// any others within the farthest of those plus `widen_m` (the fixes' uncertainty: an
+    /// image metres off its fix would lose its true neighbours to a fixed count).
+    Spatial { neighbors: usize, widen_m: f64 },
 }
 
 /// The pairs `(i, j)`, `i < j`, sorted, for images `0..n` (`centres` for spatial selection).
@@ -278,10 +276,7 @@ pub fn select_pairs(
                 }
             }
         }
-        PairSelection::Spatial {
-            neighbors,
-            max_distance_m,
-        } => {
+        PairSelection::Spatial { neighbors, widen_m } => {
             let c = centres.expect("spatial pair selection needs camera-centre priors");
             assert_eq!(c.len(), n);
             let tree: kiddo::ImmutableKdTree<f64, 3> =
@@ -289,6 +284,7 @@ pub fn select_pairs(
             let k = (*neighbors + 1).min(n);
             for (i, p) in c.iter().enumerate() {
                 let k = std::num::NonZero::new(k).expect("k >= 1");
+                let mut farthest2 = 0f64;
                 for nn in tree
                     .query(p)
                     .nearest_n::<kiddo::SquaredEuclidean<f64>>(k)
@@ -297,12 +293,18 @@ pub fn select_pairs(
                     let j = nn.item as usize;
                     if j != i {
                         pairs.insert((i.min(j), i.max(j)));
+                        farthest2 = farthest2.max(nn.distance);
                     }
                 }
-                if *max_distance_m > 0.0 {
-                    for (j, q) in c.iter().enumerate() {
-                        let d2: f64 = (0..3).map(|a| (p[a] - q[a]).powi(2)).sum();
-                        if j != i && d2 <= max_distance_m * max_distance_m {
+                if *widen_m > 0.0 {
+                    let r = farthest2.sqrt() + widen_m;
+                    for nn in tree
+                        .query(p)
+                        .within::<kiddo::SquaredEuclidean<f64>>(r * r)
+                        .execute()
+                    {
+                        let j = nn.item as usize;
+                        if j != i {
                             pairs.insert((i.min(j), i.max(j)));
                         }
                     }
@@ -433,7 +435,7 @@ mod tests {
             4,
             &PairSelection::Spatial {
                 neighbors: 1,
-                max_distance_m: 0.0,
+                widen_m: 0.0,
             },
             Some(&c),
         );
@@ -442,10 +444,11 @@ mod tests {
             4,
             &PairSelection::Spatial {
                 neighbors: 1,
-                max_distance_m: 9.5,
+                widen_m: 8.5,
             },
             Some(&c),
         );
+        // 1 m to the nearest, widened to 9.5 m: 1 and 2 are 9 m apart, 0 and 2 10 m.
         assert_eq!(p, vec![(0, 1), (1, 2), (2, 3)]);
     }
 }

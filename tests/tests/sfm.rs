@@ -243,10 +243,25 @@ fn metre_level_drifting_gnss_is_weighted_as_it_behaves() {
         })
         .collect();
     std::fs::write(claims.join("priors/gnss.csv"), lied).unwrap();
-    for dir in [ds, claims.as_path()] {
-        let out = dir.with_file_name("recon-gnss");
-        let run = sfm::pipeline::run(dir, &out, &sfm::pipeline::Settings::default());
+    let fast = sfm::pipeline::Settings::preset("fast").unwrap();
+    let runs = [
+        (ds, sfm::pipeline::Settings::default()),
+        (claims.as_path(), sfm::pipeline::Settings::default()),
+        (ds, fast),
+    ];
+    let outs = scratch("sfm-gnss-recons");
+    for (k, (dir, settings)) in runs.iter().enumerate() {
+        let dir = *dir;
+        let out = outs.join(format!("recon-{k}"));
+        let run = sfm::pipeline::run(dir, &out, settings);
         assert_eq!(run.summary.status, "ok", "{:?}", run.summary.error);
+        // The GCPs define the frame, the metres-off fixes only help.
+        let geo = run.stages.georegistration.as_ref().expect("georegistered");
+        assert_eq!(geo.source, "gnss+gcp", "{geo:?}");
+        // Pairs reach past the nearest neighbours by the stated error (never by the lie).
+        if k == 0 {
+            assert!(run.stages.matching.widened_m > 5.0, "{:?}", run.stages.matching);
+        }
         let g = run
             .stages
             .final_adjustment

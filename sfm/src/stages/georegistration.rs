@@ -18,8 +18,9 @@ use dataset::{GcpRole, Inputs};
 use geometry::{DVec2, DVec3};
 use std::collections::BTreeMap;
 
-/// How the model reached the world frame: `gnss` (camera centres to the GNSS priors) or `gcp`
-/// (the control GCPs, triangulated, to their surveyed coordinates), and how many pairs agreed.
+/// How the model reached the world frame: `gnss` (camera centres to the GNSS priors), `gcp`
+/// (the control GCPs, triangulated, to their surveyed coordinates) or `gnss+gcp` (the first,
+/// then the second), and how many pairs agreed.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Georegistration {
     pub source: String,
@@ -27,6 +28,8 @@ pub struct Georegistration {
     pub inliers: usize,
     /// The inlier bound (m): a pair farther apart under the Sim3 sets no prior.
     pub max_error_m: f64,
+    /// With `gnss+gcp`: the control GCPs that agreed with the second Sim3.
+    pub gcp_inliers: Option<usize>,
 }
 
 /// A GNSS fix of a registered image: problem image, position, stated sigma.
@@ -63,7 +66,14 @@ pub fn run(
     };
     let report = if with_priors.len() >= 3 {
         let control_sigma_m = vec![s.gcp_sigma_m; control.len()];
-        Some(from_gnss(block, &with_priors, &control_sigma_m, s)?)
+        let mut r = from_gnss(block, &with_priors, &control_sigma_m, s)?;
+        // The GCPs define the frame: a consumer receiver's fixes put the block metres off, where
+        // the clicks reproject so far from the surveyed points that the robust loss ignores them.
+        if let Some(g) = from_control(block, &control, s) {
+            r.source = "gnss+gcp".into();
+            r.gcp_inliers = Some(g.inliers);
+        }
+        Some(r)
     } else {
         from_control(block, &control, s)
     };
@@ -165,6 +175,7 @@ fn from_gnss(
         pairs: pairs.len(),
         inliers: kept.len(),
         max_error_m,
+        gcp_inliers: None,
     })
 }
 
@@ -199,6 +210,7 @@ fn from_control(
         pairs: pairs.len(),
         inliers: rep.num_inliers,
         max_error_m: s.georegistration_max_error_m,
+        gcp_inliers: None,
     })
 }
 

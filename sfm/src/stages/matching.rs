@@ -15,6 +15,8 @@ pub struct MatchingReport {
     /// `exhaustive` or `spatial`.
     pub selection: String,
     pub pairs_matched: usize,
+    /// Spatial: how far beyond each image's nearest neighbours its pairs reached (m).
+    pub widened_m: f64,
 }
 
 pub fn run(
@@ -35,7 +37,7 @@ pub fn run(
     let selection = match (&centres, s.spatial_neighbors) {
         (Some(_), k) if k > 0 => PairSelection::Spatial {
             neighbors: k,
-            max_distance_m: 0.0,
+            widen_m: widen_m(inputs),
         },
         _ => PairSelection::Exhaustive,
     };
@@ -48,6 +50,20 @@ pub fn run(
         }
         .into(),
         pairs_matched: matches.len(),
+        widened_m: match selection {
+            PairSelection::Spatial { widen_m, .. } => widen_m,
+            _ => 0.0,
+        },
     };
     (matches, report)
+}
+
+/// How far beyond an image's nearest neighbours its pairs reach: two fixes' horizontal errors
+/// differ by sqrt 2 sigma per axis, and the norm of that difference stays under 3.03 times
+/// it 99 % of the time (Rayleigh); sigma the median horizontal one priors/gnss.csv states
+/// (nothing when it states none).
+fn widen_m(inputs: &Inputs) -> f64 {
+    let stated = inputs.gnss.iter().filter_map(|g| g.stated_sigma_m());
+    crate::stages::gnss_accuracy::median_sigma(stated)
+        .map_or(0.0, |[h, _]| 3.03 * std::f64::consts::SQRT_2 * h)
 }
