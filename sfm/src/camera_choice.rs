@@ -171,7 +171,6 @@ pub fn choose(
     mode: IntrinsicsMode,
     tolerance_px: f64,
     weighted_sigma_px: f64,
-    nominal_focal_px: Option<f64>,
 ) -> Option<CameraModelChoice> {
     let camera = p.cameras.first()?;
     let cov = report.intrinsics_covariance.first()?.as_ref()?;
@@ -205,7 +204,6 @@ pub fn choose(
             .map_or(f64::INFINITY, |ch| ct.dot(&ch.solve(&ct)))
     };
     let mut chosen_rows: Vec<Vec<f64>> = Vec::new();
-    let mut chosen_statistic = 0.0;
     for target in simpler_models(camera.model) {
         let rows = constraints(camera.model, &refined, target);
         if rows.is_empty() {
@@ -225,39 +223,117 @@ pub fn choose(
         });
         if accepted {
             choice.chosen = target.name().to_string();
-            (chosen_rows, chosen_statistic) = (rows, statistic);
+            chosen_rows = rows;
             break;
         }
     }
-    // The nominal focal length, tested as one more constraint on the chosen model (the
-    // statistic's increase is chi-square with one degree of freedom under it).
-    if let Some(f0) = nominal_focal_px {
-        let names = camera.model.param_names();
-        let focal: Vec<usize> = (0..refined.len())
-            .filter(|&j| names[refined[j]].starts_with('f'))
-            .collect();
-        if !focal.is_empty() {
-            let mut row = vec![0.0; refined.len()];
-            focal.iter().for_each(|&j| row[j] = 1.0 / focal.len() as f64);
-            let mut rows = chosen_rows.clone();
-            rows.push(row);
-            let mut d = vec![0.0; chosen_rows.len()];
-            d.push(f0);
-            let statistic = wald(&rows, &d) - chosen_statistic;
-            let threshold = (n as f64).ln();
-            let accepted = statistic < threshold;
-            choice.tests.push(ModelTest {
-                model: format!("{} at the nominal focal length", choice.chosen),
-                constraints: 1,
-                statistic,
-                threshold,
-                effect_px: 0.0,
-                accepted,
-            });
-            choice.nominal_focal = accepted;
-        }
+    if let Some(&(f0, prior_sigma)) = p.focal_priors.get(&0) {
+        let scale = (sigma / weighted_sigma_px).powi(2);
+        let test = nominal_focal_test(
+            camera,
+            &choice.chosen,
+            &refined,
+            (&theta, cov, scale),
+            &chosen_rows,
+            (f0, prior_sigma),
+            n,
+        );
+        choice.nominal_focal = test.accepted;
+        choice.tests.push(test);
     }
     Some(choice)
+}
+
+/// The nominal focal length (the focal prior's centre `f0`) as one more constraint on the chosen
+/// model's: every focal parameter equal to it. Judged on the data alone: the prior's
+/// information (`1 / prior_sigma^2` on each focal parameter) is taken out of the adjustment's
+/// covariance and estimate first, since a test on the posterior would find the prior's own
+/// pull. The increase of the Wald statistic over the chosen model's is chi-square with one
+/// degree of freedom per focal parameter; when the data alone cannot fix the intrinsics at all
+/// (a nadir block at one height without GCPs trades focal length against depth freely) the
+/// nominal focal length stands.
+/// `fit`: the fitted refined parameters, their covariance in units of the weighting sigma, and
+/// the factor to the residuals' own variance.
+fn nominal_focal_test(
+    camera: &Camera,
+    chosen: &str,
+    refined: &[usize],
+    fit: (&DVector<f64>, &DMatrix<f64>, f64),
+    chosen_rows: &[Vec<f64>],
+    (f0, prior_sigma): (f64, f64),
+    n: usize,
+) -> ModelTest {
+    let (theta, cov, scale) = fit;
+    let names = camera.model.param_names();
+    let focal: Vec<usize> = (0..refined.len())
+        .filter(|&j| names[refined[j]].starts_with('f'))
+        .collect();
+    let mut test = ModelTest {
+        model: format!("{chosen} at the nominal focal length"),
+        constraints: 0,
+        statistic: 0.0,
+        threshold: 0.0,
+        effect_px: 0.0,
+        accepted: !focal.is_empty(),
+    };
+    if focal.is_empty() {
+        return test;
+    }
+    let k = refined.len();
+    let Some(info) = cov.clone().cholesky().map(|c| c.inverse()) else {
+        return test;
+    };
+    let mut prior = DMatrix::zeros(k, k);
+    let mut pull = DVector::zeros(k);
+    for &j in &focal {
+        prior[(j, j)] = 1.0 / (prior_sigma * prior_sigma);
+        pull[j] = f0 / (prior_sigma * prior_sigma);
+    }
+    // Without the prior's information the data may not hold the intrinsics at all.
+    let Some(data) = (&info - &prior).cholesky() else {
+        return test;
+    };
+    let theta_data = data.solve(&(&info * theta - pull));
+    let cov_data = data.inverse() * scale;
+    let wald = |rows: &[Vec<f64>], d: &[f64]| {
+        if rows.is_empty() {
+            return 0.0;
+        }
+        let c = DMatrix::from_fn(rows.len(), k, |i, j| rows[i][j]);
+        let ct = &c * &theta_data - DVector::from_column_slice(d);
+        let v = &c * &cov_data * c.transpose();
+        v.cholesky()
+            .map_or(f64::INFINITY, |ch| ct.dot(&ch.solve(&ct)))
+    };
+    // One row per focal length the chosen model has: its mean when it has one (fx = fy is
+    // among its constraints already), else fx and fy each.
+    let single = CameraModel::from_name(chosen).is_some_and(|m| m.param_names().contains(&"f"));
+    let mut rows = chosen_rows.to_vec();
+    let mut d = vec![0.0; rows.len()];
+    if single {
+        let mut r = vec![0.0; k];
+        focal.iter().for_each(|&j| r[j] = 1.0 / focal.len() as f64);
+        rows.push(r);
+        d.push(f0);
+    } else {
+        for &j in &focal {
+            let mut r = vec![0.0; k];
+            r[j] = 1.0;
+            rows.push(r);
+            d.push(f0);
+        }
+    }
+    let base = wald(chosen_rows, &vec![0.0; chosen_rows.len()]);
+    let focal_rows = &rows[chosen_rows.len()..];
+    test.statistic = if base.is_finite() {
+        wald(&rows, &d) - base
+    } else {
+        wald(focal_rows, &d[chosen_rows.len()..])
+    };
+    test.constraints = rows.len() - chosen_rows.len();
+    test.threshold = test.constraints as f64 * (n as f64).ln();
+    test.accepted = test.statistic < test.threshold;
+    test
 }
 
 #[cfg(test)]
@@ -268,11 +344,23 @@ mod tests {
     /// The synthetic problem's observations with seeded Gaussian noise, re-rendered through
     /// `truth_camera`; adjusted as OPENCV (all terms), then the choice made.
     fn choose_for(truth_camera: Camera) -> CameraModelChoice {
-        choose_with_nominal(truth_camera, None)
+        choose_with_nominal(truth_camera, None, 0.0)
     }
 
-    fn choose_with_nominal(truth_camera: Camera, nominal_px: Option<f64>) -> CameraModelChoice {
+    /// With `nominal_px`, the final adjustment's 5 % focal prior on it; the cameras tilted by
+    /// `tilt_deg` about their x axes, alternately forwards and backwards.
+    fn choose_with_nominal(
+        truth_camera: Camera,
+        nominal_px: Option<f64>,
+        tilt_deg: f64,
+    ) -> CameraModelChoice {
         let mut p = synthetic_problem();
+        for (k, pose) in p.poses.iter_mut().enumerate() {
+            let c = pose.camera_center();
+            let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
+            pose.rotation = glam::DQuat::from_rotation_x((sign * tilt_deg).to_radians()) * pose.rotation;
+            pose.translation = -(pose.rotation * c);
+        }
         let mut s = 5u64;
         let mut gauss = || {
             let mut u = || crate::bundle::lcg(&mut s);
@@ -288,13 +376,17 @@ mod tests {
         p.cameras[0] = convert(&truth_camera, CameraModel::OpenCv);
         p.fixed_poses[0] = true;
         p.fixed_translation = Some((1, 0));
+        // The nominal focal length as the final adjustment gives it: a 5 % prior.
+        if let Some(f0) = nominal_px {
+            p.focal_priors.insert(0, (f0, 0.05 * f0));
+        }
         let o = BundleOptions {
             intrinsics: IntrinsicsMode::All,
             loss: Loss::Trivial,
             ..Default::default()
         };
         let r = bundle_adjust(&mut p, &o);
-        choose(&p, &r, IntrinsicsMode::All, 0.0, 1.0, nominal_px).expect("intrinsics were refined")
+        choose(&p, &r, IntrinsicsMode::All, 0.0, 1.0).expect("intrinsics were refined")
     }
 
     #[test]
@@ -322,10 +414,15 @@ mod tests {
     #[test]
     fn the_nominal_focal_length_is_kept_unless_the_data_reject_it() {
         let pinhole = convert(&synthetic_problem().cameras[0], CameraModel::SimplePinhole);
-        let c = choose_with_nominal(pinhole.clone(), Some(900.0));
+        // Nadir views with only one camera's x held: a vertical stretch of the block with the
+        // focal length is a gauge freedom, so even a label 10 % off stands (and the adjustment
+        // stays at it).
+        let c = choose_with_nominal(pinhole.clone(), Some(990.0), 0.0);
         assert!(c.nominal_focal, "{c:?}");
-        // 3 % off: the block's relief and rotations show it.
-        let c = choose_with_nominal(pinhole, Some(927.0));
+        // Views tilted 10 degrees fore and aft show a label 3 % off, and keep the true one.
+        let c = choose_with_nominal(pinhole.clone(), Some(900.0), 10.0);
+        assert!(c.nominal_focal, "{c:?}");
+        let c = choose_with_nominal(pinhole, Some(927.0), 10.0);
         assert!(!c.nominal_focal, "{c:?}");
         assert_eq!(c.chosen, "SIMPLE_PINHOLE");
         let last = c.tests.last().unwrap();

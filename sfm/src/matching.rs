@@ -249,8 +249,9 @@ pub enum PairSelection {
     /// Each image with the next `overlap` images in name order (video, a single strip).
     Sequential { overlap: usize },
     /// Each image with its `neighbors` nearest by GNSS camera-centre prior (a k-d tree), and
-    /// any others within the farthest of those plus `widen_m` (the fixes' uncertainty: an
-    /// image metres off its fix would lose its true neighbours to a fixed count).
+    /// up to as many others within the farthest of those plus `widen_m`, nearest first (the
+    /// fixes' uncertainty: an image metres off its fix would lose its true neighbours to a
+    /// fixed count).
     Spatial { neighbors: usize, widen_m: f64 },
 }
 
@@ -298,15 +299,17 @@ pub fn select_pairs(
                 }
                 if *widen_m > 0.0 {
                     let r = farthest2.sqrt() + widen_m;
-                    for nn in tree
+                    let mut near: Vec<(f64, usize)> = tree
                         .query(p)
                         .within::<kiddo::SquaredEuclidean<f64>>(r * r)
                         .execute()
-                    {
-                        let j = nn.item as usize;
-                        if j != i {
-                            pairs.insert((i.min(j), i.max(j)));
-                        }
+                        .into_iter()
+                        .map(|nn| (nn.distance, nn.item as usize))
+                        .filter(|&(_, j)| j != i)
+                        .collect();
+                    near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                    for &(_, j) in near.iter().take(2 * *neighbors) {
+                        pairs.insert((i.min(j), i.max(j)));
                     }
                 }
             }

@@ -628,7 +628,8 @@ fn normalize_descriptor(d: &mut [f32; DESCRIPTOR_LEN], root: bool) {
 pub struct Detection {
     /// The image noise's estimated standard deviation ([0, 1] scale).
     pub noise_sigma: f32,
-    /// Extrema admitted below `peak_threshold` to reach the target.
+    /// Extrema admitted from the weaker scan to reach the target (before the count cap; each
+    /// may give up to `max_orientations` features).
     pub weak: usize,
     /// Whether the upsampled first octave was used to reach the target.
     pub upsampled: bool,
@@ -643,7 +644,8 @@ pub fn extract(img: &GrayImage, o: &SiftOptions) -> FeatureSet {
 pub fn extract_with_detection(img: &GrayImage, o: &SiftOptions) -> (FeatureSet, Detection) {
     let noise = noise_sigma(img);
     let (f, d) = extract_from(img, o, o.first_octave, noise);
-    if o.auto_upsample && o.first_octave == 0 && f.len() < o.target_features / 2 {
+    let target = o.target_features.min(o.max_features);
+    if o.auto_upsample && o.first_octave == 0 && f.len() < target / 2 {
         let (g, e) = extract_from(img, o, -1, noise);
         if g.len() > f.len() {
             return (
@@ -659,7 +661,8 @@ pub fn extract_with_detection(img: &GrayImage, o: &SiftOptions) -> (FeatureSet, 
 }
 
 /// The refined extrema of every octave: those above `peak_threshold` (found as without a
-/// target), then the weaker ones the target admits.
+/// target), then, where a cell of the target grid is short of its share, the weaker ones the
+/// target admits there (a second scan, only of what the first did not start from).
 fn detect(
     octaves: &[Octave],
     o: &SiftOptions,
@@ -667,71 +670,77 @@ fn detect(
     width: usize,
     height: usize,
 ) -> (Vec<Extremum>, usize) {
-    let mut strong: Vec<Extremum> = Vec::new();
-    let mut weak: Vec<Extremum> = Vec::new();
     let pre = 0.8 * o.peak_threshold;
+    let strong = scan(octaves, o, noise, |_| o.peak_threshold, |v, _| v > pre);
+    if o.target_features == 0 {
+        return (strong, 0);
+    }
+    let g = o.target_grid.max(1);
+    let share = o.target_features.div_ceil(g * g);
+    let cell = |x: f32, y: f32| {
+        let cx = ((x / width as f32 * g as f32) as usize).min(g - 1);
+        let cy = ((y / height as f32 * g as f32) as usize).min(g - 1);
+        cy * g + cx
+    };
+    let steps: Vec<f32> = octaves.iter().map(|oct| oct.step).collect();
+    let cell_of = |e: &Extremum| cell(e.x * steps[e.octave] + 0.5, e.y * steps[e.octave] + 0.5);
+    let mut count = vec![0usize; g * g];
+    strong.iter().for_each(|e| count[cell_of(e)] += 1);
+    if strong.len() >= o.target_features && count.iter().all(|&c| c >= share) {
+        return (strong, 0);
+    }
+    let short: Vec<bool> = count.iter().map(|&c| c < share).collect();
+    let floor = |sd: f32| (o.noise_sigmas * sd).min(o.peak_threshold);
+    let weak = scan(octaves, o, noise, floor, |v, (step, x, y)| {
+        v <= pre && short[cell(x as f32 * step + 0.5, y as f32 * step + 0.5)]
+    });
+    let mut found = strong;
+    let admitted = admit(&mut found, &mut count, weak, share, cell_of);
+    (found, admitted)
+}
+
+/// The extrema refined to at least `threshold(noise sd of the level)` from the samples that
+/// `start(|DoG|, (octave step, x, y))` accepts and whose |DoG| is above 0.8 times that bound.
+fn scan(
+    octaves: &[Octave],
+    o: &SiftOptions,
+    noise: f32,
+    threshold: impl Fn(f32) -> f32,
+    start: impl Fn(f32, (f32, usize, usize)) -> bool,
+) -> Vec<Extremum> {
+    let mut found = Vec::new();
     for (oi, oct) in octaves.iter().enumerate() {
         let (w, h) = (oct.dog[0].width, oct.dog[0].height);
         for l in 1..oct.dog.len() - 1 {
             let sd = noise * dog_noise(o, oct.step, l);
-            let floor = if o.target_features > 0 {
-                (o.noise_sigmas * sd).min(o.peak_threshold)
-            } else {
-                o.peak_threshold
-            };
+            let t = threshold(sd);
             for y in 1..h - 1 {
                 for x in 1..w - 1 {
                     let v = oct.dog[l].at(x, y).abs();
-                    if v > 0.8 * floor
+                    if v > 0.8 * t
+                        && start(v, (oct.step, x, y))
                         && is_extremum(&oct.dog, l, x, y)
-                        && let Some(mut e) = refine(oct, oi, l, x, y, o, floor)
+                        && let Some(mut e) = refine(oct, oi, l, x, y, o, t)
                     {
                         e.snr = e.response.abs() / sd.max(f32::MIN_POSITIVE);
-                        // Split by the sample that started the search, so that the strong set
-                        // is exactly what the fixed threshold finds.
-                        if v > pre && e.response.abs() >= o.peak_threshold {
-                            strong.push(e);
-                        } else {
-                            weak.push(e);
-                        }
+                        found.push(e);
                     }
                 }
             }
         }
     }
-    let steps: Vec<f32> = octaves.iter().map(|oct| oct.step).collect();
-    let admitted = admit(&mut strong, weak, &steps, o, width, height);
-    (strong, admitted)
+    found
 }
 
-/// Admits weak extrema (highest signal-to-noise first) into the cells of the target grid that
-/// hold fewer than their share of the target; none when every cell has its share.
+/// Admits weak extrema (highest signal-to-noise first) into the cells that hold fewer than
+/// `share` (`count` per cell, `cell_of` an extremum's), up to the share; how many it admitted.
 fn admit(
     found: &mut Vec<Extremum>,
+    count: &mut [usize],
     mut weak: Vec<Extremum>,
-    steps: &[f32],
-    o: &SiftOptions,
-    width: usize,
-    height: usize,
+    share: usize,
+    cell_of: impl Fn(&Extremum) -> usize,
 ) -> usize {
-    if o.target_features == 0 || weak.is_empty() {
-        return 0;
-    }
-    let g = o.target_grid.max(1);
-    let share = o.target_features.div_ceil(g * g);
-    let cell = |e: &Extremum| {
-        let step = steps[e.octave];
-        let cx = (((e.x * step + 0.5) / width as f32 * g as f32) as usize).min(g - 1);
-        let cy = (((e.y * step + 0.5) / height as f32 * g as f32) as usize).min(g - 1);
-        cy * g + cx
-    };
-    let mut count = vec![0usize; g * g];
-    for e in found.iter() {
-        count[cell(e)] += 1;
-    }
-    if found.len() >= o.target_features && count.iter().all(|&c| c >= share) {
-        return 0;
-    }
     weak.sort_by(|a, b| {
         b.snr
             .total_cmp(&a.snr)
@@ -741,7 +750,7 @@ fn admit(
     });
     let mut admitted = 0;
     for e in weak {
-        let c = cell(&e);
+        let c = cell_of(&e);
         if count[c] < share {
             count[c] += 1;
             found.push(e);

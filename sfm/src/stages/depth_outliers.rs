@@ -18,9 +18,12 @@ const NEIGHBOURS: usize = 8;
 const MIN_SCALE: f64 = 1e-3;
 
 /// Per model point (`points[i]` is `p.points[i]`), whether it is a depth outlier: its log depth
-/// differs from the median of its `NEIGHBOURS` nearest points' by more than `fence_sigmas`
-/// robust standard deviations (1.4826 MAD of that image's differences) in more than half of
-/// the images that see it, or it is behind one of them.
+/// lies outside the range of its `NEIGHBOURS` nearest points' (less the lowest and the
+/// highest) by more than `fence_sigmas`
+/// robust standard deviations (1.4826 MAD of that image's differences from the neighbours'
+/// median) in more than half of the images that could judge it (those seeing more than
+/// `NEIGHBOURS` points), or it is behind one of them. Outside the range, not off the median: a
+/// roof corner with most of its neighbours on the ground is still within them.
 pub fn depth_outliers(
     p: &Problem,
     points: &[MapPoint],
@@ -43,15 +46,20 @@ pub fn depth_outliers(
             seen[a].push((pi, [kp.x as f64, kp.y as f64], z.ln()));
         }
     }
-    let votes: Vec<Vec<usize>> = seen.par_iter().map(|obs| image_votes(obs, fence_sigmas)).collect();
+    let votes: Vec<Vec<usize>> = seen
+        .par_iter()
+        .map(|obs| image_votes(obs, fence_sigmas))
+        .collect();
     let mut count = vec![0usize; points.len()];
     for v in votes.iter().flatten() {
         count[*v] += 1;
     }
-    points
-        .iter()
-        .enumerate()
-        .map(|(pi, m)| behind[pi] || 2 * count[pi] > m.track.len())
+    let mut judges = vec![0usize; points.len()];
+    for obs in seen.iter().filter(|obs| obs.len() > NEIGHBOURS) {
+        obs.iter().for_each(|o| judges[o.0] += 1);
+    }
+    (0..points.len())
+        .map(|pi| behind[pi] || (judges[pi] > 0 && 2 * count[pi] > judges[pi]))
         .collect()
 }
 
@@ -64,7 +72,8 @@ fn image_votes(obs: &[(usize, [f64; 2], f64)], fence_sigmas: f64) -> Vec<usize> 
     let tree: kiddo::ImmutableKdTree<f64, 2> =
         kiddo::ImmutableKdTree::new_from_slice(&xy).expect("non-empty");
     let k = std::num::NonZero::new(NEIGHBOURS + 1).expect("k >= 1");
-    let residuals: Vec<f64> = obs
+    // Per point: off the neighbours' median, and outside their range.
+    let (off_median, outside): (Vec<f64>, Vec<f64>) = obs
         .iter()
         .enumerate()
         .map(|(j, o)| {
@@ -77,16 +86,19 @@ fn image_votes(obs: &[(usize, [f64; 2], f64)], fence_sigmas: f64) -> Vec<usize> 
                 .map(|nn| obs[nn.item as usize].2)
                 .collect();
             near.sort_by(f64::total_cmp);
-            o.2 - median_sorted(&near)
+            // The range less its extremes: one neighbour that is itself an outlier must not
+            // stretch it.
+            let (lo, hi) = (near[1], near[near.len() - 2]);
+            (o.2 - median_sorted(&near), (lo - o.2).max(o.2 - hi).max(0.0))
         })
-        .collect();
-    let mut abs: Vec<f64> = residuals.iter().map(|r| r.abs()).collect();
+        .unzip();
+    let mut abs: Vec<f64> = off_median.iter().map(|r| r.abs()).collect();
     abs.sort_by(f64::total_cmp);
     let scale = (1.4826 * median_sorted(&abs)).max(MIN_SCALE);
-    residuals
+    outside
         .iter()
         .zip(obs)
-        .filter(|(r, _)| r.abs() > fence_sigmas * scale)
+        .filter(|(r, _)| **r > fence_sigmas * scale)
         .map(|(_, o)| o.0)
         .collect()
 }
@@ -108,8 +120,9 @@ mod tests {
     use crate::features::Keypoint;
     use geometry::{DVec3, Rigid3};
 
-    /// Points on a plane 40 m below two nadir cameras, one point moved 30 m along the first
-    /// camera's ray (where a mismatch on the epipolar line puts it): only that one is flagged.
+    /// Points on a plane 40 m below two nadir cameras with a 3 x 3 m roof 3 m above it, one point
+    /// moved 30 m along the first camera's ray (where a mismatch on the epipolar line puts it):
+    /// only that one is flagged, the roof's edges and corners are not.
     #[test]
     fn a_point_off_its_neighbours_depth_is_flagged_and_the_plane_is_not() {
         let mut p = crate::bundle::synthetic_problem();
@@ -125,7 +138,9 @@ mod tests {
         let mut s = 7u64;
         for gy in 0..20 {
             for gx in 0..20 {
-                let ground = DVec3::new(gx as f64 * 1.5 - 10.0, gy as f64 * 1.5 - 14.0, 0.1 * crate::bundle::lcg(&mut s));
+                let roof = (12..15).contains(&gx) && (4..7).contains(&gy);
+                let height = 0.1 * crate::bundle::lcg(&mut s) + if roof { 3.0 } else { 0.0 };
+                let ground = DVec3::new(gx as f64 * 1.5 - 10.0, gy as f64 * 1.5 - 14.0, height);
                 let x = if gx == 7 && gy == 9 {
                     // 30 m towards the first camera, along its ray.
                     let c = p.poses[0].camera_center();

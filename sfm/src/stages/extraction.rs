@@ -21,7 +21,8 @@ pub struct Extracted {
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
 pub struct ExtractionReport {
     pub features_mean: f64,
-    /// SIFT: features per image admitted below the peak threshold to reach the target.
+    /// SIFT: extrema per image admitted below the peak threshold to reach the target (before
+    /// the count cap).
     pub weak_features_mean: f64,
     /// SIFT: images detected again on the upsampled first octave to reach the target.
     pub upsampled_images: usize,

@@ -53,8 +53,6 @@ struct Passes<'a> {
     max_error_px: f64,
     min_angle_deg: f64,
     depth_fence_sigmas: f64,
-    /// The nominal camera's focal length (px; the mean of fx and fy).
-    nominal_focal_px: f64,
     report: FinalAdjustmentReport,
 }
 
@@ -90,7 +88,6 @@ pub fn run(
         max_error_px: s.mapper.filter_max_error_px,
         min_angle_deg: s.mapper.triangulation.min_angle_deg,
         depth_fence_sigmas: s.depth_outlier_sigmas,
-        nominal_focal_px: 0.5 * (nominal.focal().0 + nominal.focal().1),
         report: FinalAdjustmentReport::default(),
     };
     let mut br = passes.adjust();
@@ -228,7 +225,6 @@ impl Passes<'_> {
             self.options.intrinsics,
             tolerance_px,
             self.options.observation_sigma_px,
-            Some(self.nominal_focal_px),
         ) else {
             return br;
         };
@@ -237,8 +233,10 @@ impl Passes<'_> {
             let model = CameraModel::from_name(&choice.chosen).expect("a model of the chain");
             let p = &mut self.block.problem;
             p.cameras[0] = crate::camera_choice::convert(&p.cameras[0], model);
-            if choice.nominal_focal {
-                let f0 = self.nominal_focal_px;
+            // Every focal parameter at the prior's centre, the nominal (what was tested).
+            if choice.nominal_focal
+                && let Some(&(f0, _)) = p.focal_priors.get(&0)
+            {
                 let cam = &mut p.cameras[0];
                 for (k, name) in cam.model.param_names().iter().enumerate() {
                     if name.starts_with('f') {
@@ -253,7 +251,8 @@ impl Passes<'_> {
         br
     }
 
-    /// A camera per image, started from the shared one with its focal prior, and a pass.
+    /// A camera per image, started from the shared one with its focal prior (held at the
+    /// nominal where the shared camera's data accepted it), and a pass.
     fn camera_per_image(&mut self) -> BundleReport {
         let n = self.block.images.len();
         let p = &mut self.block.problem;

@@ -1,7 +1,8 @@
 //! Stage 7: the block into the world frame. A Sim3 from the model's camera centres to the
 //! GNSS priors, by least median of squares (no threshold: whether the receiver errs by 2 cm or
-//! 3 m is what the residuals tell), else from the control GCPs triangulated in the model to
-//! their surveyed coordinates (Umeyama inside RANSAC). Then the priors of the adjustment: GNSS
+//! 3 m is what the residuals tell), then, or else, from the control GCPs triangulated in the
+//! model to their surveyed coordinates (Umeyama inside RANSAC): with GCPs, they define the
+//! frame. Then the priors of the adjustment: GNSS
 //! centres (the inliers) weighted by the larger of their stated sigma and the one their
 //! residuals show, and control GCPs as points with their surveyed coordinates; without a world
 //! frame, the gauge is held by two images.
