@@ -125,7 +125,11 @@ fn rust_pipeline_reconstructs_uas_seed_ci() {
 fn initial_pair_bounds_relax_on_small_images() {
     let ds = dataset("uas-seed", "ci", 1);
     let out = scratch("sfm-uas-seed-ci-low").join("recon");
-    let run = sfm::pipeline::run(ds, &out, &sfm::pipeline::Settings::preset("low").unwrap());
+    // The fixed-threshold detector: the adaptive one finds enough on these 150 x 100 images
+    // (the upsampled octave) that the bounds need not relax.
+    let mut settings = sfm::pipeline::Settings::preset("low").unwrap();
+    settings.sift.target_features = 0;
+    let run = sfm::pipeline::run(ds, &out, &settings);
     assert_eq!(run.summary.status, "ok", "{:?}", run.summary.error);
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
