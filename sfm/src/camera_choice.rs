@@ -358,7 +358,8 @@ mod tests {
         for (k, pose) in p.poses.iter_mut().enumerate() {
             let c = pose.camera_center();
             let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
-            pose.rotation = glam::DQuat::from_rotation_x((sign * tilt_deg).to_radians()) * pose.rotation;
+            pose.rotation =
+                glam::DQuat::from_rotation_x((sign * tilt_deg).to_radians()) * pose.rotation;
             pose.translation = -(pose.rotation * c);
         }
         let mut s = 5u64;
@@ -426,7 +427,10 @@ mod tests {
         assert!(!c.nominal_focal, "{c:?}");
         assert_eq!(c.chosen, "SIMPLE_PINHOLE");
         let last = c.tests.last().unwrap();
-        assert!(last.model.contains("nominal") && last.statistic > last.threshold, "{c:?}");
+        assert!(
+            last.model.contains("nominal") && last.statistic > last.threshold,
+            "{c:?}"
+        );
     }
 
     #[test]

@@ -264,7 +264,11 @@ fn metre_level_drifting_gnss_is_weighted_as_it_behaves() {
         assert_eq!(geo.source, "gnss+gcp", "{geo:?}");
         // Pairs reach past the nearest neighbours by the stated error (never by the lie).
         if k == 0 {
-            assert!(run.stages.matching.widened_m > 5.0, "{:?}", run.stages.matching);
+            assert!(
+                run.stages.matching.widened_m > 5.0,
+                "{:?}",
+                run.stages.matching
+            );
         }
         let g = run
             .stages

@@ -237,7 +237,8 @@ pub fn noise_sigma(img: &GrayImage) -> f32 {
             sum += (corners - 2.0 * sides + 4.0 * row[x]).abs() as f64;
         }
     }
-    let sigma = (std::f64::consts::FRAC_PI_2.sqrt() * sum / (6.0 * ((w - 2) * (h - 2)) as f64)) as f32;
+    let sigma =
+        (std::f64::consts::FRAC_PI_2.sqrt() * sum / (6.0 * ((w - 2) * (h - 2)) as f64)) as f32;
     sigma.max(QUANTISATION)
 }
 
@@ -1001,7 +1002,10 @@ mod tests {
                     .collect();
                 let sd = (inner.iter().map(|v| v * v).sum::<f32>() / inner.len() as f32).sqrt();
                 let model = 0.02 * dog_noise(&o, oct.step, l);
-                assert!((sd / model - 1.0).abs() < 0.15, "octave {oi} level {l}: {sd} vs {model}");
+                assert!(
+                    (sd / model - 1.0).abs() < 0.15,
+                    "octave {oi} level {l}: {sd} vs {model}"
+                );
             }
         }
     }
@@ -1036,7 +1040,10 @@ mod tests {
         );
         let before = extract(&faint, &fixed).len();
         let (b, d) = extract_with_detection(&faint, &adaptive);
-        eprintln!("faint: {before} features at the fixed threshold, {} adapted ({d:?})", b.len());
+        eprintln!(
+            "faint: {before} features at the fixed threshold, {} adapted ({d:?})",
+            b.len()
+        );
         assert!(before < 64, "{before}");
         assert!(b.len() >= 200 && d.weak > 0, "{} {d:?}", b.len());
         // Spread: every cell of the 4 x 4 target grid holds some.

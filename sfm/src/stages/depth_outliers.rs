@@ -89,7 +89,10 @@ fn image_votes(obs: &[(usize, [f64; 2], f64)], fence_sigmas: f64) -> Vec<usize> 
             // The range less its extremes: one neighbour that is itself an outlier must not
             // stretch it.
             let (lo, hi) = (near[1], near[near.len() - 2]);
-            (o.2 - median_sorted(&near), (lo - o.2).max(o.2 - hi).max(0.0))
+            (
+                o.2 - median_sorted(&near),
+                (lo - o.2).max(o.2 - hi).max(0.0),
+            )
         })
         .unzip();
     let mut abs: Vec<f64> = off_median.iter().map(|r| r.abs()).collect();
@@ -151,9 +154,17 @@ mod tests {
                 let mut track = Vec::new();
                 for (a, f) in features.iter_mut().enumerate() {
                     // The observation of the true ground point (what was matched).
-                    let q = cam.img_from_cam(p.poses[a].transform_point(ground)).unwrap();
+                    let q = cam
+                        .img_from_cam(p.poses[a].transform_point(ground))
+                        .unwrap();
                     track.push((a, f.keypoints.len()));
-                    f.keypoints.push(Keypoint { x: q.x as f32, y: q.y as f32, scale: 1.0, orientation: 0.0, response: 1.0 });
+                    f.keypoints.push(Keypoint {
+                        x: q.x as f32,
+                        y: q.y as f32,
+                        scale: 1.0,
+                        orientation: 0.0,
+                        response: 1.0,
+                    });
                 }
                 points.push(MapPoint { xyz: x, track });
                 xyz.push(x);

@@ -45,21 +45,26 @@ pub fn run(images: &[ImageFile], s: &Settings) -> Result<(Extracted, ExtractionR
     let keep_images = s.refine.enabled && bytes <= s.refine.keep_images_mib * 1024 * 1024;
     let (per_image, kept): (Vec<(FeatureSet, Detection)>, Vec<Option<KeptImage>>) = images
         .par_iter()
-        .map(|im| -> Result<((FeatureSet, Detection), Option<KeptImage>), String> {
-            let mut g = load_gray(&im.path)?;
-            let kept = keep_images.then(|| (g.width, g.height, g.to_u8()));
-            for _ in 0..s.downsample {
-                g = g.half();
-            }
-            let (mut f, d) = match s.features {
-                FeatureKind::Sift => extract_with_detection(&g, &s.sift),
-                FeatureKind::Orb => (crate::features::orb::extract(&g, &s.orb), Detection::default()),
-            };
-            if s.downsample > 0 {
-                f.scale_positions((1u32 << s.downsample) as f32);
-            }
-            Ok(((f, d), kept))
-        })
+        .map(
+            |im| -> Result<((FeatureSet, Detection), Option<KeptImage>), String> {
+                let mut g = load_gray(&im.path)?;
+                let kept = keep_images.then(|| (g.width, g.height, g.to_u8()));
+                for _ in 0..s.downsample {
+                    g = g.half();
+                }
+                let (mut f, d) = match s.features {
+                    FeatureKind::Sift => extract_with_detection(&g, &s.sift),
+                    FeatureKind::Orb => (
+                        crate::features::orb::extract(&g, &s.orb),
+                        Detection::default(),
+                    ),
+                };
+                if s.downsample > 0 {
+                    f.scale_positions((1u32 << s.downsample) as f32);
+                }
+                Ok(((f, d), kept))
+            },
+        )
         .collect::<Result<Vec<_>, _>>()?
         .into_iter()
         .unzip();

@@ -418,8 +418,20 @@ mod tests {
         // Points seen twice or more stay, but point 0.
         let kept = points.iter().skip(1).filter(|m| m.track.len() >= 2).count();
         let mut report = PointFilterReport::default();
-        let dropped = filter_final(&mut p, &mut points, &features, &index, 4.0, 0.0, 0.0, &mut report);
-        assert_eq!((report.reprojection, report.angle, report.depth), (n - kept, 0, 0));
+        let dropped = filter_final(
+            &mut p,
+            &mut points,
+            &features,
+            &index,
+            4.0,
+            0.0,
+            0.0,
+            &mut report,
+        );
+        assert_eq!(
+            (report.reprojection, report.angle, report.depth),
+            (n - kept, 0, 0)
+        );
         assert!(dropped > 0);
         assert_eq!(points.len(), kept);
         assert_eq!(p.points.len(), kept + 1);
