@@ -70,7 +70,7 @@ pub fn bundle_adjust(p: &mut Problem, o: &BundleOptions) -> BundleReport {
             break;
         }
     }
-    if let Some(chol) = last_factor {
+    if let Some(chol) = undamped_factor(p, &lay, o, &by_point, &by_image).or(last_factor) {
         report.intrinsics_covariance = chol.intrinsics_covariance(&lay, p.cameras.len());
     }
     let (c, sq, n) = cost(p, o);
@@ -116,6 +116,36 @@ struct Step {
     cost: f64,
     factor: Factor,
     converged: bool,
+}
+
+/// The reduced camera system at the solution without damping, for the intrinsics' covariance:
+/// the last step's factor carries Levenberg-Marquardt's `lambda * diag(H)`, which on a
+/// direction the data leave free (a nadir block at one height trades focal length against
+/// depth) is information the data never gave. `None` when the undamped system is singular
+/// (no refined intrinsics, or a gauge the priors leave open).
+fn undamped_factor(
+    p: &Problem,
+    lay: &Layout,
+    o: &BundleOptions,
+    by_point: &Groups,
+    by_image: &Groups,
+) -> Option<Factor> {
+    if !lay.refines_intrinsics() {
+        return None;
+    }
+    let lins = linearise(p, lay, o);
+    let obs = Linearised {
+        p,
+        lay,
+        prior_loss: o.prior_loss,
+        lins: &lins,
+        by_point,
+        by_image,
+    };
+    let eq = NormalEquations::new(obs, o.sparse_above);
+    let vinv = damped_point_inverses(&eq.point_blocks, 0.0);
+    let part = PointsPart::new(eq.obs, &vinv);
+    Factor::new(&eq, &part, 0.0)
 }
 
 /// The damped Schur-complement step from `eq`, retried with more damping (ten tries at most)

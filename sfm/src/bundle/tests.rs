@@ -2,7 +2,7 @@
 
 use super::synthetic::observe_all;
 use super::*;
-use geometry::CameraId;
+use geometry::{Camera, CameraId, CameraModel};
 use glam::{DQuat, DVec3};
 
 fn perturb(p: &mut Problem, seed: u64) {
@@ -295,5 +295,47 @@ fn a_robust_loss_resists_outliers() {
         "robust {} vs plain {}",
         err(&p),
         err(&plain)
+    );
+}
+
+#[test]
+fn the_focal_covariance_of_a_nadir_block_at_one_height_is_the_priors() {
+    // Parallel cameras at one height: scaling every depth and the focal length together
+    // leaves each image unchanged, so only the prior knows the focal length. Levenberg-
+    // Marquardt's damping must not show up as information the data gave.
+    let mut truth = synthetic_block(4, 3, 400);
+    truth.cameras[0] = Camera::new(
+        CameraId(1),
+        CameraModel::SimplePinhole,
+        1000,
+        800,
+        vec![900.0, 500.0, 400.0],
+    )
+    .unwrap();
+    observe_all(&mut truth);
+    let mut p = truth.clone();
+    perturb(&mut p, 5);
+    for (i, pose) in truth.poses.iter().enumerate() {
+        p.position_priors
+            .insert(i, PositionPrior::isotropic(pose.camera_center(), 0.01));
+    }
+    let prior_sigma = 45.0;
+    p.focal_priors.insert(0, (900.0, prior_sigma));
+    // Two steps from the start: as the final adjustment's few passes end, with the damping
+    // still well above zero.
+    let r = bundle_adjust(
+        &mut p,
+        &BundleOptions {
+            intrinsics: IntrinsicsMode::Focal,
+            max_iterations: 2,
+            ..Default::default()
+        },
+    );
+    let cov = r.intrinsics_covariance[0].as_ref().expect("focal refined");
+    let var = cov[(0, 0)];
+    assert!(
+        (var / (prior_sigma * prior_sigma) - 1.0).abs() < 0.05,
+        "focal variance {var} px^2 against the prior's {}",
+        prior_sigma * prior_sigma
     );
 }
