@@ -28,16 +28,13 @@ pub struct RefineOptions {
     pub enabled: bool,
     /// Half width of the patch (px) per unit of the reference keypoint's scale, within
     /// `[min_radius_px, max_radius_px]`. Wide, because image noise, not texture, limits the
-    /// fit: on uas-seed standard (the paper's noise, blurred, on smooth aerial texture) the
-    /// observations of a track agree with the true correspondence to 1.11 px (median over
-    /// pairs) with radii of 16-24 px sampled every 2-3 px unsmoothed, 0.87 px with every
-    /// pixel sampled, 0.61 px at 24-40 px and 0.52 px at 32-48 px sampled every 3 px of the
-    /// anti-aliased image (sparse-cloud RMSE 2.94, 2.67, 1.92 and 1.72 GSD).
+    /// fit: on uas-seed ci (the paper's noise, blurred with the image) radii of 5-12 px moved
+    /// refined observations to 0.8 px of the truth at the median, 16-20 px to 0.53 px.
     pub radius_per_scale: f64,
     pub min_radius_px: usize,
     pub max_radius_px: usize,
-    /// At most this many samples across the patch: wider patches are sampled every 2 or more
-    /// pixels, from the image blurred with a sigma of half that step.
+    /// At most this many samples across the patch (wider patches are sampled every 2 or more
+    /// pixels; the blur makes neighbouring pixels' noise alike anyway).
     pub max_samples_across: usize,
     /// Gauss-Newton iterations per observation at most.
     pub max_iterations: usize,
@@ -58,9 +55,9 @@ impl Default for RefineOptions {
         RefineOptions {
             enabled: true,
             radius_per_scale: 2.5,
-            min_radius_px: 32,
-            max_radius_px: 48,
-            max_samples_across: 33,
+            min_radius_px: 16,
+            max_radius_px: 24,
+            max_samples_across: 17,
             max_iterations: 30,
             tolerance_px: 0.02,
             max_shift_px: 4.0,
@@ -316,15 +313,6 @@ pub fn refine_tracks(
     o: &RefineOptions,
 ) -> Result<RefineReport, String> {
     let start = std::time::Instant::now();
-    // Patches sampled every `step` px see the image low-passed to that spacing (sigma half
-    // the step), so a sparse sample carries the information of all its pixels rather than
-    // aliased noise.
-    let step = (2 * o.max_radius_px.max(o.min_radius_px) + 1).div_ceil(o.max_samples_across.max(1));
-    let antialias_sigma_px = if step > 1 { 0.5 * step as f32 } else { 0.0 };
-    let raw = load;
-    let smoothed =
-        |i: usize| raw(i).map(|img| crate::features::sift::blur(&img, antialias_sigma_px));
-    let load = &smoothed;
     let mut report = RefineReport::default();
     let nimg = keypoints.len();
     // The reference of each track: smallest scale, then lowest image index.
@@ -467,12 +455,12 @@ mod tests {
 
     #[test]
     fn alignment_recovers_a_rotated_scaled_shifted_patch() {
-        let tex = Texture::new(3, 1600, 200.0);
-        let reference = tex.render(200, 200, |x, y| (x, y));
+        let tex = Texture::new(3, 400, 100.0);
+        let reference = tex.render(100, 100, |x, y| (x, y));
         // The target sees texture point q at A (q - q0) + p0: rotated 30 deg, scaled 1.2.
         let (ang, s) = (30f64.to_radians(), 1.2);
-        let (q0, p0) = ((100.0, 100.0), (120.3, 97.7));
-        let mut target = tex.render(240, 200, |x, y| {
+        let (q0, p0) = ((50.0, 50.0), (60.3, 47.7));
+        let mut target = tex.render(120, 100, |x, y| {
             let (dx, dy) = ((x - p0.0) / s, (y - p0.1) / s);
             let (sn, cs) = ang.sin_cos();
             (q0.0 + cs * dx + sn * dy, q0.1 - sn * dx + cs * dy)

@@ -170,6 +170,7 @@ fn from_gnss(
         })),
         priors: kept.len(),
         dropped: fixes.len() - kept.len(),
+        offset_m: None,
     });
     Ok(Georegistration {
         source: "gnss".into(),
