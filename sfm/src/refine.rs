@@ -48,6 +48,17 @@ pub struct RefineOptions {
     /// Keep the images in memory (8-bit grey) for the refinement when they take at most this
     /// many MiB, else read them again (twice: templates, then targets).
     pub keep_images_mib: u64,
+    /// Tracks with an observation whose fit correlates below this (noise, not the warp, limits
+    /// it) are fitted again with wide patches: `wide_radius_factor` times the radius, sampled
+    /// at most `wide_samples_across` times across from the image low-passed to that spacing
+    /// (sigma half the step). The wide fit replaces the narrow one where it correlates better:
+    /// the patch grows where the image's noise calls for it and shrinks back where relief or
+    /// occlusion breaks the affine warp (0 turns the wide pass off). On uas-seed standard (the
+    /// paper's noise on smooth aerial texture) 16-24 px patches meet the true correspondence
+    /// to 1.11 px (median over the observation pairs of a track), wide ones to 0.50 px.
+    pub wide_below_correlation: f64,
+    pub wide_radius_factor: f64,
+    pub wide_samples_across: usize,
 }
 
 impl Default for RefineOptions {
@@ -63,6 +74,9 @@ impl Default for RefineOptions {
             max_shift_px: 4.0,
             min_correlation: 0.4,
             keep_images_mib: 2048,
+            wide_below_correlation: 0.9,
+            wide_radius_factor: 2.0,
+            wide_samples_across: 33,
         }
     }
 }
@@ -76,6 +90,9 @@ pub struct RefineReport {
     pub refined: usize,
     /// Mean distance they moved (px).
     pub mean_shift_px: f64,
+    /// Tracks fitted again with wide patches, and observations whose wide fit was kept.
+    pub wide_tracks: usize,
+    pub wide_refined: usize,
     pub seconds: f64,
 }
 
@@ -99,8 +116,8 @@ fn sample(img: &GrayImage, x: f64, y: f64) -> Option<f32> {
     Some(top + ay * (bottom - top))
 }
 
-/// The reference patch of one point: mean-free intensities, the steepest-descent images of
-/// the affine warp (6 per sample) and the inverse of their Gauss-Newton matrix.
+/// The reference patch of one point: mean-free intensities, their gradients (whence the
+/// steepest-descent images of the affine warp) and the inverse of the Gauss-Newton matrix.
 #[derive(Debug, Clone)]
 pub struct Template {
     /// Sample offsets from the reference position (px).
@@ -108,7 +125,8 @@ pub struct Template {
     /// Window weight per sample.
     weights: Vec<f32>,
     values: Vec<f32>,
-    steepest: Vec<[f32; 6]>,
+    /// Image gradient per sample (the steepest-descent images follow from it and the offset).
+    grads: Vec<[f32; 2]>,
     /// Weighted standard deviation of `values`.
     std: f64,
     h_inv: Matrix6<f64>,
@@ -123,9 +141,17 @@ impl Template {
     /// The patch around `kp` in `img` (its own axes and pixels), or `None` where it leaves the
     /// image or has too little texture to fix a position.
     pub fn new(img: &GrayImage, kp: &Keypoint, o: &RefineOptions) -> Option<Template> {
-        let radius = ((kp.scale as f64 * o.radius_per_scale).ceil() as usize)
-            .clamp(o.min_radius_px, o.max_radius_px.max(o.min_radius_px));
-        let step = (2 * radius + 1).div_ceil(o.max_samples_across.max(1));
+        Template::with_radius(img, kp, narrow_radius(kp, o), o.max_samples_across)
+    }
+
+    /// The patch of half width `radius` (px), sampled at most `samples_across` times across.
+    pub fn with_radius(
+        img: &GrayImage,
+        kp: &Keypoint,
+        radius: usize,
+        samples_across: usize,
+    ) -> Option<Template> {
+        let step = (2 * radius + 1).div_ceil(samples_across.max(1));
         let half = (radius / step) as i64;
         let sigma_w = 0.5 * radius as f64;
         let (cx, cy) = (kp.x as f64, kp.y as f64);
@@ -146,7 +172,7 @@ impl Template {
                 offsets.push([u as f32, v as f32]);
                 weights.push((-(u * u + v * v) / (2.0 * sigma_w * sigma_w)).exp() as f32);
                 values.push(c);
-                grads.push((gx, gy));
+                grads.push([gx, gy]);
             }
         }
         let wsum: f64 = weights.iter().map(|&w| w as f64).sum();
@@ -165,14 +191,11 @@ impl Template {
         for c in &mut values {
             *c -= mean as f32;
         }
-        let mut steepest = Vec::with_capacity(n);
         let mut h = Matrix6::<f64>::zeros();
-        for (k, &[uf, vf]) in offsets.iter().enumerate() {
-            let (gx, gy) = grads[k];
-            let sd = [gx * uf, gx * vf, gy * uf, gy * vf, gx, gy];
+        for (k, &off) in offsets.iter().enumerate() {
+            let sd = steepest(grads[k], off);
             let s = Vector6::from_iterator(sd.iter().map(|&x| x as f64));
             h += s * s.transpose() * weights[k] as f64;
-            steepest.push(sd);
         }
         // The translation block must fix a position: both its eigenvalues clear of zero
         // relative to the patch's contrast (an edge or a flat patch slides).
@@ -187,7 +210,7 @@ impl Template {
             offsets,
             weights,
             values,
-            steepest,
+            grads,
             std: var.sqrt(),
             h_inv,
             h_inv_translation,
@@ -198,8 +221,9 @@ impl Template {
 
     /// Aligns the patch to `img` starting from the keypoint `kp` (its position, and its scale
     /// and orientation against the reference's for the warp); the refined position of the
-    /// reference's centre, or `None` when the fit fails the options' checks.
-    pub fn align(&self, img: &GrayImage, kp: &Keypoint, o: &RefineOptions) -> Option<[f64; 2]> {
+    /// reference's centre and the correlation, or `None` when the fit fails the options'
+    /// checks.
+    pub fn align(&self, img: &GrayImage, kp: &Keypoint, o: &RefineOptions) -> Option<Fit> {
         let ratio = kp.scale as f64 / self.scale.max(1e-9);
         let (sn, cs) = (kp.orientation as f64 - self.orientation).sin_cos();
         // Warp: template offset (u, v) -> target position A (u, v) + b.
@@ -234,7 +258,7 @@ impl Template {
             let mut g = [0f32; 6];
             for (k, &w) in warped.iter().enumerate() {
                 let e = ((w - mean as f32) * gain - self.values[k]) * self.weights[k];
-                let sd = &self.steepest[k];
+                let sd = steepest(self.grads[k], self.offsets[k]);
                 for j in 0..6 {
                     g[j] += sd[j] * e;
                 }
@@ -286,8 +310,29 @@ impl Template {
             .map(|((&t, &s), &w)| w as f64 * (t as f64 - mean) * s as f64)
             .sum::<f64>()
             / wsum;
-        (cov / (std * self.std) >= o.min_correlation).then_some(b)
+        let correlation = cov / (std * self.std);
+        (correlation >= o.min_correlation).then_some(Fit { xy: b, correlation })
     }
+}
+
+/// An aligned observation: the refined position of the reference's centre and the aligned
+/// patches' normalised cross-correlation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Fit {
+    pub xy: [f64; 2],
+    pub correlation: f64,
+}
+
+/// The steepest-descent row of the affine warp at template offset `(u, v)`.
+#[inline(always)]
+fn steepest([gx, gy]: [f32; 2], [u, v]: [f32; 2]) -> [f32; 6] {
+    [gx * u, gx * v, gy * u, gy * v, gx, gy]
+}
+
+/// The narrow patch's half width for `kp` (px).
+fn narrow_radius(kp: &Keypoint, o: &RefineOptions) -> usize {
+    ((kp.scale as f64 * o.radius_per_scale).ceil() as usize)
+        .clamp(o.min_radius_px, o.max_radius_px.max(o.min_radius_px))
 }
 
 fn weighted_mean_std(x: &[f32], w: &[f32], wsum: f64) -> (f64, f64) {
@@ -304,8 +349,9 @@ fn weighted_mean_std(x: &[f32], w: &[f32], wsum: f64) -> (f64, f64) {
 /// Refines the observations of `tracks` (per point, its (image, keypoint) pairs) in place in
 /// `keypoints` (per image), reading image `i` with `load(i)`. Per track the observation of
 /// finest scale is the reference and keeps its position; each other observation moves to its
-/// aligned position when the fit passes the checks. The result does not depend on the thread
-/// count (each observation is refined on its own).
+/// aligned position when the fit passes the checks, fitted first with a narrow patch and, for
+/// the tracks whose narrow fits are noise-limited, again with a wide one (`RefineOptions`).
+/// The result does not depend on the thread count (each observation is refined on its own).
 pub fn refine_tracks(
     keypoints: &mut [Vec<Keypoint>],
     tracks: &[Vec<(usize, usize)>],
@@ -314,7 +360,6 @@ pub fn refine_tracks(
 ) -> Result<RefineReport, String> {
     let start = std::time::Instant::now();
     let mut report = RefineReport::default();
-    let nimg = keypoints.len();
     // The reference of each track: smallest scale, then lowest image index.
     let reference: Vec<Option<(usize, usize)>> = tracks
         .iter()
@@ -325,79 +370,155 @@ pub fn refine_tracks(
             })
         })
         .collect();
-    // Templates, image by image.
-    let mut by_ref: Vec<Vec<usize>> = vec![Vec::new(); nimg];
-    for (pi, r) in reference.iter().enumerate() {
-        if let Some((i, _)) = r {
-            by_ref[*i].push(pi);
-        }
-    }
+    report.observations = tracks.iter().map(|t| t.len().saturating_sub(1)).sum();
     let kps: &[Vec<Keypoint>] = keypoints;
-    let per_image: Vec<Vec<(usize, Option<Template>)>> = (0..nimg)
-        .into_par_iter()
-        .map(|i| -> Result<_, String> {
-            if by_ref[i].is_empty() {
-                return Ok(Vec::new());
-            }
-            let img = load(i)?;
-            Ok(by_ref[i]
-                .iter()
-                .map(|&pi| {
-                    let (_, k) = reference[pi].expect("grouped by reference");
-                    (pi, Template::new(&img, &kps[i][k], o))
-                })
-                .collect())
-        })
-        .collect::<Result<_, _>>()?;
-    let mut templates: Vec<Option<Template>> = vec![None; tracks.len()];
-    for list in per_image {
-        for (pi, t) in list {
-            templates[pi] = t;
+    let narrow = Pass {
+        radius: &|kp| narrow_radius(kp, o),
+        samples_across: o.max_samples_across,
+        load,
+    };
+    let all = vec![true; tracks.len()];
+    let mut best = narrow.fit(kps, tracks, &reference, &all, o)?;
+    // Noise-limited tracks: a fit below the correlation bound, or none at all.
+    let mut wide_track = vec![false; tracks.len()];
+    for list in &best {
+        for (pi, _, fit) in list {
+            wide_track[*pi] |= o.wide_below_correlation > 0.0
+                && fit.is_none_or(|f| f.correlation < o.wide_below_correlation);
         }
     }
-    // Targets, image by image: every observation but the reference.
-    let mut by_target: Vec<Vec<(usize, usize)>> = vec![Vec::new(); nimg];
-    for (pi, t) in tracks.iter().enumerate() {
-        for &(i, k) in t {
-            if Some((i, k)) != reference[pi] {
-                by_target[i].push((pi, k));
-            }
-        }
-    }
-    report.observations = by_target.iter().map(Vec::len).sum();
-    let moved: Vec<Vec<(usize, [f64; 2])>> = (0..nimg)
-        .into_par_iter()
-        .map(|i| -> Result<_, String> {
-            let list: Vec<&(usize, usize)> = by_target[i]
-                .iter()
-                .filter(|(pi, _)| templates[*pi].is_some())
-                .collect();
-            if list.is_empty() {
-                return Ok(Vec::new());
-            }
-            let img = load(i)?;
-            Ok(list
+    report.wide_tracks = wide_track.iter().filter(|&&w| w).count();
+    if report.wide_tracks > 0 {
+        let wide_radius =
+            |kp: &Keypoint| (narrow_radius(kp, o) as f64 * o.wide_radius_factor).round() as usize;
+        let max_wide =
+            (o.max_radius_px.max(o.min_radius_px) as f64 * o.wide_radius_factor).round() as usize;
+        // Samples `step` px apart see the image low-passed to that spacing (sigma half the
+        // step): a sparse sample then carries the information of all its pixels, not aliased
+        // noise.
+        let step = (2 * max_wide + 1).div_ceil(o.wide_samples_across.max(1));
+        let sigma = if step > 1 { 0.5 * step as f32 } else { 0.0 };
+        let smoothed = |i: usize| load(i).map(|img| crate::features::sift::blur(&img, sigma));
+        let wide = Pass {
+            radius: &wide_radius,
+            samples_across: o.wide_samples_across,
+            load: &smoothed,
+        };
+        let wide_fits = wide.fit(kps, tracks, &reference, &wide_track, o)?;
+        for (list, wide_list) in best.iter_mut().zip(wide_fits) {
+            let by_key: std::collections::HashMap<(usize, usize), Option<Fit>> = wide_list
                 .into_iter()
-                .filter_map(|&(pi, k)| {
-                    let t = templates[pi].as_ref().expect("filtered");
-                    t.align(&img, &kps[i][k], o).map(|xy| (k, xy))
-                })
-                .collect())
-        })
-        .collect::<Result<_, _>>()?;
+                .map(|(pi, k, f)| ((pi, k), f))
+                .collect();
+            for (pi, k, fit) in list.iter_mut() {
+                let Some(Some(w)) = by_key.get(&(*pi, *k)) else {
+                    continue;
+                };
+                if fit.is_none_or(|f| w.correlation > f.correlation) {
+                    *fit = Some(*w);
+                    report.wide_refined += 1;
+                }
+            }
+        }
+    }
     let mut shift_sum = 0.0;
-    for (i, list) in moved.into_iter().enumerate() {
-        for (k, xy) in list {
+    for (i, list) in best.into_iter().enumerate() {
+        for (_, k, fit) in list {
+            let Some(f) = fit else { continue };
             let kp = &mut keypoints[i][k];
-            shift_sum += (xy[0] - kp.x as f64).hypot(xy[1] - kp.y as f64);
-            kp.x = xy[0] as f32;
-            kp.y = xy[1] as f32;
+            shift_sum += (f.xy[0] - kp.x as f64).hypot(f.xy[1] - kp.y as f64);
+            kp.x = f.xy[0] as f32;
+            kp.y = f.xy[1] as f32;
             report.refined += 1;
         }
     }
     report.mean_shift_px = shift_sum / report.refined.max(1) as f64;
     report.seconds = start.elapsed().as_secs_f64();
     Ok(report)
+}
+
+/// Per target image, each observation's (track, keypoint, fit); observations whose track has
+/// no template (it leaves the image, or too little texture) are absent.
+type Fits = Vec<Vec<(usize, usize, Option<Fit>)>>;
+
+/// One fitting pass: patch size and the images it reads.
+struct Pass<'a> {
+    radius: &'a (dyn Fn(&Keypoint) -> usize + Sync),
+    samples_across: usize,
+    load: &'a (dyn Fn(usize) -> Result<GrayImage, String> + Sync),
+}
+
+impl Pass<'_> {
+    /// The templates of the tracks `which` selects, image by image of their references, then
+    /// every other observation aligned to its track's template, image by image.
+    fn fit(
+        &self,
+        kps: &[Vec<Keypoint>],
+        tracks: &[Vec<(usize, usize)>],
+        reference: &[Option<(usize, usize)>],
+        which: &[bool],
+        o: &RefineOptions,
+    ) -> Result<Fits, String> {
+        let nimg = kps.len();
+        let mut by_ref: Vec<Vec<usize>> = vec![Vec::new(); nimg];
+        for (pi, r) in reference.iter().enumerate() {
+            if let (Some((i, _)), true) = (r, which[pi]) {
+                by_ref[*i].push(pi);
+            }
+        }
+        let per_image: Vec<Vec<(usize, Option<Template>)>> = (0..nimg)
+            .into_par_iter()
+            .map(|i| -> Result<_, String> {
+                if by_ref[i].is_empty() {
+                    return Ok(Vec::new());
+                }
+                let img = (self.load)(i)?;
+                Ok(by_ref[i]
+                    .iter()
+                    .map(|&pi| {
+                        let (_, k) = reference[pi].expect("grouped by reference");
+                        let kp = &kps[i][k];
+                        let t =
+                            Template::with_radius(&img, kp, (self.radius)(kp), self.samples_across);
+                        (pi, t)
+                    })
+                    .collect())
+            })
+            .collect::<Result<_, _>>()?;
+        let mut templates: Vec<Option<Template>> = vec![None; tracks.len()];
+        for list in per_image {
+            for (pi, t) in list {
+                templates[pi] = t;
+            }
+        }
+        let mut by_target: Vec<Vec<(usize, usize)>> = vec![Vec::new(); nimg];
+        for (pi, t) in tracks.iter().enumerate() {
+            if templates[pi].is_none() {
+                continue;
+            }
+            for &(i, k) in t {
+                if Some((i, k)) != reference[pi] {
+                    by_target[i].push((pi, k));
+                }
+            }
+        }
+        (0..nimg)
+            .into_par_iter()
+            .map(|i| -> Result<_, String> {
+                if by_target[i].is_empty() {
+                    return Ok(Vec::new());
+                }
+                let img = (self.load)(i)?;
+                Ok(by_target[i]
+                    .iter()
+                    .map(|&(pi, k)| {
+                        let t = templates[pi].as_ref().expect("filtered");
+                        (pi, k, t.align(&img, &kps[i][k], o))
+                    })
+                    .collect())
+            })
+            .collect()
+    }
 }
 
 #[cfg(test)]
@@ -473,12 +594,84 @@ mod tests {
         let t = Template::new(&reference, &kp(q0.0, q0.1, 2.0, 0.1), &o).expect("textured");
         // Detected 0.8 px off, with its scale and orientation as a detector would give them.
         let start = kp(p0.0 + 0.6, p0.1 - 0.5, 2.0 * s, 0.1 + ang);
-        let xy = t.align(&target, &start, &o).expect("converges");
+        let xy = t.align(&target, &start, &o).expect("converges").xy;
         let err = (xy[0] - p0.0).hypot(xy[1] - p0.1);
         // Bilinear interpolation of point samples leaves a few hundredths of a pixel.
         assert!(
             err < 0.05,
             "refined position {xy:?} is {err} px from the truth {p0:?}"
+        );
+    }
+
+    /// Smooth texture under heavy noise: the narrow fits are noise-limited, the wide pass
+    /// takes over and lands nearer the truth.
+    #[test]
+    fn noisy_tracks_are_fitted_again_with_wide_patches() {
+        let mut s = 11u64;
+        let tex = Texture(
+            (0..700)
+                .map(|_| {
+                    let mut r = || crate::bundle::lcg(&mut s);
+                    (
+                        r() * 170.0 - 5.0,
+                        r() * 170.0 - 5.0,
+                        3.0 + 5.0 * r(),
+                        r() - 0.5,
+                    )
+                })
+                .collect(),
+        );
+        let shift = (0.37, -0.21);
+        let mut noise = 5u64;
+        let mut noisy = |mut img: GrayImage| {
+            for v in &mut img.data {
+                let (u, w) = (
+                    crate::bundle::lcg(&mut noise),
+                    crate::bundle::lcg(&mut noise),
+                );
+                let g = (-2.0 * u.max(1e-12).ln()).sqrt() * (std::f64::consts::TAU * w).cos();
+                *v += (0.3 * g) as f32;
+            }
+            img
+        };
+        let images = [
+            noisy(tex.render(160, 160, |x, y| (x, y))),
+            noisy(tex.render(160, 160, |x, y| (x - shift.0, y - shift.1))),
+        ];
+        let grid: Vec<(f64, f64)> = (0..9)
+            .map(|k| (50.0 + 30.0 * (k % 3) as f64, 50.0 + 30.0 * (k / 3) as f64))
+            .collect();
+        let error = |o: &RefineOptions| {
+            let mut kps = vec![
+                grid.iter()
+                    .map(|&(x, y)| kp(x, y, 2.0, 0.0))
+                    .collect::<Vec<_>>(),
+                grid.iter()
+                    .map(|&(x, y)| kp(x + shift.0 + 0.6, y + shift.1 - 0.5, 2.0, 0.0))
+                    .collect(),
+            ];
+            let tracks: Vec<Vec<(usize, usize)>> =
+                (0..grid.len()).map(|k| vec![(0, k), (1, k)]).collect();
+            let report = refine_tracks(&mut kps, &tracks, &|i| Ok(images[i].clone()), o).unwrap();
+            let sq: f64 = grid
+                .iter()
+                .zip(&kps[1])
+                .map(|(&(x, y), k)| {
+                    (k.x as f64 - x - shift.0).powi(2) + (k.y as f64 - y - shift.1).powi(2)
+                })
+                .sum();
+            (report, (sq / grid.len() as f64).sqrt())
+        };
+        let (narrow, narrow_err) = error(&RefineOptions {
+            wide_below_correlation: 0.0,
+            ..Default::default()
+        });
+        let (wide, wide_err) = error(&RefineOptions::default());
+        assert_eq!(narrow.wide_tracks, 0);
+        assert!(wide.wide_tracks > 0 && wide.wide_refined > 0, "{wide:?}");
+        assert!(
+            wide_err < 0.7 * narrow_err,
+            "wide patches {wide_err} px from the truth, narrow ones {narrow_err} px"
         );
     }
 }

@@ -75,7 +75,7 @@ const PADDED_BINS: usize = ORIENTATION_BINS + 2;
 
 /// Separable Gaussian blur out to 4 sigma, edges clamped. Each pass adds the symmetric tap pairs
 /// over a whole row at a time (vectorised), the row padded with its edge values.
-fn blur(img: &GrayImage, sigma: f32) -> GrayImage {
+pub(crate) fn blur(img: &GrayImage, sigma: f32) -> GrayImage {
     if sigma <= 0.01 {
         return img.clone();
     }
