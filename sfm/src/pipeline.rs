@@ -8,6 +8,7 @@
 //! adjustment) refinement, georegistration, final adjustment; export writes the COLMAP model,
 //! in the world frame when georegistered.
 
+use crate::mapper::Model;
 use crate::stages::{
     block::Block, export, extraction, final_adjustment, georegistration, inputs, mapping, matching,
     refinement, verification,
@@ -28,11 +29,23 @@ pub struct StageReports {
     pub matching: matching::MatchingReport,
     pub verification: verification::VerificationReport,
     pub mapper: crate::mapper::MapperReport,
+    /// The first attempt's mapping when a dense retry ran (`escalate_unregistered_fraction`);
+    /// the reports above are then the kept attempt's.
+    pub dense_retry: Option<DenseRetry>,
     /// The track refinement (its seconds are part of the adjustment stage's).
     pub refinement: Option<crate::refine::RefineReport>,
     pub georegistration: Option<Georegistration>,
     pub final_adjustment: final_adjustment::FinalAdjustmentReport,
     pub settings: Settings,
+}
+
+/// What the first attempt registered when the mapper left too many images out, and which
+/// attempt's model was kept.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct DenseRetry {
+    pub first_registered: usize,
+    pub first_features_mean: f64,
+    pub kept_retry: bool,
 }
 
 /// A run: `run.json`'s common keys (`summary`) and the stages' reports (`stages`, written
@@ -96,6 +109,29 @@ fn lap(t: &mut Instant) -> f64 {
     s
 }
 
+/// Features, pairs, their geometry and the mapper under `s`, the stages' reports into `r` and
+/// their seconds added to it.
+fn sparse_model(
+    inputs: &dataset::Inputs,
+    s: &Settings,
+    r: &mut RunReport,
+    t: &mut Instant,
+) -> Result<(extraction::Extracted, Result<Model, String>), String> {
+    let (extracted, report) = extraction::run(&inputs.images, s)?;
+    r.stages.extraction = report;
+    r.summary.seconds.features += lap(t);
+    let (matches, report) = matching::run(inputs, &extracted.features, s);
+    r.stages.matching = report;
+    r.summary.seconds.matching += lap(t);
+    let (geometries, report) = verification::run(&inputs.camera, &extracted.features, &matches, s);
+    r.stages.verification = report;
+    r.summary.seconds.verification += lap(t);
+    let (model, report) = mapping::run(&inputs.camera, &extracted.features, &geometries, s);
+    r.stages.mapper = report;
+    r.summary.seconds.mapping += lap(t);
+    Ok((extracted, model))
+}
+
 fn run_stages(
     inputs: Result<dataset::Inputs, dataset::DatasetError>,
     out: &Path,
@@ -106,21 +142,33 @@ fn run_stages(
     let inputs_report = inputs::report(&inputs);
     r.summary.images = inputs.images.len();
     r.stages.inputs = Some(inputs_report);
-    let seconds: &mut StageSeconds = &mut r.summary.seconds;
     let mut t = Instant::now();
-    let (mut extracted, report) = extraction::run(&inputs.images, s)?;
-    r.stages.extraction = report;
-    seconds.features = lap(&mut t);
-    let (matches, report) = matching::run(&inputs, &extracted.features, s);
-    r.stages.matching = report;
-    seconds.matching = lap(&mut t);
-    let (geometries, report) = verification::run(&inputs.camera, &extracted.features, &matches, s);
-    r.stages.verification = report;
-    seconds.verification = lap(&mut t);
-    let (model, report) = mapping::run(&inputs.camera, &extracted.features, &geometries, s);
-    r.stages.mapper = report;
-    seconds.mapping = lap(&mut t);
+    let (mut extracted, mut model) = sparse_model(&inputs, s, r, &mut t)?;
+    let registered = |m: &Result<Model, String>| m.as_ref().map_or(0, |m| m.poses.len());
+    let n = inputs.images.len() as f64;
+    let unregistered = 1.0 - registered(&model) as f64 / n;
+    if s.escalate_unregistered_fraction > 0.0 && unregistered > s.escalate_unregistered_fraction {
+        let first = r.stages.clone();
+        let retry = DenseRetry {
+            first_registered: registered(&model),
+            first_features_mean: r.stages.extraction.features_mean,
+            kept_retry: false,
+        };
+        let (dense, dense_model) = sparse_model(&inputs, &s.dense_retry(), r, &mut t)?;
+        let kept_retry = registered(&dense_model) > registered(&model);
+        if kept_retry {
+            (extracted, model) = (dense, dense_model);
+        } else {
+            // The first attempt's reports (the seconds keep both attempts' time).
+            r.stages = first;
+        }
+        r.stages.dense_retry = Some(DenseRetry {
+            kept_retry,
+            ..retry
+        });
+    }
     let model = model?;
+    let seconds: &mut StageSeconds = &mut r.summary.seconds;
     r.stages.refinement = refinement::run(&mut extracted, &model, &inputs.images, s)?;
     let features = extracted.features;
     let mut block = Block::new(model, &features, s)?;

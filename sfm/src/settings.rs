@@ -78,6 +78,12 @@ pub struct Settings {
     /// nominal focal length (a lens is within a few percent of its label); 0 = no prior.
     pub focal_prior_fraction: f64,
     pub use_gcps: bool,
+    /// When the mapper leaves more than this fraction of the images unregistered (or finds no
+    /// model), features, pairs and mapping run once more with denser features, the upsampled
+    /// first octave and at least 8192 of them (COLMAP's defaults), and the model registering
+    /// more images is kept: faint or noisy texture gives too few repeatable extrema for the
+    /// per-image target. 0: never.
+    pub escalate_unregistered_fraction: f64,
     /// Seed of every random draw (RANSAC per pair, registration); `bench run --seeds N` varies it.
     pub seed: u64,
 }
@@ -110,6 +116,7 @@ impl Default for Settings {
             depth_outlier_sigmas: 5.0,
             focal_prior_fraction: 0.05,
             use_gcps: true,
+            escalate_unregistered_fraction: 0.1,
             seed: 0,
         }
     }
@@ -118,7 +125,21 @@ impl Default for Settings {
 /// The presets file, compiled in.
 pub const PRESETS_TOML: &str = include_str!("../settings.toml");
 
+/// The features of a dense retry: the upsampled first octave and at least this many.
+const DENSE_MAX_FEATURES: usize = 8192;
+
 impl Settings {
+    /// The settings of the dense retry (`escalate_unregistered_fraction`), which does not
+    /// retry again.
+    pub fn dense_retry(&self) -> Settings {
+        let mut d = self.clone();
+        d.sift.first_octave = d.sift.first_octave.min(-1);
+        d.sift.max_features = d.sift.max_features.max(DENSE_MAX_FEATURES);
+        d.sift.target_features = d.sift.target_features.max(DENSE_MAX_FEATURES);
+        d.escalate_unregistered_fraction = 0.0;
+        d
+    }
+
     /// The names of the presets in `sfm/settings.toml`.
     pub fn preset_names() -> Vec<String> {
         let t: toml::Table = toml::from_str(PRESETS_TOML).expect("sfm/settings.toml parses");
@@ -167,6 +188,20 @@ pub enum FeatureKind {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_dense_retry_upsamples_takes_more_features_and_does_not_retry_again() {
+        for name in ["default", "fast", "accurate"] {
+            let s = Settings::preset(name).unwrap();
+            let d = s.dense_retry();
+            assert_eq!(d.sift.first_octave, -1, "{name}");
+            assert!(d.sift.max_features >= 8192 && d.sift.target_features >= 8192);
+            assert_eq!(d.escalate_unregistered_fraction, 0.0);
+            // Everything after the features is the preset's own.
+            assert_eq!((d.refine, d.mapper, d.seed), (s.refine, s.mapper, s.seed));
+        }
+        assert!(Settings::default().escalate_unregistered_fraction > 0.0);
+    }
 
     #[test]
     fn presets_parse_and_differ_from_the_default() {
