@@ -53,9 +53,11 @@ pub struct RefineOptions {
     /// at most `wide_samples_across` times across from the image low-passed to that spacing
     /// (sigma half the step). The wide fit replaces the narrow one where it correlates better:
     /// the patch grows where the image's noise calls for it and shrinks back where relief or
-    /// occlusion breaks the affine warp (0 turns the wide pass off). On uas-seed standard (the
-    /// paper's noise on smooth aerial texture) 16-24 px patches meet the true correspondence
-    /// to 1.11 px (median over the observation pairs of a track), wide ones to 0.50 px.
+    /// occlusion breaks the affine warp. 0 (the default) turns the wide pass off; the
+    /// `wide-refine` preset sets 0.9. On uas-seed standard (the paper's noise on smooth aerial
+    /// texture) 16-24 px patches meet the true correspondence to 1.11 px (median over the
+    /// observation pairs of a track), wide ones to 0.50 px; on facade-orbit standard the wide
+    /// fits bend the camera (fx and fy 0.19 px apart) and the centres go from 2.2 to 5.9 mm.
     pub wide_below_correlation: f64,
     pub wide_radius_factor: f64,
     pub wide_samples_across: usize,
@@ -74,7 +76,7 @@ impl Default for RefineOptions {
             max_shift_px: 4.0,
             min_correlation: 0.4,
             keep_images_mib: 2048,
-            wide_below_correlation: 0.9,
+            wide_below_correlation: 0.0,
             wide_radius_factor: 2.0,
             wide_samples_across: 33,
         }
@@ -666,7 +668,10 @@ mod tests {
             wide_below_correlation: 0.0,
             ..Default::default()
         });
-        let (wide, wide_err) = error(&RefineOptions::default());
+        let (wide, wide_err) = error(&RefineOptions {
+            wide_below_correlation: 0.9,
+            ..Default::default()
+        });
         assert_eq!(narrow.wide_tracks, 0);
         assert!(wide.wide_tracks > 0 && wide.wide_refined > 0, "{wide:?}");
         assert!(

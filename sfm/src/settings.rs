@@ -79,10 +79,10 @@ pub struct Settings {
     pub focal_prior_fraction: f64,
     pub use_gcps: bool,
     /// When the mapper leaves more than this fraction of the images unregistered (or finds no
-    /// model), features, pairs and mapping run once more with denser features, the upsampled
-    /// first octave and at least 8192 of them (COLMAP's defaults), and the model registering
-    /// more images is kept: faint or noisy texture gives too few repeatable extrema for the
-    /// per-image target. 0: never.
+    /// model), features, pairs and mapping run once more with denser features, the images at
+    /// full size, the upsampled first octave and at least 8192 features (COLMAP's defaults),
+    /// and the model registering more images is kept: faint or noisy texture gives too few
+    /// repeatable extrema for the per-image target. 0: never.
     pub escalate_unregistered_fraction: f64,
     /// Seed of every random draw (RANSAC per pair, registration); `bench run --seeds N` varies it.
     pub seed: u64,
@@ -133,6 +133,7 @@ impl Settings {
     /// retry again.
     pub fn dense_retry(&self) -> Settings {
         let mut d = self.clone();
+        d.downsample = 0;
         d.sift.first_octave = d.sift.first_octave.min(-1);
         d.sift.max_features = d.sift.max_features.max(DENSE_MAX_FEATURES);
         d.sift.target_features = d.sift.target_features.max(DENSE_MAX_FEATURES);
@@ -194,7 +195,7 @@ mod tests {
         for name in ["default", "fast", "accurate"] {
             let s = Settings::preset(name).unwrap();
             let d = s.dense_retry();
-            assert_eq!(d.sift.first_octave, -1, "{name}");
+            assert_eq!((d.sift.first_octave, d.downsample), (-1, 0), "{name}");
             assert!(d.sift.max_features >= 8192 && d.sift.target_features >= 8192);
             assert_eq!(d.escalate_unregistered_fraction, 0.0);
             // Everything after the features is the preset's own.

@@ -283,16 +283,6 @@ fn metre_level_drifting_gnss_is_weighted_as_it_behaves() {
             dir.display()
         );
         let truth = Truth::load(dir).unwrap();
-        // The receiver's offset for the flight is found and taken out of the fixes: the
-        // median of the true centre minus the fix, to a decimetre.
-        let offset = g.offset_m.expect("offset estimated with ten GCPs");
-        let true_offset = median_true_minus_fix(&truth, &gnss);
-        for k in 0..3 {
-            assert!(
-                (offset[k] - true_offset[k]).abs() < 0.1,
-                "offset {offset:?} m against the true {true_offset:?} m"
-            );
-        }
         let recon = Recon::load(&out).unwrap();
         let md = MeshDistance::new(&truth.mesh.vertices, &truth.mesh.faces);
         let (r, _) = evaluate::score(&truth, &recon, &md, &ScoreOptions::default()).unwrap();
@@ -307,28 +297,6 @@ fn metre_level_drifting_gnss_is_weighted_as_it_behaves() {
             r.gsd_m
         );
     }
-}
-
-/// Per axis, the median over the images of the true camera centre less the GNSS fix of
-/// `gnss_csv` (image,x_m,y_m,z_m,...).
-fn median_true_minus_fix(truth: &Truth, gnss_csv: &str) -> [f64; 3] {
-    let centres: std::collections::HashMap<&str, geometry::DVec3> = truth
-        .model
-        .images
-        .values()
-        .map(|i| (i.name.as_str(), i.cam_from_world.camera_center()))
-        .collect();
-    let mut d: [Vec<f64>; 3] = Default::default();
-    for line in gnss_csv.lines().skip(1) {
-        let f: Vec<&str> = line.split(',').collect();
-        for k in 0..3 {
-            d[k].push(centres[f[0]][k] - f[k + 1].parse::<f64>().unwrap());
-        }
-    }
-    d.map(|mut v| {
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
-    })
 }
 
 /// A camera per image: every image gets its own in the model, each fitted near the one true

@@ -96,7 +96,6 @@ pub fn run(
     {
         br = b;
     }
-    passes.gnss_offset_pass(false);
     for _ in 0..MAX_GNSS_REWEIGHTS {
         match passes.reweight_gnss(s) {
             Some(b) => br = b,
@@ -106,11 +105,6 @@ pub fn run(
     passes.report.gnss = passes.block.gnss.clone();
     if s.choose_camera_model {
         br = passes.choose_camera_model(br, s.camera_model_tolerance_px);
-        let nominal = (passes.report.camera_model.as_ref()).is_some_and(|c| c.nominal_focal);
-        if nominal && passes.gnss_offset_pass(true) {
-            br = passes.adjust();
-            passes.report.gnss = passes.block.gnss.clone();
-        }
     }
     if s.per_image_intrinsics {
         br = passes.camera_per_image();
@@ -128,16 +122,6 @@ pub fn run(
 /// to 0.001 % (0.4 mm of ground at 40 m), a prior rather than a fixed parameter so that every
 /// camera model keeps its other terms free.
 const NOMINAL_FOCAL_HOLD: f64 = 1e-5;
-
-/// Control GCPs from which the GNSS priors' common offset is estimated (and GNSS priors it is
-/// estimated from): three fix a datum shift.
-const MIN_CONTROL_FOR_OFFSET: usize = 3;
-
-/// The GNSS priors' sigma factor in the pass that leaves the datum to the GCPs.
-const GNSS_WEIGHTLESS: f64 = 1e3;
-
-/// The function tolerance of the pass that leaves the datum to the GCPs.
-const OFFSET_PASS_TOLERANCE: f64 = 1e-7;
 
 /// GNSS re-weightings at most: variance components settle in two or three.
 const MAX_GNSS_REWEIGHTS: usize = 3;
@@ -192,59 +176,6 @@ impl Passes<'_> {
         g.priors = p.position_priors.len();
         g.dropped += dropped;
         (changed || dropped > 0).then(|| self.adjust())
-    }
-
-    /// Where control GCPs define the datum: a pass with the GNSS priors all but weightless, so
-    /// that the block sits where the GCPs put it, and the priors' common offset from it (the
-    /// receiver's, for the flight) taken out of them where it is significant (a GNSS block
-    /// that outweighs the GCPs would otherwise keep much of it); false where there are too few
-    /// GCPs. The `vertical` offset trades against the focal length in a nadir block (both move
-    /// the cameras' height over the ground, and without the GNSS nothing else holds it), so it
-    /// is estimated only once the focal length is held at the nominal one.
-    fn gnss_offset_pass(&mut self, vertical: bool) -> bool {
-        let b = &mut *self.block;
-        let p = &mut b.problem;
-        if p.point_priors.len() < MIN_CONTROL_FOR_OFFSET
-            || p.position_priors.len() < MIN_CONTROL_FOR_OFFSET
-        {
-            return false;
-        }
-        let weighted: Vec<(usize, DVec3)> = p
-            .position_priors
-            .iter_mut()
-            .map(|(a, prior)| {
-                let sigma = prior.sigma_m;
-                prior.sigma_m = sigma * GNSS_WEIGHTLESS;
-                (*a, sigma)
-            })
-            .collect();
-        // The block moves as a whole onto the GCPs, a small change of the total cost: a
-        // preset's loose tolerance would stop it short.
-        let options = self.options.clone();
-        self.options.function_tolerance = options.function_tolerance.min(OFFSET_PASS_TOLERANCE);
-        self.adjust();
-        self.options = options;
-        let p = &mut self.block.problem;
-        for (a, sigma) in weighted {
-            p.position_priors.get_mut(&a).expect("kept").sigma_m = sigma;
-        }
-        let residuals: Vec<DVec3> = p
-            .position_priors
-            .iter()
-            .map(|(a, prior)| p.poses[*a].camera_center() - prior.centre)
-            .collect();
-        let control: Vec<f64> = p.point_priors.values().map(|(_, sigma)| *sigma).collect();
-        let mut d = gnss_accuracy::significant_offset(&residuals, &control);
-        if !vertical {
-            d.z = 0.0;
-        }
-        for prior in p.position_priors.values_mut() {
-            prior.centre += d;
-        }
-        let g = self.block.gnss.get_or_insert_with(GnssAccuracy::default);
-        let total = DVec3::from(g.offset_m.unwrap_or_default()) + d;
-        g.offset_m = Some(total.to_array());
-        true
     }
 
     fn adjust(&mut self) -> BundleReport {

@@ -170,7 +170,6 @@ fn from_gnss(
         })),
         priors: kept.len(),
         dropped: fixes.len() - kept.len(),
-        offset_m: None,
     });
     Ok(Georegistration {
         source: "gnss".into(),

@@ -19,9 +19,6 @@ pub struct GnssAccuracy {
     /// Priors dropped for disagreeing with the block beyond the outlier bound (the
     /// georegistration's and the final adjustment's).
     pub dropped: usize,
-    /// The receiver's offset for the flight (east, north, up; m) taken out of the priors, the
-    /// sum over the re-weightings: estimated only where control GCPs define the datum.
-    pub offset_m: Option<[f64; 3]>,
 }
 
 /// Median of a 2-D Gaussian's norm (Rayleigh: sigma sqrt(2 ln 2)) and of a 1-D one's
@@ -49,41 +46,6 @@ pub fn estimate(residuals: &[DVec3], absorbed: usize) -> Option<[f64; 2]> {
         v / HALF_NORMAL_MEDIAN * dof.sqrt(),
     ])
 }
-
-/// The priors' common offset from the block (per-axis median of `residuals`, camera centre
-/// minus prior): a receiver's error for the flight (its base station's, or a consumer
-/// receiver's slowly varying bias). Only GCPs can tell it from the block's own position.
-pub fn offset(residuals: &[DVec3]) -> DVec3 {
-    let median = |f: &dyn Fn(&DVec3) -> f64| {
-        let mut v: Vec<f64> = residuals.iter().map(f).collect();
-        let mid = v.len() / 2;
-        *v.select_nth_unstable_by(mid, f64::total_cmp).1
-    };
-    DVec3::new(median(&|r| r.x), median(&|r| r.y), median(&|r| r.z))
-}
-
-/// `offset(residuals)` on the axes where it exceeds `OFFSET_SIGNIFICANCE` times its standard
-/// error, zero on the others. The error is that of a median of the priors (their scatter
-/// about it over the square root of their count, times 1.25 for a median) and of the datum
-/// the control GCPs (`control_sigma_m`, one per GCP) fix: an exact receiver keeps its fixes,
-/// which know the datum better than the GCPs.
-pub fn significant_offset(residuals: &[DVec3], control_sigma_m: &[f64]) -> DVec3 {
-    let d = offset(residuals);
-    let centred: Vec<DVec3> = residuals.iter().map(|r| *r - d).collect();
-    let Some(scatter) = estimate(&centred, 3) else {
-        return DVec3::ZERO;
-    };
-    let datum_var = 1.0 / control_sigma_m.iter().map(|s| 1.0 / (s * s)).sum::<f64>();
-    let n = residuals.len() as f64;
-    let se = axes(scatter).map(|s| (MEDIAN_EFFICIENCY * s * s / n + datum_var).sqrt());
-    DVec3::select(d.abs().cmpgt(se * OFFSET_SIGNIFICANCE), d, DVec3::ZERO)
-}
-
-/// A median's variance against a mean's, for Gaussian samples (pi / 2).
-const MEDIAN_EFFICIENCY: f64 = std::f64::consts::FRAC_PI_2;
-
-/// Standard errors an offset must exceed to be taken out of the priors.
-const OFFSET_SIGNIFICANCE: f64 = 3.0;
 
 /// The sigma a prior gets: per axis, the larger of what its file states and what the residuals
 /// show, and at least `floor_m`.
@@ -149,26 +111,6 @@ mod tests {
         let [h, v] = estimate(&r, 0).unwrap();
         assert!((h - 1.5).abs() < 0.08 && (v - 3.0).abs() < 0.15, "{h} {v}");
         assert!(estimate(&r[..4], 0).is_none());
-    }
-
-    #[test]
-    fn the_offset_is_the_per_axis_median_and_ignores_a_few_wild_fixes() {
-        let mut s = 9u64;
-        let mut r: Vec<DVec3> = (0..41)
-            .map(|_| {
-                let mut u = || crate::bundle::lcg(&mut s) - 0.5;
-                DVec3::new(1.4 + 0.1 * u(), -0.2 + 0.1 * u(), 2.4 + 0.2 * u())
-            })
-            .collect();
-        // Three fixes off by tens of metres (a multipath jump) do not move it.
-        for k in 0..3 {
-            r[k * 10] += DVec3::new(40.0, -30.0, 60.0);
-        }
-        let d = offset(&r);
-        assert!(
-            (d - DVec3::new(1.4, -0.2, 2.4)).abs().max_element() < 0.06,
-            "{d}"
-        );
     }
 
     #[test]
