@@ -451,6 +451,25 @@ struct Pass<'a> {
 }
 
 impl Pass<'_> {
+    /// `f(image, index, item)` for every item of `groups[i]`, image `i` read once and only
+    /// when its group is not empty; images in parallel.
+    fn each_image<T: Sync, U: Send>(
+        &self,
+        groups: &[Vec<T>],
+        f: impl Fn(&GrayImage, usize, &T) -> U + Sync,
+    ) -> Result<Vec<Vec<U>>, String> {
+        (0..groups.len())
+            .into_par_iter()
+            .map(|i| {
+                if groups[i].is_empty() {
+                    return Ok(Vec::new());
+                }
+                let img = (self.load)(i)?;
+                Ok(groups[i].iter().map(|item| f(&img, i, item)).collect())
+            })
+            .collect()
+    }
+
     /// The templates of the tracks `which` selects, image by image of their references, then
     /// every other observation aligned to its track's template, image by image.
     fn fit(
@@ -468,25 +487,12 @@ impl Pass<'_> {
                 by_ref[*i].push(pi);
             }
         }
-        let per_image: Vec<Vec<(usize, Option<Template>)>> = (0..nimg)
-            .into_par_iter()
-            .map(|i| -> Result<_, String> {
-                if by_ref[i].is_empty() {
-                    return Ok(Vec::new());
-                }
-                let img = (self.load)(i)?;
-                Ok(by_ref[i]
-                    .iter()
-                    .map(|&pi| {
-                        let (_, k) = reference[pi].expect("grouped by reference");
-                        let kp = &kps[i][k];
-                        let t =
-                            Template::with_radius(&img, kp, (self.radius)(kp), self.samples_across);
-                        (pi, t)
-                    })
-                    .collect())
-            })
-            .collect::<Result<_, _>>()?;
+        let per_image = self.each_image(&by_ref, |img, i, &pi| {
+            let (_, k) = reference[pi].expect("grouped by reference");
+            let kp = &kps[i][k];
+            let t = Template::with_radius(img, kp, (self.radius)(kp), self.samples_across);
+            (pi, t)
+        })?;
         let mut templates: Vec<Option<Template>> = vec![None; tracks.len()];
         for list in per_image {
             for (pi, t) in list {
@@ -504,22 +510,10 @@ impl Pass<'_> {
                 }
             }
         }
-        (0..nimg)
-            .into_par_iter()
-            .map(|i| -> Result<_, String> {
-                if by_target[i].is_empty() {
-                    return Ok(Vec::new());
-                }
-                let img = (self.load)(i)?;
-                Ok(by_target[i]
-                    .iter()
-                    .map(|&(pi, k)| {
-                        let t = templates[pi].as_ref().expect("filtered");
-                        (pi, k, t.align(&img, &kps[i][k], o))
-                    })
-                    .collect())
-            })
-            .collect()
+        self.each_image(&by_target, |img, i, &(pi, k)| {
+            let t = templates[pi].as_ref().expect("filtered");
+            (pi, k, t.align(img, &kps[i][k], o))
+        })
     }
 }
 

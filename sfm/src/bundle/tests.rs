@@ -18,6 +18,14 @@ fn perturb(p: &mut Problem, seed: u64) {
     }
 }
 
+/// A GNSS prior of `sigma_m` at every true camera centre of `truth`.
+fn gnss_priors_at_truth(p: &mut Problem, truth: &Problem, sigma_m: f64) {
+    for (i, pose) in truth.poses.iter().enumerate() {
+        p.position_priors
+            .insert(i, PositionPrior::isotropic(pose.camera_center(), sigma_m));
+    }
+}
+
 /// Adjusts focal lengths and radial terms by least squares from a start more than 5 px
 /// off to an exact fit.
 fn converge_focal_radial(p: &mut Problem) -> BundleReport {
@@ -82,10 +90,7 @@ fn per_image_intrinsics_converge_to_each_images_own_camera() {
     observe_all(&mut truth);
     let mut p = truth.clone();
     perturb(&mut p, 5);
-    for (i, pose) in truth.poses.iter().enumerate() {
-        p.position_priors
-            .insert(i, PositionPrior::isotropic(pose.camera_center(), 0.01));
-    }
+    gnss_priors_at_truth(&mut p, &truth, 0.01);
     for c in p.cameras.iter_mut() {
         c.params[..2].fill(900.0);
         c.params[4] = -0.03;
@@ -141,10 +146,7 @@ fn priors_put_the_solution_in_the_world_frame() {
     let truth = synthetic_problem();
     let mut p = truth.clone();
     perturb(&mut p, 11);
-    for (i, pose) in truth.poses.iter().enumerate() {
-        p.position_priors
-            .insert(i, PositionPrior::isotropic(pose.camera_center(), 0.01));
-    }
+    gnss_priors_at_truth(&mut p, &truth, 0.01);
     p.point_priors.insert(5, (truth.points[5], 0.005));
     let r = bundle_adjust(&mut p, &BundleOptions::default());
     assert!(r.final_rms_px < 1e-6, "{r:?}");
@@ -204,10 +206,7 @@ fn the_sparse_factorization_takes_the_dense_ones_steps() {
     let mut p = truth.clone();
     perturb(&mut p, 13);
     p.cameras[0].params[4] = 0.0;
-    for (i, pose) in truth.poses.iter().enumerate() {
-        p.position_priors
-            .insert(i, PositionPrior::isotropic(pose.camera_center(), 0.05));
-    }
+    gnss_priors_at_truth(&mut p, &truth, 0.05);
     p.point_priors.insert(3, (truth.points[3], 0.01));
     p.focal_priors.insert(0, (900.0, 45.0));
     let o = BundleOptions {
@@ -315,10 +314,7 @@ fn the_focal_covariance_of_a_nadir_block_at_one_height_is_the_priors() {
     observe_all(&mut truth);
     let mut p = truth.clone();
     perturb(&mut p, 5);
-    for (i, pose) in truth.poses.iter().enumerate() {
-        p.position_priors
-            .insert(i, PositionPrior::isotropic(pose.camera_center(), 0.01));
-    }
+    gnss_priors_at_truth(&mut p, &truth, 0.01);
     let prior_sigma = 45.0;
     p.focal_priors.insert(0, (900.0, prior_sigma));
     // Two steps from the start: as the final adjustment's few passes end, with the damping
