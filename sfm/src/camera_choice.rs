@@ -15,6 +15,8 @@
 //! few hundredths of a pixel "significant" (statistic 553 against 29 on corridor for RADIAL),
 //! which fit the renderer's and the matcher's own systematics, not a lens; on the ci pinhole
 //! scenes a SIMPLE_PINHOLE fit has the same reprojection errors and better camera centres.
+//! For the same reason the nominal-focal test takes the residuals' sigma as at least
+//! `tolerance_px`.
 
 use crate::bundle::{BundleReport, IntrinsicsMode, Problem, refined_params};
 use geometry::{Camera, CameraModel};
@@ -228,7 +230,11 @@ pub fn choose(
         }
     }
     if let Some(&(f0, prior_sigma)) = p.focal_priors.get(&0) {
-        let scale = (sigma / weighted_sigma_px).powi(2);
+        // Residuals below the tolerance are the renderer's and matcher's systematics, not white
+        // noise; a focal length the data barely fix (a nadir block at one height) would be read
+        // off them: repetitive-texture ci's free focal length sat 3.2 sigma (1.4 %) off the true
+        // nominal one at sigma 0.018 px.
+        let scale = (sigma.max(tolerance_px) / weighted_sigma_px).powi(2);
         let test = nominal_focal_test(
             camera,
             &choice.chosen,
@@ -344,15 +350,17 @@ mod tests {
     /// The synthetic problem's observations with seeded Gaussian noise, re-rendered through
     /// `truth_camera`; adjusted as OPENCV (all terms), then the choice made.
     fn choose_for(truth_camera: Camera) -> CameraModelChoice {
-        choose_with_nominal(truth_camera, None, 0.0)
+        choose_with_nominal(truth_camera, None, 0.0, (0.3, 0.0))
     }
 
     /// With `nominal_px`, the final adjustment's 5 % focal prior on it; the cameras tilted by
-    /// `tilt_deg` about their x axes, alternately forwards and backwards.
+    /// `tilt_deg` about their x axes, alternately forwards and backwards; the observations'
+    /// noise and the choice's tolerance in `(noise_px, tolerance_px)`.
     fn choose_with_nominal(
         truth_camera: Camera,
         nominal_px: Option<f64>,
         tilt_deg: f64,
+        (noise_px, tolerance_px): (f64, f64),
     ) -> CameraModelChoice {
         let mut p = synthetic_problem();
         for (k, pose) in p.poses.iter_mut().enumerate() {
@@ -372,7 +380,7 @@ mod tests {
             let x = truth_camera
                 .img_from_cam(p.poses[ob.image].transform_point(p.points[ob.point]))
                 .unwrap();
-            ob.xy = x + glam::DVec2::new(gauss(), gauss()) * 0.3;
+            ob.xy = x + glam::DVec2::new(gauss(), gauss()) * noise_px;
         }
         p.cameras[0] = convert(&truth_camera, CameraModel::OpenCv);
         p.fixed_poses[0] = true;
@@ -387,7 +395,7 @@ mod tests {
             ..Default::default()
         };
         let r = bundle_adjust(&mut p, &o);
-        choose(&p, &r, IntrinsicsMode::All, 0.0, 1.0).expect("intrinsics were refined")
+        choose(&p, &r, IntrinsicsMode::All, tolerance_px, 1.0).expect("intrinsics were refined")
     }
 
     #[test]
@@ -418,12 +426,12 @@ mod tests {
         // Nadir views with only one camera's x held: a vertical stretch of the block with the
         // focal length is a gauge freedom, so even a label 10 % off stands (and the adjustment
         // stays at it).
-        let c = choose_with_nominal(pinhole.clone(), Some(990.0), 0.0);
+        let c = choose_with_nominal(pinhole.clone(), Some(990.0), 0.0, (0.3, 0.0));
         assert!(c.nominal_focal, "{c:?}");
         // Views tilted 10 degrees fore and aft show a label 3 % off, and keep the true one.
-        let c = choose_with_nominal(pinhole.clone(), Some(900.0), 10.0);
+        let c = choose_with_nominal(pinhole.clone(), Some(900.0), 10.0, (0.3, 0.0));
         assert!(c.nominal_focal, "{c:?}");
-        let c = choose_with_nominal(pinhole, Some(927.0), 10.0);
+        let c = choose_with_nominal(pinhole, Some(927.0), 10.0, (0.3, 0.0));
         assert!(!c.nominal_focal, "{c:?}");
         assert_eq!(c.chosen, "SIMPLE_PINHOLE");
         let last = c.tests.last().unwrap();
@@ -431,6 +439,21 @@ mod tests {
             last.model.contains("nominal") && last.statistic > last.threshold,
             "{c:?}"
         );
+    }
+
+    /// Residuals far below the tolerance do not reject the nominal focal length on their own:
+    /// at 0.01 px a label 0.4 px off is rejected by the bare test, and stands with the 0.1 px
+    /// floor (systematics at the tolerance's level would move the focal length as far).
+    #[test]
+    fn the_nominal_focal_test_does_not_trust_residuals_below_the_tolerance() {
+        let pinhole = convert(&synthetic_problem().cameras[0], CameraModel::SimplePinhole);
+        let bare = choose_with_nominal(pinhole.clone(), Some(900.4), 10.0, (0.01, 0.0));
+        assert!(!bare.nominal_focal, "{bare:?}");
+        let floored = choose_with_nominal(pinhole.clone(), Some(900.4), 10.0, (0.01, 0.1));
+        assert!(floored.nominal_focal, "{floored:?}");
+        // A label 3 % off is still rejected with the floor.
+        let off = choose_with_nominal(pinhole, Some(927.0), 10.0, (0.01, 0.1));
+        assert!(!off.nominal_focal, "{off:?}");
     }
 
     #[test]

@@ -48,8 +48,8 @@ pub struct Settings {
     /// estimated from their residuals, never goes below it.
     pub gnss_min_sigma_m: f64,
     /// The GNSS priors' sigma (m) in the final adjustment's first pass where priors/gnss.csv
-    /// states none; the later passes weight them by their residuals, a robust loss bounding
-    /// what metre-level fixes can pull in the first.
+    /// states none, at least (the georegistration's robust scale of the fixes' residuals
+    /// when larger); the later passes weight them by their residuals.
     pub gnss_initial_sigma_m: f64,
     /// A GNSS prior (or a control GCP, without GNSS) farther than this from the model's point
     /// under the georegistration's Sim3 is an outlier (m): it sets no prior. Generous, because
@@ -74,6 +74,12 @@ pub struct Settings {
     /// The final filter drops points whose log depth is this many robust sigmas off their
     /// neighbours' in most images that see them (0: no depth test).
     pub depth_outlier_sigmas: f64,
+    /// The final filter drops points whose error ellipsoid is longer than this many times its
+    /// width (Metashape's "reconstruction uncertainty", whose gradual selection is run at
+    /// 10-15): two rays a few degrees apart fix a point across them, not along them, and a
+    /// mismatch along the epipolar line goes unseen (facade-orbit standard: two-view tracks at
+    /// 3.6 degrees 18 m off a facade). 0: no such test.
+    pub max_uncertainty_ratio: f64,
     /// Sigma of the prior on the focal length in the final adjustment, as a fraction of the
     /// nominal focal length (a lens is within a few percent of its label); 0 = no prior.
     pub focal_prior_fraction: f64,
@@ -114,6 +120,7 @@ impl Default for Settings {
             estimate_observation_sigma: true,
             outlier_sigmas: 5.0,
             depth_outlier_sigmas: 5.0,
+            max_uncertainty_ratio: 15.0,
             focal_prior_fraction: 0.05,
             use_gcps: true,
             escalate_unregistered_fraction: 0.1,

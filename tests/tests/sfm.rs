@@ -328,6 +328,43 @@ fn per_image_intrinsics_give_every_image_its_own_camera() {
     );
 }
 
+/// Without GCPs, fixes 3 m off (white, stating no accuracy) may not bend the block: its
+/// camera centres after a Sim3 are within 1.25x of the same flight's without
+/// `priors/gnss.csv`. A first pass weighting them at centimetres bent it to 2.6x on this seed.
+#[test]
+fn metres_off_gnss_does_not_bend_a_block_without_gcps() {
+    let file = bench_scenes::catalog::find("uas-seed").unwrap();
+    let noisy = bench_scenes::sweep::variant(&file, "ci", "gnss", 3.0).unwrap();
+    let dir = scratch("sfm-gnss-3m");
+    let with = dir.join("with");
+    crate::common::render(
+        &noisy,
+        &bench_scenes::sweep::variant_name("ci", "gnss", 3.0),
+        1,
+        &with,
+    );
+    let without = dir.join("without");
+    copy_tree(&with, &without);
+    std::fs::remove_file(without.join("priors/gnss.csv")).unwrap();
+    let mut settings = sfm::pipeline::Settings::preset("no-gcp").unwrap();
+    settings.seed = 1;
+    let centres = |ds: &std::path::Path| {
+        let out = ds.with_extension("recon");
+        let run = sfm::pipeline::run(ds, &out, &settings);
+        assert_eq!(run.summary.status, "ok", "{:?}", run.summary.error);
+        let truth = Truth::load(ds).unwrap();
+        let recon = Recon::load(&out).unwrap();
+        let md = MeshDistance::new(&truth.mesh.vertices, &truth.mesh.faces);
+        let (r, _) = evaluate::score(&truth, &recon, &md, &ScoreOptions::default()).unwrap();
+        r.camera_center_rmse_m.expect("registered")
+    };
+    let (a, b) = (centres(&with), centres(&without));
+    assert!(
+        a <= 1.25 * b,
+        "centres {a} m with the 3 m fixes, {b} m without"
+    );
+}
+
 fn copy_tree(from: &std::path::Path, to: &std::path::Path) {
     std::fs::create_dir_all(to).unwrap();
     for e in std::fs::read_dir(from).unwrap() {

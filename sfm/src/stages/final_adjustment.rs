@@ -42,6 +42,17 @@ pub struct PointFilterReport {
     pub angle: usize,
     /// Whose depth their neighbours in the images contradict (`depth_outliers`).
     pub depth: usize,
+    /// Whose error ellipsoid is longer than `max_uncertainty_ratio` times its width.
+    pub uncertainty: usize,
+}
+
+/// The final filter's bounds.
+#[derive(Debug, Clone, Copy)]
+struct FilterBounds {
+    max_error_px: f64,
+    min_angle_deg: f64,
+    depth_fence_sigmas: f64,
+    max_uncertainty_ratio: f64,
 }
 
 /// The passes' shared state: the options (re-weighted as the sigma is estimated) and the
@@ -50,9 +61,7 @@ struct Passes<'a> {
     block: &'a mut Block,
     features: &'a [FeatureSet],
     options: BundleOptions,
-    max_error_px: f64,
-    min_angle_deg: f64,
-    depth_fence_sigmas: f64,
+    bounds: FilterBounds,
     report: FinalAdjustmentReport,
 }
 
@@ -84,10 +93,13 @@ pub fn run(
         block,
         features,
         options,
-        // COLMAP's fixed bound, or tighter at the images' own precision once it is estimated.
-        max_error_px: s.mapper.filter_max_error_px,
-        min_angle_deg: s.mapper.triangulation.min_angle_deg,
-        depth_fence_sigmas: s.depth_outlier_sigmas,
+        bounds: FilterBounds {
+            // COLMAP's fixed bound, or tighter at the images' own precision once estimated.
+            max_error_px: s.mapper.filter_max_error_px,
+            min_angle_deg: s.mapper.triangulation.min_angle_deg,
+            depth_fence_sigmas: s.depth_outlier_sigmas,
+            max_uncertainty_ratio: s.max_uncertainty_ratio,
+        },
         report: FinalAdjustmentReport::default(),
     };
     let mut br = passes.adjust();
@@ -191,9 +203,7 @@ impl Passes<'_> {
             &mut b.points,
             self.features,
             &b.index,
-            self.max_error_px,
-            self.min_angle_deg,
-            self.depth_fence_sigmas,
+            self.bounds,
             &mut self.report.points_filtered,
         )
     }
@@ -211,7 +221,7 @@ impl Passes<'_> {
         self.options.loss = self.options.loss.scaled(old / sigma);
         self.options.observation_sigma_px = sigma;
         self.report.observation_sigma_px = Some(sigma);
-        self.max_error_px = self.max_error_px.min(outlier_sigmas * sigma);
+        self.bounds.max_error_px = self.bounds.max_error_px.min(outlier_sigmas * sigma);
         self.filter();
         Some(self.adjust())
     }
@@ -273,8 +283,9 @@ impl Passes<'_> {
 
 /// The final filter: in `points` (the model's, which are `p.points[..points.len()]`; GCPs follow
 /// them in `p`), drops observations reprojecting worse than `max_error_px` with the adjusted
-/// cameras, then points left with fewer than two, or whose widest pair of rays is under
-/// `min_angle_deg`. `p` is rebuilt to match (GCP points, observations, priors and sigmas kept,
+/// cameras, then points left with fewer than two, whose widest pair of rays is under
+/// `min_angle_deg`, or whose reconstruction uncertainty exceeds `max_uncertainty_ratio`
+/// (0: no such test). `p` is rebuilt to match (GCP points, observations, priors and sigmas kept,
 /// renumbered).
 /// Returns how many observations were dropped (those of dropped points included).
 fn filter_final(
@@ -282,11 +293,15 @@ fn filter_final(
     points: &mut Vec<crate::mapper::MapPoint>,
     features: &[FeatureSet],
     index: &BTreeMap<usize, usize>,
-    max_error_px: f64,
-    min_angle_deg: f64,
-    depth_fence_sigmas: f64,
+    bounds: FilterBounds,
     report: &mut PointFilterReport,
 ) -> usize {
+    let FilterBounds {
+        max_error_px,
+        min_angle_deg,
+        depth_fence_sigmas,
+        max_uncertainty_ratio,
+    } = bounds;
     let n_model = points.len();
     let before: usize = points.iter().map(|m| m.track.len()).sum();
     let depth_outlier = if depth_fence_sigmas > 0.0 {
@@ -329,6 +344,12 @@ fn filter_final(
             report.angle += 1;
             continue;
         }
+        if max_uncertainty_ratio > 0.0
+            && uncertainty_ratio(p, index, &m.track, x).is_none_or(|r| r > max_uncertainty_ratio)
+        {
+            report.uncertainty += 1;
+            continue;
+        }
         m.xyz = x;
         new_xyz.push(x);
         kept_points.push(m);
@@ -369,6 +390,32 @@ fn filter_final(
     p.observations = observations;
     *points = kept_points;
     before - after
+}
+
+/// Metashape's reconstruction uncertainty of the point `x` seen by `track`: the ratio of the
+/// longest to the shortest axis of its error ellipsoid under equal image noise, from the normal
+/// matrix of its projections (`None` where it is singular or a projection fails).
+fn uncertainty_ratio(
+    p: &Problem,
+    index: &BTreeMap<usize, usize>,
+    track: &[(usize, usize)],
+    x: DVec3,
+) -> Option<f64> {
+    let mut n = nalgebra::Matrix3::<f64>::zeros();
+    for &(i, _) in track {
+        let a = index[&i];
+        let pose = &p.poses[a];
+        let proj = p.cameras[p.pose_camera[a]].project_with_jacobians(pose.transform_point(x))?;
+        for row in proj.d_xy_d_point {
+            // d(xy)/d(world point) = d(xy)/d(camera point) R.
+            let g = pose.rotation.inverse() * row;
+            let g = nalgebra::Vector3::new(g.x, g.y, g.z);
+            n += g * g.transpose();
+        }
+    }
+    let e = n.symmetric_eigenvalues();
+    let (lo, hi) = (e.min(), e.max());
+    (lo > hi * 1e-12).then(|| (hi / lo).sqrt())
 }
 
 #[cfg(test)]
@@ -423,14 +470,22 @@ mod tests {
             &mut points,
             &features,
             &index,
-            4.0,
-            0.0,
-            0.0,
+            FilterBounds {
+                max_error_px: 4.0,
+                min_angle_deg: 0.0,
+                depth_fence_sigmas: 0.0,
+                max_uncertainty_ratio: 0.0,
+            },
             &mut report,
         );
         assert_eq!(
-            (report.reprojection, report.angle, report.depth),
-            (n - kept, 0, 0)
+            (
+                report.reprojection,
+                report.angle,
+                report.depth,
+                report.uncertainty
+            ),
+            (n - kept, 0, 0, 0)
         );
         assert!(dropped > 0);
         assert_eq!(points.len(), kept);
@@ -438,5 +493,69 @@ mod tests {
         assert_eq!(p.point_priors.keys().copied().collect::<Vec<_>>(), [kept]);
         assert_eq!(p.point_sigma_px.keys().copied().collect::<Vec<_>>(), [kept]);
         assert_eq!(p.points[kept], gcp);
+    }
+
+    /// A point two rays a few degrees apart fix only across them is dropped; the same pair of
+    /// images fixes a point at the block's own depth, and all eight images one 50 m down.
+    #[test]
+    fn points_fixed_along_their_rays_only_are_dropped() {
+        let mut p = crate::bundle::synthetic_problem();
+        // Cameras 0 and 1 are 4 m apart at 20 m over the ground: 11 degrees on the ground
+        // (a ratio near 10), 2.9 degrees 80 m down (near 40).
+        let ground = DVec3::new(2.0, 1.0, 0.0);
+        let deep = DVec3::new(2.0, 1.0, -60.0);
+        let seen_by_all = DVec3::new(2.0, 1.0, -30.0);
+        p.points = vec![ground, deep, seen_by_all];
+        let tracks: [&[usize]; 3] = [&[0, 1], &[0, 1], &[0, 1, 2, 3, 4, 5, 6, 7]];
+        let mut features: Vec<FeatureSet> = (0..p.poses.len())
+            .map(|_| FeatureSet {
+                keypoints: Vec::new(),
+                descriptor_len: 0,
+                float_descriptors: Vec::new(),
+                binary_descriptors: Vec::new(),
+            })
+            .collect();
+        let mut points = Vec::new();
+        for (x, images) in p.points.clone().into_iter().zip(tracks) {
+            let mut track = Vec::new();
+            for &i in images {
+                let xy = p.cameras[0]
+                    .img_from_cam(p.poses[i].transform_point(x))
+                    .expect("in front of the camera");
+                track.push((i, features[i].keypoints.len()));
+                features[i].keypoints.push(crate::features::Keypoint {
+                    x: xy.x as f32,
+                    y: xy.y as f32,
+                    scale: 1.0,
+                    orientation: 0.0,
+                    response: 1.0,
+                });
+            }
+            points.push(crate::mapper::MapPoint { xyz: x, track });
+        }
+        p.observations.clear();
+        let index: BTreeMap<usize, usize> = (0..p.poses.len()).map(|i| (i, i)).collect();
+        let ratio = |k: usize| uncertainty_ratio(&p, &index, &points[k].track, p.points[k]);
+        let (near, far, many) = (ratio(0).unwrap(), ratio(1).unwrap(), ratio(2).unwrap());
+        assert!(
+            near < 15.0 && far > 30.0 && many < 15.0,
+            "{near} {far} {many}"
+        );
+        let mut report = PointFilterReport::default();
+        filter_final(
+            &mut p,
+            &mut points,
+            &features,
+            &index,
+            FilterBounds {
+                max_error_px: 4.0,
+                min_angle_deg: 0.0,
+                depth_fence_sigmas: 0.0,
+                max_uncertainty_ratio: 15.0,
+            },
+            &mut report,
+        );
+        assert_eq!(report.uncertainty, 1, "{report:?}");
+        assert_eq!(p.points, vec![ground, seen_by_all]);
     }
 }

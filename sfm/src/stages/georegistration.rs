@@ -121,8 +121,8 @@ fn from_gnss(
     let floor_m = floor_m.max(s.georegistration_max_error_m);
     let fit = lmeds::<Sim3Estimator>(&pairs, 3, GNSS_CUTOFF_SIGMAS, floor_m, 500, s.seed ^ 0x5133)
         .filter(|f| f.num_inliers >= 3);
-    let (sim, inliers, max_error_m) = match fit {
-        Some(f) => (f.model, f.inliers, f.max_error),
+    let (sim, inliers, max_error_m, scale_m) = match fit {
+        Some(f) => (f.model, f.inliers, f.max_error, f.scale),
         // Three fixes: no median to speak of; RANSAC at the bound.
         None => {
             let rep = ransac(&pairs, floor_m, s);
@@ -132,7 +132,7 @@ fn from_gnss(
                      agree with the model within {floor_m:.3} m"
                 )
             })?;
-            (sim, rep.inliers, floor_m)
+            (sim, rep.inliers, floor_m, 0.0)
         }
     };
     block.apply_sim3(&sim);
@@ -142,13 +142,16 @@ fn from_gnss(
         .filter(|(_, k)| **k)
         .map(|(f, _)| f)
         .collect();
-    // The first pass weights each fix as its file states, else at gnss_initial_sigma_m; the
-    // final adjustment's passes then re-estimate it. Not from these residuals: they hold the
-    // unadjusted block's bending too (0.9 m vertically on uas-seed standard at the fast preset,
-    // with exact GNSS), and weighting by them would keep the bend the priors should remove.
+    // The first pass weights each fix as its file states, else at the larger of
+    // gnss_initial_sigma_m and the fit's robust scale; the final adjustment's passes then
+    // re-estimate it from the adjusted residuals. The scale holds the unadjusted block's bend
+    // too (0.9 m vertically on uas-seed standard at the fast preset, with exact GNSS), which
+    // the later passes take out; but fixes 3 m off weighted at 5 cm bend the block onto their
+    // noise in the first pass and make their residuals look small (uas-seed ci, no GCPs:
+    // centres 11.9 cm against 4.6 cm without the fixes).
     let floor = gnss_accuracy::floor_m(s.gnss_min_sigma_m, control_sigma_m, kept.len());
     for (a, c, own) in &kept {
-        let first = own.unwrap_or([s.gnss_initial_sigma_m; 2]);
+        let first = own.unwrap_or([s.gnss_initial_sigma_m.max(scale_m); 2]);
         let sigma = gnss_accuracy::used(Some(first), None, floor);
         block.problem.position_priors.insert(
             *a,
