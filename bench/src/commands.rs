@@ -334,6 +334,7 @@ pub fn sweep(a: &SweepArgs) -> ExitCode {
         time_limit_s: a.time_limit_s,
         tolerances: Default::default(),
         tables: vec!["ranking".into()],
+        inaccurate_above_gsd: suite::INACCURATE_ABOVE_GSD,
     };
     let s = suite::Suite {
         name: name.clone(),

@@ -48,17 +48,22 @@ pub struct RefineOptions {
     /// Keep the images in memory (8-bit grey) for the refinement when they take at most this
     /// many MiB, else read them again (twice: templates, then targets).
     pub keep_images_mib: u64,
-    /// Tracks with an observation whose fit correlates below this (noise, not the warp, limits
-    /// it) are fitted again with wide patches: `wide_radius_factor` times the radius, sampled
+    /// Where the images are noisy (the narrow fits' median correlation is below
+    /// `wide_below_median_correlation`), tracks with an observation whose fit correlates below
+    /// this (noise, not the warp, limits it) are fitted again with wide patches: `wide_radius_factor` times the radius, sampled
     /// at most `wide_samples_across` times across from the image low-passed to that spacing
-    /// (sigma half the step). The wide fit replaces the narrow one where it correlates better:
+    /// (sigma half the step). The wide fit replaces the narrow one where its precision is better:
     /// the patch grows where the image's noise calls for it and shrinks back where relief or
-    /// occlusion breaks the affine warp. 0 (the default) turns the wide pass off; the
-    /// `wide-refine` preset sets 0.9. On uas-seed standard (the paper's noise on smooth aerial
-    /// texture) 16-24 px patches meet the true correspondence to 1.11 px (median over the
-    /// observation pairs of a track), wide ones to 0.50 px; on facade-orbit standard the wide
-    /// fits bend the camera (fx and fy 0.19 px apart) and the centres go from 2.2 to 5.9 mm.
+    /// occlusion breaks the affine warp. 0 turns the wide pass off. On uas-seed standard (the
+    /// paper's noise on smooth aerial texture) 16-24 px patches meet the true correspondence
+    /// to 1.11 px (median over the observation pairs of a track), wide ones to 0.50 px.
     pub wide_below_correlation: f64,
+    /// The images are noisy when the narrow fits' median correlation is below this (a median
+    /// signal-to-noise ratio under 5.7): on noise-free images a fit's misfit is the warp's,
+    /// which a wider patch only makes worse (facade-orbit standard, median 0.991: wide fits bent
+    /// the camera, fx and fy 0.19 px apart, and the centres went from 2.2 to 5.9 mm); uas-seed
+    /// standard's is 0.79, low-texture's 0.90.
+    pub wide_below_median_correlation: f64,
     pub wide_radius_factor: f64,
     pub wide_samples_across: usize,
 }
@@ -76,7 +81,8 @@ impl Default for RefineOptions {
             max_shift_px: 4.0,
             min_correlation: 0.4,
             keep_images_mib: 2048,
-            wide_below_correlation: 0.0,
+            wide_below_correlation: 0.9,
+            wide_below_median_correlation: 0.85,
             wide_radius_factor: 2.0,
             wide_samples_across: 33,
         }
@@ -95,6 +101,8 @@ pub struct RefineReport {
     /// Tracks fitted again with wide patches, and observations whose wide fit was kept.
     pub wide_tracks: usize,
     pub wide_refined: usize,
+    /// Median correlation of the narrow fits.
+    pub narrow_correlation_median: f64,
     pub seconds: f64,
 }
 
@@ -313,7 +321,25 @@ impl Template {
             .sum::<f64>()
             / wsum;
         let correlation = cov / (std * self.std);
-        (correlation >= o.min_correlation).then_some(Fit { xy: b, correlation })
+        // The fit's precision (Gruen's least-squares matching): the residuals' variance
+        // through the inverse normal matrix's translation block, in target pixels.
+        let gain = self.std / std;
+        let res = warped
+            .iter()
+            .zip(&self.values)
+            .zip(&self.weights)
+            .map(|((&t, &s), &w)| w as f64 * ((t as f64 - mean) * gain - s as f64).powi(2))
+            .sum::<f64>()
+            / wsum;
+        let (p, q, r) = (self.h_inv[(4, 4)], self.h_inv[(4, 5)], self.h_inv[(5, 5)]);
+        let max_eig = 0.5 * (p + r) + (0.25 * (p - r).powi(2) + q * q).sqrt();
+        let scale = (a[0] * a[3] - a[1] * a[2]).abs().sqrt();
+        let sigma_px = (res * max_eig).sqrt() * scale;
+        (correlation >= o.min_correlation).then_some(Fit {
+            xy: b,
+            correlation,
+            sigma_px,
+        })
     }
 }
 
@@ -323,6 +349,8 @@ impl Template {
 pub struct Fit {
     pub xy: [f64; 2],
     pub correlation: f64,
+    /// The position's standard deviation along its weakest direction (px), from the residuals.
+    pub sigma_px: f64,
 }
 
 /// The steepest-descent row of the affine warp at template offset `(u, v)`.
@@ -381,11 +409,23 @@ pub fn refine_tracks(
     };
     let all = vec![true; tracks.len()];
     let mut best = narrow.fit(kps, tracks, &reference, &all, o)?;
+    let mut correlations: Vec<f64> = best
+        .iter()
+        .flatten()
+        .filter_map(|(_, _, f)| f.map(|f| f.correlation))
+        .collect();
+    correlations.sort_by(f64::total_cmp);
+    report.narrow_correlation_median = correlations
+        .get(correlations.len() / 2)
+        .copied()
+        .unwrap_or(0.0);
+    let noisy = report.narrow_correlation_median < o.wide_below_median_correlation;
     // Noise-limited tracks: a fit below the correlation bound, or none at all.
     let mut wide_track = vec![false; tracks.len()];
     for list in &best {
         for (pi, _, fit) in list {
-            wide_track[*pi] |= o.wide_below_correlation > 0.0
+            wide_track[*pi] |= noisy
+                && o.wide_below_correlation > 0.0
                 && fit.is_none_or(|f| f.correlation < o.wide_below_correlation);
         }
     }
@@ -416,7 +456,7 @@ pub fn refine_tracks(
                 let Some(Some(w)) = by_key.get(&(*pi, *k)) else {
                     continue;
                 };
-                if fit.is_none_or(|f| w.correlation > f.correlation) {
+                if fit.is_none_or(|f| w.sigma_px < f.sigma_px) {
                     *fit = Some(*w);
                     report.wide_refined += 1;
                 }
@@ -619,25 +659,31 @@ mod tests {
         );
         let shift = (0.37, -0.21);
         let mut noise = 5u64;
-        let mut noisy = |mut img: GrayImage| {
+        let mut noisy = |mut img: GrayImage, amplitude: f64| {
             for v in &mut img.data {
                 let (u, w) = (
                     crate::bundle::lcg(&mut noise),
                     crate::bundle::lcg(&mut noise),
                 );
                 let g = (-2.0 * u.max(1e-12).ln()).sqrt() * (std::f64::consts::TAU * w).cos();
-                *v += (0.3 * g) as f32;
+                *v += (amplitude * g) as f32;
             }
             img
         };
-        let images = [
-            noisy(tex.render(160, 160, |x, y| (x, y))),
-            noisy(tex.render(160, 160, |x, y| (x - shift.0, y - shift.1))),
-        ];
+        let mut pair = |amplitude: f64| {
+            [
+                noisy(tex.render(160, 160, |x, y| (x, y)), amplitude),
+                noisy(
+                    tex.render(160, 160, |x, y| (x - shift.0, y - shift.1)),
+                    amplitude,
+                ),
+            ]
+        };
+        let (images, clean) = (pair(0.3), pair(0.0));
         let grid: Vec<(f64, f64)> = (0..9)
             .map(|k| (50.0 + 30.0 * (k % 3) as f64, 50.0 + 30.0 * (k / 3) as f64))
             .collect();
-        let error = |o: &RefineOptions| {
+        let error = |o: &RefineOptions, images: &[GrayImage; 2]| {
             let mut kps = vec![
                 grid.iter()
                     .map(|&(x, y)| kp(x, y, 2.0, 0.0))
@@ -658,15 +704,21 @@ mod tests {
                 .sum();
             (report, (sq / grid.len() as f64).sqrt())
         };
-        let (narrow, narrow_err) = error(&RefineOptions {
-            wide_below_correlation: 0.0,
-            ..Default::default()
-        });
-        let (wide, wide_err) = error(&RefineOptions {
-            wide_below_correlation: 0.9,
-            ..Default::default()
-        });
+        let (narrow, narrow_err) = error(
+            &RefineOptions {
+                wide_below_correlation: 0.0,
+                ..Default::default()
+            },
+            &images,
+        );
+        let (wide, wide_err) = error(&RefineOptions::default(), &images);
         assert_eq!(narrow.wide_tracks, 0);
+        // Noise-free images: the narrow fits correlate near 1, no wide pass.
+        let (clean_report, _) = error(&RefineOptions::default(), &clean);
+        assert!(
+            clean_report.narrow_correlation_median > 0.99 && clean_report.wide_tracks == 0,
+            "{clean_report:?}"
+        );
         assert!(wide.wide_tracks > 0 && wide.wide_refined > 0, "{wide:?}");
         assert!(
             wide_err < 0.7 * narrow_err,

@@ -26,16 +26,23 @@ struct Point<'a> {
     error: f64,
 }
 
+impl Point<'_> {
+    /// Drawn filled and eligible for the front: every image registered, every run accurate.
+    fn solid(&self) -> bool {
+        self.agg.complete && !self.agg.inaccurate
+    }
+}
+
 /// The rows no other complete row beats on both time and error (the leaderboard's rule, applied
 /// to the plotted values so markers and staircase agree with what is drawn).
 fn front(pts: &[Point]) -> Vec<bool> {
     pts.iter()
         .enumerate()
         .map(|(i, p)| {
-            p.agg.complete
+            p.solid()
                 && !pts.iter().enumerate().any(|(j, q)| {
                     j != i
-                        && q.agg.complete
+                        && q.solid()
                         && q.time_s <= p.time_s
                         && q.error <= p.error
                         && (q.time_s < p.time_s || q.error < p.error)
@@ -95,7 +102,7 @@ pub fn write_pareto(
 ) -> std::io::Result<()> {
     let use_check = aggs
         .iter()
-        .filter(|a| a.failures < a.runs)
+        .filter(|a| a.scored > 0)
         .all(|a| a.get("check_rmse_m").is_some());
     let key = if use_check {
         "check_rmse_m"
@@ -157,7 +164,7 @@ pub fn write_pareto(
         for (p, f) in pts.iter().zip(&on_front) {
             let s = style::method_style(&p.agg.label);
             let size = if *f { FRONT_MARKER } else { MARKER };
-            plot.draw_series([s.marker((p.time_s, p.error), size, p.agg.complete)])
+            plot.draw_series([s.marker((p.time_s, p.error), size, p.solid())])
                 .map_err(svg_err)?;
         }
         let px = |c: (f64, f64)| {
@@ -182,9 +189,14 @@ pub fn write_pareto(
             .iter()
             .map(|p| {
                 format!(
-                    "{}{}",
+                    "{}{}{}",
                     p.agg.label,
-                    if p.agg.complete { "" } else { " (partial)" }
+                    if p.agg.complete { "" } else { " (partial)" },
+                    if p.agg.inaccurate {
+                        " (inaccurate)"
+                    } else {
+                        ""
+                    }
                 )
             })
             .collect();
@@ -204,7 +216,7 @@ pub fn write_pareto(
             &entries,
         )?;
         if pts.is_empty() {
-            let why = if aggs.iter().all(|a| a.failures == a.runs) {
+            let why = if aggs.iter().all(|a| a.scored == 0) {
                 "no method reconstructed this scene"
             } else {
                 "no reconstruction of this scene has a time and an error to plot"
@@ -297,7 +309,7 @@ fn legend(pts: &[Point], on_front: &[bool]) -> Vec<LegendEntry> {
             text: "Pareto front (large markers)".into(),
         });
     }
-    if pts.iter().any(|p| !p.agg.complete) {
+    if pts.iter().any(|p| !p.solid()) {
         entries.push(LegendEntry {
             swatch: Swatch::Marker {
                 style: MethodStyle {
@@ -307,7 +319,7 @@ fn legend(pts: &[Point], on_front: &[bool]) -> Vec<LegendEntry> {
                 filled: false,
                 size: MARKER,
             },
-            text: "hollow: some images unregistered".into(),
+            text: "hollow: some images unregistered, or inaccurate".into(),
         });
     }
     entries

@@ -185,6 +185,23 @@ pub fn check(baseline: &Baseline, rows: &[Row], expected: &[String]) -> CheckRep
             ));
             continue;
         }
+        let tolerances = baseline
+            .method_tolerances
+            .get(r.method.as_str())
+            .unwrap_or(&baseline.tolerances);
+        // Accuracy the baseline does not hold a method to (the peers' run-to-run spread) may
+        // cross the inaccurate bound either way without a regression.
+        let accuracy_checked = ["centre_rmse_gsd", "check_rmse_gsd"]
+            .iter()
+            .any(|k| tolerances.contains_key(*k));
+        if b.status == Status::Ok && r.status == Status::Inaccurate && !accuracy_checked {
+            report.unstable.push(format!(
+                "{}: was ok, now inaccurate: {}",
+                b.name,
+                r.error.as_deref().unwrap_or("")
+            ));
+            continue;
+        }
         if b.status == Status::Ok && r.status != Status::Ok {
             report.regressions.push(format!(
                 "{}: was ok, now {}: {}",
@@ -197,10 +214,6 @@ pub fn check(baseline: &Baseline, rows: &[Row], expected: &[String]) -> CheckRep
         if r.status != Status::Ok {
             continue;
         }
-        let tolerances = baseline
-            .method_tolerances
-            .get(r.method.as_str())
-            .unwrap_or(&baseline.tolerances);
         for (key, tol) in tolerances {
             let Some(&was) = b.metrics.get(key) else {
                 continue;
@@ -304,6 +317,29 @@ mod tests {
         );
         colmap[1].registered = Some(12);
         assert!(!check(&b, &colmap, &names).passed());
+    }
+
+    /// A peer whose accuracy the baseline does not check may cross the inaccurate bound
+    /// (unstable, not a regression); a method held to its accuracy may not.
+    #[test]
+    fn turning_inaccurate_is_a_regression_only_where_accuracy_is_checked() {
+        let rows = vec![
+            row("rust:default", 0.2, Status::Ok),
+            row("colmap:fast", 9.0, Status::Ok),
+        ];
+        let names: Vec<String> = rows.iter().map(|r| r.name.clone()).collect();
+        let b = Baseline::from_rows("ci", default_tolerances(), &rows);
+        let mut worse = rows.clone();
+        for r in &mut worse {
+            r.centre_rmse_gsd = Some(12.0);
+            r.judge(10.0);
+            assert_eq!(r.status, Status::Inaccurate);
+        }
+        let r = check(&b, &worse, &names);
+        assert_eq!(r.regressions.len(), 1, "{:?}", r.regressions);
+        assert!(r.regressions[0].contains("rust:default: was ok, now inaccurate"));
+        assert_eq!(r.unstable.len(), 1, "{:?}", r.unstable);
+        assert!(r.unstable[0].contains("colmap:fast: was ok, now inaccurate"));
     }
 
     #[test]

@@ -166,7 +166,7 @@ pub fn page(
             s += &format!(
                 "<tr{}><td>{}{}</td><td class=\"l\">{}</td><td>{}</td><td>{}</td><td>{}</td>\
                  <td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td class=\"l\">{}</td></tr>\n",
-                if a.failures == a.runs {
+                if a.scored == 0 || a.inaccurate {
                     " class=\"fail\""
                 } else {
                     ""

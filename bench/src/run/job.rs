@@ -59,6 +59,8 @@ impl JobKey {
 #[serde(rename_all = "snake_case")]
 pub enum Status {
     Ok,
+    /// Reconstructed and scored, but its error is over the suite's bound: a wrong model.
+    Inaccurate,
     Failed,
     Timeout,
     /// The method is not installed here.
@@ -66,9 +68,15 @@ pub enum Status {
 }
 
 impl Status {
+    /// A model came back and was scored (`Ok` or `Inaccurate`).
+    pub fn scored(self) -> bool {
+        matches!(self, Status::Ok | Status::Inaccurate)
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             Status::Ok => "ok",
+            Status::Inaccurate => "inaccurate",
             Status::Failed => "failed",
             Status::Timeout => "timeout",
             Status::Skipped => "skipped",

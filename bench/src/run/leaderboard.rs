@@ -2,8 +2,9 @@
 //!
 //! Ranking (per scene): rows that registered every image first, then by the headline error:
 //! the check-point RMSE where the scene has check points (what a surveyor is judged by), else
-//! the Sim3-aligned camera-centre RMSE; failures last. Time is not part of the rank: it is the
-//! other axis of the speed-against-accuracy chart.
+//! the Sim3-aligned camera-centre RMSE; rows with an inaccurate run (a scored model whose error
+//! is over the suite's bound, `Row::judge`) after every accurate one; failures last. Time is not
+//! part of the rank: it is the other axis of the speed-against-accuracy chart.
 
 use super::job::{JobKey, Status};
 use rand::rngs::StdRng;
@@ -164,9 +165,30 @@ impl Row {
         }
     }
 
+    /// Marks a scored row whose camera-centre or check-point RMSE exceeds `bound_gsd` GSD as
+    /// `Inaccurate` (a model that registered the images but is wrong is not a result), with
+    /// the reason; other rows are left as they are.
+    pub fn judge(&mut self, bound_gsd: f64) {
+        if self.status != Status::Ok {
+            return;
+        }
+        let over = [
+            ("camera-centre", self.centre_rmse_gsd),
+            ("check-point", self.check_rmse_gsd),
+        ]
+        .into_iter()
+        .find_map(|(what, v)| v.filter(|&e| e > bound_gsd).map(|e| (what, e)));
+        if let Some((what, e)) = over {
+            self.status = Status::Inaccurate;
+            self.error = Some(format!(
+                "{what} RMSE {e:.1} GSD, over the suite's bound of {bound_gsd} GSD"
+            ));
+        }
+    }
+
     /// Every image registered.
     pub fn complete(&self) -> bool {
-        self.status == Status::Ok
+        self.status.scored()
             && matches!((self.registered, self.images), (Some(r), Some(i)) if i > 0 && r == i)
     }
 
@@ -273,13 +295,18 @@ pub struct Aggregate {
     pub preset: String,
     pub label: String,
     pub runs: usize,
+    /// Runs that did not give an accurate model (failed, timed out, skipped or inaccurate).
     pub failures: usize,
     pub failure_rate: f64,
+    /// Runs scored (accurate or not): the metrics' means are over these.
+    pub scored: usize,
+    /// Some run was scored but inaccurate.
+    pub inaccurate: bool,
     /// Every image registered in every run.
     pub complete: bool,
     /// Statuses of the runs ("ok", "failed: reason", ...), one per seed.
     pub statuses: Vec<String>,
-    /// Per metric: mean over the successful runs and, with two or more, a bootstrap 95 %
+    /// Per metric: mean over the scored runs and, with two or more, a bootstrap 95 %
     /// interval of that mean.
     pub metrics: BTreeMap<String, Estimate>,
     pub rank: usize,
@@ -363,9 +390,9 @@ impl Aggregate {
         }
     }
 
-    /// The rank cell: failed rows are listed last and not numbered.
+    /// The rank cell: rows without a scored run are listed last and not numbered.
     pub fn rank_cell(&self) -> String {
-        if self.failures == self.runs {
+        if self.scored == 0 {
             "-".into()
         } else {
             self.rank.to_string()
@@ -397,7 +424,7 @@ pub fn aggregate(rows: &[Row]) -> Vec<Aggregate> {
     let mut out: Vec<Aggregate> = groups
         .into_iter()
         .map(|(scene, preset, label, rs)| {
-            let ok: Vec<&&Row> = rs.iter().filter(|r| r.status == Status::Ok).collect();
+            let ok: Vec<&&Row> = rs.iter().filter(|r| r.status.scored()).collect();
             let mut metrics = BTreeMap::new();
             for (k, m) in METRICS.iter().enumerate() {
                 let v: Vec<f64> = ok.iter().filter_map(|r| (m.get)(r)).collect();
@@ -414,7 +441,7 @@ pub fn aggregate(rows: &[Row]) -> Vec<Aggregate> {
                     },
                 );
             }
-            let failures = rs.len() - ok.len();
+            let failures = rs.iter().filter(|r| r.status != Status::Ok).count();
             Aggregate {
                 statuses: rs
                     .iter()
@@ -429,6 +456,8 @@ pub fn aggregate(rows: &[Row]) -> Vec<Aggregate> {
                 runs: rs.len(),
                 failures,
                 failure_rate: failures as f64 / rs.len() as f64,
+                scored: ok.len(),
+                inaccurate: rs.iter().any(|r| r.status == Status::Inaccurate),
                 figures: rs.iter().find_map(|r| r.figures.clone()),
                 scene,
                 preset,
@@ -458,9 +487,9 @@ fn rank(aggs: &mut [Aggregate]) {
             .filter(|&i| aggs[i].scene == scene)
             .collect();
         let key = |a: &Aggregate| {
-            let ok = a.failures < a.runs;
             (
-                !ok,
+                a.scored == 0,
+                a.inaccurate,
                 !a.complete,
                 a.headline_error_m().unwrap_or(f64::INFINITY),
             )
@@ -469,16 +498,18 @@ fn rank(aggs: &mut [Aggregate]) {
             let (a, b) = (key(&aggs[i]), key(&aggs[j]));
             a.0.cmp(&b.0)
                 .then(a.1.cmp(&b.1))
-                .then(a.2.total_cmp(&b.2))
+                .then(a.2.cmp(&b.2))
+                .then(a.3.total_cmp(&b.3))
                 .then(aggs[i].label.cmp(&aggs[j].label))
         });
         for (r, &i) in idx.iter().enumerate() {
             aggs[i].rank = r + 1;
         }
-        // Pareto front over (time, headline error) among the rows that registered every image.
+        // Pareto front over (time, headline error) among the accurate rows that registered
+        // every image.
         let pts: Vec<(usize, f64, f64)> = idx
             .iter()
-            .filter(|&&i| aggs[i].complete)
+            .filter(|&&i| aggs[i].complete && !aggs[i].inaccurate)
             .filter_map(|&i| Some((i, aggs[i].get("time_s")?, aggs[i].headline_error_m()?)))
             .collect();
         for &(i, t, e) in &pts {
@@ -736,6 +767,49 @@ mod tests {
         assert_eq!(by("colmap:default").rank, 4);
         assert!(by("rust:default").pareto && by("rust:fast").pareto);
         assert!(!by("colmap:fast").pareto && !by("colmap:default").pareto);
+    }
+
+    /// checker-room standard's case: a model of most images, hundreds of GSD off, with a tiny
+    /// reprojection error. It is inaccurate: shown with its numbers and why, ranked after the
+    /// accurate rows (a partial one included), off the front, and counted as a failure.
+    #[test]
+    fn a_wrong_model_is_inaccurate_and_ranks_after_every_accurate_row() {
+        let mut rows = vec![
+            row("a", "pycolmap:global-fast", 1, 1.0, 1.89, 10),
+            row("a", "rust:default", 1, 10.0, 0.02, 7),
+            row("a", "colmap:fast", 1, 20.0, 0.05, 10),
+        ];
+        for r in &mut rows {
+            r.gsd_m = Some(0.01);
+            r.centre_rmse_gsd = r.centre_rmse_m.map(|e| e / 0.01);
+            r.check_rmse_m = None;
+            r.judge(10.0);
+        }
+        assert_eq!(rows[0].status, Status::Inaccurate);
+        assert!(
+            rows[0]
+                .error
+                .as_deref()
+                .unwrap()
+                .contains("camera-centre RMSE 189.0 GSD, over the suite's bound of 10 GSD"),
+            "{:?}",
+            rows[0].error
+        );
+        assert_eq!(rows[2].status, Status::Ok);
+        let aggs = aggregate(&rows);
+        let by = |l: &str| aggs.iter().find(|a| a.label == l).unwrap();
+        let wrong = by("pycolmap:global-fast");
+        assert_eq!(wrong.rank, 3);
+        assert_eq!((wrong.failures, wrong.scored), (1, 1));
+        assert!(!wrong.pareto);
+        assert_eq!(wrong.get("centre_rmse_m"), Some(1.89));
+        let md = markdown("t", &rows, &aggs, &[], &["ranking".into()]);
+        let line = md
+            .lines()
+            .find(|l| l.contains("pycolmap:global-fast"))
+            .unwrap();
+        assert!(line.starts_with("| 3 | pycolmap:global-fast |"), "{md}");
+        assert!(line.contains("inaccurate: camera-centre RMSE"), "{md}");
     }
 
     #[test]

@@ -237,7 +237,9 @@ pub fn run(o: &RunOptions, progress: &mut dyn FnMut(usize, usize, &str)) -> RunR
         progress(k, jobs.len(), &job.name());
         let tool = tools[&job.method.method].clone();
         let build = build_fingerprint(&job.method);
-        let row = run_job(o, &build, job, &tool, &mut truth);
+        let mut row = run_job(o, &build, job, &tool, &mut truth);
+        // Judged here, not in the cached row: the bound is the suite's, not the run's.
+        row.judge(o.suite.def.inaccurate_above_gsd);
         let line = match row.status {
             Status::Ok => format!(
                 "{}: ok, {}/{} registered, {:.1} s, centre RMSE {} m, check points {} m",

@@ -28,6 +28,17 @@ pub struct SuiteDef {
     /// Table 6: time, points, mean and std of the signed surface error per method and setting).
     #[serde(default = "ranking")]
     pub tables: Vec<String>,
+    /// A scored run whose camera-centre or check-point RMSE exceeds this many GSD is
+    /// `inaccurate`: ranked after every accurate row and counted as a failure.
+    #[serde(default = "ten")]
+    pub inaccurate_above_gsd: f64,
+}
+
+/// The default bound of `inaccurate_above_gsd`: ten GSD is no survey's answer.
+pub const INACCURATE_ABOVE_GSD: f64 = 10.0;
+
+fn ten() -> f64 {
+    INACCURATE_ABOVE_GSD
 }
 
 fn ranking() -> Vec<String> {

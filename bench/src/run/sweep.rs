@@ -109,8 +109,8 @@ pub fn summarise(
                         .iter()
                         .filter(|r| r.preset == name && r.label() == m.label())
                         .collect();
-                    let good: Vec<&&Row> =
-                        these.iter().filter(|r| r.status == Status::Ok).collect();
+                    // Inaccurate runs are plotted at their error and counted as failures.
+                    let good: Vec<&&Row> = these.iter().filter(|r| r.status.scored()).collect();
                     let errs: Vec<f64> = good.iter().filter_map(|r| error_gsd(r)).collect();
                     let mean =
                         |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
@@ -145,7 +145,7 @@ pub fn summarise(
                     Point {
                         value: v,
                         runs: these.len(),
-                        failures: these.len() - good.len(),
+                        failures: these.iter().filter(|r| r.status != Status::Ok).count(),
                         error_gsd: error,
                         registered_fraction: mean(&fracs),
                         ok: reason.is_none(),
