@@ -218,6 +218,8 @@ pub struct CheckPoints {
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Tracks {
     pub tracks: usize,
+    /// Image observations of the model's points (every track's length, summed).
+    pub observations: usize,
     /// Tracks whose observations all see one true surface point (within the tolerance);
     /// `None` (not available) for a dataset without true depth maps (`gt/depth/`).
     pub consistent_fraction: Option<f64>,
@@ -889,6 +891,7 @@ fn track_diagnostics(
     };
     Ok(Some(Tracks {
         tracks: judged.len(),
+        observations: reproj.len(),
         consistent_fraction: has_depth.then(|| {
             if judged.is_empty() {
                 0.0

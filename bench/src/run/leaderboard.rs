@@ -39,6 +39,8 @@ pub struct Row {
     pub images: Option<usize>,
     pub registered: Option<usize>,
     pub points: Option<usize>,
+    /// Image observations of those points.
+    pub observations: Option<usize>,
     pub gsd_m: Option<f64>,
     pub centre_rmse_m: Option<f64>,
     pub centre_rmse_gsd: Option<f64>,
@@ -94,6 +96,7 @@ impl Row {
             images: None,
             registered: None,
             points: None,
+            observations: None,
             gsd_m: None,
             centre_rmse_m: None,
             centre_rmse_gsd: None,
@@ -161,6 +164,7 @@ impl Row {
         self.gcp_points = r.gcp_points.clone();
         if let Some(t) = &r.tracks {
             self.reprojection_median_px = Some(t.reprojection_error_median_px);
+            self.observations = Some(t.observations);
             self.reprojection_mean_px = Some(t.reprojection_error_mean_px);
         }
     }
@@ -170,6 +174,19 @@ impl Row {
     /// the reason; other rows are left as they are.
     pub fn judge(&mut self, bound_gsd: f64) {
         if self.status != Status::Ok {
+            return;
+        }
+        // Fewer equations than unknowns: the adjustment fits anything, to 0.00 px (pycolmap's
+        // global mapper on checker-room standard: 96 observations for 42 images, 28 points).
+        if let (Some(obs), Some(images), Some(points)) =
+            (self.observations, self.registered, self.points)
+            && 2 * obs < 6 * images + 3 * points
+        {
+            self.status = Status::Inaccurate;
+            self.error = Some(format!(
+                "degenerate: {obs} observations cannot fix {images} images and {points} points \
+                 (2 x {obs} < 6 x {images} + 3 x {points})"
+            ));
             return;
         }
         let over = [
@@ -695,6 +712,7 @@ pub fn row_columns() -> Vec<&'static str> {
         "images",
         "registered",
         "points",
+        "observations",
         "gsd_m",
         "centre_rmse_m",
         "centre_rmse_gsd",
@@ -810,6 +828,29 @@ mod tests {
             .unwrap();
         assert!(line.starts_with("| 3 | pycolmap:global-fast |"), "{md}");
         assert!(line.contains("inaccurate: camera-centre RMSE"), "{md}");
+    }
+
+    /// A model with fewer equations than unknowns reprojects to 0.00 px whatever it is: it is
+    /// inaccurate as degenerate, even where its centres happen to be near.
+    #[test]
+    fn a_model_with_fewer_observations_than_unknowns_is_degenerate() {
+        let mut r = row("a", "pycolmap:global-fast", 1, 1.0, 0.001, 42);
+        r.images = Some(48);
+        r.centre_rmse_gsd = Some(0.5);
+        (r.points, r.observations) = (Some(28), Some(96));
+        r.judge(10.0);
+        assert_eq!(r.status, Status::Inaccurate);
+        assert!(
+            r.error
+                .as_deref()
+                .unwrap()
+                .starts_with("degenerate: 96 observations")
+        );
+        let mut fine = row("a", "rust:default", 1, 1.0, 0.001, 42);
+        (fine.points, fine.observations) = (Some(28), Some(200));
+        fine.centre_rmse_gsd = Some(0.5);
+        fine.judge(10.0);
+        assert_eq!(fine.status, Status::Ok);
     }
 
     #[test]
