@@ -223,6 +223,43 @@ pub fn run(a: &RunArgs) -> ExitCode {
     ExitCode::SUCCESS
 }
 
+/// `bench compare A B`: the paired verdicts, printed as Markdown.
+pub fn compare(a: &Path, b: &Path, min_effect_gsd: f64) -> ExitCode {
+    let (ra, rb) = match (output::read(a), output::read(b)) {
+        (Ok(x), Ok(y)) => (x, y),
+        (Err(e), _) | (_, Err(e)) => return fail("compare", e),
+    };
+    if !(min_effect_gsd >= 0.0) {
+        return fail(
+            "compare",
+            format!("--min-effect-gsd {min_effect_gsd}: give 0 or more"),
+        );
+    }
+    let cap = suite::INACCURATE_ABOVE_GSD;
+    let v = runner::compare::compare(&ra.rows, &rb.rows, min_effect_gsd, cap);
+    if v.is_empty() {
+        return fail(
+            "compare",
+            format!(
+                "{} and {} share no method run on the same scene, preset and seed",
+                a.display(),
+                b.display()
+            ),
+        );
+    }
+    print!(
+        "{}",
+        runner::compare::markdown(
+            &v,
+            &a.display().to_string(),
+            &b.display().to_string(),
+            min_effect_gsd,
+            cap
+        )
+    );
+    ExitCode::SUCCESS
+}
+
 /// `bench merge --out DIR SHARD...`.
 pub fn merge(out: &Path, shards: &[PathBuf], check_against: Option<&Path>) -> ExitCode {
     let (mut board, figures, missing) = match output::merge(shards) {

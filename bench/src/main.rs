@@ -105,6 +105,17 @@ enum Command {
         #[arg(long)]
         check: Option<PathBuf>,
     },
+    /// Paired verdicts of results B against results A, per method: better, worse, equivalent
+    /// or inconclusive (bootstrap over the scene x seed pairs against a minimum effect).
+    Compare {
+        /// Results folder A (with leaderboard.json), the reference.
+        a: PathBuf,
+        /// Results folder B, judged against A.
+        b: PathBuf,
+        /// Differences within this many GSD are no effect.
+        #[arg(long, default_value_t = bench::run::compare::MIN_EFFECT_GSD)]
+        min_effect_gsd: f64,
+    },
     /// Vary one factor of a scene and chart each method's error against it, marking where each
     /// method breaks. Factors: noise, blur, contrast, overlap, images, gcps, pose-noise, gnss.
     Sweep {
@@ -250,6 +261,11 @@ fn main() -> ExitCode {
             time_limit_s: r.time_limit,
             no_verify: r.no_verify,
         }),
+        Command::Compare {
+            a,
+            b,
+            min_effect_gsd,
+        } => bench::commands::compare(&a, &b, min_effect_gsd),
         Command::Merge { shards, out, check } => {
             bench::commands::merge(&out, &shards, check.as_deref())
         }

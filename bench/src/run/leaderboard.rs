@@ -570,7 +570,8 @@ pub fn markdown(
 ) -> String {
     let mut s = format!(
         "# Leaderboard: suite `{suite}`\n\n\
-         Ranked per scene: rows that registered every image first, then by the headline error \
+         Ranked per scene: accurate rows first (an inaccurate row's model is over the suite's \
+         error bound, or degenerate), rows that registered every image first, then by the headline error \
          (check-point RMSE where the scene has check points, else the Sim3-aligned camera-centre \
          RMSE). Time is wall seconds of the method alone on this machine; compare times within \
          one run only. `*` marks the Pareto front of time against headline error. Brackets: \
@@ -625,6 +626,13 @@ pub fn markdown(
             );
         }
         s += "\n";
+    }
+    if tables.iter().any(|t| t == "ranking") {
+        s += &super::compare::markdown_against_best(
+            rows,
+            super::compare::MIN_EFFECT_GSD,
+            super::suite::INACCURATE_ABOVE_GSD,
+        );
     }
     s
 }

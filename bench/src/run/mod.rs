@@ -10,6 +10,7 @@
 
 pub mod charts;
 pub mod check;
+pub mod compare;
 pub mod html;
 pub mod job;
 pub mod leaderboard;

@@ -175,7 +175,7 @@ pub fn read(dir: &Path) -> Result<Leaderboard, String> {
     let p = dir.join("leaderboard.json");
     let text = std::fs::read_to_string(&p).map_err(|e| {
         format!(
-            "cannot read {}: {e} (give the --out folders of `bench run --shard`)",
+            "cannot read {}: {e} (a results folder of `bench run`, `bench merge` or one shard)",
             p.display()
         )
     })?;
