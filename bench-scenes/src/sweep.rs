@@ -96,6 +96,12 @@ pub const FACTORS: &[Factor] = &[
         description: "GNSS receiver noise sigma in metres (gnss.sigma_m)",
         allowed: Allowed::Closed(0.0, 100.0),
     },
+    Factor {
+        name: "tilt",
+        description: "camera tilt off nadir in degrees, forward along each line of a grid flight, so neighbouring lines converge (flight.gimbal_pitch_deg); James and Robson 2014: a few degrees remove the dome a nadir block self-calibrates into",
+        // The schema's gimbal pitch is at most 60 degrees.
+        allowed: Allowed::Closed(0.0, 60.0),
+    },
 ];
 
 /// The factor named `factor`, with `value` checked against its range: the checks that need no
@@ -217,6 +223,17 @@ pub fn variant(
                 return Err(err(format!("scene `{}` has no GNSS priors", def.id)));
             }
         },
+        "tilt" => match &mut def.flight {
+            FlightDef::Grid {
+                gimbal_pitch_deg, ..
+            } => *gimbal_pitch_deg = value,
+            _ => {
+                return Err(err(format!(
+                    "scene `{}` does not fly a grid; tilt applies to grid flights",
+                    def.id
+                )));
+            }
+        },
         _ => unreachable!("check_value admits only the FACTORS"),
     }
     let problems = def.problems();
@@ -259,7 +276,17 @@ mod tests {
         assert_eq!(g.count, 3);
         assert_eq!(g.check, vec![2]);
 
+        let t = variant(&f, "ci", "tilt", 10.0).unwrap();
+        match &t.presets.values().next().unwrap().flight {
+            FlightDef::Grid {
+                gimbal_pitch_deg, ..
+            } => assert_eq!(*gimbal_pitch_deg, 10.0),
+            _ => panic!("uas-seed flies a grid"),
+        }
+
         let o = catalog::find("facade-orbit").unwrap();
+        let e = variant(&o, "ci", "tilt", 10.0).unwrap_err().to_string();
+        assert!(e.contains("tilt applies to grid flights"), "{e}");
         let v = variant(&o, "ci", "images", 12.0).unwrap();
         match &v.presets.values().next().unwrap().flight {
             FlightDef::Orbit { rings, .. } => {
@@ -312,6 +339,8 @@ mod tests {
             ("gnss", -0.5, "[0, 100]"),
             ("gnss", f64::NAN, "[0, 100]"),
             ("blur", f64::INFINITY, "[0, 20]"),
+            ("tilt", -5.0, "[0, 60]"),
+            ("tilt", 75.0, "[0, 60]"),
         ];
         for &(factor, value, range) in bad {
             let e = check_value(factor, value).unwrap_err();
@@ -335,6 +364,7 @@ mod tests {
             ("gcps", 1.0),
             ("pose-noise", 0.0),
             ("gnss", 100.0),
+            ("tilt", 15.0),
         ];
         for &(factor, value) in good {
             let file = if factor == "images" { &orbit } else { &grid };

@@ -117,13 +117,14 @@ enum Command {
         min_effect_gsd: f64,
     },
     /// Vary one factor of a scene and chart each method's error against it, marking where each
-    /// method breaks. Factors: noise, blur, contrast, overlap, images, gcps, pose-noise, gnss.
+    /// method breaks. Factors: noise, blur, contrast, overlap, images, gcps, pose-noise, gnss,
+    /// tilt.
     Sweep {
         /// A scene id (see `bench list`).
         scene: String,
         /// noise (sigma, [0, 1] scale), blur (sigma px), contrast (multiplier), overlap
         /// (fraction), images (orbit and room flights), gcps (count), pose-noise (sigma m),
-        /// gnss (sigma m).
+        /// gnss (sigma m), tilt (deg off nadir, grid flights).
         #[arg(long)]
         factor: String,
         /// The values, in the order to judge them (a method breaks at the first bad one).
