@@ -266,6 +266,13 @@ pub fn merge(out: &Path, shards: &[PathBuf], check_against: Option<&Path>) -> Ex
         Ok(x) => x,
         Err(e) => return fail("merge", e),
     };
+    // Rows are judged against the suite's bound as a run judges them (rows written before
+    // there was one, too); a suite not in bench/suites.toml gets the default bound.
+    let bound = suite::load("bench/suites.toml", suite::SUITES_TOML, &board.suite)
+        .map_or(suite::INACCURATE_ABOVE_GSD, |s| s.def.inaccurate_above_gsd);
+    for r in &mut board.rows {
+        r.judge(bound);
+    }
     let figures_of = |r: &Row| {
         figures
             .iter()

@@ -407,9 +407,10 @@ impl Aggregate {
         }
     }
 
-    /// The rank cell: rows without a scored run are listed last and not numbered.
+    /// The rank cell: rows without an accurate run (failed, or inaccurate: listed after the
+    /// accurate ones, failures last) are not numbered.
     pub fn rank_cell(&self) -> String {
-        if self.scored == 0 {
+        if self.failures == self.runs {
             "-".into()
         } else {
             self.rank.to_string()
@@ -593,6 +594,9 @@ pub fn markdown(
             these[0].preset,
             gsd.map_or(String::new(), |g| format!(", GSD {g:.4} m"))
         );
+        if these.iter().all(|a| a.failures == a.runs) {
+            s += "No method is accurate on this scene: every row failed or is inaccurate.\n\n";
+        }
         for t in tables {
             if t == "table6" {
                 s += &table6(&these);
@@ -825,7 +829,7 @@ mod tests {
         let aggs = aggregate(&rows);
         let by = |l: &str| aggs.iter().find(|a| a.label == l).unwrap();
         let wrong = by("pycolmap:global-fast");
-        assert_eq!(wrong.rank, 3);
+        assert_eq!((wrong.rank, wrong.rank_cell().as_str()), (3, "-"));
         assert_eq!((wrong.failures, wrong.scored), (1, 1));
         assert!(!wrong.pareto);
         assert_eq!(wrong.get("centre_rmse_m"), Some(1.89));
@@ -834,7 +838,13 @@ mod tests {
             .lines()
             .find(|l| l.contains("pycolmap:global-fast"))
             .unwrap();
-        assert!(line.starts_with("| 3 | pycolmap:global-fast |"), "{md}");
+        assert!(line.starts_with("| - | pycolmap:global-fast |"), "{md}");
+        assert!(!md.contains("No method is accurate"), "{md}");
+        // Alone on its scene it is still not first, and the scene says so.
+        let alone = aggregate(&rows[..1]);
+        let md = markdown("t", &rows[..1], &alone, &[], &["ranking".into()]);
+        assert!(md.contains("| - | pycolmap:global-fast |"), "{md}");
+        assert!(md.contains("No method is accurate on this scene"), "{md}");
         assert!(line.contains("inaccurate: camera-centre RMSE"), "{md}");
     }
 
