@@ -225,16 +225,16 @@ pub fn run(a: &RunArgs) -> ExitCode {
 
 /// `bench compare A B`: the paired verdicts, printed as Markdown.
 pub fn compare(a: &Path, b: &Path, min_effect_gsd: f64) -> ExitCode {
-    let (ra, rb) = match (output::read(a), output::read(b)) {
-        (Ok(x), Ok(y)) => (x, y),
-        (Err(e), _) | (_, Err(e)) => return fail("compare", e),
-    };
     if !(min_effect_gsd >= 0.0) {
         return fail(
             "compare",
             format!("--min-effect-gsd {min_effect_gsd}: give 0 or more"),
         );
     }
+    let (ra, rb) = match (output::read(a), output::read(b)) {
+        (Ok(x), Ok(y)) => (x, y),
+        (Err(e), _) | (_, Err(e)) => return fail("compare", e),
+    };
     let cap = suite::INACCURATE_ABOVE_GSD;
     let v = runner::compare::compare(&ra.rows, &rb.rows, min_effect_gsd, cap);
     if v.is_empty() {

@@ -531,6 +531,18 @@ fn free_cases() -> Vec<Case> {
             args: &["merge", "{dir}/no-shard", "--out", "{dir}/merged"],
             expect: Refused(&["no-shard"]),
         },
+        Case {
+            name: "compare-folder-missing",
+            setup: |d| std::fs::create_dir_all(d.join("a")).unwrap(),
+            args: &["compare", "{dir}/a", "{dir}/b"],
+            expect: Refused(&["a/leaderboard.json", "a results folder"]),
+        },
+        Case {
+            name: "compare-negative-effect",
+            setup: |_| {},
+            args: &["compare", "{dir}/a", "{dir}/b", "--min-effect-gsd=-1"],
+            expect: Refused(&["--min-effect-gsd -1", "0 or more"]),
+        },
     ]
 }
 
