@@ -422,6 +422,18 @@ fn uncertainty_ratio(
 mod tests {
     use super::*;
 
+    /// `n` images' feature sets without keypoints, for tests to fill.
+    fn no_features(n: usize) -> Vec<FeatureSet> {
+        (0..n)
+            .map(|_| FeatureSet {
+                keypoints: Vec::new(),
+                descriptor_len: 0,
+                float_descriptors: Vec::new(),
+                binary_descriptors: Vec::new(),
+            })
+            .collect()
+    }
+
     /// The final filter renumbers the GCP points behind the model points it keeps: their
     /// priors and their own observation sigma must follow them.
     #[test]
@@ -430,14 +442,7 @@ mod tests {
         let n = p.points.len();
         // Model points 0..n as tracks of their exact observations; point 0's observation in
         // one image is 10 px off, so it is dropped along with its track if that leaves < 2.
-        let mut features: Vec<FeatureSet> = (0..p.poses.len())
-            .map(|_| FeatureSet {
-                keypoints: Vec::new(),
-                descriptor_len: 0,
-                float_descriptors: Vec::new(),
-                binary_descriptors: Vec::new(),
-            })
-            .collect();
+        let mut features = no_features(p.poses.len());
         let mut points: Vec<crate::mapper::MapPoint> = (0..n)
             .map(|i| crate::mapper::MapPoint {
                 xyz: p.points[i],
@@ -507,14 +512,7 @@ mod tests {
         let seen_by_all = DVec3::new(2.0, 1.0, -30.0);
         p.points = vec![ground, deep, seen_by_all];
         let tracks: [&[usize]; 3] = [&[0, 1], &[0, 1], &[0, 1, 2, 3, 4, 5, 6, 7]];
-        let mut features: Vec<FeatureSet> = (0..p.poses.len())
-            .map(|_| FeatureSet {
-                keypoints: Vec::new(),
-                descriptor_len: 0,
-                float_descriptors: Vec::new(),
-                binary_descriptors: Vec::new(),
-            })
-            .collect();
+        let mut features = no_features(p.poses.len());
         let mut points = Vec::new();
         for (x, images) in p.points.clone().into_iter().zip(tracks) {
             let mut track = Vec::new();
