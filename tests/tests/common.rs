@@ -7,12 +7,38 @@ use geometry::{DVec3, PlyData};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-/// A fresh, empty folder under the system temp dir, unique to this process and `name`.
+/// A fresh, empty folder under the system temp dir, unique to this process and `name`,
+/// removed when the test binary exits (set `BENCH_KEEP_SCRATCH=1` to keep it for a look):
+/// one CI run's datasets must not be left to fill the next run's disk.
 pub fn scratch(name: &str) -> PathBuf {
     let p = std::env::temp_dir().join(format!("bench-tests-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&p);
     std::fs::create_dir_all(&p).unwrap();
+    remove_at_exit(&p);
     p
+}
+
+static SCRATCH: std::sync::Mutex<Vec<PathBuf>> = std::sync::Mutex::new(Vec::new());
+
+fn remove_at_exit(p: &Path) {
+    static REGISTERED: std::sync::Once = std::sync::Once::new();
+    if std::env::var_os("BENCH_KEEP_SCRATCH").is_some() {
+        return;
+    }
+    SCRATCH.lock().unwrap().push(p.to_path_buf());
+    // The test harness ends the process with `exit`, which runs C's atexit handlers (and Rust
+    // runs no destructors of statics), so this is the one hook every exit path passes.
+    REGISTERED.call_once(|| unsafe {
+        libc::atexit(remove_scratch);
+    });
+}
+
+extern "C" fn remove_scratch() {
+    if let Ok(dirs) = SCRATCH.lock() {
+        for d in dirs.iter() {
+            let _ = std::fs::remove_dir_all(d);
+        }
+    }
 }
 
 /// Renders a committed scene's preset once per test binary and returns the folder.
