@@ -4,7 +4,7 @@
 //! definition, under the preset name `PRESET+FACTOR=VALUE` (recorded in the dataset's
 //! manifest). Its content hash differs from the preset's, so its datasets are cached apart.
 
-use crate::def::{FlightDef, SceneError, SceneFile};
+use crate::def::{FlightDef, GcpDef, SceneError, SceneFile};
 use std::fmt;
 
 /// A factor a sweep varies: what it sets, and the values it takes.
@@ -85,6 +85,11 @@ pub const FACTORS: &[Factor] = &[
         name: "gcps",
         description: "GCP count (gcps.count); check points are the scene's check ids that remain, at least one GCP stays control",
         allowed: Allowed::Whole(1, 100),
+    },
+    Factor {
+        name: "control",
+        description: "control GCP count among a layout of that many plus 30 check points (ASPRS 2023 asks for at least 30), the control ones spread over the block by farthest-point order from a corner",
+        allowed: Allowed::Whole(0, 70),
     },
     Factor {
         name: "pose-noise",
@@ -216,6 +221,25 @@ pub fn variant(
                 g.check.truncate(g.count as usize - 1);
             }
         }
+        "control" => {
+            let FlightDef::Grid {
+                aoi_center_m,
+                aoi_size_m,
+                ..
+            } = &def.flight
+            else {
+                return Err(err(format!(
+                    "scene `{}` does not fly a grid; control applies to grid flights, whose GCPs cover the block",
+                    def.id
+                )));
+            };
+            let Some(g) = def.gcps.as_mut() else {
+                return Err(err(format!("scene `{}` has no GCPs", def.id)));
+            };
+            g.count = value as u32 + CHECK_POINTS;
+            let control = spread_control(g, *aoi_center_m, *aoi_size_m, value as usize);
+            g.check = (1..=g.count).filter(|id| !control.contains(id)).collect();
+        }
         "pose-noise" => def.pose_noise.position_sigma_m = value,
         "gnss" => match def.gnss.as_mut() {
             Some(g) => g.sigma_m = value,
@@ -249,6 +273,37 @@ pub fn variant(
     Ok(out)
 }
 
+/// The check points of a `control` variant: ASPRS 2023's minimum for an accuracy statement.
+pub const CHECK_POINTS: u32 = 30;
+
+/// The ids (1-based) of `n` control GCPs of `g`'s layout, each the farthest from those already
+/// chosen (ties to the lower id), starting with the one nearest the AOI's lower-left corner:
+/// control spread over the block, as a surveyor would place it.
+fn spread_control(g: &GcpDef, aoi_center_m: [f64; 2], aoi_size_m: [f64; 2], n: usize) -> Vec<u32> {
+    let at = crate::world::gcp_layout(g, aoi_center_m, aoi_size_m);
+    let corner = glam::DVec2::from(aoi_center_m) - glam::DVec2::from(aoi_size_m) * 0.5;
+    let mut nearest: Vec<f64> = at.iter().map(|p| -p.distance(corner)).collect();
+    let mut chosen = Vec::with_capacity(n);
+    for _ in 0..n.min(at.len()) {
+        let (k, _) = nearest
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| !chosen.contains(&(*k as u32 + 1)))
+            .fold((usize::MAX, f64::NEG_INFINITY), |best, (k, &d)| {
+                if d > best.1 { (k, d) } else { best }
+            });
+        chosen.push(k as u32 + 1);
+        for (j, p) in at.iter().enumerate() {
+            nearest[j] = if chosen.len() == 1 {
+                p.distance(at[k])
+            } else {
+                nearest[j].min(p.distance(at[k]))
+            };
+        }
+    }
+    chosen
+}
+
 /// `PRESET+FACTOR=VALUE`.
 pub fn variant_name(preset: &str, factor: &str, value: f64) -> String {
     format!("{preset}+{factor}={value}")
@@ -275,6 +330,34 @@ mod tests {
         let g = g.presets.values().next().unwrap().gcps.clone().unwrap();
         assert_eq!(g.count, 3);
         assert_eq!(g.check, vec![2]);
+
+        let c = variant(&f, "ci", "control", 4.0).unwrap();
+        let d = c.presets.values().next().unwrap();
+        let g = d.gcps.clone().unwrap();
+        assert_eq!((g.count, g.check.len()), (34, 30));
+        let control: Vec<u32> = (1..=34).filter(|id| !g.check.contains(id)).collect();
+        let FlightDef::Grid {
+            aoi_center_m,
+            aoi_size_m,
+            ..
+        } = d.flight
+        else {
+            panic!("uas-seed flies a grid")
+        };
+        let at = crate::world::gcp_layout(&g, aoi_center_m, aoi_size_m);
+        // Spread: no two control points closer than a third of the block.
+        for a in &control {
+            for b in &control {
+                let d = at[*a as usize - 1].distance(at[*b as usize - 1]);
+                assert!(
+                    a == b || d > aoi_size_m[0] / 3.0,
+                    "{control:?}: {a} and {b} {d} m apart"
+                );
+            }
+        }
+        let none = variant(&f, "ci", "control", 0.0).unwrap();
+        let g = none.presets.values().next().unwrap().gcps.clone().unwrap();
+        assert_eq!((g.count, g.check.len()), (30, 30));
 
         let t = variant(&f, "ci", "tilt", 10.0).unwrap();
         match &t.presets.values().next().unwrap().flight {

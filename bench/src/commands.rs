@@ -420,3 +420,71 @@ pub fn sweep(a: &SweepArgs) -> ExitCode {
     );
     ExitCode::SUCCESS
 }
+
+/// Options of `bench stability`.
+#[derive(Debug, Clone, Default)]
+pub struct StabilityArgs {
+    pub file: Option<PathBuf>,
+    pub seeds: Option<u64>,
+    pub shard: Option<String>,
+    pub out: PathBuf,
+    pub cache: Option<PathBuf>,
+    pub fresh: bool,
+    pub no_verify: bool,
+}
+
+/// `bench stability`: the stability suite's matrix, then (without --shard) its pages.
+pub fn stability(a: &StabilityArgs) -> ExitCode {
+    use runner::stability;
+    let loaded = match &a.file {
+        None => stability::load("bench/stability.toml", stability::STABILITY_TOML),
+        Some(p) => match std::fs::read_to_string(p) {
+            Ok(t) => stability::load(&p.display().to_string(), &t),
+            Err(e) => Err(format!("cannot read {}: {e}", p.display())),
+        },
+    };
+    let mut s = match loaded {
+        Ok(s) => s,
+        Err(e) => return fail("stability", e),
+    };
+    if let Some(n) = a.seeds {
+        if n == 0 {
+            return fail("stability", "--seeds must be at least 1");
+        }
+        s.def.seeds = n;
+    }
+    let shard = match a.shard.as_deref().map(suite::parse_shard).transpose() {
+        Ok(x) => x,
+        Err(e) => return fail("stability", e),
+    };
+    let o = RunOptions {
+        matrix: s.jobs(),
+        suite: s.suite(),
+        out: a.out.clone(),
+        cache: cache_dir(a.cache.as_deref()),
+        shard,
+        fresh: a.fresh,
+        verify: !a.no_verify,
+    };
+    crate::interrupt::on_interrupt_say("stability", &o.cache);
+    let result = run_with_progress(&o);
+    if let Some((i, n)) = shard {
+        println!(
+            "shard {i}/{n}: {} jobs done and cached in {}; run `bench stability` without --shard over the same cache to write {}",
+            result.rows.len(),
+            o.cache.display(),
+            o.out.display()
+        );
+        return ExitCode::SUCCESS;
+    }
+    let reports = s.summarise(&result.rows, &result.notes);
+    if let Err(e) = stability::write(&s, &reports, &result.notes, &o.out) {
+        return fail("stability", e);
+    }
+    print!("{}", stability::markdown(&s, &reports, &result.notes));
+    println!(
+        "-> {}/ (README.md and a folder per factor)",
+        o.out.display()
+    );
+    ExitCode::SUCCESS
+}

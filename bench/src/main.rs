@@ -117,14 +117,15 @@ enum Command {
         min_effect_gsd: f64,
     },
     /// Vary one factor of a scene and chart each method's error against it, marking where each
-    /// method breaks. Factors: noise, blur, contrast, overlap, images, gcps, pose-noise, gnss,
-    /// tilt.
+    /// method breaks. Factors: noise, blur, contrast, overlap, images, gcps, control,
+    /// pose-noise, gnss, tilt.
     Sweep {
         /// A scene id (see `bench list`).
         scene: String,
         /// noise (sigma, [0, 1] scale), blur (sigma px), contrast (multiplier), overlap
-        /// (fraction), images (orbit and room flights), gcps (count), pose-noise (sigma m),
-        /// gnss (sigma m), tilt (deg off nadir, grid flights).
+        /// (fraction), images (orbit and room flights), gcps (count), control (control GCPs
+        /// among 30 check points), pose-noise (sigma m), gnss (sigma m), tilt (deg off nadir,
+        /// grid flights).
         #[arg(long)]
         factor: String,
         /// The values, in the order to judge them (a method breaks at the first bad one).
@@ -155,6 +156,30 @@ enum Command {
         /// Per-job time limit (s).
         #[arg(long, default_value_t = 600.0)]
         time_limit: f64,
+        /// Use cached datasets without checking them against their manifest's sha256.
+        #[arg(long)]
+        no_verify: bool,
+    },
+    /// The stability suite (bench/stability.toml): every sweep factor, every leaderboard
+    /// method, several seeds; writes a page per factor and the index of break values.
+    Stability {
+        /// A stability file of your own in the form of bench/stability.toml.
+        #[arg(long)]
+        stability_file: Option<PathBuf>,
+        /// Seeds 1..=N instead of the file's.
+        #[arg(long)]
+        seeds: Option<u64>,
+        /// Run only every N-th job from the I-th (I/N); the pages are written by a run
+        /// without --shard over the same cache.
+        #[arg(long)]
+        shard: Option<String>,
+        /// Output folder.
+        #[arg(long, default_value = "results/stability")]
+        out: PathBuf,
+        #[arg(long)]
+        cache: Option<PathBuf>,
+        #[arg(long)]
+        fresh: bool,
         /// Use cached datasets without checking them against their manifest's sha256.
         #[arg(long)]
         no_verify: bool,
@@ -295,6 +320,23 @@ fn main() -> ExitCode {
             cache,
             fresh,
             time_limit_s: time_limit,
+            no_verify,
+        }),
+        Command::Stability {
+            stability_file,
+            seeds,
+            shard,
+            out,
+            cache,
+            fresh,
+            no_verify,
+        } => bench::commands::stability(&bench::commands::StabilityArgs {
+            file: stability_file,
+            seeds,
+            shard,
+            out,
+            cache,
+            fresh,
             no_verify,
         }),
         Command::List { json } => bench::scenes::list(json),

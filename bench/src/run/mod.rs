@@ -18,6 +18,7 @@ pub mod methods;
 pub mod openmvg;
 pub mod output;
 pub mod process;
+pub mod stability;
 pub mod suite;
 pub mod sweep;
 

@@ -59,8 +59,40 @@ pub struct Point {
 pub struct MethodCurve {
     pub label: String,
     pub points: Vec<Point>,
-    /// The first value where the method breaks, if any.
+    /// The first value where the method breaks, if any: where any seed's run is unusable.
     pub breaks_at: Option<f64>,
+    /// The same, for each seed alone (in seed order): their spread is the break's interval.
+    pub seed_breaks_at: Vec<Option<f64>>,
+}
+
+impl MethodCurve {
+    /// The earliest and latest of the seeds' breaks, in the order of `values` (a seed that
+    /// holds throughout counts as later than every value), or None when every seed holds.
+    pub fn break_interval(&self, values: &[f64]) -> Option<(f64, Option<f64>)> {
+        let order = |b: &Option<f64>| match b {
+            Some(v) => values.iter().position(|x| x == v).unwrap_or(values.len()),
+            None => values.len(),
+        };
+        let first = self.seed_breaks_at.iter().min_by_key(|b| order(b))?;
+        let last = self.seed_breaks_at.iter().max_by_key(|b| order(b))?;
+        first.map(|f| (f, *last))
+    }
+
+    /// `2` (every seed), `2 (seeds 1-3)` or `2 (seeds 1 to holds)`, or `holds`.
+    pub fn break_text(&self, values: &[f64]) -> String {
+        let fmt = |v: f64| format!("{v}");
+        match (self.breaks_at, self.break_interval(values)) {
+            (None, _) => "holds".into(),
+            (Some(b), Some((f, Some(l)))) if f == l && f == b => fmt(b),
+            (Some(b), Some((f, l))) => format!(
+                "{} (seeds {} to {})",
+                fmt(b),
+                fmt(f),
+                l.map(fmt).unwrap_or_else(|| "holds".into())
+            ),
+            (Some(b), None) => format!("{} (no seed alone)", fmt(b)),
+        }
+    }
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -78,7 +110,36 @@ pub struct SweepReport {
     pub rows: Vec<Row>,
 }
 
-/// Judges every method at every value.
+/// Why the runs `these` (one method at one value) are not usable, or None when they are.
+fn why_unusable(these: &[&Row], error: Option<f64>, tolerance_gsd: f64) -> Option<String> {
+    if let Some(bad) = these.iter().find(|r| r.status != Status::Ok) {
+        Some(format!(
+            "{}: {}",
+            bad.status.name(),
+            bad.error.as_deref().unwrap_or("")
+        ))
+    } else if these.is_empty() {
+        Some("not run".into())
+    } else if let Some(r) = these.iter().find(|r| !r.complete()) {
+        Some(format!(
+            "registered {}/{}",
+            r.registered.unwrap_or(0),
+            r.images.unwrap_or(0)
+        ))
+    } else {
+        match error {
+            None => Some("no error metric".into()),
+            Some(e) if e > tolerance_gsd => Some(format!("error {e:.2} GSD > {tolerance_gsd} GSD")),
+            _ => None,
+        }
+    }
+}
+
+fn mean(v: &[f64]) -> Option<f64> {
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+}
+
+/// Judges every method at every value, over all seeds together and over each seed alone.
 #[allow(clippy::too_many_arguments)]
 pub fn summarise(
     scene: &str,
@@ -98,50 +159,38 @@ pub fn summarise(
             r.centre_rmse_gsd
         }
     };
+    // Inaccurate runs are plotted at their error and counted as failures.
+    let mean_error = |these: &[&Row]| {
+        let errs: Vec<f64> = these
+            .iter()
+            .filter(|r| r.status.scored())
+            .filter_map(|r| error_gsd(r))
+            .collect();
+        mean(&errs)
+    };
+    let mut seeds: Vec<u64> = rows.iter().map(|r| r.seed).collect();
+    seeds.sort_unstable();
+    seeds.dedup();
     let curves = methods
         .iter()
         .map(|m| {
+            let at = |v: f64| -> Vec<&Row> {
+                let name = bench_scenes::sweep::variant_name(preset, factor, v);
+                rows.iter()
+                    .filter(|r| r.preset == name && r.label() == m.label())
+                    .collect()
+            };
             let points: Vec<Point> = values
                 .iter()
                 .map(|&v| {
-                    let name = bench_scenes::sweep::variant_name(preset, factor, v);
-                    let these: Vec<&Row> = rows
+                    let these = at(v);
+                    let fracs: Vec<f64> = these
                         .iter()
-                        .filter(|r| r.preset == name && r.label() == m.label())
-                        .collect();
-                    // Inaccurate runs are plotted at their error and counted as failures.
-                    let good: Vec<&&Row> = these.iter().filter(|r| r.status.scored()).collect();
-                    let errs: Vec<f64> = good.iter().filter_map(|r| error_gsd(r)).collect();
-                    let mean =
-                        |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
-                    let fracs: Vec<f64> = good
-                        .iter()
+                        .filter(|r| r.status.scored())
                         .filter_map(|r| r.metric("registered_fraction"))
                         .collect();
-                    let error = mean(&errs);
-                    let reason = if let Some(bad) = these.iter().find(|r| r.status != Status::Ok) {
-                        Some(format!(
-                            "{}: {}",
-                            bad.status.name(),
-                            bad.error.as_deref().unwrap_or("")
-                        ))
-                    } else if these.is_empty() {
-                        Some("not run".into())
-                    } else if let Some(r) = these.iter().find(|r| !r.complete()) {
-                        Some(format!(
-                            "registered {}/{}",
-                            r.registered.unwrap_or(0),
-                            r.images.unwrap_or(0)
-                        ))
-                    } else {
-                        match error {
-                            None => Some("no error metric".into()),
-                            Some(e) if e > tolerance_gsd => {
-                                Some(format!("error {e:.2} GSD > {tolerance_gsd} GSD"))
-                            }
-                            _ => None,
-                        }
-                    };
+                    let error = mean_error(&these);
+                    let reason = why_unusable(&these, error, tolerance_gsd);
                     Point {
                         value: v,
                         runs: these.len(),
@@ -154,10 +203,21 @@ pub fn summarise(
                 })
                 .collect();
             let breaks_at = points.iter().find(|p| !p.ok).map(|p| p.value);
+            let seed_breaks_at = seeds
+                .iter()
+                .map(|&seed| {
+                    values.iter().copied().find(|&v| {
+                        let these: Vec<&Row> =
+                            at(v).into_iter().filter(|r| r.seed == seed).collect();
+                        why_unusable(&these, mean_error(&these), tolerance_gsd).is_some()
+                    })
+                })
+                .collect();
             MethodCurve {
                 label: m.label(),
                 points,
                 breaks_at,
+                seed_breaks_at,
             }
         })
         .collect();
@@ -223,7 +283,7 @@ pub fn markdown(r: &SweepReport) -> String {
             "- {}: {}\n",
             m.label,
             match m.breaks_at {
-                Some(v) => format!("breaks at {} = {v}", r.factor),
+                Some(_) => format!("breaks at {} = {}", r.factor, m.break_text(&r.values)),
                 None => "holds over every value".into(),
             }
         );
@@ -444,5 +504,35 @@ mod tests {
         assert!(md.contains("colmap:fast: breaks at noise = 0.1"), "{md}");
         assert!(md.contains("rust:default: holds over every value"), "{md}");
         assert_eq!(jobs("uas-seed", "ci", "noise", &values, 2, &ms).len(), 12);
+    }
+
+    #[test]
+    fn each_seed_breaks_on_its_own_and_the_spread_is_the_interval() {
+        let ms = vec![MethodSpec::parse("rust:default").unwrap()];
+        let values = [0.0, 0.1, 0.2];
+        let seeded = |preset: &str, seed: u64, err: f64| {
+            let mut r = row(preset, "rust:default", Status::Ok, err);
+            r.seed = seed;
+            r
+        };
+        let rows = vec![
+            seeded("ci+noise=0", 1, 0.2),
+            seeded("ci+noise=0.1", 1, 0.4),
+            seeded("ci+noise=0.2", 1, 0.5),
+            seeded("ci+noise=0", 2, 0.2),
+            seeded("ci+noise=0.1", 2, 3.0),
+            seeded("ci+noise=0.2", 2, 0.6),
+            seeded("ci+noise=0", 3, 0.3),
+            seeded("ci+noise=0.1", 3, 0.5),
+            seeded("ci+noise=0.2", 3, 4.0),
+        ];
+        let r = summarise("uas-seed", "ci", "noise", &values, &ms, 1.0, rows, vec![]);
+        let m = &r.methods[0];
+        // The mean at 0.1 is 1.3 GSD, over the tolerance; seed 2 breaks there, seed 3 later,
+        // and seed 1 holds throughout.
+        assert_eq!(m.breaks_at, Some(0.1));
+        assert_eq!(m.seed_breaks_at, vec![None, Some(0.1), Some(0.2)]);
+        assert_eq!(m.break_interval(&values), Some((0.1, None)));
+        assert_eq!(m.break_text(&values), "0.1 (seeds 0.1 to holds)");
     }
 }
