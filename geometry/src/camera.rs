@@ -313,6 +313,31 @@ impl Camera {
         }
     }
 
+    /// The Brown–Conrady coefficients of the unified model, `[k1, k2, p1, p2, k3, k4, k5, k6]`
+    /// (zero where the model has none): what a fast re-implementation of [`Camera::distort`]
+    /// (in f32, for dense stereo's inner loop) needs.
+    pub fn distortion_coefficients(&self) -> [f64; 8] {
+        let d = self.distortion();
+        [d.k1, d.k2, d.p1, d.p2, d.k3, d.k4, d.k5, d.k6]
+    }
+
+    /// The same camera for the image resampled by `factor` per side (0.25: a quarter of the
+    /// width and height): focal lengths and principal point scale (corner-based pixel
+    /// coordinates, so `x' = x * factor`), distortion does not.
+    pub fn scaled(&self, factor: f64, width: u64, height: u64) -> Camera {
+        let mut c = self.clone();
+        c.width = width;
+        c.height = height;
+        let n = match self.model {
+            CameraModel::SimplePinhole | CameraModel::SimpleRadial | CameraModel::Radial => 3,
+            CameraModel::Pinhole | CameraModel::OpenCv | CameraModel::FullOpenCv => 4,
+        };
+        for p in &mut c.params[..n] {
+            *p *= factor;
+        }
+        c
+    }
+
     /// Horizontal field of view in degrees (of the pinhole part; distortion not included).
     pub fn hfov_deg(&self) -> f64 {
         2.0 * (self.width as f64 / 2.0 / self.focal().0)

@@ -1,0 +1,142 @@
+//! The stereo's options: the quality level (image scale), PatchMatch and fusion, with the
+//! published defaults they follow.
+
+use serde::{Deserialize, Serialize};
+
+/// Photoscan's dense quality levels: the images downscaled by this factor per side.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Level {
+    Lowest,
+    Low,
+    Medium,
+    High,
+    Ultra,
+}
+
+impl Level {
+    pub const ALL: [Level; 5] = [Level::Lowest, Level::Low, Level::Medium, Level::High, Level::Ultra];
+
+    /// Pixels of the full image per side of one depth-map pixel.
+    pub fn downscale(self) -> u32 {
+        match self {
+            Level::Lowest => 16,
+            Level::Low => 8,
+            Level::Medium => 4,
+            Level::High => 2,
+            Level::Ultra => 1,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Level::Lowest => "lowest",
+            Level::Low => "low",
+            Level::Medium => "medium",
+            Level::High => "high",
+            Level::Ultra => "ultra",
+        }
+    }
+}
+
+/// PatchMatch stereo per reference image (COLMAP's `PatchMatchOptions`, ACMH's propagation and
+/// view selection).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PatchMatchOptions {
+    /// Half the matching window (px at the level): 5 gives COLMAP's and ACMH's 11 x 11.
+    pub window_radius_px: usize,
+    /// Every n-th pixel of the window is a sample (ACMH: 2, so 6 x 6 samples).
+    pub window_step_px: usize,
+    /// The bilateral weight's spatial sigma (px) and colour sigma (grey levels in [0, 1]);
+    /// COLMAP: the window radius and 0.2.
+    pub sigma_spatial_px: f32,
+    pub sigma_color: f32,
+    /// Source images per reference, the best by the sparse model's co-visibility and
+    /// triangulation angles.
+    pub max_source_views: usize,
+    /// Shared sparse points seen at less than this angle do not count towards a source.
+    pub min_triangulation_angle_deg: f64,
+    /// Photometric iterations (each a red and a black half-sweep; ACMH: 3).
+    pub iterations: usize,
+    /// Iterations with the geometric-consistency term after every photometric map exists
+    /// (ACMM's multi-view geometric consistency; 0 turns it off).
+    pub geometric_iterations: usize,
+    /// Weight of the forward-backward reprojection error (px) in the cost, and the error where
+    /// it is clipped (ACMM: 0.2 and 3 px).
+    pub geometric_weight: f32,
+    pub geometric_max_error_px: f32,
+    /// A depth is kept when its cost (1 - NCC, weighted over the selected views) is below this.
+    pub filter_max_cost: f32,
+    /// Depth range of the random initialisation: the sparse points' depths in the image, from
+    /// this quantile to its complement, widened by `depth_margin` on either side (a fraction).
+    pub depth_quantile: f64,
+    pub depth_margin: f64,
+}
+
+impl Default for PatchMatchOptions {
+    fn default() -> Self {
+        PatchMatchOptions {
+            window_radius_px: 5,
+            window_step_px: 2,
+            sigma_spatial_px: 5.0,
+            sigma_color: 0.2,
+            max_source_views: 6,
+            min_triangulation_angle_deg: 1.0,
+            iterations: 3,
+            geometric_iterations: 2,
+            geometric_weight: 0.2,
+            geometric_max_error_px: 3.0,
+            filter_max_cost: 0.6,
+            depth_quantile: 0.01,
+            depth_margin: 0.25,
+        }
+    }
+}
+
+/// Fusion of the depth maps into one cloud (COLMAP's `StereoFusionOptions`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FusionOptions {
+    /// A point is kept where at least this many depth maps agree, its own included.
+    pub min_views: usize,
+    /// Agreement: relative depth difference, reprojection error (px) and normal angle (deg);
+    /// COLMAP: 1 %, 2 px and 10 deg.
+    pub max_depth_error: f32,
+    pub max_reprojection_error_px: f32,
+    pub max_normal_error_deg: f32,
+}
+
+impl Default for FusionOptions {
+    fn default() -> Self {
+        FusionOptions {
+            min_views: 3,
+            max_depth_error: 0.01,
+            max_reprojection_error_px: 2.0,
+            max_normal_error_deg: 10.0,
+        }
+    }
+}
+
+/// Everything one dense run needs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Options {
+    pub level: Level,
+    pub patch_match: PatchMatchOptions,
+    pub fusion: FusionOptions,
+    /// Seeds the per-pixel random numbers (hashed with image and pixel, so any thread count
+    /// gives the same maps).
+    pub seed: u64,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            level: Level::Medium,
+            patch_match: PatchMatchOptions::default(),
+            fusion: FusionOptions::default(),
+            seed: 1,
+        }
+    }
+}

@@ -1,0 +1,538 @@
+//! PatchMatch stereo for one reference image: a depth and a normal per pixel, found by random
+//! initialisation, checkerboard propagation and random refinement (Galliani et al. 2015,
+//! Gipuma), with ACMH's adaptive sampling of the neighbours and its per-pixel multi-view
+//! selection (Xu and Tao 2019), and ACMM's geometric-consistency term (the same paper).
+//!
+//! The cost of a plane hypothesis against one source is `1 - NCC` over a bilaterally weighted
+//! window (COLMAP's `patch_match_stereo`), the reference window lifted to rays once and
+//! warped into the source through the plane-induced homography and the source's exact lens.
+//! Red pixels read only black ones and vice versa, and every random number is a hash of
+//! (seed, image, pixel, iteration, draw), so the maps are the same at any thread count.
+
+use crate::depth_map::DepthMap;
+use crate::lens::Lens;
+use crate::options::PatchMatchOptions;
+use crate::view::{LevelImage, ViewGeometry};
+use glam::{Mat3, Vec3};
+use rayon::prelude::*;
+
+/// The cost of a hypothesis no source can judge.
+pub const MAX_COST: f32 = 2.0;
+
+/// One source image as the reference sees it.
+pub struct Source<'a> {
+    pub image: &'a LevelImage,
+    pub lens: Lens,
+    /// `src_from_ref`.
+    pub rotation: Mat3,
+    pub translation: Vec3,
+    /// The source's depth map for the geometric term (with its rays), when there is one.
+    pub depth: Option<SourceDepth<'a>>,
+}
+
+impl<'a> Source<'a> {
+    /// `source` as `reference` sees it (the relative pose composed in f64: world coordinates
+    /// may be large, the inner loop's f32 only ever holds camera-frame ones).
+    pub fn new(
+        reference: &ViewGeometry,
+        source: &ViewGeometry,
+        image: &'a LevelImage,
+        depth: Option<SourceDepth<'a>>,
+    ) -> Source<'a> {
+        let rr = reference.cam_from_world.rotation_matrix();
+        let rs = source.cam_from_world.rotation_matrix();
+        let r = rs * rr.transpose();
+        let t = source.cam_from_world.translation - r * reference.cam_from_world.translation;
+        Source {
+            image,
+            lens: source.lens,
+            rotation: r.as_mat3(),
+            translation: t.as_vec3(),
+            depth,
+        }
+    }
+}
+
+/// What the geometric term needs of a source: its depth map and its pixels' rays.
+pub struct SourceDepth<'a> {
+    pub map: &'a DepthMap,
+    pub rays: &'a [[f32; 2]],
+}
+
+/// One reference image's stereo problem.
+pub struct Problem<'a> {
+    pub image: &'a LevelImage,
+    pub lens: Lens,
+    pub rays: &'a [[f32; 2]],
+    pub sources: Vec<Source<'a>>,
+    /// Depth range of the random hypotheses (m).
+    pub depth_range: (f32, f32),
+    pub options: &'a PatchMatchOptions,
+    /// Hashed with every pixel's draws: the run seed and the view index.
+    pub seed: u64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Hypothesis {
+    depth: f32,
+    normal: Vec3,
+}
+
+/// The reference window around one pixel, lifted to rays, with its bilateral weights.
+struct Window {
+    rays: Vec<Vec3>,
+    grey: Vec<f32>,
+    weight: Vec<f32>,
+    sum_w: f32,
+    sum_wa: f32,
+    sum_waa: f32,
+}
+
+/// SplitMix64 of a key: the per-pixel random numbers.
+fn mix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+struct Draws(u64);
+
+impl Draws {
+    fn new(seed: u64, pixel: usize, iteration: usize) -> Draws {
+        Draws(mix(seed ^ mix(pixel as u64 ^ mix(iteration as u64 + 1))))
+    }
+    /// Uniform in [0, 1).
+    fn next(&mut self) -> f32 {
+        self.0 = mix(self.0);
+        (self.0 >> 40) as f32 / (1u64 << 24) as f32
+    }
+}
+
+impl<'a> Problem<'a> {
+    fn width(&self) -> usize {
+        self.image.width
+    }
+
+    fn ray(&self, k: usize) -> Vec3 {
+        let [u, v] = self.rays[k];
+        Vec3::new(u, v, 1.0)
+    }
+
+    fn window(&self, x: usize, y: usize) -> Option<Window> {
+        let o = self.options;
+        let (w, h) = (self.image.width as i64, self.image.height as i64);
+        let r = o.window_radius_px as i64;
+        let step = o.window_step_px.max(1) as i64;
+        let centre = self.image.grey[y * self.width() + x];
+        let mut win = Window {
+            rays: Vec::new(),
+            grey: Vec::new(),
+            weight: Vec::new(),
+            sum_w: 0.0,
+            sum_wa: 0.0,
+            sum_waa: 0.0,
+        };
+        let (ss, sc) = (
+            2.0 * o.sigma_spatial_px * o.sigma_spatial_px,
+            2.0 * o.sigma_color * o.sigma_color,
+        );
+        let mut dy = -r;
+        while dy <= r {
+            let mut dx = -r;
+            while dx <= r {
+                let (qx, qy) = (x as i64 + dx, y as i64 + dy);
+                if qx >= 0 && qy >= 0 && qx < w && qy < h {
+                    let k = (qy * w + qx) as usize;
+                    let ray = self.ray(k);
+                    if ray.is_finite() {
+                        let a = self.image.grey[k];
+                        let d2 = (dx * dx + dy * dy) as f32;
+                        let wt = (-d2 / ss - (a - centre) * (a - centre) / sc).exp();
+                        win.rays.push(ray);
+                        win.grey.push(a);
+                        win.weight.push(wt);
+                        win.sum_w += wt;
+                        win.sum_wa += wt * a;
+                        win.sum_waa += wt * a * a;
+                    }
+                }
+                dx += step;
+            }
+            dy += step;
+        }
+        (win.rays.len() >= 4).then_some(win)
+    }
+
+    /// `1 - NCC` of hypothesis `h` at pixel `k` against source `s`.
+    fn photometric_cost(&self, win: &Window, k: usize, s: &Source, h: &Hypothesis) -> f32 {
+        let x0 = self.ray(k) * h.depth;
+        let c = h.normal.dot(x0);
+        if c >= 0.0 {
+            return MAX_COST;
+        }
+        // X on the plane n.X = c maps to R X + t = (R + t n^T / c) X.
+        let hmat = s.rotation + Mat3::from_cols(s.translation * (h.normal.x / c), s.translation * (h.normal.y / c), s.translation * (h.normal.z / c));
+        let (mut sw, mut swa, mut swaa, mut swb, mut swbb, mut swab) = (0.0f32, 0.0, 0.0, 0.0, 0.0, 0.0);
+        for i in 0..win.rays.len() {
+            let p = hmat * win.rays[i];
+            if p.z <= 0.0 {
+                continue;
+            }
+            let Some((px, py)) = s.lens.pixel(p.x / p.z, p.y / p.z) else {
+                continue;
+            };
+            let Some(b) = s.image.sample(px, py) else {
+                continue;
+            };
+            let (wt, a) = (win.weight[i], win.grey[i]);
+            sw += wt;
+            swa += wt * a;
+            swaa += wt * a * a;
+            swb += wt * b;
+            swbb += wt * b * b;
+            swab += wt * a * b;
+        }
+        // Most of the window must land inside the source.
+        if sw < 0.75 * win.sum_w {
+            return MAX_COST;
+        }
+        let var_a = swaa - swa * swa / sw;
+        let var_b = swbb - swb * swb / sw;
+        let cov = swab - swa * swb / sw;
+        let floor = 1e-5 * sw;
+        if var_a < floor || var_b < floor {
+            return MAX_COST;
+        }
+        (1.0 - cov / (var_a * var_b).sqrt()).clamp(0.0, MAX_COST)
+    }
+
+    /// Forward-backward reprojection error (px) of hypothesis `h` at pixel `(x, y)` through
+    /// source `s`'s depth map, clipped.
+    fn geometric_error(&self, x: usize, y: usize, s: &Source, h: &Hypothesis) -> f32 {
+        let max = self.options.geometric_max_error_px;
+        let Some(d) = &s.depth else {
+            return 0.0;
+        };
+        let k = y * self.width() + x;
+        let p_src = s.rotation * (self.ray(k) * h.depth) + s.translation;
+        if p_src.z <= 0.0 {
+            return max;
+        }
+        let Some((qx, qy)) = s.lens.pixel(p_src.x / p_src.z, p_src.y / p_src.z) else {
+            return max;
+        };
+        let (ix, iy) = (qx.floor(), qy.floor());
+        if ix < 0.0 || iy < 0.0 || ix as usize >= d.map.width || iy as usize >= d.map.height {
+            return max;
+        }
+        let q = iy as usize * d.map.width + ix as usize;
+        let depth = d.map.depth[q];
+        if !(depth > 0.0) {
+            return max;
+        }
+        let [u, v] = d.rays[q];
+        let back_src = Vec3::new(u, v, 1.0) * depth;
+        // ref_from_src = R^T (X - t).
+        let back = s.rotation.transpose() * (back_src - s.translation);
+        if back.z <= 0.0 {
+            return max;
+        }
+        match self.lens.pixel(back.x / back.z, back.y / back.z) {
+            Some((bx, by)) => {
+                let (ex, ey) = (bx - (x as f32 + 0.5), by - (y as f32 + 0.5));
+                (ex * ex + ey * ey).sqrt().min(max)
+            }
+            None => max,
+        }
+    }
+
+    /// The cost of `h` against every source (photometric plus, where the source has a depth
+    /// map, the weighted geometric error).
+    /// Sources whose `only` weight is zero are skipped (their cost left at 0).
+    fn costs(&self, win: &Window, x: usize, y: usize, h: &Hypothesis, only: Option<&[f32]>, out: &mut [f32]) {
+        let k = y * self.width() + x;
+        for (j, s) in self.sources.iter().enumerate() {
+            if only.is_some_and(|w| w[j] == 0.0) {
+                out[j] = 0.0;
+                continue;
+            }
+            let mut c = self.photometric_cost(win, k, s, h);
+            if s.depth.is_some() {
+                c += self.options.geometric_weight * self.geometric_error(x, y, s, h);
+            }
+            out[j] = c;
+        }
+    }
+
+    fn random_hypothesis(&self, k: usize, draws: &mut Draws) -> Hypothesis {
+        let (lo, hi) = self.depth_range;
+        Hypothesis {
+            depth: lo + (hi - lo) * draws.next(),
+            normal: self.random_normal(k, draws),
+        }
+    }
+
+    /// A unit normal facing the camera at pixel `k`, not grazing.
+    fn random_normal(&self, k: usize, draws: &mut Draws) -> Vec3 {
+        let view = self.ray(k).normalize();
+        for _ in 0..8 {
+            let z = 2.0 * draws.next() - 1.0;
+            let phi = std::f32::consts::TAU * draws.next();
+            let r = (1.0 - z * z).max(0.0).sqrt();
+            let mut n = Vec3::new(r * phi.cos(), r * phi.sin(), z);
+            if n.dot(view) > 0.0 {
+                n = -n;
+            }
+            if n.dot(view) < -0.1 {
+                return n;
+            }
+        }
+        -view
+    }
+
+    fn perturbed_normal(&self, k: usize, n: Vec3, scale: f32, draws: &mut Draws) -> Vec3 {
+        let view = self.ray(k).normalize();
+        let d = Vec3::new(draws.next() - 0.5, draws.next() - 0.5, draws.next() - 0.5) * (2.0 * scale);
+        let m = (n + d).normalize_or(n);
+        if m.dot(view) < -0.1 { m } else { n }
+    }
+}
+
+/// ACMH's view weights from the cost matrix of the candidate hypotheses (rows) against the
+/// sources (columns): a source counts where enough candidates match well in it and few badly.
+fn view_weights(costs: &[f32], n_sources: usize, iteration: usize, out: &mut [f32]) {
+    let rows = costs.len() / n_sources;
+    let good_below = 0.8 * (-((iteration * iteration) as f32) / 90.0).exp();
+    let bad_above = 1.2;
+    let beta2 = 2.0 * 0.3 * 0.3;
+    let mut any = false;
+    for j in 0..n_sources {
+        let (mut good, mut bad, mut conf) = (0usize, 0usize, 0.0f32);
+        for h in 0..rows {
+            let c = costs[h * n_sources + j];
+            if c < good_below {
+                good += 1;
+                conf += (-c * c / beta2).exp();
+            } else if c > bad_above {
+                bad += 1;
+            }
+        }
+        out[j] = if good >= 2 && bad < 3 {
+            any = true;
+            conf / good as f32
+        } else {
+            0.0
+        };
+    }
+    if !any {
+        // No source is trusted: the two with the best candidate, equally.
+        let mut best: Vec<(f32, usize)> = (0..n_sources)
+            .map(|j| ((0..rows).map(|h| costs[h * n_sources + j]).fold(MAX_COST, f32::min), j))
+            .collect();
+        best.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        for (_, j) in best.iter().take(2) {
+            out[*j] = 1.0;
+        }
+    }
+}
+
+fn weighted(costs: &[f32], weights: &[f32]) -> f32 {
+    let (mut s, mut w) = (0.0, 0.0);
+    for (c, wt) in costs.iter().zip(weights) {
+        s += c * wt;
+        w += wt;
+    }
+    if w > 0.0 { s / w } else { MAX_COST }
+}
+
+/// ACMH's adaptive checkerboard: four near V-shaped areas and four far strips, each giving
+/// its best (lowest-cost) pixel of the other colour. Offsets for "up"; the others are turns.
+const NEAR_UP: [(i32, i32); 6] = [(0, -1), (-1, -2), (1, -2), (0, -3), (-2, -3), (2, -3)];
+const FAR_UP: [(i32, i32); 10] = [
+    (0, -5), (0, -7), (0, -9), (0, -11), (0, -13), (0, -15), (0, -17), (0, -19), (0, -21), (0, -23),
+];
+
+fn turn(o: (i32, i32), quarter: usize) -> (i32, i32) {
+    match quarter {
+        0 => o,
+        1 => (-o.1, o.0),
+        2 => (-o.0, -o.1),
+        _ => (o.1, -o.0),
+    }
+}
+
+/// Estimates the depth map of `p`, starting from `init` (the photometric pass' map, for the
+/// geometric pass) or from random hypotheses.
+pub fn estimate(p: &Problem, init: Option<&DepthMap>, iterations: usize, first_iteration: usize) -> DepthMap {
+    let (w, h) = (p.image.width, p.image.height);
+    let n = p.sources.len();
+    let mut map = match init {
+        Some(m) => m.clone(),
+        None => DepthMap::empty(w, h),
+    };
+    if n == 0 {
+        map.depth.iter_mut().for_each(|d| *d = 0.0);
+        return map;
+    }
+    if init.is_none() {
+        // Random hypotheses, each scored by its best two sources.
+        let rows: Vec<Vec<(f32, [f32; 3], f32)>> = (0..h)
+            .into_par_iter()
+            .map(|y| {
+                let mut costs = vec![0.0f32; n];
+                (0..w)
+                    .map(|x| {
+                        let k = y * w + x;
+                        let mut draws = Draws::new(p.seed, k, 0);
+                        let hyp = p.random_hypothesis(k, &mut draws);
+                        let cost = match p.window(x, y) {
+                            Some(win) if p.ray(k).is_finite() => {
+                                p.costs(&win, x, y, &hyp, None, &mut costs);
+                                costs.sort_by(f32::total_cmp);
+                                costs.iter().take(2).sum::<f32>() / n.min(2) as f32
+                            }
+                            _ => MAX_COST,
+                        };
+                        (hyp.depth, hyp.normal.to_array(), cost)
+                    })
+                    .collect()
+            })
+            .collect();
+        for (y, row) in rows.into_iter().enumerate() {
+            for (x, (d, nrm, c)) in row.into_iter().enumerate() {
+                let k = y * w + x;
+                map.depth[k] = d;
+                map.normal[k] = nrm;
+                map.cost[k] = c;
+            }
+        }
+    }
+    for t in first_iteration..first_iteration + iterations {
+        for colour in 0..2 {
+            half_sweep(p, &mut map, t, colour);
+        }
+    }
+    let max_cost = p.options.filter_max_cost;
+    for k in 0..w * h {
+        if !(map.cost[k] < max_cost) {
+            map.depth[k] = 0.0;
+        }
+    }
+    map
+}
+
+/// Updates every pixel of one colour from the other colour's hypotheses.
+fn half_sweep(p: &Problem, map: &mut DepthMap, t: usize, colour: usize) {
+    let (w, h) = (map.width, map.height);
+    let n = p.sources.len();
+    let state = &*map;
+    let updates: Vec<Vec<(usize, Hypothesis, f32)>> = (0..h)
+        .into_par_iter()
+        .map(|y| {
+            let mut out = Vec::with_capacity(w / 2 + 1);
+            let mut matrix = vec![0.0f32; 9 * n];
+            let mut weights = vec![0.0f32; n];
+            let mut row = vec![0.0f32; n];
+            let mut x = (y + colour) % 2;
+            while x < w {
+                if let Some(u) = update_pixel(p, state, x, y, t, &mut matrix, &mut weights, &mut row) {
+                    out.push(u);
+                }
+                x += 2;
+            }
+            out
+        })
+        .collect();
+    for row in updates {
+        for (k, hyp, cost) in row {
+            map.depth[k] = hyp.depth;
+            map.normal[k] = hyp.normal.to_array();
+            map.cost[k] = cost;
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn update_pixel(
+    p: &Problem,
+    state: &DepthMap,
+    x: usize,
+    y: usize,
+    t: usize,
+    matrix: &mut [f32],
+    weights: &mut [f32],
+    row: &mut [f32],
+) -> Option<(usize, Hypothesis, f32)> {
+    let (w, h) = (state.width as i32, state.height as i32);
+    let n = p.sources.len();
+    let k = y * state.width + x;
+    if !p.ray(k).is_finite() {
+        return None;
+    }
+    let win = p.window(x, y)?;
+    let at = |k: usize| Hypothesis {
+        depth: state.depth[k],
+        normal: Vec3::from_array(state.normal[k]),
+    };
+    // The current hypothesis and the best of each area.
+    let mut candidates: Vec<Hypothesis> = Vec::with_capacity(9);
+    candidates.push(at(k));
+    for quarter in 0..4 {
+        for area in [&NEAR_UP[..], &FAR_UP[..]] {
+            let mut best: Option<(f32, usize)> = None;
+            for &o in area {
+                let (dx, dy) = turn(o, quarter);
+                let (qx, qy) = (x as i32 + dx, y as i32 + dy);
+                if qx < 0 || qy < 0 || qx >= w || qy >= h {
+                    continue;
+                }
+                let q = (qy * w + qx) as usize;
+                let c = state.cost[q];
+                if state.depth[q] > 0.0 && best.is_none_or(|b| c < b.0) {
+                    best = Some((c, q));
+                }
+            }
+            if let Some((_, q)) = best {
+                candidates.push(at(q));
+            }
+        }
+    }
+    let rows = candidates.len();
+    for (r, cand) in candidates.iter().enumerate() {
+        p.costs(&win, x, y, cand, None, &mut matrix[r * n..(r + 1) * n]);
+    }
+    view_weights(&matrix[..rows * n], n, t + 1, weights);
+    let (mut best, mut best_cost) = (candidates[0], f32::INFINITY);
+    for (r, cand) in candidates.iter().enumerate() {
+        let c = weighted(&matrix[r * n..(r + 1) * n], weights);
+        if c < best_cost {
+            best = *cand;
+            best_cost = c;
+        }
+    }
+    // Refinement: random and perturbed depths and normals around the best.
+    let mut draws = Draws::new(p.seed, k, t + 1);
+    let random = p.random_hypothesis(k, &mut draws);
+    let scale = 0.5f32.powi(t as i32);
+    let (lo, hi) = p.depth_range;
+    let perturbed_depth = (best.depth * (1.0 + 0.04 * scale * (2.0 * draws.next() - 1.0))).clamp(lo, hi);
+    let perturbed_normal = p.perturbed_normal(k, best.normal, 0.15 * scale, &mut draws);
+    let trials = [
+        Hypothesis { depth: random.depth, normal: best.normal },
+        Hypothesis { depth: best.depth, normal: random.normal },
+        random,
+        Hypothesis { depth: perturbed_depth, normal: best.normal },
+        Hypothesis { depth: best.depth, normal: perturbed_normal },
+        Hypothesis { depth: perturbed_depth, normal: perturbed_normal },
+    ];
+    for trial in trials {
+        p.costs(&win, x, y, &trial, Some(weights), row);
+        let c = weighted(row, weights);
+        if c < best_cost {
+            best = trial;
+            best_cost = c;
+        }
+    }
+    Some((k, best, best_cost))
+}

@@ -1,0 +1,291 @@
+//! The dense run: views from the sparse model, the photometric and geometric PatchMatch passes
+//! over every image (maps on disk between them), fusion, `dense.ply`.
+
+use crate::depth_map::DepthMap;
+use crate::fusion::{self, FusedPoint, FusionView};
+use crate::lens::{self, Lens};
+use crate::options::Options;
+use crate::patch_match::{self, Problem, Source, SourceDepth};
+use crate::selection::{self, Neighbourhood};
+use crate::view::{LevelImage, ViewGeometry};
+use geometry::{CameraId, ImageId, PlyData, PlyFormat, Reconstruction};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// What the dense run did: run.json's `dense` block.
+#[derive(Debug, Clone, Serialize)]
+pub struct DenseReport {
+    pub level: String,
+    pub downscale: u32,
+    pub images: usize,
+    /// Images with at least one source and a depth range (the others get no map).
+    pub images_with_sources: usize,
+    pub mean_sources: f64,
+    /// Pixels with a depth after the geometric pass and the cost filter, over all pixels.
+    pub valid_pixel_fraction: f64,
+    pub points: usize,
+    pub photometric_s: f64,
+    pub geometric_s: f64,
+    pub fusion_s: f64,
+    pub total_s: f64,
+}
+
+/// A few recently used items, loaded on demand (images and maps are reused by neighbouring
+/// references; memory stays a constant number of them).
+struct Recent<T> {
+    capacity: usize,
+    items: Vec<(usize, std::sync::Arc<T>)>,
+}
+
+impl<T> Recent<T> {
+    fn new(capacity: usize) -> Self {
+        Recent {
+            capacity: capacity.max(1),
+            items: Vec::new(),
+        }
+    }
+
+    fn get(&mut self, key: usize, load: impl FnOnce() -> Result<T, String>) -> Result<std::sync::Arc<T>, String> {
+        if let Some(pos) = self.items.iter().position(|(k, _)| *k == key) {
+            let item = self.items.remove(pos);
+            self.items.push(item.clone());
+            return Ok(item.1);
+        }
+        let v = std::sync::Arc::new(load()?);
+        if self.items.len() >= self.capacity {
+            self.items.remove(0);
+        }
+        self.items.push((key, v.clone()));
+        Ok(v)
+    }
+}
+
+struct Setup {
+    views: Vec<ViewGeometry>,
+    paths: Vec<PathBuf>,
+    /// Ray tables per camera at the level.
+    rays: Vec<Vec<[f32; 2]>>,
+    neighbourhoods: Vec<Neighbourhood>,
+}
+
+fn setup(dataset: &Path, model: &Reconstruction, o: &Options) -> Result<Setup, String> {
+    let inputs = dataset::Inputs::read(dataset).map_err(|e| e.to_string())?;
+    let by_name: BTreeMap<&str, &dataset::inputs::ImageFile> =
+        inputs.images.iter().map(|i| (i.name.as_str(), i)).collect();
+    let s = o.level.downscale() as f64;
+    let mut camera_index: BTreeMap<CameraId, usize> = BTreeMap::new();
+    let mut rays = Vec::new();
+    let mut views = Vec::new();
+    let mut paths = Vec::new();
+    let ids: Vec<ImageId> = model.images.keys().copied().collect();
+    for (index, id) in ids.iter().enumerate() {
+        let img = &model.images[id];
+        let Some(file) = by_name.get(img.name.as_str()) else {
+            return Err(format!(
+                "the model's image `{}` is not in {}/images: give the dataset the model was made from",
+                img.name,
+                dataset.display()
+            ));
+        };
+        let cam = model.cameras.get(&img.camera_id).ok_or_else(|| {
+            format!("the model's image `{}` has camera {} which the model does not have", img.name, img.camera_id.0)
+        })?;
+        if (cam.width, cam.height) != (file.width, file.height) {
+            return Err(format!(
+                "{}: {} x {} px, but its camera in the model is {} x {}: give the model made from these images",
+                file.path.display(),
+                file.width,
+                file.height,
+                cam.width,
+                cam.height
+            ));
+        }
+        let (w, h) = ((cam.width as f64 / s) as u64, (cam.height as f64 / s) as u64);
+        let level_cam = cam.scaled(1.0 / s, w, h);
+        let next = camera_index.len();
+        let ci = *camera_index.entry(img.camera_id).or_insert_with(|| {
+            rays.push(lens::ray_table(&level_cam));
+            next
+        });
+        views.push(ViewGeometry {
+            index,
+            name: img.name.clone(),
+            camera_index: ci,
+            lens: Lens::new(&level_cam),
+            camera: level_cam,
+            cam_from_world: img.cam_from_world,
+            width: w as usize,
+            height: h as usize,
+        });
+        paths.push(file.path.clone());
+    }
+    let pm = &o.patch_match;
+    let neighbourhoods = selection::neighbourhoods(
+        model,
+        &ids,
+        pm.max_source_views,
+        pm.min_triangulation_angle_deg,
+        pm.depth_quantile,
+        pm.depth_margin,
+    );
+    Ok(Setup {
+        views,
+        paths,
+        rays,
+        neighbourhoods,
+    })
+}
+
+fn map_path(work: &Path, index: usize, pass: &str) -> PathBuf {
+    work.join(format!("{index:05}.{pass}.dmap"))
+}
+
+/// One pass over every image: photometric (`geometric = false`) or geometric.
+fn pass(st: &Setup, o: &Options, work: &Path, geometric: bool) -> Result<usize, String> {
+    let pm = &o.patch_match;
+    let s = o.level.downscale();
+    let mut images: Recent<LevelImage> = Recent::new(2 * pm.max_source_views + 2);
+    let mut maps: Recent<DepthMap> = Recent::new(2 * pm.max_source_views + 2);
+    let mut valid = 0;
+    for (i, view) in st.views.iter().enumerate() {
+        let nb = &st.neighbourhoods[i];
+        let me = images.get(i, || LevelImage::read(&st.paths[i], s))?;
+        let mut loaded = Vec::new();
+        for &j in &nb.sources {
+            let img = images.get(j, || LevelImage::read(&st.paths[j], s))?;
+            let map = if geometric {
+                Some(maps.get(j, || DepthMap::read(&map_path(work, j, "photometric")))?)
+            } else {
+                None
+            };
+            loaded.push((j, img, map));
+        }
+        let map = match nb.depth_range {
+            Some((lo, hi)) if !loaded.is_empty() => {
+                let sources = loaded
+                    .iter()
+                    .map(|(j, img, map)| {
+                        let depth = map.as_ref().map(|m| SourceDepth {
+                            map: m,
+                            rays: &st.rays[st.views[*j].camera_index],
+                        });
+                        Source::new(view, &st.views[*j], img, depth)
+                    })
+                    .collect();
+                let problem = Problem {
+                    image: &me,
+                    lens: view.lens,
+                    rays: &st.rays[view.camera_index],
+                    sources,
+                    depth_range: (lo as f32, hi as f32),
+                    options: pm,
+                    seed: o.seed ^ (i as u64).wrapping_mul(0x2545_F491_4F6C_DD1D),
+                };
+                if geometric {
+                    let init = DepthMap::read(&map_path(work, i, "photometric"))?;
+                    patch_match::estimate(&problem, Some(&init), pm.geometric_iterations, pm.iterations)
+                } else {
+                    patch_match::estimate(&problem, None, pm.iterations, 0)
+                }
+            }
+            _ => DepthMap::empty(view.width, view.height),
+        };
+        valid += map.valid_pixels();
+        let name = if geometric { "geometric" } else { "photometric" };
+        map.write(&map_path(work, i, name))
+            .map_err(|e| format!("cannot write {}: {e}", map_path(work, i, name).display()))?;
+    }
+    Ok(valid)
+}
+
+fn fuse(st: &Setup, o: &Options, work: &Path, pass_name: &str) -> Result<Vec<FusedPoint>, String> {
+    let neighbours = selection::symmetric(&st.neighbourhoods);
+    let capacity = neighbours.iter().map(Vec::len).max().unwrap_or(0) + 2;
+    let mut maps: Recent<DepthMap> = Recent::new(2 * capacity);
+    let mut points = Vec::new();
+    for (i, view) in st.views.iter().enumerate() {
+        let me = maps.get(i, || DepthMap::read(&map_path(work, i, pass_name)))?;
+        if me.valid_pixels() == 0 {
+            continue;
+        }
+        let rgb = LevelImage::read(&st.paths[i], o.level.downscale())?.rgb;
+        let mut theirs = Vec::new();
+        for &j in &neighbours[i] {
+            theirs.push((j, maps.get(j, || DepthMap::read(&map_path(work, j, pass_name)))?));
+        }
+        let fv: Vec<FusionView> = theirs
+            .iter()
+            .map(|(j, m)| FusionView {
+                view: &st.views[*j],
+                map: m,
+                rays: &st.rays[st.views[*j].camera_index],
+            })
+            .collect();
+        let mine = FusionView {
+            view,
+            map: &me,
+            rays: &st.rays[view.camera_index],
+        };
+        points.extend(fusion::fuse_view(&mine, &rgb, &fv, &o.fusion));
+    }
+    Ok(points)
+}
+
+/// Dense stereo on `dataset`'s images with the sparse `model`: writes `out_ply` (binary, world
+/// frame of the model, normals and colours), the depth maps under `work` (a folder this run
+/// may fill and empty).
+pub fn run(
+    dataset: &Path,
+    model: &Reconstruction,
+    out_ply: &Path,
+    work: &Path,
+    o: &Options,
+) -> Result<DenseReport, String> {
+    let start = Instant::now();
+    std::fs::create_dir_all(work).map_err(|e| format!("cannot create {}: {e}", work.display()))?;
+    let st = setup(dataset, model, o)?;
+    let t0 = Instant::now();
+    let mut valid = pass(&st, o, work, false)?;
+    let photometric_s = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    let final_pass = if o.patch_match.geometric_iterations > 0 {
+        valid = pass(&st, o, work, true)?;
+        "geometric"
+    } else {
+        "photometric"
+    };
+    let geometric_s = t1.elapsed().as_secs_f64();
+    let t2 = Instant::now();
+    let points = fuse(&st, o, work, final_pass)?;
+    let cloud = PlyData {
+        vertices: points.iter().map(|p| p.xyz.to_array()).collect(),
+        normals: Some(points.iter().map(|p| p.normal).collect()),
+        colors: Some(points.iter().map(|p| p.color).collect()),
+        faces: Vec::new(),
+    };
+    geometry::colmap::write_atomic(out_ply, &cloud.to_bytes(PlyFormat::BinaryLittleEndian))
+        .map_err(|e| format!("cannot write {}: {e}", out_ply.display()))?;
+    let fusion_s = t2.elapsed().as_secs_f64();
+    let pixels: usize = st.views.iter().map(|v| v.width * v.height).sum();
+    let with = st
+        .neighbourhoods
+        .iter()
+        .filter(|n| n.depth_range.is_some() && !n.sources.is_empty())
+        .count();
+    Ok(DenseReport {
+        level: o.level.name().into(),
+        downscale: o.level.downscale(),
+        images: st.views.len(),
+        images_with_sources: with,
+        mean_sources: st.neighbourhoods.iter().map(|n| n.sources.len()).sum::<usize>() as f64
+            / st.views.len().max(1) as f64,
+        valid_pixel_fraction: valid as f64 / pixels.max(1) as f64,
+        points: points.len(),
+        photometric_s,
+        geometric_s,
+        fusion_s,
+        total_s: start.elapsed().as_secs_f64(),
+    })
+}

@@ -1,0 +1,102 @@
+//! One registered image at one level: its pixels (grey for matching, colour for the cloud),
+//! camera and pose.
+
+use crate::lens::Lens;
+use geometry::{Camera, Rigid3};
+use std::path::Path;
+
+/// An image box-filtered by `downscale` per side (each output pixel the mean of a
+/// `downscale` x `downscale` block, as Photoscan's quality levels and COLMAP's `max_image_size`
+/// resample): `width = floor(w / downscale)`, the last partial block dropped.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LevelImage {
+    pub width: usize,
+    pub height: usize,
+    /// Luma in [0, 1] (Rec. 601 on the encoded values, as COLMAP's reader).
+    pub grey: Vec<f32>,
+    pub rgb: Vec<[u8; 3]>,
+}
+
+impl LevelImage {
+    /// Reads `path` (PNG or JPEG) and downscales it.
+    pub fn read(path: &Path, downscale: u32) -> Result<LevelImage, String> {
+        let img = image::open(path)
+            .map_err(|e| format!("cannot read image {}: {e}", path.display()))?
+            .to_rgb8();
+        Ok(Self::from_rgb8(&img, downscale))
+    }
+
+    pub fn from_rgb8(img: &image::RgbImage, downscale: u32) -> LevelImage {
+        let s = downscale.max(1) as usize;
+        let (w, h) = (img.width() as usize / s, img.height() as usize / s);
+        let raw = img.as_raw();
+        let stride = img.width() as usize * 3;
+        let mut grey = Vec::with_capacity(w * h);
+        let mut rgb = Vec::with_capacity(w * h);
+        let n = (s * s) as f32;
+        for y in 0..h {
+            for x in 0..w {
+                let mut sum = [0u32; 3];
+                for yy in y * s..(y + 1) * s {
+                    let row = &raw[yy * stride..];
+                    for xx in x * s..(x + 1) * s {
+                        for c in 0..3 {
+                            sum[c] += row[xx * 3 + c] as u32;
+                        }
+                    }
+                }
+                let mean = sum.map(|v| v as f32 / n);
+                rgb.push(mean.map(|v| v.round() as u8));
+                grey.push((0.299 * mean[0] + 0.587 * mean[1] + 0.114 * mean[2]) / 255.0);
+            }
+        }
+        LevelImage {
+            width: w,
+            height: h,
+            grey,
+            rgb,
+        }
+    }
+
+    /// Bilinear grey value at pixel coordinates `(x, y)` (corner-based), None outside the
+    /// centres of the border pixels.
+    #[inline(always)]
+    pub fn sample(&self, x: f32, y: f32) -> Option<f32> {
+        let (fx, fy) = (x - 0.5, y - 0.5);
+        if !(fx >= 0.0 && fy >= 0.0) {
+            return None;
+        }
+        let (x0, y0) = (fx as usize, fy as usize);
+        if x0 + 1 >= self.width || y0 + 1 >= self.height {
+            return None;
+        }
+        let (ax, ay) = (fx - x0 as f32, fy - y0 as f32);
+        let i = y0 * self.width + x0;
+        let g = &self.grey;
+        let top = g[i] + ax * (g[i + 1] - g[i]);
+        let bottom = g[i + self.width] + ax * (g[i + self.width + 1] - g[i + self.width]);
+        Some(top + ay * (bottom - top))
+    }
+}
+
+/// A registered image's geometry at one level.
+#[derive(Debug, Clone)]
+pub struct ViewGeometry {
+    /// The image's index in the stereo's view list (model order).
+    pub index: usize,
+    pub name: String,
+    /// Which ray table: views sharing a camera share one.
+    pub camera_index: usize,
+    /// The camera at the level.
+    pub camera: Camera,
+    pub lens: Lens,
+    pub cam_from_world: Rigid3,
+    pub width: usize,
+    pub height: usize,
+}
+
+impl ViewGeometry {
+    pub fn center(&self) -> glam::DVec3 {
+        self.cam_from_world.camera_center()
+    }
+}
