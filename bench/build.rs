@@ -25,7 +25,7 @@ const COMMON: &[&str] = &[
     "src/run/leaderboard.rs",
     "src/score.rs",
 ];
-const RUST: &[&str] = &["../sfm/src", "src/reconstruct.rs"];
+const RUST: &[&str] = &["../sfm/src", "../mvs/src", "src/reconstruct.rs"];
 const EXTERNAL: &[&str] = &["adapters", "src/run/openmvg.rs"];
 
 fn files(p: &Path, out: &mut Vec<PathBuf>) {

@@ -221,9 +221,14 @@ enum Command {
         #[arg(long, default_value = "rust")]
         method: String,
         /// A preset: sfm/settings.toml for rust (default, fast, accurate, orb, no-gcp,
-        /// pinhole-only, over-parameterised, ...), bench/methods.toml for the others.
+        /// pinhole-only, over-parameterised, ...) or mvs/presets.toml for its dense stereo
+        /// (dense-lowest ... dense-ultra), bench/methods.toml for the others.
         #[arg(long, default_value = "default")]
         settings: String,
+        /// A dense preset: densify this reconstruction folder's model (made from the same
+        /// dataset) instead of making one with the preset's sparse preset first.
+        #[arg(long)]
+        sparse: Option<PathBuf>,
         /// Seed of the method's random draws (RANSAC, registration).
         #[arg(long, default_value_t = 1)]
         seed: u64,
@@ -352,6 +357,7 @@ fn main() -> ExitCode {
             dataset,
             method,
             settings,
+            sparse,
             seed,
             out,
             time_limit,
@@ -361,6 +367,7 @@ fn main() -> ExitCode {
             dataset,
             method,
             settings,
+            sparse,
             seed,
             out,
             time_limit_s: time_limit,

@@ -17,6 +17,8 @@ pub struct ReconstructArgs {
     pub dataset: PathBuf,
     pub method: String,
     pub settings: String,
+    /// A dense preset's sparse model, made before (the runner's job cache shares it).
+    pub sparse: Option<PathBuf>,
     pub seed: u64,
     pub out: PathBuf,
     pub time_limit_s: f64,
@@ -128,16 +130,41 @@ pub fn reconstruct(a: &ReconstructArgs) -> ExitCode {
 }
 
 fn reconstruct_rust(a: &ReconstructArgs, inputs: dataset::Inputs, out: &Path) -> ExitCode {
-    let mut s = match sfm::pipeline::Settings::preset(&a.settings) {
+    let dense = match mvs::presets::find(&a.settings) {
+        Ok(d) => d,
+        Err(e) => return fail(e),
+    };
+    if dense.is_none() && a.sparse.is_some() {
+        return fail(format!(
+            "--sparse is for the dense presets ({}); `{}` makes its own sparse model",
+            mvs::presets::names().join(", "),
+            a.settings
+        ));
+    }
+    let sparse_preset = dense
+        .as_ref()
+        .map_or(a.settings.as_str(), |d| d.sparse.as_str());
+    let mut s = match sfm::pipeline::Settings::preset(sparse_preset) {
         Ok(s) => s,
         Err(e) => return fail(e),
     };
     s.seed = a.seed;
-    let r = sfm::pipeline::run_on(Ok(inputs), out, &s).summary;
+    let r = match &a.sparse {
+        Some(dir) => match copy_sparse(dir, out) {
+            Ok(r) => r,
+            Err(e) => return fail(e),
+        },
+        None => sfm::pipeline::run_on(Ok(inputs), out, &s).summary,
+    };
     // The preset's name is the runner's word for it; the pipeline knows only its values.
     if let Ok(mut json) = RunJson::read(out) {
         json.settings_name = a.settings.clone();
         let _ = json.write(out);
+    }
+    if let Some(d) = &dense
+        && r.status == "ok"
+    {
+        return densify(a, d, out, &r);
     }
     let t = &r.seconds;
     let line = format!(
@@ -163,6 +190,79 @@ fn reconstruct_rust(a: &ReconstructArgs, inputs: dataset::Inputs, out: &Path) ->
     }
 }
 
+/// The sparse model of `dir` (COLMAP model and run.json) into `out`, and its summary.
+fn copy_sparse(dir: &Path, out: &Path) -> Result<RunJson, String> {
+    let json = RunJson::read(dir)?;
+    if json.status != "ok" {
+        return Err(format!(
+            "--sparse {}: its run.json says `{}`; give a finished reconstruction",
+            dir.display(),
+            json.status
+        ));
+    }
+    let model = geometry::Reconstruction::read(dir).map_err(|e| e.to_string())?;
+    model
+        .write(out, geometry::colmap::ModelFormat::Binary)
+        .map_err(|e| format!("cannot write the model into {}: {e}", out.display()))?;
+    json.write(out)
+        .map_err(|e| format!("cannot write {}/run.json: {e}", out.display()))?;
+    Ok(json)
+}
+
+/// Dense stereo on the model in `out`: `dense.ply` beside it, run.json's `seconds.dense` and
+/// its `dense` report.
+fn densify(
+    a: &ReconstructArgs,
+    preset: &mvs::presets::DensePreset,
+    out: &Path,
+    sparse: &RunJson,
+) -> ExitCode {
+    let model = match geometry::Reconstruction::read(out) {
+        Ok(m) => m,
+        Err(e) => return fail(e),
+    };
+    // The depth maps beside the reconstruction, not in it, and removed after fusion.
+    let work = out.with_extension("stereo");
+    let options = preset.options(a.seed);
+    let result = mvs::run(&a.dataset, &model, &out.join("dense.ply"), &work, &options);
+    let _ = std::fs::remove_dir_all(&work);
+    let mut json = sparse.clone();
+    json.settings_name = a.settings.clone();
+    let code = match &result {
+        Ok(report) => {
+            json.seconds.dense = report.total_s;
+            json.peak_memory_mib = sfm::pipeline::peak_memory_mib();
+            json.seconds.total += report.total_s;
+            json.details.insert(
+                "dense".into(),
+                serde_json::to_value(report).expect("report serialises"),
+            );
+            println!(
+                "ok: {} dense points at level {} (1/{} per side) in {:.1} s (photometric {:.1}, geometric {:.1}, fusion {:.1}); {:.1} s with the sparse model",
+                report.points,
+                report.level,
+                report.downscale,
+                report.total_s,
+                report.photometric_s,
+                report.geometric_s,
+                report.fusion_s,
+                json.seconds.total
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            json.status = "failed".into();
+            json.error = Some(format!("dense stereo: {e}"));
+            eprintln!("bench reconstruct: dense stereo: {e}");
+            ExitCode::from(1)
+        }
+    };
+    if let Err(e) = json.write(out) {
+        return fail(format!("cannot write {}/run.json: {e}", out.display()));
+    }
+    code
+}
+
 fn reconstruct_external(a: &ReconstructArgs, spec: &MethodSpec, out: &Path) -> ExitCode {
     let work = a.out.with_extension("work");
     let r = methods::reconstruct(
@@ -173,6 +273,7 @@ fn reconstruct_external(a: &ReconstructArgs, spec: &MethodSpec, out: &Path) -> E
             work: &work,
             seed: a.seed,
             deadline: Instant::now() + Duration::from_secs_f64(a.time_limit_s),
+            sparse: None,
         },
     );
     let s = &r.seconds;

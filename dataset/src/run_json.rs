@@ -16,6 +16,9 @@ pub struct StageSeconds {
     pub verification: f64,
     pub mapping: f64,
     pub adjustment: f64,
+    /// Dense stereo (depth maps and fusion); 0 for a sparse model. `total` includes it and,
+    /// for a dense preset, the sparse stages of the model it densified.
+    pub dense: f64,
     pub total: f64,
 }
 

@@ -76,7 +76,8 @@ impl DepthMap {
         for k in 0..n {
             let o = 16 + k * 14;
             let f = |o: usize| f32::from_le_bytes(bytes[o..o + 4].try_into().unwrap());
-            let i = |o: usize| i16::from_le_bytes(bytes[o..o + 2].try_into().unwrap()) as f32 / 32767.0;
+            let i =
+                |o: usize| i16::from_le_bytes(bytes[o..o + 2].try_into().unwrap()) as f32 / 32767.0;
             m.depth[k] = f(o);
             m.normal[k] = [i(o + 4), i(o + 6), i(o + 8)];
             m.cost[k] = f(o + 10);

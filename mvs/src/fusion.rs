@@ -21,6 +21,35 @@ pub struct FusionView<'a> {
     pub rays: &'a [[f32; 2]],
 }
 
+/// Why pixels were or were not fused (counts over pixels with a depth; the per-neighbour
+/// checks count each failed comparison).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct FusionStats {
+    pub pixels: usize,
+    pub points: usize,
+    /// Pixels another (lower-indexed) agreeing image emits.
+    pub owned_elsewhere: usize,
+    /// Pixels with fewer agreeing maps than `min_views`.
+    pub too_few_views: usize,
+    pub outside_neighbour: usize,
+    pub depth_disagrees: usize,
+    pub normal_disagrees: usize,
+    pub reprojection_disagrees: usize,
+}
+
+impl FusionStats {
+    pub fn add(&mut self, o: &FusionStats) {
+        self.pixels += o.pixels;
+        self.points += o.points;
+        self.owned_elsewhere += o.owned_elsewhere;
+        self.too_few_views += o.too_few_views;
+        self.outside_neighbour += o.outside_neighbour;
+        self.depth_disagrees += o.depth_disagrees;
+        self.normal_disagrees += o.normal_disagrees;
+        self.reprojection_disagrees += o.reprojection_disagrees;
+    }
+}
+
 /// A fused point: position (world), unit normal (world), colour.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FusedPoint {
@@ -52,62 +81,75 @@ pub fn fuse_view(
     rgb: &[[u8; 3]],
     neighbours: &[FusionView],
     o: &FusionOptions,
-) -> Vec<FusedPoint> {
+) -> (Vec<FusedPoint>, FusionStats) {
     let fi = frame(me.view);
     let fj: Vec<Frame> = neighbours.iter().map(|n| frame(n.view)).collect();
     let cos_max = (o.max_normal_error_deg as f64).to_radians().cos();
     let (w, h) = (me.map.width, me.map.height);
-    let rows: Vec<Vec<FusedPoint>> = (0..h)
+    let rows: Vec<(Vec<FusedPoint>, FusionStats)> = (0..h)
         .into_par_iter()
         .map(|y| {
             let mut out = Vec::new();
+            let mut st = FusionStats::default();
             for x in 0..w {
                 let k = y * w + x;
                 let d = me.map.depth[k] as f64;
                 if !(d > 0.0) {
                     continue;
                 }
+                st.pixels += 1;
                 let [u, v] = me.rays[k];
                 let dir = fi.world_from_cam * DVec3::new(u as f64, v as f64, 1.0);
                 let xw = fi.center + dir * d;
-                let n_i = (fi.world_from_cam * DVec3::from(me.map.normal[k].map(|c| c as f64))).normalize();
+                let n_i = (fi.world_from_cam * DVec3::from(me.map.normal[k].map(|c| c as f64)))
+                    .normalize();
                 let (mut depth_sum, mut normal_sum, mut count) = (d, n_i, 1usize);
                 let mut owned_lower = false;
                 for (nb, f) in neighbours.iter().zip(&fj) {
                     let pj = f.cam_from_world * xw + f.translation;
-                    if pj.z <= 0.0 {
-                        continue;
-                    }
-                    let Some((qx, qy)) = nb.view.lens.pixel((pj.x / pj.z) as f32, (pj.y / pj.z) as f32) else {
+                    let Some(q) = (pj.z > 0.0)
+                        .then(|| {
+                            nb.view
+                                .lens
+                                .pixel((pj.x / pj.z) as f32, (pj.y / pj.z) as f32)
+                        })
+                        .flatten()
+                        .filter(|(qx, qy)| *qx >= 0.0 && *qy >= 0.0)
+                        .map(|(qx, qy)| (qx as usize, qy as usize))
+                        .filter(|(ix, iy)| *ix < nb.map.width && *iy < nb.map.height)
+                        .map(|(ix, iy)| iy * nb.map.width + ix)
+                    else {
+                        st.outside_neighbour += 1;
                         continue;
                     };
-                    if qx < 0.0 || qy < 0.0 {
-                        continue;
-                    }
-                    let (ix, iy) = (qx as usize, qy as usize);
-                    if ix >= nb.map.width || iy >= nb.map.height {
-                        continue;
-                    }
-                    let q = iy * nb.map.width + ix;
                     let dj = nb.map.depth[q] as f64;
                     if !(dj > 0.0) || ((pj.z - dj) / dj).abs() > o.max_depth_error as f64 {
+                        st.depth_disagrees += 1;
                         continue;
                     }
-                    let n_j = (f.world_from_cam * DVec3::from(nb.map.normal[q].map(|c| c as f64))).normalize();
+                    let n_j = (f.world_from_cam * DVec3::from(nb.map.normal[q].map(|c| c as f64)))
+                        .normalize();
                     if n_j.dot(n_i) < cos_max {
+                        st.normal_disagrees += 1;
                         continue;
                     }
                     let [uj, vj] = nb.rays[q];
-                    let yw = f.center + f.world_from_cam * (DVec3::new(uj as f64, vj as f64, 1.0) * dj);
+                    let yw =
+                        f.center + f.world_from_cam * (DVec3::new(uj as f64, vj as f64, 1.0) * dj);
                     let back = fi.cam_from_world * yw + fi.translation;
                     if back.z <= 0.0 {
                         continue;
                     }
-                    let Some((bx, by)) = me.view.lens.pixel((back.x / back.z) as f32, (back.y / back.z) as f32) else {
+                    let Some((bx, by)) = me
+                        .view
+                        .lens
+                        .pixel((back.x / back.z) as f32, (back.y / back.z) as f32)
+                    else {
                         continue;
                     };
                     let (ex, ey) = (bx - (x as f32 + 0.5), by - (y as f32 + 0.5));
                     if (ex * ex + ey * ey).sqrt() > o.max_reprojection_error_px {
+                        st.reprojection_disagrees += 1;
                         continue;
                     }
                     if nb.view.index < me.view.index {
@@ -123,9 +165,15 @@ pub fn fuse_view(
                     normal_sum += n_j;
                     count += 1;
                 }
-                if owned_lower || count < o.min_views {
+                if owned_lower {
+                    st.owned_elsewhere += 1;
                     continue;
                 }
+                if count < o.min_views {
+                    st.too_few_views += 1;
+                    continue;
+                }
+                st.points += 1;
                 let n = normal_sum.normalize();
                 out.push(FusedPoint {
                     xyz: fi.center + dir * (depth_sum / count as f64),
@@ -133,8 +181,14 @@ pub fn fuse_view(
                     color: rgb[k],
                 });
             }
-            out
+            (out, st)
         })
         .collect();
-    rows.into_iter().flatten().collect()
+    let mut stats = FusionStats::default();
+    let mut points = Vec::new();
+    for (p, st) in rows {
+        points.extend(p);
+        stats.add(&st);
+    }
+    (points, stats)
 }

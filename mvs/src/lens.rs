@@ -32,7 +32,14 @@ impl Lens {
         let k = camera.distortion_coefficients().map(|v| v as f32);
         let mut max_r2 = 0.0f64;
         let (w, h) = (camera.width as f64, camera.height as f64);
-        for (x, y) in [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h), (w / 2.0, 0.0), (0.0, h / 2.0)] {
+        for (x, y) in [
+            (0.0, 0.0),
+            (w, 0.0),
+            (0.0, h),
+            (w, h),
+            (w / 2.0, 0.0),
+            (0.0, h / 2.0),
+        ] {
             let uv = camera
                 .cam_from_img(glam::DVec2::new(x, y))
                 .unwrap_or_else(|_| camera.normalized_from_pixel(glam::DVec2::new(x, y)));
@@ -96,8 +103,22 @@ mod tests {
     #[test]
     fn the_f32_model_projects_as_geometry_does() {
         let cams = [
-            Camera::new(CameraId(1), CameraModel::Pinhole, 640, 480, vec![500.0, 510.0, 321.0, 239.0]).unwrap(),
-            Camera::new(CameraId(1), CameraModel::Radial, 640, 480, vec![500.0, 320.0, 240.0, -0.1, 0.02]).unwrap(),
+            Camera::new(
+                CameraId(1),
+                CameraModel::Pinhole,
+                640,
+                480,
+                vec![500.0, 510.0, 321.0, 239.0],
+            )
+            .unwrap(),
+            Camera::new(
+                CameraId(1),
+                CameraModel::Radial,
+                640,
+                480,
+                vec![500.0, 320.0, 240.0, -0.1, 0.02],
+            )
+            .unwrap(),
             Camera::new(
                 CameraId(1),
                 CameraModel::OpenCv,
@@ -112,13 +133,21 @@ mod tests {
             for &(u, v) in &[(0.0, 0.0), (0.3, -0.2), (-0.5, 0.4), (0.6, 0.45)] {
                 let want = c.img_from_cam(glam::DVec3::new(u, v, 1.0)).unwrap();
                 let (x, y) = lens.pixel(u as f32, v as f32).unwrap();
-                assert!((x as f64 - want.x).abs() < 1e-3 && (y as f64 - want.y).abs() < 1e-3, "{:?}", c.model);
+                assert!(
+                    (x as f64 - want.x).abs() < 1e-3 && (y as f64 - want.y).abs() < 1e-3,
+                    "{:?}",
+                    c.model
+                );
             }
             // The ray table inverts it.
             let rays = ray_table(c);
             let [u, v] = rays[100 * 640 + 50];
             let (x, y) = lens.pixel(u, v).unwrap();
-            assert!((x - 50.5).abs() < 1e-3 && (y - 100.5).abs() < 1e-3, "{:?}", c.model);
+            assert!(
+                (x - 50.5).abs() < 1e-3 && (y - 100.5).abs() < 1e-3,
+                "{:?}",
+                c.model
+            );
         }
     }
 }

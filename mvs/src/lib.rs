@@ -14,6 +14,7 @@ pub mod lens;
 pub mod options;
 pub mod patch_match;
 pub mod pipeline;
+pub mod presets;
 pub mod selection;
 pub mod synthetic;
 pub mod view;

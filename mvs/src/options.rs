@@ -15,7 +15,13 @@ pub enum Level {
 }
 
 impl Level {
-    pub const ALL: [Level; 5] = [Level::Lowest, Level::Low, Level::Medium, Level::High, Level::Ultra];
+    pub const ALL: [Level; 5] = [
+        Level::Lowest,
+        Level::Low,
+        Level::Medium,
+        Level::High,
+        Level::Ultra,
+    ];
 
     /// Pixels of the full image per side of one depth-map pixel.
     pub fn downscale(self) -> u32 {

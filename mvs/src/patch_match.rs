@@ -78,14 +78,14 @@ struct Hypothesis {
     normal: Vec3,
 }
 
-/// The reference window around one pixel, lifted to rays, with its bilateral weights.
+/// The reference window around one pixel, lifted to rays `(u, v, 1)`, with its bilateral
+/// weights (structure of arrays: the sample loop reads them in order).
 struct Window {
-    rays: Vec<Vec3>,
+    u: Vec<f32>,
+    v: Vec<f32>,
     grey: Vec<f32>,
     weight: Vec<f32>,
     sum_w: f32,
-    sum_wa: f32,
-    sum_waa: f32,
 }
 
 /// SplitMix64 of a key: the per-pixel random numbers.
@@ -125,13 +125,13 @@ impl<'a> Problem<'a> {
         let r = o.window_radius_px as i64;
         let step = o.window_step_px.max(1) as i64;
         let centre = self.image.grey[y * self.width() + x];
+        let cap = (2 * r as usize / step as usize + 1).pow(2);
         let mut win = Window {
-            rays: Vec::new(),
-            grey: Vec::new(),
-            weight: Vec::new(),
+            u: Vec::with_capacity(cap),
+            v: Vec::with_capacity(cap),
+            grey: Vec::with_capacity(cap),
+            weight: Vec::with_capacity(cap),
             sum_w: 0.0,
-            sum_wa: 0.0,
-            sum_waa: 0.0,
         };
         let (ss, sc) = (
             2.0 * o.sigma_spatial_px * o.sigma_spatial_px,
@@ -144,24 +144,23 @@ impl<'a> Problem<'a> {
                 let (qx, qy) = (x as i64 + dx, y as i64 + dy);
                 if qx >= 0 && qy >= 0 && qx < w && qy < h {
                     let k = (qy * w + qx) as usize;
-                    let ray = self.ray(k);
-                    if ray.is_finite() {
+                    let [u, v] = self.rays[k];
+                    if u.is_finite() && v.is_finite() {
                         let a = self.image.grey[k];
                         let d2 = (dx * dx + dy * dy) as f32;
                         let wt = (-d2 / ss - (a - centre) * (a - centre) / sc).exp();
-                        win.rays.push(ray);
+                        win.u.push(u);
+                        win.v.push(v);
                         win.grey.push(a);
                         win.weight.push(wt);
                         win.sum_w += wt;
-                        win.sum_wa += wt * a;
-                        win.sum_waa += wt * a * a;
                     }
                 }
                 dx += step;
             }
             dy += step;
         }
-        (win.rays.len() >= 4).then_some(win)
+        (win.u.len() >= 4).then_some(win)
     }
 
     /// `1 - NCC` of hypothesis `h` at pixel `k` against source `s`.
@@ -171,27 +170,50 @@ impl<'a> Problem<'a> {
         if c >= 0.0 {
             return MAX_COST;
         }
-        // X on the plane n.X = c maps to R X + t = (R + t n^T / c) X.
-        let hmat = s.rotation + Mat3::from_cols(s.translation * (h.normal.x / c), s.translation * (h.normal.y / c), s.translation * (h.normal.z / c));
-        let (mut sw, mut swa, mut swaa, mut swb, mut swbb, mut swab) = (0.0f32, 0.0, 0.0, 0.0, 0.0, 0.0);
-        for i in 0..win.rays.len() {
-            let p = hmat * win.rays[i];
-            if p.z <= 0.0 {
+        // X on the plane n.X = c maps to R X + t = (R + t n^T / c) X; written out in scalars
+        // because this loop is the stereo's time.
+        let m = s.rotation.to_cols_array();
+        let (t, n) = (s.translation, h.normal / c);
+        let (h00, h01, h02) = (m[0] + t.x * n.x, m[3] + t.x * n.y, m[6] + t.x * n.z);
+        let (h10, h11, h12) = (m[1] + t.y * n.x, m[4] + t.y * n.y, m[7] + t.y * n.z);
+        let (h20, h21, h22) = (m[2] + t.z * n.x, m[5] + t.z * n.y, m[8] + t.z * n.z);
+        let img = s.image;
+        let (wmax, hmax) = ((img.width - 1) as f32, (img.height - 1) as f32);
+        let (stride, g) = (img.width, &img.grey[..]);
+        let (mut sw, mut swa, mut swaa, mut swb, mut swbb, mut swab) =
+            (0.0f32, 0.0, 0.0, 0.0, 0.0, 0.0);
+        for i in 0..win.u.len() {
+            let (u, v) = (win.u[i], win.v[i]);
+            let pz = h20 * u + h21 * v + h22;
+            if pz <= 0.0 {
                 continue;
             }
-            let Some((px, py)) = s.lens.pixel(p.x / p.z, p.y / p.z) else {
+            let iz = 1.0 / pz;
+            let Some((px, py)) = s.lens.pixel(
+                (h00 * u + h01 * v + h02) * iz,
+                (h10 * u + h11 * v + h12) * iz,
+            ) else {
                 continue;
             };
-            let Some(b) = s.image.sample(px, py) else {
+            let (fx, fy) = (px - 0.5, py - 0.5);
+            if !(fx >= 0.0 && fy >= 0.0 && fx < wmax && fy < hmax) {
                 continue;
-            };
+            }
+            let (x0, y0) = (fx as usize, fy as usize);
+            let (ax, ay) = (fx - x0 as f32, fy - y0 as f32);
+            let q = y0 * stride + x0;
+            let top = g[q] + ax * (g[q + 1] - g[q]);
+            let bottom = g[q + stride] + ax * (g[q + stride + 1] - g[q + stride]);
+            let b = top + ay * (bottom - top);
             let (wt, a) = (win.weight[i], win.grey[i]);
+            let wa = wt * a;
+            let wb = wt * b;
             sw += wt;
-            swa += wt * a;
-            swaa += wt * a * a;
-            swb += wt * b;
-            swbb += wt * b * b;
-            swab += wt * a * b;
+            swa += wa;
+            swaa += wa * a;
+            swb += wb;
+            swbb += wb * b;
+            swab += wa * b;
         }
         // Most of the window must land inside the source.
         if sw < 0.75 * win.sum_w {
@@ -222,11 +244,14 @@ impl<'a> Problem<'a> {
         let Some((qx, qy)) = s.lens.pixel(p_src.x / p_src.z, p_src.y / p_src.z) else {
             return max;
         };
-        let (ix, iy) = (qx.floor(), qy.floor());
-        if ix < 0.0 || iy < 0.0 || ix as usize >= d.map.width || iy as usize >= d.map.height {
+        if !(qx >= 0.0 && qy >= 0.0) {
             return max;
         }
-        let q = iy as usize * d.map.width + ix as usize;
+        let (ix, iy) = (qx as usize, qy as usize);
+        if ix >= d.map.width || iy >= d.map.height {
+            return max;
+        }
+        let q = iy * d.map.width + ix;
         let depth = d.map.depth[q];
         if !(depth > 0.0) {
             return max;
@@ -250,7 +275,15 @@ impl<'a> Problem<'a> {
     /// The cost of `h` against every source (photometric plus, where the source has a depth
     /// map, the weighted geometric error).
     /// Sources whose `only` weight is zero are skipped (their cost left at 0).
-    fn costs(&self, win: &Window, x: usize, y: usize, h: &Hypothesis, only: Option<&[f32]>, out: &mut [f32]) {
+    fn costs(
+        &self,
+        win: &Window,
+        x: usize,
+        y: usize,
+        h: &Hypothesis,
+        only: Option<&[f32]>,
+        out: &mut [f32],
+    ) {
         let k = y * self.width() + x;
         for (j, s) in self.sources.iter().enumerate() {
             if only.is_some_and(|w| w[j] == 0.0) {
@@ -293,7 +326,8 @@ impl<'a> Problem<'a> {
 
     fn perturbed_normal(&self, k: usize, n: Vec3, scale: f32, draws: &mut Draws) -> Vec3 {
         let view = self.ray(k).normalize();
-        let d = Vec3::new(draws.next() - 0.5, draws.next() - 0.5, draws.next() - 0.5) * (2.0 * scale);
+        let d =
+            Vec3::new(draws.next() - 0.5, draws.next() - 0.5, draws.next() - 0.5) * (2.0 * scale);
         let m = (n + d).normalize_or(n);
         if m.dot(view) < -0.1 { m } else { n }
     }
@@ -328,7 +362,14 @@ fn view_weights(costs: &[f32], n_sources: usize, iteration: usize, out: &mut [f3
     if !any {
         // No source is trusted: the two with the best candidate, equally.
         let mut best: Vec<(f32, usize)> = (0..n_sources)
-            .map(|j| ((0..rows).map(|h| costs[h * n_sources + j]).fold(MAX_COST, f32::min), j))
+            .map(|j| {
+                (
+                    (0..rows)
+                        .map(|h| costs[h * n_sources + j])
+                        .fold(MAX_COST, f32::min),
+                    j,
+                )
+            })
             .collect();
         best.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         for (_, j) in best.iter().take(2) {
@@ -350,7 +391,16 @@ fn weighted(costs: &[f32], weights: &[f32]) -> f32 {
 /// its best (lowest-cost) pixel of the other colour. Offsets for "up"; the others are turns.
 const NEAR_UP: [(i32, i32); 6] = [(0, -1), (-1, -2), (1, -2), (0, -3), (-2, -3), (2, -3)];
 const FAR_UP: [(i32, i32); 10] = [
-    (0, -5), (0, -7), (0, -9), (0, -11), (0, -13), (0, -15), (0, -17), (0, -19), (0, -21), (0, -23),
+    (0, -5),
+    (0, -7),
+    (0, -9),
+    (0, -11),
+    (0, -13),
+    (0, -15),
+    (0, -17),
+    (0, -19),
+    (0, -21),
+    (0, -23),
 ];
 
 fn turn(o: (i32, i32), quarter: usize) -> (i32, i32) {
@@ -364,7 +414,12 @@ fn turn(o: (i32, i32), quarter: usize) -> (i32, i32) {
 
 /// Estimates the depth map of `p`, starting from `init` (the photometric pass' map, for the
 /// geometric pass) or from random hypotheses.
-pub fn estimate(p: &Problem, init: Option<&DepthMap>, iterations: usize, first_iteration: usize) -> DepthMap {
+pub fn estimate(
+    p: &Problem,
+    init: Option<&DepthMap>,
+    iterations: usize,
+    first_iteration: usize,
+) -> DepthMap {
     let (w, h) = (p.image.width, p.image.height);
     let n = p.sources.len();
     let mut map = match init {
@@ -436,7 +491,9 @@ fn half_sweep(p: &Problem, map: &mut DepthMap, t: usize, colour: usize) {
             let mut row = vec![0.0f32; n];
             let mut x = (y + colour) % 2;
             while x < w {
-                if let Some(u) = update_pixel(p, state, x, y, t, &mut matrix, &mut weights, &mut row) {
+                if let Some(u) =
+                    update_pixel(p, state, x, y, t, &mut matrix, &mut weights, &mut row)
+                {
                     out.push(u);
                 }
                 x += 2;
@@ -493,7 +550,10 @@ fn update_pixel(
                     best = Some((c, q));
                 }
             }
-            if let Some((_, q)) = best {
+            // A hypothesis propagated to several neighbours is evaluated once.
+            if let Some((_, q)) = best
+                && !candidates.contains(&at(q))
+            {
                 candidates.push(at(q));
             }
         }
@@ -516,15 +576,31 @@ fn update_pixel(
     let random = p.random_hypothesis(k, &mut draws);
     let scale = 0.5f32.powi(t as i32);
     let (lo, hi) = p.depth_range;
-    let perturbed_depth = (best.depth * (1.0 + 0.04 * scale * (2.0 * draws.next() - 1.0))).clamp(lo, hi);
+    let perturbed_depth =
+        (best.depth * (1.0 + 0.04 * scale * (2.0 * draws.next() - 1.0))).clamp(lo, hi);
     let perturbed_normal = p.perturbed_normal(k, best.normal, 0.15 * scale, &mut draws);
     let trials = [
-        Hypothesis { depth: random.depth, normal: best.normal },
-        Hypothesis { depth: best.depth, normal: random.normal },
+        Hypothesis {
+            depth: random.depth,
+            normal: best.normal,
+        },
+        Hypothesis {
+            depth: best.depth,
+            normal: random.normal,
+        },
         random,
-        Hypothesis { depth: perturbed_depth, normal: best.normal },
-        Hypothesis { depth: best.depth, normal: perturbed_normal },
-        Hypothesis { depth: perturbed_depth, normal: perturbed_normal },
+        Hypothesis {
+            depth: perturbed_depth,
+            normal: best.normal,
+        },
+        Hypothesis {
+            depth: best.depth,
+            normal: perturbed_normal,
+        },
+        Hypothesis {
+            depth: perturbed_depth,
+            normal: perturbed_normal,
+        },
     ];
     for trial in trials {
         p.costs(&win, x, y, &trial, Some(weights), row);

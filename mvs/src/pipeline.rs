@@ -2,7 +2,7 @@
 //! over every image (maps on disk between them), fusion, `dense.ply`.
 
 use crate::depth_map::DepthMap;
-use crate::fusion::{self, FusedPoint, FusionView};
+use crate::fusion::{self, FusedPoint, FusionStats, FusionView};
 use crate::lens::{self, Lens};
 use crate::options::Options;
 use crate::patch_match::{self, Problem, Source, SourceDepth};
@@ -26,6 +26,7 @@ pub struct DenseReport {
     /// Pixels with a depth after the geometric pass and the cost filter, over all pixels.
     pub valid_pixel_fraction: f64,
     pub points: usize,
+    pub fusion: FusionStats,
     pub photometric_s: f64,
     pub geometric_s: f64,
     pub fusion_s: f64,
@@ -47,7 +48,11 @@ impl<T> Recent<T> {
         }
     }
 
-    fn get(&mut self, key: usize, load: impl FnOnce() -> Result<T, String>) -> Result<std::sync::Arc<T>, String> {
+    fn get(
+        &mut self,
+        key: usize,
+        load: impl FnOnce() -> Result<T, String>,
+    ) -> Result<std::sync::Arc<T>, String> {
         if let Some(pos) = self.items.iter().position(|(k, _)| *k == key) {
             let item = self.items.remove(pos);
             self.items.push(item.clone());
@@ -90,7 +95,10 @@ fn setup(dataset: &Path, model: &Reconstruction, o: &Options) -> Result<Setup, S
             ));
         };
         let cam = model.cameras.get(&img.camera_id).ok_or_else(|| {
-            format!("the model's image `{}` has camera {} which the model does not have", img.name, img.camera_id.0)
+            format!(
+                "the model's image `{}` has camera {} which the model does not have",
+                img.name, img.camera_id.0
+            )
         })?;
         if (cam.width, cam.height) != (file.width, file.height) {
             return Err(format!(
@@ -102,7 +110,10 @@ fn setup(dataset: &Path, model: &Reconstruction, o: &Options) -> Result<Setup, S
                 cam.height
             ));
         }
-        let (w, h) = ((cam.width as f64 / s) as u64, (cam.height as f64 / s) as u64);
+        let (w, h) = (
+            (cam.width as f64 / s) as u64,
+            (cam.height as f64 / s) as u64,
+        );
         let level_cam = cam.scaled(1.0 / s, w, h);
         let next = camera_index.len();
         let ci = *camera_index.entry(img.camera_id).or_insert_with(|| {
@@ -185,7 +196,12 @@ fn pass(st: &Setup, o: &Options, work: &Path, geometric: bool) -> Result<usize, 
                 };
                 if geometric {
                     let init = DepthMap::read(&map_path(work, i, "photometric"))?;
-                    patch_match::estimate(&problem, Some(&init), pm.geometric_iterations, pm.iterations)
+                    patch_match::estimate(
+                        &problem,
+                        Some(&init),
+                        pm.geometric_iterations,
+                        pm.iterations,
+                    )
                 } else {
                     patch_match::estimate(&problem, None, pm.iterations, 0)
                 }
@@ -193,18 +209,28 @@ fn pass(st: &Setup, o: &Options, work: &Path, geometric: bool) -> Result<usize, 
             _ => DepthMap::empty(view.width, view.height),
         };
         valid += map.valid_pixels();
-        let name = if geometric { "geometric" } else { "photometric" };
+        let name = if geometric {
+            "geometric"
+        } else {
+            "photometric"
+        };
         map.write(&map_path(work, i, name))
             .map_err(|e| format!("cannot write {}: {e}", map_path(work, i, name).display()))?;
     }
     Ok(valid)
 }
 
-fn fuse(st: &Setup, o: &Options, work: &Path, pass_name: &str) -> Result<Vec<FusedPoint>, String> {
+fn fuse(
+    st: &Setup,
+    o: &Options,
+    work: &Path,
+    pass_name: &str,
+) -> Result<(Vec<FusedPoint>, FusionStats), String> {
     let neighbours = selection::symmetric(&st.neighbourhoods);
     let capacity = neighbours.iter().map(Vec::len).max().unwrap_or(0) + 2;
     let mut maps: Recent<DepthMap> = Recent::new(2 * capacity);
     let mut points = Vec::new();
+    let mut stats = FusionStats::default();
     for (i, view) in st.views.iter().enumerate() {
         let me = maps.get(i, || DepthMap::read(&map_path(work, i, pass_name)))?;
         if me.valid_pixels() == 0 {
@@ -213,7 +239,10 @@ fn fuse(st: &Setup, o: &Options, work: &Path, pass_name: &str) -> Result<Vec<Fus
         let rgb = LevelImage::read(&st.paths[i], o.level.downscale())?.rgb;
         let mut theirs = Vec::new();
         for &j in &neighbours[i] {
-            theirs.push((j, maps.get(j, || DepthMap::read(&map_path(work, j, pass_name)))?));
+            theirs.push((
+                j,
+                maps.get(j, || DepthMap::read(&map_path(work, j, pass_name)))?,
+            ));
         }
         let fv: Vec<FusionView> = theirs
             .iter()
@@ -228,9 +257,11 @@ fn fuse(st: &Setup, o: &Options, work: &Path, pass_name: &str) -> Result<Vec<Fus
             map: &me,
             rays: &st.rays[view.camera_index],
         };
-        points.extend(fusion::fuse_view(&mine, &rgb, &fv, &o.fusion));
+        let (p, s) = fusion::fuse_view(&mine, &rgb, &fv, &o.fusion);
+        points.extend(p);
+        stats.add(&s);
     }
-    Ok(points)
+    Ok((points, stats))
 }
 
 /// Dense stereo on `dataset`'s images with the sparse `model`: writes `out_ply` (binary, world
@@ -258,7 +289,7 @@ pub fn run(
     };
     let geometric_s = t1.elapsed().as_secs_f64();
     let t2 = Instant::now();
-    let points = fuse(&st, o, work, final_pass)?;
+    let (points, fusion_stats) = fuse(&st, o, work, final_pass)?;
     let cloud = PlyData {
         vertices: points.iter().map(|p| p.xyz.to_array()).collect(),
         normals: Some(points.iter().map(|p| p.normal).collect()),
@@ -279,10 +310,15 @@ pub fn run(
         downscale: o.level.downscale(),
         images: st.views.len(),
         images_with_sources: with,
-        mean_sources: st.neighbourhoods.iter().map(|n| n.sources.len()).sum::<usize>() as f64
+        mean_sources: st
+            .neighbourhoods
+            .iter()
+            .map(|n| n.sources.len())
+            .sum::<usize>() as f64
             / st.views.len().max(1) as f64,
         valid_pixel_fraction: valid as f64 / pixels.max(1) as f64,
         points: points.len(),
+        fusion: fusion_stats,
         photometric_s,
         geometric_s,
         fusion_s,

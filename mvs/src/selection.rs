@@ -53,7 +53,10 @@ pub fn neighbourhoods(
             .filter_map(|t| index.get(&t.image_id).copied())
             .collect();
         for &i in &seen {
-            let z = model.images[&ids[i]].cam_from_world.transform_point(p.xyz).z;
+            let z = model.images[&ids[i]]
+                .cam_from_world
+                .transform_point(p.xyz)
+                .z;
             if z > 0.0 {
                 depths[i].push(z);
             }

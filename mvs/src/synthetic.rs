@@ -76,7 +76,11 @@ pub fn pinhole(width: u64, height: u64, f: f64) -> Camera {
 /// A camera at `center` looking at `target` (image x along world x where it can).
 pub fn look_at(center: DVec3, target: DVec3) -> Rigid3 {
     let z = (target - center).normalize();
-    let up = if z.cross(DVec3::X).length() > 1e-6 { DVec3::X } else { DVec3::Y };
+    let up = if z.cross(DVec3::X).length() > 1e-6 {
+        DVec3::X
+    } else {
+        DVec3::Y
+    };
     let y = z.cross(up).normalize();
     let x = y.cross(z);
     let world_from_cam = glam::DMat3::from_cols(x, y, z);
@@ -90,7 +94,9 @@ pub fn render(camera: &Camera, pose: &Rigid3, surfaces: &[Surface]) -> (LevelIma
     let world_from_cam = pose.inverse();
     let center = pose.camera_center();
     let cast = |x: f64, y: f64| -> (f64, f64) {
-        let uv = camera.cam_from_img(glam::DVec2::new(x, y)).expect("pinhole");
+        let uv = camera
+            .cam_from_img(glam::DVec2::new(x, y))
+            .expect("pinhole");
         let ray_cam = DVec3::new(uv.x, uv.y, 1.0);
         let dir = world_from_cam.transform_vector(ray_cam).normalize();
         let hit = surfaces
@@ -111,14 +117,21 @@ pub fn render(camera: &Camera, pose: &Rigid3, surfaces: &[Surface]) -> (LevelIma
             let mut g = 0.0;
             for sy in 0..4 {
                 for sx in 0..4 {
-                    g += cast(x as f64 + (sx as f64 + 0.5) / 4.0, y as f64 + (sy as f64 + 0.5) / 4.0).0;
+                    g += cast(
+                        x as f64 + (sx as f64 + 0.5) / 4.0,
+                        y as f64 + (sy as f64 + 0.5) / 4.0,
+                    )
+                    .0;
                 }
             }
             grey.push((g / 16.0) as f32);
             depth.push(cast(x as f64 + 0.5, y as f64 + 0.5).1 as f32);
         }
     }
-    let rgb = grey.iter().map(|g| [(g * 255.0).round() as u8; 3]).collect();
+    let rgb = grey
+        .iter()
+        .map(|g| [(g * 255.0).round() as u8; 3])
+        .collect();
     (
         LevelImage {
             width: w,

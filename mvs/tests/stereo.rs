@@ -37,7 +37,12 @@ fn scene(surfaces: &[Surface]) -> Scene {
     }
 }
 
-fn problem<'a>(s: &'a Scene, reference: usize, o: &'a PatchMatchOptions, maps: Option<&'a [DepthMap]>) -> Problem<'a> {
+fn problem<'a>(
+    s: &'a Scene,
+    reference: usize,
+    o: &'a PatchMatchOptions,
+    maps: Option<&'a [DepthMap]>,
+) -> Problem<'a> {
     let sources = (0..s.views.len())
         .filter(|j| *j != reference)
         .map(|j| {
@@ -87,12 +92,21 @@ fn accuracy(map: &DepthMap, truth: &[f32], rel: f32) -> (f64, f64) {
 fn a_level_and_a_slanted_plane_are_recovered_to_a_fraction_of_a_pixel() {
     let o = PatchMatchOptions::default();
     for normal in [DVec3::Z, DVec3::new(0.35, -0.2, 1.0).normalize()] {
-        let s = scene(&[Surface::Plane { normal, offset: 0.0 }]);
+        let s = scene(&[Surface::Plane {
+            normal,
+            offset: 0.0,
+        }]);
         let map = patch_match::estimate(&problem(&s, 0, &o, None), None, o.iterations, 0);
         let (within, median) = accuracy(&map, &s.truth[0], 0.005);
         // 0.5 % of 10 m is 5 cm, a third of a pixel of disparity at this baseline.
-        assert!(within > 0.9, "normal {normal}: {within} within 0.5 %, median {median}");
-        assert!(median < 0.002, "normal {normal}: median relative error {median}");
+        assert!(
+            within > 0.9,
+            "normal {normal}: {within} within 0.5 %, median {median}"
+        );
+        assert!(
+            median < 0.002,
+            "normal {normal}: median relative error {median}"
+        );
         // The normals agree with the plane's (in the reference frame; it faces the camera).
         let n_cam = s.views[0].cam_from_world.transform_vector(normal);
         let mut angles: Vec<f64> = map
@@ -106,7 +120,11 @@ fn a_level_and_a_slanted_plane_are_recovered_to_a_fraction_of_a_pixel() {
             })
             .collect();
         angles.sort_by(f64::total_cmp);
-        assert!(angles[angles.len() / 2] < 5.0, "median normal error {} deg", angles[angles.len() / 2]);
+        assert!(
+            angles[angles.len() / 2] < 5.0,
+            "median normal error {} deg",
+            angles[angles.len() / 2]
+        );
     }
 }
 
@@ -136,7 +154,10 @@ fn a_sphere_on_a_plane_is_recovered_and_the_geometric_pass_does_not_lose_it() {
         o.iterations,
     );
     let (within_g, median_g) = accuracy(&geometric, &s.truth[0], 0.005);
-    assert!(within_g >= within - 0.02, "geometric {within_g} against photometric {within}");
+    assert!(
+        within_g >= within - 0.02,
+        "geometric {within_g} against photometric {within}"
+    );
     assert!(median_g < 0.003, "median relative error {median_g}");
 }
 
@@ -148,7 +169,10 @@ fn the_maps_are_the_same_at_one_and_two_threads() {
         offset: 0.0,
     }]);
     let at = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
         pool.install(|| patch_match::estimate(&problem(&s, 0, &o, None), None, 2, 0))
     };
     assert_eq!(at(1), at(2));
@@ -174,14 +198,26 @@ fn fusion_keeps_points_on_the_surface_once() {
             rays: &s.rays,
         };
         let others: Vec<FusionView> = (0..s.views.len()).filter(|j| *j != i).map(fv).collect();
-        points.extend(fuse_view(&fv(i), &s.images[i].rgb, &others, &fo));
+        points.extend(fuse_view(&fv(i), &s.images[i].rgb, &others, &fo).0);
     }
     let pixels = 160 * 120;
     // Five overlapping views, each surface patch emitted once: about one image's worth.
-    assert!(points.len() > pixels / 2 && points.len() < 2 * pixels, "{} points", points.len());
+    assert!(
+        points.len() > pixels / 2 && points.len() < 2 * pixels,
+        "{} points",
+        points.len()
+    );
     let mut dist: Vec<f64> = points.iter().map(|p| plane.dot(p.xyz).abs()).collect();
     dist.sort_by(f64::total_cmp);
     // The median within 1 cm (a fifth of a pixel's footprint), 95 % within 5 cm.
-    assert!(dist[dist.len() / 2] < 0.01, "median {} m", dist[dist.len() / 2]);
-    assert!(dist[dist.len() * 95 / 100] < 0.05, "95th percentile {} m", dist[dist.len() * 95 / 100]);
+    assert!(
+        dist[dist.len() / 2] < 0.01,
+        "median {} m",
+        dist[dist.len() / 2]
+    );
+    assert!(
+        dist[dist.len() * 95 / 100] < 0.05,
+        "95th percentile {} m",
+        dist[dist.len() * 95 / 100]
+    );
 }

@@ -2,6 +2,7 @@
 
 mod colmap;
 mod common;
+mod dense;
 mod rendering;
 mod scenes;
 mod scoring;

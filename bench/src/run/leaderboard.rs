@@ -34,6 +34,12 @@ pub struct Row {
     pub verification_s: Option<f64>,
     pub mapping_s: Option<f64>,
     pub adjustment_s: Option<f64>,
+    /// Dense stereo (a dense preset's row; its `time_s` includes its sparse model's stages).
+    #[serde(default)]
+    pub dense_s: Option<f64>,
+    /// Points of the dense cloud; a dense row's surface and accuracy columns are its.
+    #[serde(default)]
+    pub dense_points: Option<usize>,
     /// Peak resident memory of the method's largest process (MiB).
     pub peak_memory_mib: Option<f64>,
     pub images: Option<usize>,
@@ -92,6 +98,8 @@ impl Row {
             verification_s: None,
             mapping_s: None,
             adjustment_s: None,
+            dense_s: None,
+            dense_points: None,
             peak_memory_mib: None,
             images: None,
             registered: None,
@@ -145,13 +153,21 @@ impl Row {
         self.auc_5cm = r.auc.get("0.05").copied();
         self.auc_20cm = r.auc.get("0.2").copied();
         self.focal_error_pct = r.intrinsics.first().map(|i| i.focal_error_pct);
-        if let Some(p) = &r.point_to_mesh {
+        // A dense row's cloud is its dense one.
+        let (point_to_mesh, surface) = match &r.dense {
+            Some(d) => {
+                self.dense_points = Some(d.points);
+                (&d.point_to_mesh, &d.surface)
+            }
+            None => (&r.point_to_mesh, &r.surface),
+        };
+        if let Some(p) = point_to_mesh {
             self.surface_rmse_m = Some(p.all.rmse_m);
             self.surface_mean_m = Some(p.all.mean_m);
             self.surface_std_m = Some(p.all.std_m);
             self.surface_median_abs_m = Some(p.all.median_abs_m);
         }
-        if let Some(s) = r.surface.iter().find(|s| s.tolerance_gsd == 2.0) {
+        if let Some(s) = surface.iter().find(|s| s.tolerance_gsd == 2.0) {
             self.accuracy_2gsd = Some(s.accuracy);
             self.completeness_2gsd = Some(s.completeness);
             self.f_score_2gsd = Some(s.f_score);
@@ -257,6 +273,12 @@ pub const METRICS: &[Metric] = &[
         }
     ),
     m!("points", "points", false, |r| r.points.map(|p| p as f64)),
+    m!("dense_s", "dense time (s)", true, |r| r.dense_s),
+    // The points a row's surface columns score: its dense cloud's, else its sparse points.
+    m!("cloud_points", "cloud points", false, |r| r
+        .dense_points
+        .or(r.points)
+        .map(|p| p as f64)),
     m!("centre_rmse_m", "centre RMSE (m)", true, |r| r
         .centre_rmse_m),
     m!("centre_rmse_gsd", "centre RMSE (GSD)", true, |r| r
@@ -646,18 +668,20 @@ pub fn markdown(
 /// median |error| beside them because a few far outliers dominate a sparse cloud's std.
 fn table6(these: &[&Aggregate]) -> String {
     let mut s = String::from(
-        "Table 6 (the paper's form): sparse points of each method and setting.\n\n\
-         | method | time (s) | points | signed error mean (m) | signed error std (m) | median abs error (m) | check-point RMSE (m) |\n\
-         |---|---:|---:|---:|---:|---:|---:|\n",
+        "Table 6 (the paper's form): the cloud of each method and setting (its dense cloud where \
+         it has one, else its sparse points); time is the whole run, dense time its dense stage.\n\n\
+         | method | time (s) | dense time (s) | points | signed error mean (m) | signed error std (m) | median abs error (m) | check-point RMSE (m) |\n\
+         |---|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     let mut sorted: Vec<&&Aggregate> = these.iter().collect();
     sorted.sort_by(|a, b| a.label.cmp(&b.label));
     for a in sorted {
         s += &format!(
-            "| {} | {} | {} | {} | {} | {} | {} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} | {} |\n",
             a.label,
             fmt_est(a, "time_s", 1),
-            fmt_est(a, "points", 0),
+            fmt_est(a, "dense_s", 1),
+            fmt_est(a, "cloud_points", 0),
             fmt_est(a, "surface_mean_signed_m", 4),
             fmt_est(a, "surface_std_m", 4),
             fmt_est(a, "surface_median_abs_m", 4),
@@ -720,6 +744,8 @@ pub fn row_columns() -> Vec<&'static str> {
         "verification_s",
         "mapping_s",
         "adjustment_s",
+        "dense_s",
+        "dense_points",
         "peak_memory_mib",
         "images",
         "registered",
@@ -890,8 +916,13 @@ mod tests {
 
     #[test]
     fn seeds_aggregate_to_a_mean_with_an_interval_and_a_failure_rate() {
+        // A dense preset's rows: Table 6 takes their dense stage's time and cloud.
         let mut rows: Vec<Row> = (1..=4)
-            .map(|s| row("a", "rust:default", s, 10.0, 0.01 * s as f64, 10))
+            .map(|s| {
+                let mut r = row("a", "rust:dense-medium", s, 10.0, 0.01 * s as f64, 10);
+                (r.dense_s, r.dense_points) = (Some(4.0), Some(50_000));
+                r
+            })
             .collect();
         rows[3].status = Status::Failed;
         rows[3].error = Some("no initial pair".into());
@@ -910,9 +941,10 @@ mod tests {
         // Every column of Table 6 is filled for the successful runs.
         let t6 = md
             .lines()
-            .find(|l| l.starts_with("| rust:default |"))
+            .find(|l| l.starts_with("| rust:dense-medium |"))
             .expect("a Table 6 row");
         assert!(!t6.contains("| - |"), "{t6}");
+        assert!(t6.contains("| 50000 [") && t6.contains("| 4.0 ["), "{t6}");
         assert!(md.contains("1/4 failed; failed: no initial pair"), "{md}");
     }
 

@@ -37,9 +37,21 @@ impl MethodSpec {
             settings: settings.to_string(),
         };
         match method {
-            "rust" => {
-                sfm::pipeline::Settings::preset(settings)?;
-            }
+            "rust" => match mvs::presets::find(settings)? {
+                Some(dense) => {
+                    sfm::pipeline::Settings::preset(&dense.sparse).map_err(|e| {
+                        format!("mvs/presets.toml [{settings}]: sparse preset: {e}")
+                    })?;
+                }
+                None => {
+                    sfm::pipeline::Settings::preset(settings).map_err(|e| {
+                        format!(
+                            "{e}; the dense presets are {}",
+                            mvs::presets::names().join(", ")
+                        )
+                    })?;
+                }
+            },
             "colmap" | "pycolmap" => {
                 ExternalPreset::load(method, settings)?;
             }
@@ -170,6 +182,8 @@ pub struct Job<'a> {
     pub work: &'a Path,
     pub seed: u64,
     pub deadline: Instant,
+    /// A dense preset's sparse model (a reconstruction folder), made by its own job.
+    pub sparse: Option<&'a Path>,
 }
 
 /// Whether a method can run here, and if not, how to install it.
@@ -343,6 +357,9 @@ fn run_rust(spec: &MethodSpec, job: &Job) -> Result<Success, Failure> {
         .args(["--force", "--no-verify"])
         .arg("--out")
         .arg(job.out);
+    if let Some(sparse) = job.sparse {
+        cmd.arg("--sparse").arg(sparse);
+    }
     let log = job.work.join("rust.log");
     let o = process::run(cmd, &log, job.deadline);
     let json: Option<RunJson> = std::fs::read_to_string(job.out.join("run.json"))
@@ -813,6 +830,7 @@ fn run_pycolmap(spec: &MethodSpec, job: &Job) -> Result<Success, Failure> {
         verification: 0.0,
         mapping: get("mapping"),
         adjustment: get("adjustment"),
+        dense: 0.0,
         // The process's wall time: Python's start-up and imports are part of the method's cost.
         total: o.seconds,
     };

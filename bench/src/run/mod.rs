@@ -74,8 +74,13 @@ fn build_fingerprint(method: &MethodSpec) -> String {
     let (own, settings) = match method.method.as_str() {
         "rust" => (
             env!("BENCH_RESULTS_HASH_RUST"),
-            sfm::pipeline::Settings::preset(&method.settings)
-                .map(|s| serde_json::to_string(&s).expect("settings serialise")),
+            match mvs::presets::find(&method.settings) {
+                // A dense row depends on its own options and on its sparse preset's.
+                Ok(Some(d)) => sfm::pipeline::Settings::preset(&d.sparse)
+                    .map(|s| serde_json::to_string(&(&d, &s)).expect("settings serialise")),
+                _ => sfm::pipeline::Settings::preset(&method.settings)
+                    .map(|s| serde_json::to_string(&s).expect("settings serialise")),
+            },
         ),
         m => (
             env!("BENCH_RESULTS_HASH_EXTERNAL"),
@@ -305,11 +310,7 @@ fn run_job(
         Ok(v) => v.clone(),
         Err(_) => "not installed".into(),
     };
-    let key = job_key(build, &dataset, job, &tool_name);
-    let dir = o
-        .cache
-        .join("runs")
-        .join(format!("{}-{}", job.slug(), &key[..12]));
+    let dir = job_dir(o, build, &dataset, job, &tool_name);
     let row_path = dir.join("row.json");
     if !o.fresh {
         if let Some(row) = cached_row(&dir, o.suite.def.time_limit_s) {
@@ -328,6 +329,29 @@ fn run_job(
             Some(format!("cannot create {}: {e}", work.display())),
         );
     }
+    // A dense preset densifies its sparse preset's model: that job first (cached, so the
+    // levels share one sparse model).
+    let sparse = match sparse_job(job) {
+        None => None,
+        Some(sj) => {
+            let sb = build_fingerprint(&sj.method);
+            let sparse_row = run_job(o, &sb, &sj, tool, truth);
+            if sparse_row.status != Status::Ok {
+                return Row::new(
+                    job,
+                    version,
+                    Status::Failed,
+                    Some(format!(
+                        "its sparse model ({}) is {}: {}",
+                        sj.method.label(),
+                        sparse_row.status.name(),
+                        sparse_row.error.unwrap_or_default()
+                    )),
+                );
+            }
+            Some(job_dir(o, &sb, &dataset, &sj, &tool_name).join("recon"))
+        }
+    };
     let deadline = Instant::now() + Duration::from_secs_f64(o.suite.def.time_limit_s);
     let r = methods::reconstruct(
         &job.method,
@@ -337,6 +361,7 @@ fn run_job(
             work: &work,
             seed: job.seed,
             deadline,
+            sparse: sparse.as_deref(),
         },
     );
     let _ = std::fs::rename(&recon_tmp, &recon);
@@ -349,6 +374,7 @@ fn run_job(
         row.verification_s = Some(r.seconds.verification);
         row.mapping_s = Some(r.seconds.mapping);
         row.adjustment_s = Some(r.seconds.adjustment);
+        row.dense_s = (r.seconds.dense > 0.0).then_some(r.seconds.dense);
         row.peak_memory_mib = r.peak_memory_mib;
     }
     if r.status == Status::Ok {
@@ -363,6 +389,25 @@ fn run_job(
     let _ = geometry::colmap::write_atomic(&dir.join(LIMIT_FILE), limit.as_bytes());
     let _ = geometry::colmap::write_atomic(&row_path, text.as_bytes());
     row
+}
+
+/// The cache folder of a job.
+fn job_dir(o: &RunOptions, build: &str, dataset: &Path, job: &JobKey, tool_name: &str) -> PathBuf {
+    let key = job_key(build, dataset, job, tool_name);
+    o.cache
+        .join("runs")
+        .join(format!("{}-{}", job.slug(), &key[..12]))
+}
+
+/// The job that makes a dense row's sparse model, for a dense preset.
+fn sparse_job(job: &JobKey) -> Option<JobKey> {
+    if job.method.method != "rust" {
+        return None;
+    }
+    let dense = mvs::presets::find(&job.method.settings).ok()??;
+    let mut sj = job.clone();
+    sj.method.settings = dense.sparse;
+    Some(sj)
 }
 
 fn score_into(
