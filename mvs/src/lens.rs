@@ -56,6 +56,26 @@ impl Lens {
         }
     }
 
+    /// Whether the model has distortion terms (the sample loop has a branch-free path for
+    /// the ones without).
+    pub fn is_distorted(&self) -> bool {
+        self.distorted
+    }
+
+    /// [`Lens::pixel`] of a distorted lens without a branch: NaN past the valid radius.
+    #[inline(always)]
+    pub fn pixel_distorted_or_nan(&self, u: f32, v: f32) -> (f32, f32) {
+        let r2 = u * u + v * v;
+        let [k1, k2, p1, p2, k3, k4, k5, k6] = self.k;
+        let r4 = r2 * r2;
+        let r6 = r4 * r2;
+        let radial = (1.0 + k1 * r2 + k2 * r4 + k3 * r6) / (1.0 + k4 * r2 + k5 * r4 + k6 * r6);
+        let radial = if r2 > self.max_r2 { f32::NAN } else { radial };
+        let ud = u * radial + 2.0 * p1 * u * v + p2 * (r2 + 2.0 * u * u);
+        let vd = v * radial + 2.0 * p2 * u * v + p1 * (r2 + 2.0 * v * v);
+        (self.fx * ud + self.cx, self.fy * vd + self.cy)
+    }
+
     /// Normalised undistorted coordinates to pixels (corner-based: the first pixel's centre is
     /// (0.5, 0.5)); None past the lens' valid radius.
     #[inline(always)]

@@ -80,6 +80,44 @@ pub struct PatchMatchOptions {
     pub depth_margin: f64,
 }
 
+impl PatchMatchOptions {
+    /// Window samples per side.
+    pub fn window_side_samples(&self) -> usize {
+        2 * self.window_radius_px / self.window_step_px.max(1) + 1
+    }
+
+    /// Refuses options the stereo cannot run, naming the key.
+    pub fn check(&self) -> Result<(), String> {
+        let side = self.window_side_samples();
+        if side * side > crate::patch_match::MAX_WINDOW_SAMPLES {
+            return Err(format!(
+                "patch_match.window_radius_px = {} at window_step_px = {} makes {} samples; at most {} (raise the step or lower the radius)",
+                self.window_radius_px,
+                self.window_step_px,
+                side * side,
+                crate::patch_match::MAX_WINDOW_SAMPLES
+            ));
+        }
+        if self.window_step_px == 0 || self.window_radius_px == 0 {
+            return Err(
+                "patch_match.window_radius_px and window_step_px must be at least 1".into(),
+            );
+        }
+        if self.max_source_views == 0 {
+            return Err("patch_match.max_source_views must be at least 1".into());
+        }
+        if !(self.sigma_spatial_px > 0.0 && self.sigma_color > 0.0) {
+            return Err("patch_match.sigma_spatial_px and sigma_color must be positive".into());
+        }
+        if !(0.0..0.5).contains(&self.depth_quantile) || !(self.depth_margin >= 0.0) {
+            return Err(
+                "patch_match.depth_quantile must be in [0, 0.5) and depth_margin at least 0".into(),
+            );
+        }
+        Ok(())
+    }
+}
+
 impl Default for PatchMatchOptions {
     fn default() -> Self {
         PatchMatchOptions {

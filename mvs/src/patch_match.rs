@@ -86,7 +86,13 @@ struct Window {
     grey: Vec<f32>,
     weight: Vec<f32>,
     sum_w: f32,
+    sum_wa: f32,
+    sum_waa: f32,
 }
+
+/// Window samples at most (11 x 11 at step 1, or 21 x 21 at step 2); options beyond are
+/// refused before a run.
+pub const MAX_WINDOW_SAMPLES: usize = 128;
 
 /// SplitMix64 of a key: the per-pixel random numbers.
 fn mix(mut z: u64) -> u64 {
@@ -132,6 +138,8 @@ impl<'a> Problem<'a> {
             grey: Vec::with_capacity(cap),
             weight: Vec::with_capacity(cap),
             sum_w: 0.0,
+            sum_wa: 0.0,
+            sum_waa: 0.0,
         };
         let (ss, sc) = (
             2.0 * o.sigma_spatial_px * o.sigma_spatial_px,
@@ -154,6 +162,8 @@ impl<'a> Problem<'a> {
                         win.grey.push(a);
                         win.weight.push(wt);
                         win.sum_w += wt;
+                        win.sum_wa += wt * a;
+                        win.sum_waa += wt * a * a;
                     }
                 }
                 dx += step;
@@ -177,44 +187,72 @@ impl<'a> Problem<'a> {
         let (h00, h01, h02) = (m[0] + t.x * n.x, m[3] + t.x * n.y, m[6] + t.x * n.z);
         let (h10, h11, h12) = (m[1] + t.y * n.x, m[4] + t.y * n.y, m[7] + t.y * n.z);
         let (h20, h21, h22) = (m[2] + t.z * n.x, m[5] + t.z * n.y, m[8] + t.z * n.z);
+        // First the window's positions in the source (no branches, so it vectorises; NaN
+        // where a sample does not project), then the lookups.
+        let n_samples = win.u.len();
+        let mut xs = [0.0f32; MAX_WINDOW_SAMPLES];
+        let mut ys = [0.0f32; MAX_WINDOW_SAMPLES];
+        let lens = &s.lens;
+        if lens.is_distorted() {
+            for i in 0..n_samples {
+                let (u, v) = (win.u[i], win.v[i]);
+                let pz = h20 * u + h21 * v + h22;
+                let iz = if pz > 0.0 { 1.0 / pz } else { f32::NAN };
+                let (x, y) = lens.pixel_distorted_or_nan(
+                    (h00 * u + h01 * v + h02) * iz,
+                    (h10 * u + h11 * v + h12) * iz,
+                );
+                xs[i] = x - 0.5;
+                ys[i] = y - 0.5;
+            }
+        } else {
+            let (fx, fy, cx, cy) = (lens.fx, lens.fy, lens.cx - 0.5, lens.cy - 0.5);
+            for i in 0..n_samples {
+                let (u, v) = (win.u[i], win.v[i]);
+                let pz = h20 * u + h21 * v + h22;
+                let iz = if pz > 0.0 { 1.0 / pz } else { f32::NAN };
+                xs[i] = fx * ((h00 * u + h01 * v + h02) * iz) + cx;
+                ys[i] = fy * ((h10 * u + h11 * v + h12) * iz) + cy;
+            }
+        }
         let img = s.image;
         let (wmax, hmax) = ((img.width - 1) as f32, (img.height - 1) as f32);
         let (stride, g) = (img.width, &img.grey[..]);
-        let (mut sw, mut swa, mut swaa, mut swb, mut swbb, mut swab) =
-            (0.0f32, 0.0, 0.0, 0.0, 0.0, 0.0);
-        for i in 0..win.u.len() {
-            let (u, v) = (win.u[i], win.v[i]);
-            let pz = h20 * u + h21 * v + h22;
-            if pz <= 0.0 {
-                continue;
-            }
-            let iz = 1.0 / pz;
-            let Some((px, py)) = s.lens.pixel(
-                (h00 * u + h01 * v + h02) * iz,
-                (h10 * u + h11 * v + h12) * iz,
-            ) else {
-                continue;
-            };
-            let (fx, fy) = (px - 0.5, py - 0.5);
+        // Reference sums over the whole window, less the samples that miss the source.
+        let (mut miss_w, mut miss_wa, mut miss_waa) = (0.0f32, 0.0, 0.0);
+        let (mut swb, mut swbb, mut swab) = (0.0f32, 0.0, 0.0);
+        for i in 0..n_samples {
+            let (fx, fy) = (xs[i], ys[i]);
+            let (wt, a) = (win.weight[i], win.grey[i]);
             if !(fx >= 0.0 && fy >= 0.0 && fx < wmax && fy < hmax) {
+                miss_w += wt;
+                miss_wa += wt * a;
+                miss_waa += wt * a * a;
                 continue;
             }
             let (x0, y0) = (fx as usize, fy as usize);
             let (ax, ay) = (fx - x0 as f32, fy - y0 as f32);
             let q = y0 * stride + x0;
-            let top = g[q] + ax * (g[q + 1] - g[q]);
-            let bottom = g[q + stride] + ax * (g[q + stride + 1] - g[q + stride]);
+            // In bounds: 0 <= x0 < width - 1 and 0 <= y0 < height - 1 were just checked.
+            let (g00, g01, g10, g11) = unsafe {
+                (
+                    *g.get_unchecked(q),
+                    *g.get_unchecked(q + 1),
+                    *g.get_unchecked(q + stride),
+                    *g.get_unchecked(q + stride + 1),
+                )
+            };
+            let top = g00 + ax * (g01 - g00);
+            let bottom = g10 + ax * (g11 - g10);
             let b = top + ay * (bottom - top);
-            let (wt, a) = (win.weight[i], win.grey[i]);
-            let wa = wt * a;
             let wb = wt * b;
-            sw += wt;
-            swa += wa;
-            swaa += wa * a;
             swb += wb;
             swbb += wb * b;
-            swab += wa * b;
+            swab += wb * a;
         }
+        let sw = win.sum_w - miss_w;
+        let swa = win.sum_wa - miss_wa;
+        let swaa = win.sum_waa - miss_waa;
         // Most of the window must land inside the source.
         if sw < 0.75 * win.sum_w {
             return MAX_COST;
@@ -413,13 +451,17 @@ fn turn(o: (i32, i32), quarter: usize) -> (i32, i32) {
 }
 
 /// Estimates the depth map of `p`, starting from `init` (the photometric pass' map, for the
-/// geometric pass) or from random hypotheses.
+/// geometric pass) or from random hypotheses. Panics on options `PatchMatchOptions::check`
+/// refuses.
 pub fn estimate(
     p: &Problem,
     init: Option<&DepthMap>,
     iterations: usize,
     first_iteration: usize,
 ) -> DepthMap {
+    if let Err(e) = p.options.check() {
+        panic!("{e}");
+    }
     let (w, h) = (p.image.width, p.image.height);
     let n = p.sources.len();
     let mut map = match init {

@@ -275,6 +275,7 @@ pub fn run(
     o: &Options,
 ) -> Result<DenseReport, String> {
     let start = Instant::now();
+    o.patch_match.check()?;
     std::fs::create_dir_all(work).map_err(|e| format!("cannot create {}: {e}", work.display()))?;
     let st = setup(dataset, model, o)?;
     let t0 = Instant::now();
