@@ -654,6 +654,7 @@ pub fn markdown(
         s += "\n";
     }
     if tables.iter().any(|t| t == "ranking") {
+        s += &per_method(aggs);
         s += &super::compare::markdown_against_best(
             rows,
             super::compare::MIN_EFFECT_GSD,
@@ -661,6 +662,63 @@ pub fn markdown(
         );
     }
     s
+}
+
+/// Each method family by its best setting on each scene (its highest-ranked accurate row): a
+/// peer is judged by the best of the settings the suite ran, not by the one chosen for time.
+fn per_method(aggs: &[Aggregate]) -> String {
+    let scenes: Vec<String> = by_scene(aggs).into_iter().map(|(s, _)| s.to_string()).collect();
+    let mut families: Vec<String> = Vec::new();
+    for a in aggs {
+        let f = a.label.split(':').next().unwrap_or_default().to_string();
+        if !families.contains(&f) {
+            families.push(f);
+        }
+    }
+    if families.len() < 2 && aggs.iter().all(|a| a.label == aggs[0].label) {
+        return String::new();
+    }
+    let mut s = String::from(
+        "## Per method: its best setting on each scene\n\n\
+         The headline error (GSD) of each method's highest-ranked accurate row, with its rank \
+         and setting; `-` where none of its settings is accurate.\n\n| method |",
+    );
+    for sc in &scenes {
+        s += &format!(" {sc} |");
+    }
+    s += " accurate scenes |
+|---|";
+    for _ in &scenes {
+        s += "---|";
+    }
+    s += "---:|
+";
+    for f in &families {
+        s += &format!("| {f} |");
+        let mut accurate = 0;
+        for sc in &scenes {
+            let best = aggs
+                .iter()
+                .filter(|a| &a.scene == sc && a.label.split(':').next() == Some(f.as_str()))
+                .filter(|a| a.failures < a.runs)
+                .min_by_key(|a| a.rank);
+            match best {
+                Some(a) => {
+                    accurate += 1;
+                    let err = a.get("check_rmse_gsd").or(a.get("centre_rmse_gsd"));
+                    let setting = a.label.split_once(':').map_or("", |(_, p)| p);
+                    s += &format!(
+                        " {} (#{}, {setting}) |",
+                        err.map_or("-".into(), |e| format!("{e:.2}")),
+                        a.rank
+                    );
+                }
+                None => s += " - |",
+            }
+        }
+        s += &format!(" {accurate}/{} |\n", scenes.len());
+    }
+    s + "\n"
 }
 
 /// The paper's Table 6 for one scene: per method and setting, time, points and the mean and
@@ -946,6 +1004,27 @@ mod tests {
         assert!(!t6.contains("| - |"), "{t6}");
         assert!(t6.contains("| 50000 [") && t6.contains("| 4.0 ["), "{t6}");
         assert!(md.contains("1/4 failed; failed: no initial pair"), "{md}");
+    }
+
+    #[test]
+    fn the_per_method_summary_takes_each_family_s_best_setting() {
+        let mut rows = vec![
+            row("a", "rust:default", 1, 10.0, 0.02, 10),
+            row("a", "colmap:fast", 1, 20.0, 0.05, 10),
+            row("a", "colmap:default", 1, 90.0, 0.03, 10),
+            row("b", "rust:default", 1, 10.0, 0.02, 10),
+            row("b", "colmap:fast", 1, 20.0, 0.05, 10),
+            row("b", "colmap:default", 1, 90.0, 0.03, 10),
+        ];
+        for r in &mut rows {
+            r.check_rmse_gsd = r.check_rmse_m.map(|e| e * 10.0);
+        }
+        rows[5].status = Status::Failed;
+        let aggs = aggregate(&rows);
+        let md = markdown("t", &rows, &aggs, &[], &["ranking".into()]);
+        let line = md.lines().find(|l| l.starts_with("| colmap |")).expect("{md}");
+        // On a, the defaults row is colmap's best (rank 2); on b it failed, so fast is.
+        assert_eq!(line, "| colmap | 0.30 (#2, default) | 0.50 (#2, fast) | 2/2 |", "{md}");
     }
 
     #[test]
