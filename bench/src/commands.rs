@@ -94,6 +94,9 @@ fn report_check(baseline: &Path, rows: &[Row], expected: &[String]) -> Result<bo
     for line in &r.unstable {
         eprintln!("unstable (not a regression): {line}");
     }
+    for line in &r.verdicts {
+        println!("paired verdict: {line}");
+    }
     if r.passed() {
         println!(
             "check against {}: passed ({} rows judged{})",

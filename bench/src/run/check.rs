@@ -77,6 +77,10 @@ pub struct BaselineRow {
     pub name: String,
     pub status: Status,
     pub metrics: BTreeMap<String, f64>,
+    /// The headline error (check points, else camera centres) in GSD, for the paired
+    /// verdicts of a method run with several seeds.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub headline_gsd: Option<f64>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -104,6 +108,7 @@ impl Baseline {
                         .keys()
                         .filter_map(|k| Some((k.clone(), r.metric(k)?)))
                         .collect(),
+                    headline_gsd: r.check_rmse_gsd.or(r.centre_rmse_gsd),
                 })
                 .collect(),
             tolerances,
@@ -146,6 +151,9 @@ pub struct CheckReport {
     /// Rows of a run-to-run varying method that had only partly solved their scene in the
     /// baseline and failed now: listed, not regressions.
     pub unstable: Vec<String>,
+    /// Per method run with several seeds in both: its paired verdict against the baseline
+    /// (a `worse` one is also a regression).
+    pub verdicts: Vec<String>,
     pub checked: usize,
 }
 
@@ -155,11 +163,111 @@ impl CheckReport {
     }
 }
 
+/// `scene/preset/sSEED/method:settings` -> (method:settings, seed).
+fn label_and_seed(name: &str) -> Option<(&str, u64)> {
+    let mut parts = name.rsplitn(2, '/');
+    let label = parts.next()?;
+    let seed = parts
+        .next()?
+        .rsplit('/')
+        .next()?
+        .strip_prefix('s')?
+        .parse()
+        .ok()?;
+    Some((label, seed))
+}
+
+/// The methods judged by paired verdicts: those with two or more seeds among the rows both
+/// the baseline and this run hold. Each gets its verdict (run against baseline, failures and
+/// inaccurate rows at the inaccurate bound), the regression a `worse` one.
+fn verdicts(
+    baseline: &Baseline,
+    by_name: &BTreeMap<&str, &Row>,
+    expected: &[String],
+) -> BTreeMap<String, super::compare::Verdict> {
+    let cap = super::suite::INACCURATE_ABOVE_GSD;
+    let capped = |ok: bool, e: Option<f64>| {
+        if ok {
+            e.map_or(cap, |e| e.min(cap))
+        } else {
+            cap
+        }
+    };
+    let mut pairs: BTreeMap<String, (Vec<u64>, Vec<(f64, f64)>)> = BTreeMap::new();
+    for b in baseline.rows.iter().filter(|b| expected.contains(&b.name)) {
+        let (Some((label, seed)), Some(r)) =
+            (label_and_seed(&b.name), by_name.get(b.name.as_str()))
+        else {
+            continue;
+        };
+        // A baseline written before it stored the headline error cannot be paired.
+        if b.status == Status::Ok && b.headline_gsd.is_none() {
+            pairs.entry(label.to_string()).or_default().0.push(u64::MAX);
+            continue;
+        }
+        let was = capped(b.status == Status::Ok, b.headline_gsd);
+        let now = capped(
+            r.status == Status::Ok,
+            r.check_rmse_gsd.or(r.centre_rmse_gsd),
+        );
+        let e = pairs.entry(label.to_string()).or_default();
+        e.0.push(seed);
+        e.1.push((was, now));
+    }
+    pairs
+        .into_iter()
+        .filter_map(|(label, (mut seeds, mut p))| {
+            seeds.sort_unstable();
+            seeds.dedup();
+            if seeds.len() < 2 || seeds.contains(&u64::MAX) {
+                return None;
+            }
+            // The bootstrap draws by index: the pairs in a fixed order.
+            p.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.total_cmp(&y.1)));
+            let d: Vec<f64> = p.iter().map(|(was, now)| now - was).collect();
+            let n = p.len() as f64;
+            let (ci, verdict) = super::compare::judge(&d, super::compare::MIN_EFFECT_GSD, 0x5eed);
+            Some((
+                label.clone(),
+                super::compare::Verdict {
+                    label,
+                    pairs: p.len(),
+                    mean_a_gsd: p.iter().map(|x| x.0).sum::<f64>() / n,
+                    mean_b_gsd: p.iter().map(|x| x.1).sum::<f64>() / n,
+                    difference_gsd: d.iter().sum::<f64>() / n,
+                    ci95_gsd: ci,
+                    verdict,
+                },
+            ))
+        })
+        .collect()
+}
+
 /// Compares a run's rows with a baseline. Only the rows this run was asked for are judged, so a
 /// shard can be checked against the whole baseline: pass `expected` = the run's job names.
+/// A method with several seeds in both is judged by its paired verdict (a statistical
+/// statement: worse by more than the minimum effect, with 95 % confidence), its rows' status
+/// and accuracy tolerances not applied; its time and memory still are, row by row.
 pub fn check(baseline: &Baseline, rows: &[Row], expected: &[String]) -> CheckReport {
     let mut report = CheckReport::default();
     let by_name: BTreeMap<&str, &Row> = rows.iter().map(|r| (r.name.as_str(), r)).collect();
+    let judged = verdicts(baseline, &by_name, expected);
+    for v in judged.values() {
+        let line = format!(
+            "{}: {} against the baseline over {} scene x seed pairs: {:+.3} GSD [{:+.3}, {:+.3}] (minimum effect {} GSD)",
+            v.label,
+            v.verdict,
+            v.pairs,
+            v.difference_gsd,
+            v.ci95_gsd[0],
+            v.ci95_gsd[1],
+            super::compare::MIN_EFFECT_GSD
+        );
+        if v.verdict == "worse" {
+            report.regressions.push(line.clone());
+        }
+        report.verdicts.push(line);
+    }
     for b in &baseline.rows {
         if !expected.contains(&b.name) {
             continue;
@@ -171,6 +279,12 @@ pub fn check(baseline: &Baseline, rows: &[Row], expected: &[String]) -> CheckRep
                 .push(format!("{}: in the baseline but not run", b.name));
             continue;
         };
+        if judged.contains_key(&r.label()) {
+            if b.status == Status::Ok && r.status == Status::Ok {
+                check_metrics(baseline, b, r, &["time_s", "peak_memory_mib"], &mut report);
+            }
+            continue;
+        }
         let varies = baseline.method_tolerances.contains_key(r.method.as_str());
         let solved = b
             .metrics
@@ -214,34 +328,8 @@ pub fn check(baseline: &Baseline, rows: &[Row], expected: &[String]) -> CheckRep
         if r.status != Status::Ok {
             continue;
         }
-        for (key, tol) in tolerances {
-            let Some(&was) = b.metrics.get(key) else {
-                continue;
-            };
-            let metric = METRICS
-                .iter()
-                .find(|m| m.key == key)
-                .expect("checked on load");
-            let Some(now) = (metric.get)(r) else {
-                report.regressions.push(format!(
-                    "{}: {} was {was:.4}, now missing",
-                    b.name, metric.label
-                ));
-                continue;
-            };
-            let allowed = tol.absolute.max(tol.relative * was.abs());
-            let worse = if metric.lower_is_better {
-                now - was
-            } else {
-                was - now
-            };
-            if worse > allowed + 1e-12 {
-                report.regressions.push(format!(
-                    "{}: {} worsened from {was:.4} to {now:.4} (tolerance {allowed:.4})",
-                    b.name, metric.label
-                ));
-            }
-        }
+        let keys: Vec<&str> = tolerances.keys().map(String::as_str).collect();
+        check_metrics(baseline, b, r, &keys, &mut report);
     }
     for r in rows {
         if !baseline.rows.iter().any(|b| b.name == r.name) {
@@ -249,6 +337,51 @@ pub fn check(baseline: &Baseline, rows: &[Row], expected: &[String]) -> CheckRep
         }
     }
     report
+}
+
+/// The tolerance checks of `keys` (those the row's method has a tolerance for) on one row.
+fn check_metrics(
+    baseline: &Baseline,
+    b: &BaselineRow,
+    r: &Row,
+    keys: &[&str],
+    report: &mut CheckReport,
+) {
+    let tolerances = baseline
+        .method_tolerances
+        .get(r.method.as_str())
+        .unwrap_or(&baseline.tolerances);
+    for (key, tol) in tolerances
+        .iter()
+        .filter(|(k, _)| keys.contains(&k.as_str()))
+    {
+        let Some(&was) = b.metrics.get(key) else {
+            continue;
+        };
+        let metric = METRICS
+            .iter()
+            .find(|m| m.key == key)
+            .expect("checked on load");
+        let Some(now) = (metric.get)(r) else {
+            report.regressions.push(format!(
+                "{}: {} was {was:.4}, now missing",
+                b.name, metric.label
+            ));
+            continue;
+        };
+        let allowed = tol.absolute.max(tol.relative * was.abs());
+        let worse = if metric.lower_is_better {
+            now - was
+        } else {
+            was - now
+        };
+        if worse > allowed + 1e-12 {
+            report.regressions.push(format!(
+                "{}: {} worsened from {was:.4} to {now:.4} (tolerance {allowed:.4})",
+                b.name, metric.label
+            ));
+        }
+    }
 }
 
 #[cfg(test)]
@@ -269,6 +402,57 @@ mod tests {
         r.images = Some(24);
         r.registered = Some(24);
         r
+    }
+
+    /// `label` on three scenes x three seeds, headline error `err(scene, seed)` GSD.
+    fn seeded(label: &str, err: impl Fn(usize, u64) -> f64) -> Vec<Row> {
+        let mut rows = Vec::new();
+        for (k, scene) in ["uas-seed", "corridor", "turntable"].iter().enumerate() {
+            for seed in 1..=3 {
+                let job = JobKey {
+                    scene: scene.to_string(),
+                    preset: "ci".into(),
+                    seed,
+                    method: MethodSpec::parse(label).unwrap(),
+                };
+                let mut r = Row::new(&job, 3, Status::Ok, None);
+                r.centre_rmse_gsd = Some(err(k, seed));
+                r.time_s = Some(10.0);
+                (r.images, r.registered) = (Some(24), Some(24));
+                rows.push(r);
+            }
+        }
+        rows
+    }
+
+    #[test]
+    fn with_seeds_a_regression_is_a_paired_verdict_not_a_tolerance() {
+        let base = seeded("rust:default", |k, s| {
+            0.3 + 0.1 * k as f64 + 0.01 * s as f64
+        });
+        let names: Vec<String> = base.iter().map(|r| r.name.clone()).collect();
+        let b = Baseline::from_rows("ci", default_tolerances(), &base);
+        let r = check(&b, &base, &names);
+        assert!(r.passed(), "{:?}", r.regressions);
+        assert!(r.verdicts[0].contains("equivalent"), "{:?}", r.verdicts);
+        // Every run 0.5 GSD worse: beyond the 0.1 GSD minimum effect with confidence.
+        let worse = seeded("rust:default", |k, s| {
+            0.8 + 0.1 * k as f64 + 0.01 * s as f64
+        });
+        let r = check(&b, &worse, &names);
+        assert_eq!(r.regressions.len(), 1, "{:?}", r.regressions);
+        assert!(
+            r.regressions[0].starts_with("rust:default: worse"),
+            "{:?}",
+            r.regressions
+        );
+        // One seed failing on one scene, the rest as before: counted at the 10 GSD bound in
+        // the paired mean, inconclusive over nine pairs, not a row-by-row regression.
+        let mut one_failed = base.clone();
+        one_failed[4].status = Status::Failed;
+        let r = check(&b, &one_failed, &names);
+        assert!(r.passed(), "{:?}", r.regressions);
+        assert!(r.verdicts[0].contains("inconclusive"), "{:?}", r.verdicts);
     }
 
     #[test]

@@ -667,7 +667,10 @@ pub fn markdown(
 /// Each method family by its best setting on each scene (its highest-ranked accurate row): a
 /// peer is judged by the best of the settings the suite ran, not by the one chosen for time.
 fn per_method(aggs: &[Aggregate]) -> String {
-    let scenes: Vec<String> = by_scene(aggs).into_iter().map(|(s, _)| s.to_string()).collect();
+    let scenes: Vec<String> = by_scene(aggs)
+        .into_iter()
+        .map(|(s, _)| s.to_string())
+        .collect();
     let mut families: Vec<String> = Vec::new();
     for a in aggs {
         let f = a.label.split(':').next().unwrap_or_default().to_string();
@@ -1022,9 +1025,15 @@ mod tests {
         rows[5].status = Status::Failed;
         let aggs = aggregate(&rows);
         let md = markdown("t", &rows, &aggs, &[], &["ranking".into()]);
-        let line = md.lines().find(|l| l.starts_with("| colmap |")).expect("{md}");
+        let line = md
+            .lines()
+            .find(|l| l.starts_with("| colmap |"))
+            .expect("{md}");
         // On a, the defaults row is colmap's best (rank 2); on b it failed, so fast is.
-        assert_eq!(line, "| colmap | 0.30 (#2, default) | 0.50 (#2, fast) | 2/2 |", "{md}");
+        assert_eq!(
+            line, "| colmap | 0.30 (#2, default) | 0.50 (#2, fast) | 2/2 |",
+            "{md}"
+        );
     }
 
     #[test]
