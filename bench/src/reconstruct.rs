@@ -111,6 +111,11 @@ pub fn reconstruct(a: &ReconstructArgs) -> ExitCode {
         Ok(i) => i,
         Err(e) => return fail(e),
     };
+    if let Some(dir) = &a.sparse
+        && let Err(e) = check_sparse(a, dir)
+    {
+        return fail(e);
+    }
     let partial = match prepare_out(&a.dataset, &a.out, a.force) {
         Ok(p) => p,
         Err(e) => return fail(e),
@@ -134,13 +139,6 @@ fn reconstruct_rust(a: &ReconstructArgs, inputs: dataset::Inputs, out: &Path) ->
         Ok(d) => d,
         Err(e) => return fail(e),
     };
-    if dense.is_none() && a.sparse.is_some() {
-        return fail(format!(
-            "--sparse is for the dense presets ({}); `{}` makes its own sparse model",
-            mvs::presets::names().join(", "),
-            a.settings
-        ));
-    }
     let sparse_preset = dense
         .as_ref()
         .map_or(a.settings.as_str(), |d| d.sparse.as_str());
@@ -188,6 +186,33 @@ fn reconstruct_rust(a: &ReconstructArgs, inputs: dataset::Inputs, out: &Path) ->
         eprintln!("bench reconstruct: {line}");
         ExitCode::from(1)
     }
+}
+
+/// `--sparse DIR` is for a dense preset of `rust` and names a finished reconstruction
+/// folder: checked before anything is written.
+fn check_sparse(a: &ReconstructArgs, dir: &Path) -> Result<(), String> {
+    let dense = mvs::presets::find(&a.settings)?;
+    if a.method != "rust" || dense.is_none() {
+        return Err(format!(
+            "--sparse is for the dense presets of rust ({}); `{}:{}` makes its own sparse model",
+            mvs::presets::names().join(", "),
+            a.method,
+            a.settings
+        ));
+    }
+    let json = RunJson::read(dir).map_err(|e| {
+        format!("--sparse {}: {e}; give a reconstruction folder made by bench reconstruct (a COLMAP model and its run.json)", dir.display())
+    })?;
+    if json.status != "ok" {
+        return Err(format!(
+            "--sparse {}: its run.json says `{}`; give a finished reconstruction",
+            dir.display(),
+            json.status
+        ));
+    }
+    geometry::Reconstruction::read(dir)
+        .map(|_| ())
+        .map_err(|e| format!("--sparse {}: {e}", dir.display()))
 }
 
 /// The sparse model of `dir` (COLMAP model and run.json) into `out`, and its summary.

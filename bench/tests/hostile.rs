@@ -283,6 +283,38 @@ fn free_cases() -> Vec<Case> {
             expect: Refused(&["somefile", "not a folder|cannot create|writable"]),
         },
         Case {
+            name: "stability-file-missing",
+            setup: |_| {},
+            args: &[
+                "stability",
+                "--stability-file",
+                "{dir}/none.toml",
+                "--out",
+                "{dir}/out",
+            ],
+            expect: Refused(&["none.toml", "cannot read"]),
+        },
+        Case {
+            name: "stability-file-bad-value",
+            setup: |d| {
+                write(
+                    d,
+                    "s.toml",
+                    "description = \"d\"\npreset = \"ci\"\nmethods = [\"rust:fast\"]\nseeds = 1\ntolerance_gsd = 2.0\ntime_limit_s = 60\n[[sweep]]\nscene = \"uas-seed\"\nfactor = \"noise\"\nvalues = [0.0, -1.0]\n",
+                )
+            },
+            args: &[
+                "stability",
+                "--stability-file",
+                "{dir}/s.toml",
+                "--out",
+                "{dir}/out",
+                "--cache",
+                "{dir}/cache",
+            ],
+            expect: Refused(&["s.toml", "[[sweep]] 1", "noise", "out of range"]),
+        },
+        Case {
             name: "sweep-negative-noise",
             setup: |_| {},
             args: &[
@@ -553,6 +585,60 @@ fn dataset_cases() -> Vec<Case> {
     const OBS: &str = "gcp/observations.csv";
     const CAMS: &str = "priors/cameras.txt";
     vec![
+        // --sparse: checked before anything is written.
+        Case {
+            name: "sparse-without-run-json",
+            setup: |d| recon_with(d, |_| {}),
+            args: &[
+                "reconstruct",
+                "{ds}",
+                "--settings",
+                "dense-lowest",
+                "--sparse",
+                "{dir}/recon",
+                "--out",
+                "{dir}/out",
+            ],
+            expect: Refused(&["--sparse", "run.json", "made by bench reconstruct"]),
+        },
+        Case {
+            name: "sparse-with-a-sparse-preset",
+            setup: |d| recon_with(d, |_| {}),
+            args: &[
+                "reconstruct",
+                "{ds}",
+                "--settings",
+                "fast",
+                "--sparse",
+                "{dir}/recon",
+                "--out",
+                "{dir}/out",
+            ],
+            expect: Refused(&["--sparse is for the dense presets", "dense-medium"]),
+        },
+        Case {
+            name: "sparse-of-a-failed-run",
+            setup: |d| {
+                recon_with(d, |r| {
+                    std::fs::write(
+                        r.join("run.json"),
+                        r#"{"method": "rust", "status": "failed"}"#,
+                    )
+                    .unwrap()
+                })
+            },
+            args: &[
+                "reconstruct",
+                "{ds}",
+                "--settings",
+                "dense-lowest",
+                "--sparse",
+                "{dir}/recon",
+                "--out",
+                "{dir}/out",
+            ],
+            expect: Refused(&["--sparse", "failed", "finished reconstruction"]),
+        },
         // priors/gnss.csv
         Case {
             name: "gnss-column-missing",
