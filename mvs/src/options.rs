@@ -63,8 +63,13 @@ pub struct PatchMatchOptions {
     pub max_source_views: usize,
     /// Shared sparse points seen at less than this angle do not count towards a source.
     pub min_triangulation_angle_deg: f64,
-    /// Photometric iterations (each a red and a black half-sweep; ACMH: 3).
+    /// Photometric iterations (each a red and a black half-sweep; ACMH: 3). With
+    /// coarse-to-fine they run at half the size, then `fine_iterations` at the level.
     pub iterations: usize,
+    /// Solve at half the size first and start from it (a quarter of the cost per iteration,
+    /// and the coarse scale's wider windows reach across weak texture).
+    pub coarse_to_fine: bool,
+    pub fine_iterations: usize,
     /// Iterations with the geometric-consistency term after every photometric map exists
     /// (ACMM's multi-view geometric consistency; 0 turns it off).
     pub geometric_iterations: usize,
@@ -128,7 +133,9 @@ impl Default for PatchMatchOptions {
             max_source_views: 6,
             min_triangulation_angle_deg: 1.0,
             iterations: 3,
-            geometric_iterations: 2,
+            coarse_to_fine: true,
+            fine_iterations: 1,
+            geometric_iterations: 1,
             geometric_weight: 0.2,
             geometric_max_error_px: 3.0,
             filter_max_cost: 0.6,

@@ -459,6 +459,24 @@ pub fn estimate(
     iterations: usize,
     first_iteration: usize,
 ) -> DepthMap {
+    let mut map = estimate_unfiltered(p, init, iterations, first_iteration);
+    let max_cost = p.options.filter_max_cost;
+    for k in 0..map.depth.len() {
+        if !(map.cost[k] < max_cost) {
+            map.depth[k] = 0.0;
+        }
+    }
+    map
+}
+
+/// [`estimate`] without the final cost filter: every pixel keeps its best hypothesis (the
+/// coarse level of coarse-to-fine hands all of them on).
+pub fn estimate_unfiltered(
+    p: &Problem,
+    init: Option<&DepthMap>,
+    iterations: usize,
+    first_iteration: usize,
+) -> DepthMap {
     if let Err(e) = p.options.check() {
         panic!("{e}");
     }
@@ -510,13 +528,45 @@ pub fn estimate(
             half_sweep(p, &mut map, t, colour);
         }
     }
-    let max_cost = p.options.filter_max_cost;
-    for k in 0..w * h {
-        if !(map.cost[k] < max_cost) {
-            map.depth[k] = 0.0;
+    map
+}
+
+/// `coarse` (a map of the same camera at half the size, with its rays) as the starting state
+/// at full size: each pixel takes its coarse pixel's plane, its depth where its own ray meets
+/// that plane.
+pub fn upsample(
+    coarse: &DepthMap,
+    coarse_rays: &[[f32; 2]],
+    rays: &[[f32; 2]],
+    width: usize,
+    height: usize,
+) -> DepthMap {
+    let mut out = DepthMap::empty(width, height);
+    for y in 0..height {
+        for x in 0..width {
+            let (cx, cy) = (
+                (x / 2).min(coarse.width - 1),
+                (y / 2).min(coarse.height - 1),
+            );
+            let c = cy * coarse.width + cx;
+            let k = y * width + x;
+            let d = coarse.depth[c];
+            let n = Vec3::from_array(coarse.normal[c]);
+            let [cu, cv] = coarse_rays[c];
+            let [u, v] = rays[k];
+            let plane = n.dot(Vec3::new(cu, cv, 1.0) * d);
+            let along = n.dot(Vec3::new(u, v, 1.0));
+            let depth = plane / along;
+            out.depth[k] = if depth.is_finite() && depth > 0.0 {
+                depth
+            } else {
+                d
+            };
+            out.normal[k] = coarse.normal[c];
+            out.cost[k] = coarse.cost[c];
         }
     }
-    map
+    out
 }
 
 /// Updates every pixel of one colour from the other colour's hypotheses.

@@ -70,8 +70,9 @@ impl<T> Recent<T> {
 struct Setup {
     views: Vec<ViewGeometry>,
     paths: Vec<PathBuf>,
-    /// Ray tables per camera at the level.
+    /// Ray tables per camera at the level, and at half its size (coarse-to-fine).
     rays: Vec<Vec<[f32; 2]>>,
+    coarse_rays: Vec<Vec<[f32; 2]>>,
     neighbourhoods: Vec<Neighbourhood>,
 }
 
@@ -141,12 +142,89 @@ fn setup(dataset: &Path, model: &Reconstruction, o: &Options) -> Result<Setup, S
         pm.depth_quantile,
         pm.depth_margin,
     );
+    let mut coarse_rays = vec![Vec::new(); rays.len()];
+    for v in &views {
+        if coarse_rays[v.camera_index].is_empty() {
+            coarse_rays[v.camera_index] = lens::ray_table(&half_view(v).camera);
+        }
+    }
     Ok(Setup {
         views,
         paths,
         rays,
+        coarse_rays,
         neighbourhoods,
     })
+}
+
+/// The view at half its level's size (the coarse level of coarse-to-fine).
+fn half_view(v: &ViewGeometry) -> ViewGeometry {
+    let (w, h) = (v.width / 2, v.height / 2);
+    let camera = v.camera.scaled(0.5, w as u64, h as u64);
+    ViewGeometry {
+        lens: Lens::new(&camera),
+        camera,
+        width: w,
+        height: h,
+        ..v.clone()
+    }
+}
+
+/// The photometric map of view `i`: at the level, or at half of it first (coarse-to-fine).
+fn photometric(
+    st: &Setup,
+    o: &Options,
+    i: usize,
+    me: &LevelImage,
+    sources: &[(usize, std::sync::Arc<LevelImage>)],
+    depth_range: (f32, f32),
+) -> DepthMap {
+    let pm = &o.patch_match;
+    let view = &st.views[i];
+    let seed = o.seed ^ (i as u64).wrapping_mul(0x2545_F491_4F6C_DD1D);
+    let fine_sources: Vec<Source> = sources
+        .iter()
+        .map(|(j, img)| Source::new(view, &st.views[*j], img, None))
+        .collect();
+    let fine = Problem {
+        image: me,
+        lens: view.lens,
+        rays: &st.rays[view.camera_index],
+        sources: fine_sources,
+        depth_range,
+        options: pm,
+        seed,
+    };
+    if !pm.coarse_to_fine || view.width < 32 || view.height < 32 {
+        return patch_match::estimate(&fine, None, pm.iterations, 0);
+    }
+    let coarse_view = half_view(view);
+    let coarse_me = me.half();
+    let coarse_images: Vec<(ViewGeometry, LevelImage)> = sources
+        .iter()
+        .map(|(j, img)| (half_view(&st.views[*j]), img.half()))
+        .collect();
+    let coarse = Problem {
+        image: &coarse_me,
+        lens: coarse_view.lens,
+        rays: &st.coarse_rays[view.camera_index],
+        sources: coarse_images
+            .iter()
+            .map(|(v, img)| Source::new(&coarse_view, v, img, None))
+            .collect(),
+        depth_range,
+        options: pm,
+        seed,
+    };
+    let start = patch_match::estimate_unfiltered(&coarse, None, pm.iterations, 0);
+    let init = patch_match::upsample(
+        &start,
+        &st.coarse_rays[view.camera_index],
+        &st.rays[view.camera_index],
+        view.width,
+        view.height,
+    );
+    patch_match::estimate(&fine, Some(&init), pm.fine_iterations, pm.iterations)
 }
 
 fn map_path(work: &Path, index: usize, pass: &str) -> PathBuf {
@@ -203,7 +281,9 @@ fn pass(st: &Setup, o: &Options, work: &Path, geometric: bool) -> Result<usize, 
                         pm.iterations,
                     )
                 } else {
-                    patch_match::estimate(&problem, None, pm.iterations, 0)
+                    let srcs: Vec<(usize, std::sync::Arc<LevelImage>)> =
+                        loaded.iter().map(|(j, img, _)| (*j, img.clone())).collect();
+                    photometric(st, o, i, &me, &srcs, (lo as f32, hi as f32))
                 }
             }
             _ => DepthMap::empty(view.width, view.height),

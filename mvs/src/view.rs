@@ -58,6 +58,36 @@ impl LevelImage {
         }
     }
 
+    /// Half the size per side by 2 x 2 means (an odd last row or column dropped): pixel
+    /// coordinates scale as `x' = x / 2`, as `Camera::scaled(0.5, ..)` does.
+    pub fn half(&self) -> LevelImage {
+        let (w, h) = (self.width / 2, self.height / 2);
+        let mut grey = Vec::with_capacity(w * h);
+        let mut rgb = Vec::with_capacity(w * h);
+        for y in 0..h {
+            for x in 0..w {
+                let ks = [
+                    2 * y * self.width + 2 * x,
+                    2 * y * self.width + 2 * x + 1,
+                    (2 * y + 1) * self.width + 2 * x,
+                    (2 * y + 1) * self.width + 2 * x + 1,
+                ];
+                grey.push(ks.iter().map(|&k| self.grey[k]).sum::<f32>() / 4.0);
+                let c = |i: usize| {
+                    (ks.iter().map(|&k| self.rgb[k][i] as u32).sum::<u32>() as f32 / 4.0).round()
+                        as u8
+                };
+                rgb.push([c(0), c(1), c(2)]);
+            }
+        }
+        LevelImage {
+            width: w,
+            height: h,
+            grey,
+            rgb,
+        }
+    }
+
     /// Bilinear grey value at pixel coordinates `(x, y)` (corner-based), None outside the
     /// centres of the border pixels.
     #[inline(always)]

@@ -221,3 +221,39 @@ fn fusion_keeps_points_on_the_surface_once() {
         dist[dist.len() * 95 / 100]
     );
 }
+
+#[test]
+fn a_coarse_plane_upsamples_to_the_fine_pixels_depths() {
+    let fine_cam = synthetic::pinhole(160, 120, 200.0);
+    let coarse_cam = fine_cam.scaled(0.5, 80, 60);
+    let normal = DVec3::new(0.3, -0.2, 1.0).normalize();
+    let plane = [Surface::Plane {
+        normal,
+        offset: 0.0,
+    }];
+    let pose = synthetic::look_at(DVec3::new(0.0, 0.0, 10.0), DVec3::ZERO);
+    let (_, coarse_depth) = synthetic::render(&coarse_cam, &pose, &plane);
+    let (_, fine_depth) = synthetic::render(&fine_cam, &pose, &plane);
+    let n_cam = pose.transform_vector(normal);
+    let mut coarse = DepthMap::empty(80, 60);
+    for k in 0..80 * 60 {
+        coarse.depth[k] = coarse_depth[k];
+        coarse.normal[k] = [n_cam.x as f32, n_cam.y as f32, n_cam.z as f32];
+    }
+    let fine = patch_match::upsample(
+        &coarse,
+        &synthetic::rays(&coarse_cam),
+        &synthetic::rays(&fine_cam),
+        160,
+        120,
+    );
+    for k in 0..160 * 120 {
+        let e = (fine.depth[k] - fine_depth[k]).abs() / fine_depth[k];
+        assert!(
+            e < 1e-4,
+            "pixel {k}: {} against {}",
+            fine.depth[k],
+            fine_depth[k]
+        );
+    }
+}
