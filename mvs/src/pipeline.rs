@@ -252,6 +252,11 @@ fn pass(st: &Setup, o: &Options, work: &Path, geometric: bool) -> Result<usize, 
             loaded.push((j, img, map));
         }
         let map = match nb.depth_range {
+            Some((lo, hi)) if !loaded.is_empty() && !geometric => {
+                let srcs: Vec<(usize, std::sync::Arc<LevelImage>)> =
+                    loaded.iter().map(|(j, img, _)| (*j, img.clone())).collect();
+                photometric(st, o, i, &me, &srcs, (lo as f32, hi as f32))
+            }
             Some((lo, hi)) if !loaded.is_empty() => {
                 let sources = loaded
                     .iter()
@@ -272,19 +277,13 @@ fn pass(st: &Setup, o: &Options, work: &Path, geometric: bool) -> Result<usize, 
                     options: pm,
                     seed: o.seed ^ (i as u64).wrapping_mul(0x2545_F491_4F6C_DD1D),
                 };
-                if geometric {
-                    let init = DepthMap::read(&map_path(work, i, "photometric"))?;
-                    patch_match::estimate(
-                        &problem,
-                        Some(&init),
-                        pm.geometric_iterations,
-                        pm.iterations,
-                    )
-                } else {
-                    let srcs: Vec<(usize, std::sync::Arc<LevelImage>)> =
-                        loaded.iter().map(|(j, img, _)| (*j, img.clone())).collect();
-                    photometric(st, o, i, &me, &srcs, (lo as f32, hi as f32))
-                }
+                let init = DepthMap::read(&map_path(work, i, "photometric"))?;
+                patch_match::estimate(
+                    &problem,
+                    Some(&init),
+                    pm.geometric_iterations,
+                    pm.iterations,
+                )
             }
             _ => DepthMap::empty(view.width, view.height),
         };

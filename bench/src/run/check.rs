@@ -222,23 +222,12 @@ fn verdicts(
             if seeds.len() < 2 || seeds.contains(&u64::MAX) {
                 return None;
             }
-            // The bootstrap draws by index: the pairs in a fixed order.
-            p.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.total_cmp(&y.1)));
-            let d: Vec<f64> = p.iter().map(|(was, now)| now - was).collect();
-            let n = p.len() as f64;
-            let (ci, verdict) = super::compare::judge(&d, super::compare::MIN_EFFECT_GSD, 0x5eed);
-            Some((
+            let v = super::compare::verdict_of_pairs(
                 label.clone(),
-                super::compare::Verdict {
-                    label,
-                    pairs: p.len(),
-                    mean_a_gsd: p.iter().map(|x| x.0).sum::<f64>() / n,
-                    mean_b_gsd: p.iter().map(|x| x.1).sum::<f64>() / n,
-                    difference_gsd: d.iter().sum::<f64>() / n,
-                    ci95_gsd: ci,
-                    verdict,
-                },
-            ))
+                &mut p,
+                super::compare::MIN_EFFECT_GSD,
+            );
+            Some((label, v))
         })
         .collect()
 }

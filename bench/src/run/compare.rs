@@ -94,12 +94,17 @@ fn paired(
     if pairs.is_empty() {
         return None;
     }
+    Some(verdict_of_pairs(label, &mut pairs, min_effect_gsd))
+}
+
+/// The verdict on (A, B) headline errors paired already (GSD, capped), labelled `label`.
+pub fn verdict_of_pairs(label: String, pairs: &mut [(f64, f64)], min_effect_gsd: f64) -> Verdict {
     // The bootstrap draws by index: the pairs in a fixed order, whatever the rows' order.
     pairs.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.total_cmp(&y.1)));
     let n = pairs.len() as f64;
     let d: Vec<f64> = pairs.iter().map(|(x, y)| y - x).collect();
     let (ci, verdict) = judge(&d, min_effect_gsd, 0x5eed);
-    Some(Verdict {
+    Verdict {
         pairs: pairs.len(),
         mean_a_gsd: pairs.iter().map(|p| p.0).sum::<f64>() / n,
         mean_b_gsd: pairs.iter().map(|p| p.1).sum::<f64>() / n,
@@ -107,7 +112,7 @@ fn paired(
         ci95_gsd: ci,
         verdict,
         label,
-    })
+    }
 }
 
 /// The method labels of `rows`, first-seen order.
