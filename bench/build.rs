@@ -3,7 +3,8 @@
 //! groups, so a change reruns only the rows it touches:
 //! - `BENCH_RESULTS_HASH`: what every row shares (the geometry, scoring, the runner, the method
 //!   launchers) and the compiler's version;
-//! - `BENCH_RESULTS_HASH_RUST`: the Rust pipeline (the `rust` rows);
+//! - `BENCH_RESULTS_HASH_RUST`: the Rust pipeline (the `rust` rows, and the `truth` rows its
+//!   final stages adjust);
 //! - `BENCH_RESULTS_HASH_EXTERNAL`: the COLMAP, pycolmap and openmvg-rs adapters.
 //!
 //! The presets files are not hashed whole: each row's key holds its own preset's resolved
@@ -25,7 +26,12 @@ const COMMON: &[&str] = &[
     "src/run/leaderboard.rs",
     "src/score.rs",
 ];
-const RUST: &[&str] = &["../sfm/src", "../mvs/src", "src/reconstruct.rs"];
+const RUST: &[&str] = &[
+    "../sfm/src",
+    "../mvs/src",
+    "src/reconstruct.rs",
+    "src/ceiling.rs",
+];
 const EXTERNAL: &[&str] = &["adapters", "src/run/openmvg.rs"];
 
 fn files(p: &Path, out: &mut Vec<PathBuf>) {

@@ -5,12 +5,14 @@
 //!   ([`validate::stats`]) they use.
 //! * [`scenes`]: `bench list` and `bench render` over the bench-scenes crate.
 //! * [`score`]: `bench score` over the evaluate crate.
-//! * [`reconstruct`]: `bench reconstruct`, one method on one dataset.
+//! * [`reconstruct`]: `bench reconstruct`, one method on one dataset; [`ceiling`] the `truth`
+//!   reference row it also makes.
 //! * [`run`]: the leaderboard (`bench run`, `bench merge`, `bench sweep`): suites as data, the
 //!   method adapters (rust, colmap, pycolmap, openmvg-rs) in child processes with time limits, outputs,
 //!   charts, the HTML page and regression baselines; [`commands`] is its command-line face and
 //!   [`interrupt`] what Ctrl-C does to it.
 
+pub mod ceiling;
 pub mod commands;
 pub mod interrupt;
 pub mod reconstruct;

@@ -122,6 +122,8 @@ pub fn reconstruct(a: &ReconstructArgs) -> ExitCode {
     };
     let code = if a.method == "rust" {
         reconstruct_rust(a, inputs, &partial)
+    } else if a.method == methods::REFERENCE {
+        reconstruct_truth(a, &inputs, &partial)
     } else {
         reconstruct_external(a, &spec, &partial)
     };
@@ -177,6 +179,27 @@ fn reconstruct_rust(a: &ReconstructArgs, inputs: dataset::Inputs, out: &Path) ->
         t.verification,
         t.mapping,
         t.adjustment,
+        r.error.as_ref().map_or(String::new(), |e| format!(": {e}"))
+    );
+    if r.status == "ok" {
+        println!("{line}");
+        ExitCode::SUCCESS
+    } else {
+        eprintln!("bench reconstruct: {line}");
+        ExitCode::from(1)
+    }
+}
+
+/// The `truth` reference row (`crate::ceiling`).
+fn reconstruct_truth(a: &ReconstructArgs, inputs: &dataset::Inputs, out: &Path) -> ExitCode {
+    let r = crate::ceiling::run(&a.dataset, inputs, out, &a.settings, a.seed);
+    let line = format!(
+        "{}: truth ceiling, {}/{} images, {} points, {:.1} s{}",
+        r.status,
+        r.registered,
+        r.images,
+        r.points,
+        r.seconds.total,
         r.error.as_ref().map_or(String::new(), |e| format!(": {e}"))
     );
     if r.status == "ok" {

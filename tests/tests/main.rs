@@ -1,5 +1,6 @@
 //! Cross-crate integration tests, one module per area.
 
+mod ceiling;
 mod colmap;
 mod common;
 mod dense;

@@ -111,9 +111,18 @@ pub fn write_pareto(
     };
     let scale = gsd_m.unwrap_or(1.0);
     let unit = if gsd_m.is_some() { "GSD" } else { "m" };
+    let ceiling = aggs
+        .iter()
+        .find(|a| a.reference)
+        .and_then(|a| a.get(key))
+        .map(|e| e / scale)
+        .filter(|e| *e > 0.0);
+    let methods: Vec<&Aggregate> = aggs.iter().copied().filter(|a| !a.reference).collect();
+    let aggs = &methods[..];
     let pts = plotted(aggs, key, scale);
     let failed = not_plotted(aggs, &pts);
-    let (x, y) = axes(&pts);
+    let (x, y) = axes(&pts, ceiling);
+    let (t0, t1) = (x.lo, x.hi);
     let on_front = front(&pts);
     let entries = legend(&pts, &on_front);
     let legend_w = chart::legend_width(&entries);
@@ -154,6 +163,24 @@ pub fn write_pareto(
                 .map(|(p, _)| (p.time_s, p.error))
                 .collect(),
         );
+        if let Some(c) = ceiling {
+            // The reference row: what the metrics allow (truth:ceiling), across the plot.
+            let grey = RGBColor(120, 120, 120);
+            plot.draw_series(DashedLineSeries::new(
+                [(t0, c), (t1, c)],
+                6,
+                4,
+                grey.stroke_width(1),
+            ))
+            .map_err(svg_err)?;
+            plot.draw_series([Text::new(
+                "truth ceiling".to_string(),
+                // Above the line: the text hangs from its anchor.
+                (t0 * 1.08, c * 1.22),
+                chart::font(11.0).color(&grey),
+            )])
+            .map_err(svg_err)?;
+        }
         if steps.len() > 1 {
             plot.draw_series(LineSeries::new(
                 steps.clone(),
@@ -267,8 +294,9 @@ fn not_plotted(aggs: &[&Aggregate], pts: &[Point]) -> Vec<String> {
         .collect()
 }
 
-/// Log axes around the plotted points (a default decade or two without any).
-fn axes(pts: &[Point]) -> (Axis, Axis) {
+/// Log axes around the plotted points and the ceiling's error, if any (a default decade or
+/// two without points).
+fn axes(pts: &[Point], ceiling: Option<f64>) -> (Axis, Axis) {
     if pts.is_empty() {
         (Axis::log(1.0, 100.0, 1.0, 9), Axis::log(0.1, 10.0, 1.0, 9))
     } else {
@@ -280,7 +308,10 @@ fn axes(pts: &[Point]) -> (Axis, Axis) {
                 })
         };
         let (t0, t1) = range(&|p| p.time_s);
-        let (e0, e1) = range(&|p| p.error);
+        let (mut e0, mut e1) = range(&|p| p.error);
+        if let Some(c) = ceiling {
+            (e0, e1) = (e0.min(c), e1.max(c));
+        }
         (Axis::log(t0, t1, 1.3, 9), Axis::log(e0, e1, 1.3, 9))
     }
 }

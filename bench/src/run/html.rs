@@ -161,11 +161,12 @@ pub fn page(
         s += "<table>\n<tr><th>rank</th><th class=\"l\">method</th><th>time (s)</th>\
               <th>peak memory (MiB)</th><th>registered</th><th>centre RMSE (m)</th>\
               <th>centre RMSE (GSD)</th><th>surface RMSE (m)</th><th>F @ 2 GSD</th>\
-              <th>check-point RMSE (m)</th><th>reproj. mean (px)</th><th class=\"l\">status</th></tr>\n";
+              <th>check-point RMSE (m)</th><th>x ceiling</th><th>reproj. mean (px)</th>\
+              <th class=\"l\">status</th></tr>\n";
         for a in &these {
             s += &format!(
                 "<tr{}><td>{}{}</td><td class=\"l\">{}</td><td>{}</td><td>{}</td><td>{}</td>\
-                 <td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td class=\"l\">{}</td></tr>\n",
+                 <td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td class=\"l\">{}</td></tr>\n",
                 if a.scored == 0 || a.inaccurate {
                     " class=\"fail\""
                 } else {
@@ -182,6 +183,7 @@ pub fn page(
                 cell(a, "surface_rmse_m", 3),
                 cell(a, "f_score_2gsd", 3),
                 cell(a, "check_rmse_m", 4),
+                a.ceiling_cell(),
                 cell(a, "reprojection_mean_px", 2),
                 esc(&a.status_summary().chars().take(200).collect::<String>()),
             );

@@ -348,9 +348,14 @@ pub struct Aggregate {
     /// Per metric: mean over the scored runs and, with two or more, a bootstrap 95 %
     /// interval of that mean.
     pub metrics: BTreeMap<String, Estimate>,
+    /// 1, 2, ... per scene; 0 for the reference row (`truth:ceiling`), which is not ranked.
     pub rank: usize,
     /// Not slower *and* less accurate than another row of the scene.
     pub pareto: bool,
+    /// The row is the scene's reference (`truth:ceiling`), not a method.
+    pub reference: bool,
+    /// The headline error as a multiple of the reference row's same error on this scene.
+    pub ceiling_multiple: Option<f64>,
     pub figures: Option<String>,
 }
 
@@ -429,10 +434,12 @@ impl Aggregate {
         }
     }
 
-    /// The rank cell: rows without an accurate run (failed, or inaccurate: listed after the
-    /// accurate ones, failures last) are not numbered.
+    /// The rank cell: "ref" for the reference row; rows without an accurate run (failed, or
+    /// inaccurate: listed after the accurate ones, failures last) are not numbered.
     pub fn rank_cell(&self) -> String {
-        if self.failures == self.runs {
+        if self.reference {
+            "ref".into()
+        } else if self.failures == self.runs {
             "-".into()
         } else {
             self.rank.to_string()
@@ -444,8 +451,31 @@ impl Aggregate {
     }
 
     pub fn headline_error_m(&self) -> Option<f64> {
-        self.get("check_rmse_m").or(self.get("centre_rmse_m"))
+        self.get(self.headline_key()?)
     }
+
+    /// The metric the headline error is: check-point RMSE where there is one, else the
+    /// camera-centre RMSE.
+    pub fn headline_key(&self) -> Option<&'static str> {
+        ["check_rmse_m", "centre_rmse_m"]
+            .into_iter()
+            .find(|k| self.metrics.contains_key(*k))
+    }
+
+    /// The "x ceiling" cell: the headline error as a multiple of the reference row's.
+    pub fn ceiling_cell(&self) -> String {
+        match (self.reference, self.ceiling_multiple) {
+            (true, _) => "1".into(),
+            (false, Some(m)) if m >= 100.0 => format!("{m:.0}"),
+            (false, Some(m)) => format!("{m:.1}"),
+            (false, None) => "-".into(),
+        }
+    }
+}
+
+/// Is `label` (METHOD:PRESET) a reference row rather than a method?
+pub fn is_reference(label: &str) -> bool {
+    label.split(':').next() == Some(super::methods::REFERENCE)
 }
 
 /// Groups rows by (scene, preset, method:settings), in first-seen order, and ranks each scene.
@@ -501,15 +531,41 @@ pub fn aggregate(rows: &[Row]) -> Vec<Aggregate> {
                 figures: rs.iter().find_map(|r| r.figures.clone()),
                 scene,
                 preset,
+                reference: is_reference(&label),
                 label,
                 metrics,
                 rank: 0,
                 pareto: false,
+                ceiling_multiple: None,
             }
         })
         .collect();
     rank(&mut out);
+    against_ceiling(&mut out);
     out
+}
+
+/// Each method's headline error as a multiple of its scene's reference row's same metric.
+fn against_ceiling(aggs: &mut [Aggregate]) {
+    let ceilings: Vec<(String, String, BTreeMap<String, Estimate>)> = aggs
+        .iter()
+        .filter(|a| a.reference && a.scored > 0)
+        .map(|a| (a.scene.clone(), a.preset.clone(), a.metrics.clone()))
+        .collect();
+    for a in aggs.iter_mut().filter(|a| !a.reference) {
+        let Some(key) = a.headline_key() else {
+            continue;
+        };
+        let ceiling = ceilings
+            .iter()
+            .find(|(sc, pr, _)| *sc == a.scene && *pr == a.preset)
+            .and_then(|(_, _, m)| m.get(key))
+            .map(|e| e.mean);
+        a.ceiling_multiple = match (a.get(key), ceiling) {
+            (Some(e), Some(c)) if c > 0.0 => Some(e / c),
+            _ => None,
+        };
+    }
 }
 
 fn rank(aggs: &mut [Aggregate]) {
@@ -524,7 +580,7 @@ fn rank(aggs: &mut [Aggregate]) {
     };
     for scene in scenes {
         let mut idx: Vec<usize> = (0..aggs.len())
-            .filter(|&i| aggs[i].scene == scene)
+            .filter(|&i| aggs[i].scene == scene && !aggs[i].reference)
             .collect();
         let key = |a: &Aggregate| {
             (
@@ -598,7 +654,11 @@ pub fn markdown(
          (check-point RMSE where the scene has check points, else the Sim3-aligned camera-centre \
          RMSE). Time is wall seconds of the method alone on this machine; compare times within \
          one run only. `*` marks the Pareto front of time against headline error. Brackets: \
-         bootstrap 95 % interval over seeds.\n\n"
+         bootstrap 95 % interval over seeds. `ref` is the reference row `truth:ceiling`, not a \
+         method: the true cameras and surface points observed with the renderer's feature \
+         noise and adjusted with the dataset's own GNSS fixes and GCP clicks, so its error is \
+         what the metrics allow; `x ceiling` is each row's headline error as a multiple of the \
+         reference's.\n\n"
     );
     for n in notes {
         s += &format!("- {n}\n");
@@ -616,7 +676,7 @@ pub fn markdown(
             these[0].preset,
             gsd.map_or(String::new(), |g| format!(", GSD {g:.4} m"))
         );
-        if these.iter().all(|a| a.failures == a.runs) {
+        if these.iter().all(|a| a.reference || a.failures == a.runs) {
             s += "No method is accurate on this scene: every row failed or is inaccurate.\n\n";
         }
         for t in tables {
@@ -627,8 +687,8 @@ pub fn markdown(
         if !tables.iter().any(|t| t == "ranking") {
             continue;
         }
-        s += "| rank | method | time (s) | registered | centre RMSE (m) | centre RMSE (GSD) | surface RMSE (m) | check-point RMSE (m) | reproj. mean (px) | status |\n";
-        s += "|---:|---|---:|---:|---:|---:|---:|---:|---:|---|\n";
+        s += "| rank | method | time (s) | registered | centre RMSE (m) | centre RMSE (GSD) | surface RMSE (m) | check-point RMSE (m) | x ceiling | reproj. mean (px) | status |\n";
+        s += "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---|\n";
         for a in these {
             let status: String = a
                 .status_summary()
@@ -637,7 +697,7 @@ pub fn markdown(
                 .take(160)
                 .collect();
             s += &format!(
-                "| {}{} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+                "| {}{} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
                 a.rank_cell(),
                 if a.pareto { " *" } else { "" },
                 a.label,
@@ -647,6 +707,7 @@ pub fn markdown(
                 fmt_est(a, "centre_rmse_gsd", 2),
                 fmt_est(a, "surface_rmse_m", 3),
                 fmt_est(a, "check_rmse_m", 4),
+                a.ceiling_cell(),
                 fmt_est(a, "reprojection_mean_px", 2),
                 status
             );
@@ -654,9 +715,15 @@ pub fn markdown(
         s += "\n";
     }
     if tables.iter().any(|t| t == "ranking") {
-        s += &per_method(aggs);
+        let methods: Vec<Aggregate> = aggs.iter().filter(|a| !a.reference).cloned().collect();
+        let method_rows: Vec<Row> = rows
+            .iter()
+            .filter(|r| !is_reference(&r.label()))
+            .cloned()
+            .collect();
+        s += &per_method(&methods);
         s += &super::compare::markdown_against_best(
-            rows,
+            &method_rows,
             super::compare::MIN_EFFECT_GSD,
             super::suite::INACCURATE_ABOVE_GSD,
         );
@@ -884,6 +951,39 @@ mod tests {
         assert_eq!(by("colmap:default").rank, 4);
         assert!(by("rust:default").pareto && by("rust:fast").pareto);
         assert!(!by("colmap:fast").pareto && !by("colmap:default").pareto);
+    }
+
+    #[test]
+    fn the_ceiling_is_a_reference_not_ranked_and_every_method_is_a_multiple_of_it() {
+        let rows = vec![
+            row("a", "rust:default", 1, 10.0, 0.02, 10),
+            row("a", "truth:ceiling", 1, 0.5, 0.004, 10),
+            row("a", "colmap:fast", 1, 20.0, 0.05, 10),
+            row("b", "rust:default", 1, 10.0, 0.02, 10),
+        ];
+        let aggs = aggregate(&rows);
+        let by = |s: &str, l: &str| aggs.iter().find(|a| a.scene == s && a.label == l).unwrap();
+        let ceiling = by("a", "truth:ceiling");
+        // Fastest and most accurate, yet neither ranked nor on the front.
+        assert!(ceiling.reference && !ceiling.pareto);
+        assert_eq!(
+            (ceiling.rank_cell(), ceiling.ceiling_cell()),
+            ("ref".into(), "1".into())
+        );
+        assert_eq!(by("a", "rust:default").rank, 1);
+        assert!(by("a", "rust:default").pareto);
+        assert_eq!(by("a", "colmap:fast").rank, 2);
+        assert!((by("a", "rust:default").ceiling_multiple.unwrap() - 5.0).abs() < 1e-9);
+        assert!((by("a", "colmap:fast").ceiling_multiple.unwrap() - 12.5).abs() < 1e-9);
+        // A scene without a reference row has no multiple.
+        assert_eq!(by("b", "rust:default").ceiling_cell(), "-");
+        let md = markdown("t", &rows, &aggs, &[], &["ranking".into()]);
+        let table_a = md.split("## a").nth(1).unwrap();
+        let first = table_a.lines().find(|l| l.starts_with("| ref")).unwrap();
+        assert!(first.contains("truth:ceiling"), "{first}");
+        // The per-method summary and the verdicts judge methods only.
+        let summary = md.split("## Per method").nth(1).unwrap();
+        assert!(!summary.contains("truth"), "{summary}");
     }
 
     /// checker-room standard's case: a model of most images, hundreds of GSD off, with a tiny

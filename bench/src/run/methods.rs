@@ -25,7 +25,17 @@ pub const METHODS_TOML: &str = include_str!("../../methods.toml");
 const PYCOLMAP_ADAPTER: &str = include_str!("../../adapters/pycolmap_adapter.py");
 
 /// The method families.
-pub const METHODS: [&str; 4] = ["rust", "colmap", "pycolmap", super::openmvg::METHOD];
+pub const METHODS: [&str; 5] = [
+    "rust",
+    "colmap",
+    "pycolmap",
+    super::openmvg::METHOD,
+    REFERENCE,
+];
+
+/// The family of the reference rows (`truth:ceiling`, `crate::ceiling`): not a method, never
+/// ranked.
+pub const REFERENCE: &str = "truth";
 
 // Parsing is here, not in job.rs, because it checks the presets this module owns.
 impl MethodSpec {
@@ -52,6 +62,9 @@ impl MethodSpec {
                     })?;
                 }
             },
+            "truth" => {
+                crate::ceiling::CeilingPreset::load(settings)?;
+            }
             "colmap" | "pycolmap" => {
                 ExternalPreset::load(method, settings)?;
             }
@@ -190,6 +203,10 @@ pub struct Job<'a> {
 pub fn availability(method: &str) -> Result<String, String> {
     match method {
         "rust" => Ok(format!("rust (bench {})", env!("CARGO_PKG_VERSION"))),
+        REFERENCE => Ok(format!(
+            "truth ceiling (bench {})",
+            env!("CARGO_PKG_VERSION")
+        )),
         "colmap" => match process::which("colmap") {
             Some(p) => Ok(colmap_version(&p).unwrap_or_else(|| "COLMAP".into())),
             None => Err(
@@ -270,7 +287,7 @@ pub fn reconstruct(spec: &MethodSpec, job: &Job) -> MethodRun {
     let tool = availability(&spec.method);
     let result = match (&tool, spec.method.as_str()) {
         (Err(why), _) => Err((Status::Skipped, why.clone(), StageSeconds::default(), None)),
-        (Ok(_), "rust") => run_rust(spec, job),
+        (Ok(_), "rust" | REFERENCE) => run_rust(spec, job),
         (Ok(_), "colmap") => run_colmap(spec, job),
         (Ok(_), "pycolmap") => run_pycolmap(spec, job),
         (Ok(_), super::openmvg::METHOD) => super::openmvg::run(spec, job),
@@ -296,8 +313,9 @@ pub fn reconstruct(spec: &MethodSpec, job: &Job) -> MethodRun {
             RunJson::default(),
         ),
     };
-    if spec.method != "rust" || run.status != Status::Ok {
-        // The Rust pipeline writes its own (richer) run.json; the others get this one.
+    if !matches!(spec.method.as_str(), "rust" | REFERENCE) || run.status != Status::Ok {
+        // The Rust pipeline (and the ceiling) writes its own richer run.json; the others get
+        // this one.
         json.method = spec.method.clone();
         json.settings_name = spec.settings.clone();
         json.seed = job.seed;
@@ -351,7 +369,7 @@ fn run_rust(spec: &MethodSpec, job: &Job) -> Result<Success, Failure> {
     let mut cmd = Command::new(exe);
     cmd.arg("reconstruct")
         .arg(job.dataset)
-        .args(["--method", "rust", "--settings", &spec.settings])
+        .args(["--method", &spec.method, "--settings", &spec.settings])
         .args(["--seed", &job.seed.to_string()])
         // The runner verified the dataset and owns the job's folder.
         .args(["--force", "--no-verify"])
@@ -360,7 +378,7 @@ fn run_rust(spec: &MethodSpec, job: &Job) -> Result<Success, Failure> {
     if let Some(sparse) = job.sparse {
         cmd.arg("--sparse").arg(sparse);
     }
-    let log = job.work.join("rust.log");
+    let log = job.work.join(format!("{}.log", spec.method));
     let o = process::run(cmd, &log, job.deadline);
     let json: Option<RunJson> = std::fs::read_to_string(job.out.join("run.json"))
         .ok()
@@ -382,7 +400,7 @@ fn run_rust(spec: &MethodSpec, job: &Job) -> Result<Success, Failure> {
         )),
         _ => Err((
             failure_status(&o),
-            o.describe("bench reconstruct --method rust", &log),
+            o.describe(&format!("bench reconstruct --method {}", spec.method), &log),
             seconds,
             o.peak_memory_mib,
         )),

@@ -82,6 +82,13 @@ fn build_fingerprint(method: &MethodSpec) -> String {
                     .map(|s| serde_json::to_string(&s).expect("settings serialise")),
             },
         ),
+        "truth" => (
+            env!("BENCH_RESULTS_HASH_RUST"),
+            crate::ceiling::CeilingPreset::load(&method.settings).and_then(|p| {
+                let s = sfm::pipeline::Settings::preset(&p.sparse)?;
+                Ok(serde_json::to_string(&(&p, &s)).expect("settings serialise"))
+            }),
+        ),
         m => (
             env!("BENCH_RESULTS_HASH_EXTERNAL"),
             methods::ExternalPreset::load(m, &method.settings)
