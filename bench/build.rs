@@ -5,6 +5,8 @@
 //!   launchers) and the compiler's version;
 //! - `BENCH_RESULTS_HASH_RUST`: the Rust pipeline (the `rust` rows, and the `truth` rows its
 //!   final stages adjust);
+//! - `BENCH_RESULTS_HASH_DENSE`: the Rust multi-view stereo (the dense `rust` rows, besides the
+//!   group above);
 //! - `BENCH_RESULTS_HASH_EXTERNAL`: the COLMAP, pycolmap and openmvg-rs adapters.
 //!
 //! The presets files are not hashed whole: each row's key holds its own preset's resolved
@@ -26,12 +28,8 @@ const COMMON: &[&str] = &[
     "src/run/leaderboard.rs",
     "src/score.rs",
 ];
-const RUST: &[&str] = &[
-    "../sfm/src",
-    "../mvs/src",
-    "src/reconstruct.rs",
-    "src/ceiling.rs",
-];
+const RUST: &[&str] = &["../sfm/src", "src/reconstruct.rs", "src/ceiling.rs"];
+const DENSE: &[&str] = &["../mvs/src"];
 const EXTERNAL: &[&str] = &["adapters", "src/run/openmvg.rs"];
 
 fn files(p: &Path, out: &mut Vec<PathBuf>) {
@@ -80,6 +78,7 @@ fn main() {
     for (name, inputs, compiler) in [
         ("BENCH_RESULTS_HASH", COMMON, true),
         ("BENCH_RESULTS_HASH_RUST", RUST, false),
+        ("BENCH_RESULTS_HASH_DENSE", DENSE, false),
         ("BENCH_RESULTS_HASH_EXTERNAL", EXTERNAL, false),
     ] {
         println!("cargo:rustc-env={name}={}", hash(&root, inputs, compiler));

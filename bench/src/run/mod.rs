@@ -72,16 +72,23 @@ fn hex(bytes: &[u8]) -> String {
 /// line, charts) keeps every finished job; `--fresh` reruns them anyway.
 fn build_fingerprint(method: &MethodSpec) -> String {
     let (own, settings) = match method.method.as_str() {
-        "rust" => (
-            env!("BENCH_RESULTS_HASH_RUST"),
-            match mvs::presets::find(&method.settings) {
-                // A dense row depends on its own options and on its sparse preset's.
-                Ok(Some(d)) => sfm::pipeline::Settings::preset(&d.sparse)
+        "rust" => match mvs::presets::find(&method.settings) {
+            // A dense row depends on the stereo, its own options and its sparse preset's.
+            Ok(Some(d)) => (
+                concat!(
+                    env!("BENCH_RESULTS_HASH_RUST"),
+                    "+",
+                    env!("BENCH_RESULTS_HASH_DENSE")
+                ),
+                sfm::pipeline::Settings::preset(&d.sparse)
                     .map(|s| serde_json::to_string(&(&d, &s)).expect("settings serialise")),
-                _ => sfm::pipeline::Settings::preset(&method.settings)
+            ),
+            _ => (
+                env!("BENCH_RESULTS_HASH_RUST"),
+                sfm::pipeline::Settings::preset(&method.settings)
                     .map(|s| serde_json::to_string(&s).expect("settings serialise")),
-            },
-        ),
+            ),
+        },
         "truth" => (
             env!("BENCH_RESULTS_HASH_RUST"),
             crate::ceiling::CeilingPreset::load(&method.settings).and_then(|p| {
