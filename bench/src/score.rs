@@ -227,16 +227,18 @@ pub fn summary(r: &evaluate::ScoreReport) -> String {
             opt(g.camera_center_median_m, "m")
         );
     }
-    if let Some(p) = &r.point_to_mesh {
-        s += &format!(
-            "{} sparse points ({}): signed distance mean {:.4} m, std {:.4} m, RMSE {:.4} m, median |d| {:.4} m\n",
-            r.points, r.surface_frame, p.all.mean_m, p.all.std_m, p.all.rmse_m, p.all.median_abs_m
-        );
-    }
-    for f in &r.surface {
-        s += &format!(
-            "  tolerance {:>4} GSD ({:.3} m): accuracy {:.3}, completeness {:.3}, F {:.3}\n",
-            f.tolerance_gsd, f.tolerance_m, f.accuracy, f.completeness, f.f_score
+    s += &cloud_lines(
+        &format!("{} sparse points ({})", r.points, r.surface_frame),
+        &r.point_to_mesh,
+        &r.surface,
+        &r.surface_inside_aoi,
+    );
+    if let Some(d) = &r.dense {
+        s += &cloud_lines(
+            &format!("{} dense points ({})", d.points, r.surface_frame),
+            &d.point_to_mesh,
+            &d.surface,
+            &d.surface_inside_aoi,
         );
     }
     if let Some(c) = &r.check_points {
@@ -271,6 +273,43 @@ pub fn summary(r: &evaluate::ScoreReport) -> String {
             "tracks: {purity}; reprojection error median {:.3} px, p95 {:.3} px\n",
             t.reprojection_error_median_px, t.reprojection_error_p95_px
         );
+    }
+    s
+}
+
+/// A cloud's signed distance to the true surface and its accuracy and completeness per
+/// tolerance, overall and inside the area of interest.
+fn cloud_lines(
+    what: &str,
+    p: &Option<evaluate::score::PointToMesh>,
+    surface: &[evaluate::score::SurfaceScore],
+    inside_aoi: &Option<Vec<evaluate::score::SurfaceScore>>,
+) -> String {
+    let mut s = String::new();
+    if let Some(p) = p {
+        s += &format!(
+            "{what}: signed distance mean {:.4} m, std {:.4} m, RMSE {:.4} m, median |d| {:.4} m\n",
+            p.all.mean_m, p.all.std_m, p.all.rmse_m, p.all.median_abs_m
+        );
+    }
+    for f in surface {
+        s += &format!(
+            "  tolerance {:>4} GSD ({:.3} m): accuracy {:.3}, completeness {:.3}, F {:.3}",
+            f.tolerance_gsd, f.tolerance_m, f.accuracy, f.completeness, f.f_score
+        );
+        match inside_aoi
+            .iter()
+            .flatten()
+            .find(|a| a.tolerance_gsd == f.tolerance_gsd)
+        {
+            Some(a) => {
+                s += &format!(
+                    "; in the AOI {:.3}, {:.3}, F {:.3}\n",
+                    a.accuracy, a.completeness, a.f_score
+                )
+            }
+            None => s += "\n",
+        }
     }
     s
 }

@@ -188,6 +188,9 @@ pub struct CloudScore {
     pub points: usize,
     pub point_to_mesh: Option<PointToMesh>,
     pub surface: Vec<SurfaceScore>,
+    /// The same inside the area of interest, where the scene has one: accuracy over the cloud's
+    /// points inside it, completeness over the reference surface's samples inside it.
+    pub surface_inside_aoi: Option<Vec<SurfaceScore>>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -252,6 +255,7 @@ pub struct ScoreReport {
     pub points: usize,
     pub point_to_mesh: Option<PointToMesh>,
     pub surface: Vec<SurfaceScore>,
+    pub surface_inside_aoi: Option<Vec<SurfaceScore>>,
     pub dense: Option<CloudScore>,
     /// 3-D RMSE of the check points (never used in the adjustment), triangulated from their
     /// image observations with the estimated cameras.
@@ -505,21 +509,53 @@ fn cloud_score(
         }
     });
     let to_cloud = nearest_cloud_distance(points, samples);
-    let surface = opts
-        .tolerances_gsd
+    let surface = surface_scores(&d, &to_cloud, &opts.tolerances_gsd, g);
+    let surface_inside_aoi = truth.aoi_m.map(|_| {
+        let inside = |v: &[f64], at: &[DVec3]| -> Vec<f64> {
+            v.iter()
+                .zip(at)
+                .filter(|(_, p)| truth.in_aoi(**p))
+                .map(|(x, _)| *x)
+                .collect()
+        };
+        surface_scores(
+            &inside(&d, points),
+            &inside(&to_cloud, samples),
+            &opts.tolerances_gsd,
+            g,
+        )
+    });
+    (
+        CloudScore {
+            points: points.len(),
+            point_to_mesh,
+            surface,
+            surface_inside_aoi,
+        },
+        d,
+    )
+}
+
+/// Accuracy, completeness and F-score at each tolerance (GSD multiples of `gsd_m`), from the
+/// points' distances to the surface `d` and the surface samples' distances to the cloud.
+fn surface_scores(
+    d: &[f64],
+    to_cloud: &[f64],
+    tolerances_gsd: &[f64],
+    gsd_m: f64,
+) -> Vec<SurfaceScore> {
+    let within = |v: &[f64], tol: f64| {
+        if v.is_empty() {
+            0.0
+        } else {
+            v.iter().filter(|x| x.abs() <= tol).count() as f64 / v.len() as f64
+        }
+    };
+    tolerances_gsd
         .iter()
         .map(|&t| {
-            let tol = t * g;
-            let accuracy = if d.is_empty() {
-                0.0
-            } else {
-                d.iter().filter(|x| x.abs() <= tol).count() as f64 / d.len() as f64
-            };
-            let completeness = if to_cloud.is_empty() {
-                0.0
-            } else {
-                to_cloud.iter().filter(|x| **x <= tol).count() as f64 / to_cloud.len() as f64
-            };
+            let tol = t * gsd_m;
+            let (accuracy, completeness) = (within(d, tol), within(to_cloud, tol));
             let f_score = if accuracy + completeness > 0.0 {
                 2.0 * accuracy * completeness / (accuracy + completeness)
             } else {
@@ -533,15 +569,7 @@ fn cloud_score(
                 f_score,
             }
         })
-        .collect();
-    (
-        CloudScore {
-            points: points.len(),
-            point_to_mesh,
-            surface,
-        },
-        d,
-    )
+        .collect()
 }
 
 /// Least-squares intersection of rays (origin, unit direction): the point nearest all of them.
@@ -692,6 +720,7 @@ pub fn score(
         points: sparse.len(),
         point_to_mesh: sparse_score.point_to_mesh,
         surface: sparse_score.surface,
+        surface_inside_aoi: sparse_score.surface_inside_aoi,
         dense,
         check_points_rmse_m: check_points.as_ref().map(|c| c.rmse_m),
         check_points,
@@ -967,6 +996,42 @@ mod tests {
         let mut one = square_truth();
         one.visibility.remove("b");
         assert!(completeness_samples(&one, one.gsd_m).is_empty());
+    }
+
+    #[test]
+    fn completeness_in_the_aoi_counts_the_samples_inside_it_only() {
+        let mut t = square_truth();
+        // The AOI is the left half, which the cloud covers densely; a few far points outside.
+        t.aoi_m = Some([0.0, 0.0, 5.0, 10.0]);
+        let mut cloud: Vec<DVec3> = (0..100)
+            .flat_map(|i| (0..200).map(move |j| DVec3::new(i as f64 * 0.05, j as f64 * 0.05, 0.0)))
+            .collect();
+        cloud.extend((0..100).map(|k| DVec3::new(7.0, k as f64 * 0.1, 1.0)));
+        let md = crate::distance::MeshDistance::new(&t.mesh.vertices, &t.mesh.faces);
+        let samples = completeness_samples(&t, t.gsd_m);
+        let opts = ScoreOptions {
+            tolerances_gsd: vec![1.0],
+            ..Default::default()
+        };
+        let (c, _) = cloud_score(&t, &cloud, &md, &samples, &opts);
+        let all = &c.surface[0];
+        let inside = &c.surface_inside_aoi.as_ref().unwrap()[0];
+        assert!(
+            (all.completeness - 0.5).abs() < 0.02,
+            "{}",
+            all.completeness
+        );
+        assert!(inside.completeness > 0.98, "{}", inside.completeness);
+        // The far points are outside the AOI: they lower the accuracy overall only.
+        assert!(all.accuracy < 0.997 && inside.accuracy == 1.0);
+        // Without an AOI there is no such split.
+        t.aoi_m = None;
+        assert!(
+            cloud_score(&t, &cloud, &md, &samples, &opts)
+                .0
+                .surface_inside_aoi
+                .is_none()
+        );
     }
 
     #[test]

@@ -1,9 +1,10 @@
 //! Fusion of the depth maps into one cloud (COLMAP's `stereo_fusion`, made order-free).
 //!
 //! A pixel's point is kept where at least `min_views` maps agree on it: in depth, reprojection
-//! and normal, its own map included. Each surface point is emitted once, by the lowest-indexed
-//! image among those that agree on it, so every image is fused independently (in parallel,
-//! the same cloud at any thread count) and one map plus its neighbours' is all that is held.
+//! and normal, its own map included. Each surface point is emitted by the `owners`
+//! lowest-indexed images among those that agree on it (each at its own pixel: samplings on
+//! offset grids), so every image is fused independently (in parallel, the same cloud at any
+//! thread count) and one map plus its neighbours' is all that is held.
 //! The point lies on the pixel's ray at the mean of the agreeing maps' depths, each map's depth
 //! taken where the ray meets its local plane, so agreeing maps average out their noise without
 //! smearing the point sideways.
@@ -27,7 +28,7 @@ pub struct FusionView<'a> {
 pub struct FusionStats {
     pub pixels: usize,
     pub points: usize,
-    /// Pixels another (lower-indexed) agreeing image emits.
+    /// Pixels `owners` lower-indexed agreeing images emit already.
     pub owned_elsewhere: usize,
     /// Pixels with fewer agreeing maps than `min_views`.
     pub too_few_views: usize,
@@ -104,7 +105,7 @@ pub fn fuse_view(
                 let n_i = (fi.world_from_cam * DVec3::from(me.map.normal[k].map(|c| c as f64)))
                     .normalize();
                 let (mut depth_sum, mut normal_sum, mut count) = (d, n_i, 1usize);
-                let mut owned_lower = false;
+                let mut lower_owners = 0;
                 for (nb, f) in neighbours.iter().zip(&fj) {
                     let pj = f.cam_from_world * xw + f.translation;
                     let Some(q) = (pj.z > 0.0)
@@ -153,8 +154,10 @@ pub fn fuse_view(
                         continue;
                     }
                     if nb.view.index < me.view.index {
-                        owned_lower = true;
-                        break;
+                        lower_owners += 1;
+                        if lower_owners >= o.owners {
+                            break;
+                        }
                     }
                     // Where this pixel's ray meets the neighbour's local plane.
                     let denom = n_j.dot(dir);
@@ -165,7 +168,7 @@ pub fn fuse_view(
                     normal_sum += n_j;
                     count += 1;
                 }
-                if owned_lower {
+                if lower_owners >= o.owners {
                     st.owned_elsewhere += 1;
                     continue;
                 }

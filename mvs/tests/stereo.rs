@@ -179,7 +179,7 @@ fn the_maps_are_the_same_at_one_and_two_threads() {
 }
 
 #[test]
-fn fusion_keeps_points_on_the_surface_once() {
+fn fusion_emits_each_surface_point_once_per_owner_on_the_surface() {
     let o = PatchMatchOptions::default();
     let plane = DVec3::new(0.1, 0.25, 1.0).normalize();
     let s = scene(&[Surface::Plane {
@@ -189,24 +189,36 @@ fn fusion_keeps_points_on_the_surface_once() {
     let maps: Vec<DepthMap> = (0..s.views.len())
         .map(|i| patch_match::estimate(&problem(&s, i, &o, None), None, o.iterations, 0))
         .collect();
-    let fo = FusionOptions::default();
-    let mut points = Vec::new();
-    for i in 0..s.views.len() {
-        let fv = |j: usize| FusionView {
-            view: &s.views[j],
-            map: &maps[j],
-            rays: &s.rays,
-        };
-        let others: Vec<FusionView> = (0..s.views.len()).filter(|j| *j != i).map(fv).collect();
-        points.extend(fuse_view(&fv(i), &s.images[i].rgb, &others, &fo).0);
-    }
+    let fuse = |fo: &FusionOptions| {
+        let mut points = Vec::new();
+        for i in 0..s.views.len() {
+            let fv = |j: usize| FusionView {
+                view: &s.views[j],
+                map: &maps[j],
+                rays: &s.rays,
+            };
+            let others: Vec<FusionView> = (0..s.views.len()).filter(|j| *j != i).map(fv).collect();
+            points.extend(fuse_view(&fv(i), &s.images[i].rgb, &others, fo).0);
+        }
+        points
+    };
     let pixels = 160 * 120;
     // Five overlapping views, each surface patch emitted once: about one image's worth.
+    let once = fuse(&FusionOptions {
+        owners: 1,
+        ..Default::default()
+    });
     assert!(
-        points.len() > pixels / 2 && points.len() < 2 * pixels,
+        once.len() > pixels / 2 && once.len() < 2 * pixels,
         "{} points",
-        points.len()
+        once.len()
     );
+    // By its first three agreeing images: about three times as many.
+    let fo = FusionOptions::default();
+    assert_eq!(fo.owners, 3);
+    let points = fuse(&fo);
+    let ratio = points.len() as f64 / once.len() as f64;
+    assert!((2.0..=3.2).contains(&ratio), "{ratio}");
     let mut dist: Vec<f64> = points.iter().map(|p| plane.dot(p.xyz).abs()).collect();
     dist.sort_by(f64::total_cmp);
     // The median within 1 cm (a fifth of a pixel's footprint), 95 % within 5 cm.

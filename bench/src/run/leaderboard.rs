@@ -65,6 +65,9 @@ pub struct Row {
     pub accuracy_2gsd: Option<f64>,
     pub completeness_2gsd: Option<f64>,
     pub f_score_2gsd: Option<f64>,
+    /// Accuracy and completeness at 2 GSD inside the scene's area of interest.
+    pub accuracy_2gsd_aoi: Option<f64>,
+    pub completeness_2gsd_aoi: Option<f64>,
     pub check_rmse_m: Option<f64>,
     pub check_rmse_gsd: Option<f64>,
     pub check_rmse_z_m: Option<f64>,
@@ -121,6 +124,8 @@ impl Row {
             accuracy_2gsd: None,
             completeness_2gsd: None,
             f_score_2gsd: None,
+            accuracy_2gsd_aoi: None,
+            completeness_2gsd_aoi: None,
             check_rmse_m: None,
             check_rmse_gsd: None,
             check_rmse_z_m: None,
@@ -154,12 +159,12 @@ impl Row {
         self.auc_20cm = r.auc.get("0.2").copied();
         self.focal_error_pct = r.intrinsics.first().map(|i| i.focal_error_pct);
         // A dense row's cloud is its dense one.
-        let (point_to_mesh, surface) = match &r.dense {
+        let (point_to_mesh, surface, inside_aoi) = match &r.dense {
             Some(d) => {
                 self.dense_points = Some(d.points);
-                (&d.point_to_mesh, &d.surface)
+                (&d.point_to_mesh, &d.surface, &d.surface_inside_aoi)
             }
-            None => (&r.point_to_mesh, &r.surface),
+            None => (&r.point_to_mesh, &r.surface, &r.surface_inside_aoi),
         };
         if let Some(p) = point_to_mesh {
             self.surface_rmse_m = Some(p.all.rmse_m);
@@ -171,6 +176,10 @@ impl Row {
             self.accuracy_2gsd = Some(s.accuracy);
             self.completeness_2gsd = Some(s.completeness);
             self.f_score_2gsd = Some(s.f_score);
+        }
+        if let Some(s) = inside_aoi.iter().flatten().find(|s| s.tolerance_gsd == 2.0) {
+            self.accuracy_2gsd_aoi = Some(s.accuracy);
+            self.completeness_2gsd_aoi = Some(s.completeness);
         }
         if let Some(c) = &r.check_points {
             self.check_rmse_m = Some(c.rmse_m);
@@ -315,6 +324,12 @@ pub const METRICS: &[Metric] = &[
         |r| r.surface_median_abs_m
     ),
     m!("f_score_2gsd", "F @ 2 GSD", false, |r| r.f_score_2gsd),
+    m!(
+        "completeness_2gsd_aoi",
+        "completeness @ 2 GSD in the AOI",
+        false,
+        |r| r.completeness_2gsd_aoi
+    ),
     m!("check_rmse_m", "check-point RMSE (m)", true, |r| r
         .check_rmse_m),
     m!("check_rmse_gsd", "check-point RMSE (GSD)", true, |r| r
@@ -895,6 +910,8 @@ pub fn row_columns() -> Vec<&'static str> {
         "accuracy_2gsd",
         "completeness_2gsd",
         "f_score_2gsd",
+        "accuracy_2gsd_aoi",
+        "completeness_2gsd_aoi",
         "check_rmse_m",
         "check_rmse_gsd",
         "check_rmse_z_m",
