@@ -207,3 +207,45 @@ fn colmap_triangulates_onto_the_true_surface_with_the_true_poses() {
         "median point-to-mesh distance {median} m is not within 2 GSD ({gsd} m)"
     );
 }
+
+/// COLMAP's dense preset: where COLMAP has no CUDA (Debian's), the row is skipped at once with
+/// the reason, before any sparse work; where it has, the row writes a dense cloud.
+#[test]
+fn colmap_dense_is_skipped_without_cuda_and_says_why() {
+    use bench::run::methods::{self, Job, colmap_has_cuda};
+    let ds = dataset("uas-seed", "ci", 1);
+    let dir = scratch("colmap-dense");
+    let spec = bench::run::job::MethodSpec::parse("colmap:dense-lowest").unwrap();
+    let out = dir.join("out");
+    let run = methods::reconstruct(
+        &spec,
+        &Job {
+            dataset: ds,
+            out: &out,
+            work: &dir.join("work"),
+            seed: 1,
+            deadline: std::time::Instant::now() + std::time::Duration::from_secs(600),
+            sparse: None,
+        },
+    );
+    if colmap_has_cuda() {
+        assert_eq!(run.status, bench::run::job::Status::Ok, "{:?}", run.error);
+        assert!(
+            !PlyData::read(&out.join("dense.ply"))
+                .unwrap()
+                .vertices
+                .is_empty()
+        );
+    } else {
+        assert_eq!(run.status, bench::run::job::Status::Skipped);
+        let why = run.error.unwrap();
+        assert!(
+            why.contains("no CUDA") && why.contains("rust:dense"),
+            "{why}"
+        );
+        assert_eq!(run.seconds.total, 0.0, "no stage ran");
+        let json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
+        assert_eq!(json["status"], "skipped");
+    }
+}

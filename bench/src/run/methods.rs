@@ -109,6 +109,11 @@ pub struct ExternalPreset {
     /// pycolmap's incremental mapper only: the GNSS priors as position priors in its bundle
     /// adjustments with this sigma per axis (m) where priors/gnss.csv states none.
     pub prior_position_sigma_m: Option<f64>,
+    /// COLMAP only: densify the georegistered model at this quality level (image_undistorter
+    /// at the level's size, patch_match_stereo with geometric consistency, stereo_fusion into
+    /// `dense.ply`); COLMAP's dense stereo needs CUDA, so without it the row is skipped.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dense: Option<mvs::options::Level>,
 }
 
 impl Default for ExternalPreset {
@@ -123,6 +128,7 @@ impl Default for ExternalPreset {
             alignment_max_error_m: 1.0,
             mapper: None,
             prior_position_sigma_m: None,
+            dense: None,
         }
     }
 }
@@ -164,6 +170,11 @@ impl ExternalPreset {
         if method == "colmap" && (p.mapper.is_some() || p.prior_position_sigma_m.is_some()) {
             return Err(format!(
                 "bench/methods.toml [{method}.{name}]: `mapper` and `prior_position_sigma_m` are pycolmap keys (COLMAP 3.8's mapper has no position priors)"
+            ));
+        }
+        if p.dense.is_some() && method != "colmap" {
+            return Err(format!(
+                "bench/methods.toml [{method}.{name}]: `dense` is a colmap key (pycolmap's wheels have no dense stereo); the Rust dense presets are rust:dense-*"
             ));
         }
         if p.prior_position_sigma_m.is_some() && p.mapper.as_deref() != Some("incremental") {
@@ -224,6 +235,20 @@ pub fn availability(method: &str) -> Result<String, String> {
         super::openmvg::METHOD => super::openmvg::availability(),
         _ => Err(format!("unknown method `{method}`")),
     }
+}
+
+/// Whether the COLMAP on PATH was built with CUDA (`colmap -h` says "with CUDA" or "without
+/// CUDA" in its banner).
+pub fn colmap_has_cuda() -> bool {
+    Command::new("colmap")
+        .arg("-h")
+        .env("QT_QPA_PLATFORM", "offscreen")
+        .output()
+        .map(|o| {
+            let banner = String::from_utf8_lossy(&o.stdout);
+            banner.contains("with CUDA") && !banner.contains("without CUDA")
+        })
+        .unwrap_or(false)
 }
 
 fn colmap_version(exe: &Path) -> Option<String> {
@@ -516,6 +541,17 @@ fn run_colmap(spec: &MethodSpec, job: &Job) -> Result<Success, Failure> {
         .map_err(|e| (Status::Failed, e, StageSeconds::default(), None))?;
     let info = dataset_info(job.dataset)
         .map_err(|e| (Status::Failed, e, StageSeconds::default(), None))?;
+    if p.dense.is_some() && !colmap_has_cuda() {
+        // Known before any work: the sparse stages would be spent for nothing.
+        return Err((
+            Status::Skipped,
+            "this COLMAP has no CUDA, which its dense stereo (patch_match_stereo) needs; \
+             the dense rows here are rust:dense-*"
+                .into(),
+            StageSeconds::default(),
+            None,
+        ));
+    }
     let mut colmap = ColmapRun::start(job);
     colmap.extract_features(&info, &p)?;
     if !info.gnss.is_empty() {
@@ -529,7 +565,11 @@ fn run_colmap(spec: &MethodSpec, job: &Job) -> Result<Success, Failure> {
     } else {
         colmap.align(&info, &p, &model_dir)?
     };
-    colmap.copy_model(aligned.as_deref().unwrap_or(&model_dir))?;
+    let chosen = aligned.as_deref().unwrap_or(&model_dir);
+    colmap.copy_model(chosen)?;
+    if let Some(level) = p.dense {
+        colmap.densify(&info, level, chosen)?;
+    }
     let json = RunJson {
         georegistered: aligned.is_some(),
         images: info.images,
@@ -597,6 +637,9 @@ impl<'a> ColmapRun<'a> {
             "feature_extractor" => seconds.features += o.seconds,
             "priors" | "exhaustive_matcher" | "spatial_matcher" => seconds.matching += o.seconds,
             "mapper" => seconds.mapping += o.seconds,
+            "image_undistorter" | "patch_match_stereo" | "stereo_fusion" => {
+                seconds.dense += o.seconds
+            }
             _ => seconds.adjustment += o.seconds,
         }
         if o.ok() {
@@ -746,6 +789,44 @@ impl<'a> ColmapRun<'a> {
         let wrote =
             self.aligned.join("images.bin").exists() || self.aligned.join("images.txt").exists();
         Ok(wrote.then(|| self.aligned.clone()))
+    }
+
+    /// COLMAP's dense pipeline on `model_dir` at `level` (the undistorted images' longer side
+    /// divided by the level's factor), the fused cloud into the reconstruction's `dense.ply`.
+    fn densify(
+        &mut self,
+        info: &DatasetInfo,
+        level: mvs::options::Level,
+        model_dir: &Path,
+    ) -> Result<(), Failure> {
+        let workspace = self.job.work.join("dense");
+        let _ = std::fs::remove_dir_all(&workspace);
+        let size = (info.width.max(info.height) / level.downscale() as u64).max(1);
+        let mut c = self.command(
+            &["image_undistorter"],
+            &[
+                ("--image_path", &self.job.dataset.join("images")),
+                ("--input_path", model_dir),
+                ("--output_path", &workspace),
+            ],
+        );
+        c.args(["--output_type", "COLMAP"])
+            .args(["--max_image_size", &size.to_string()]);
+        self.stage("image_undistorter", c)?;
+        let mut c = self.command(&["patch_match_stereo"], &[("--workspace_path", &workspace)]);
+        c.args(["--workspace_format", "COLMAP"])
+            .args(["--PatchMatchStereo.geom_consistency", "true"]);
+        self.stage("patch_match_stereo", c)?;
+        let mut c = self.command(
+            &["stereo_fusion"],
+            &[
+                ("--workspace_path", &workspace),
+                ("--output_path", &self.job.out.join("dense.ply")),
+            ],
+        );
+        c.args(["--workspace_format", "COLMAP"])
+            .args(["--input_type", "geometric"]);
+        self.stage("stereo_fusion", c)
     }
 
     /// The chosen model's files (binary or text) into the reconstruction folder.
