@@ -75,10 +75,15 @@ pub fn write_figures(
         )
         .map_err(io)?;
     }
-    if let Some(p) = &report.point_to_mesh {
+    // The cloud the figures show: the dense one where there is one (as `cloud` is).
+    let (p2m, what) = match &report.dense {
+        Some(d) => (&d.point_to_mesh, "dense"),
+        None => (&report.point_to_mesh, "sparse"),
+    };
+    if let Some(p) = p2m {
         write_histograms(
             &[(method.to_string(), p.histogram.clone())],
-            "Signed distance of the sparse points to the true surface",
+            &format!("Signed distance of the {what} points to the true surface"),
             &dir.join("histogram.svg"),
         )
         .map_err(io)?;

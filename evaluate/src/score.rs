@@ -614,7 +614,8 @@ pub fn rmse_of(points: &[CheckPoint], role: GcpRole) -> Option<CheckPoints> {
 }
 
 /// Scores `recon` against `truth`. `distance` is the truth mesh prepared once (it is reused
-/// across reconstructions of one dataset). Returns the report and the scored sparse cloud.
+/// across reconstructions of one dataset). Returns the report and the scored cloud: the dense
+/// one where `recon` has one, else the sparse points.
 pub fn score(
     truth: &Truth,
     recon: &Recon,
@@ -686,6 +687,10 @@ pub fn score(
         })
         .collect();
     let (sparse, sparse_score, sparse_d, dense) = clouds(truth, recon, distance, opts, &to_frame);
+    let (dense, dense_cloud) = match dense {
+        Some((score, cloud)) => (Some(score), Some(cloud)),
+        None => (None, None),
+    };
     let gcp_points = to_frame
         .as_ref()
         .map_or_else(Vec::new, |f| gcp_points(truth, recon, f, &true_by_name));
@@ -729,24 +734,28 @@ pub fn score(
         tracks,
         per_image: poses.per_image,
     };
-    Ok((
-        report,
-        ScoredCloud {
-            points: sparse,
-            signed_distance_m: sparse_d,
-        },
-    ))
+    // The figures show the cloud the row is scored by: the dense one where there is one.
+    let cloud = dense_cloud.unwrap_or(ScoredCloud {
+        points: sparse,
+        signed_distance_m: sparse_d,
+    });
+    Ok((report, cloud))
 }
 
 /// The sparse points (in the scoring frame) and their score and signed distances, and the
-/// dense cloud's score; nothing without a frame.
+/// dense cloud's score, points and signed distances; nothing without a frame.
 fn clouds(
     truth: &Truth,
     recon: &Recon,
     distance: &MeshDistance,
     opts: &ScoreOptions,
     to_frame: &Option<Sim3>,
-) -> (Vec<DVec3>, CloudScore, Vec<f64>, Option<CloudScore>) {
+) -> (
+    Vec<DVec3>,
+    CloudScore,
+    Vec<f64>,
+    Option<(CloudScore, ScoredCloud)>,
+) {
     let samples = completeness_samples(truth, opts.completeness_spacing_gsd * truth.gsd_m);
     let sparse: Vec<DVec3> = match to_frame {
         Some(s) => recon
@@ -765,7 +774,14 @@ fn clouds(
                 .iter()
                 .map(|v| s.transform_point(DVec3::from(*v)))
                 .collect();
-            Some(cloud_score(truth, &pts, distance, &samples, opts).0)
+            let (score, d) = cloud_score(truth, &pts, distance, &samples, opts);
+            Some((
+                score,
+                ScoredCloud {
+                    points: pts,
+                    signed_distance_m: d,
+                },
+            ))
         }
         _ => None,
     };
