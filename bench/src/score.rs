@@ -1,7 +1,10 @@
 //! `bench score DATASET RECON [--json FILE]`.
 
 use evaluate::distance::MeshDistance;
-use evaluate::figures::{Grid, MapKind, mesh_height, write_histograms, write_map, write_profile};
+use evaluate::figures::{
+    Grid, MapKind, mesh_height, section_points, section_truth, write_histograms, write_map,
+    write_profile,
+};
 use evaluate::score::ScoredCloud;
 use evaluate::{Recon, ScoreError, ScoreOptions, ScoreReport, Truth};
 use glam::DVec3;
@@ -88,41 +91,148 @@ pub fn write_figures(
         )
         .map_err(io)?;
     }
-    if let Some((lo, hi)) = truth.object_bounds("box 0") {
+    if let Some(p) = p2m {
+        let text = serde_json::to_string(&p.histogram).expect("histogram serialises");
+        geometry::colmap::write_atomic(&dir.join(HISTOGRAM_JSON), text.as_bytes()).map_err(io)?;
+    }
+    if let Some(sec) = CubeSection::of(truth) {
+        let points = section_points(&cloud.points, sec.y0, sec.half_width_m, sec.x_range, 4000);
+        write_profile(
+            &[(method.to_string(), points.clone())],
+            &sec.truth,
+            sec.x_range,
+            sec.half_width_m,
+            &format!("Profile through the cube at y = {:.2} m", sec.y0),
+            &dir.join("profile_cube.svg"),
+        )
+        .map_err(io)?;
+        let data = SectionData {
+            y0: sec.y0,
+            half_width_m: sec.half_width_m,
+            x_range: sec.x_range,
+            truth: sec.truth,
+            points,
+        };
+        let text = serde_json::to_string(&data).expect("section serialises");
+        geometry::colmap::write_atomic(&dir.join(SECTION_JSON), text.as_bytes()).map_err(io)?;
+    }
+    Ok(())
+}
+
+/// A row's figures keep the histogram and the section's points as data too, so a suite's
+/// figures can overlay its rows (the paper's Figures 7 and 8).
+pub const HISTOGRAM_JSON: &str = "histogram.json";
+pub const SECTION_JSON: &str = "profile_cube.json";
+
+/// A row's section through the cube as data (`profile_cube.json`).
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct SectionData {
+    pub y0: f64,
+    pub half_width_m: f64,
+    pub x_range: (f64, f64),
+    pub truth: Vec<(f64, f64)>,
+    /// The row's cloud within the section, (x, z), at most 4000 of them.
+    pub points: Vec<(f64, f64)>,
+}
+
+/// Overlays of several rows of one scene from their figures folders (`dirs`, with labels):
+/// every row's signed-error histogram in one chart and every row's section through the cube
+/// against the true surface (the paper's Figures 8 and 7). Returns the files written.
+pub fn write_overlays(
+    scene: &str,
+    rows: &[(String, std::path::PathBuf)],
+    out_dir: &Path,
+) -> std::io::Result<Vec<std::path::PathBuf>> {
+    let read = |p: &Path| std::fs::read_to_string(p).ok();
+    let histograms: Vec<(String, evaluate::score::Histogram)> = rows
+        .iter()
+        .filter_map(|(l, d)| {
+            let h = serde_json::from_str(&read(&d.join(HISTOGRAM_JSON))?).ok()?;
+            Some((l.clone(), h))
+        })
+        .collect();
+    let sections: Vec<(String, SectionData)> = rows
+        .iter()
+        .filter_map(|(l, d)| {
+            let s = serde_json::from_str(&read(&d.join(SECTION_JSON))?).ok()?;
+            Some((l.clone(), s))
+        })
+        .collect();
+    let mut written = Vec::new();
+    // One histogram per row needs the same bins to overlay: they share the scene's GSD.
+    if histograms.len() > 1 {
+        let p = out_dir.join(format!("{scene}-histograms.svg"));
+        write_histograms(
+            &histograms,
+            &format!("{scene}: signed distance of every cloud to the true surface"),
+            &p,
+        )?;
+        written.push(p);
+    }
+    if let Some((_, first)) = sections.first()
+        && sections.len() > 1
+    {
+        let p = out_dir.join(format!("{scene}-profile.svg"));
+        let series: Vec<(String, Vec<(f64, f64)>)> = sections
+            .iter()
+            .map(|(l, s)| (l.clone(), s.points.clone()))
+            .collect();
+        write_profile(
+            &series,
+            &first.truth,
+            first.x_range,
+            first.half_width_m,
+            &format!(
+                "{scene}: every cloud through the cube at y = {:.2} m",
+                first.y0
+            ),
+            &p,
+        )?;
+        written.push(p);
+    }
+    Ok(written)
+}
+
+/// The paper's Figure 7 section: across the cube (box 0) at its centre's y, from two cube
+/// widths west to two east, 0.5 m wide (or 4 GSD where that is wider).
+pub struct CubeSection {
+    pub y0: f64,
+    pub half_width_m: f64,
+    pub x_range: (f64, f64),
+    /// The true surface along the section, (x, z).
+    pub truth: Vec<(f64, f64)>,
+}
+
+impl CubeSection {
+    pub fn of(truth: &Truth) -> Option<CubeSection> {
+        let (lo, hi) = truth.object_bounds("box 0")?;
         let c = (lo + hi) / 2.0;
         let size = (hi - lo).x.max((hi - lo).y);
         let (x0, x1) = (c.x - 2.0 * size, c.x + 2.0 * size);
+        let span = |t: &[DVec3; 3], axis: fn(&DVec3) -> f64| {
+            t.iter()
+                .map(axis)
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                    (a.min(v), b.max(v))
+                })
+        };
         let tris: Vec<[DVec3; 3]> = truth
             .mesh
             .faces
             .iter()
             .map(|f| f.map(|i| DVec3::from(truth.mesh.vertices[i as usize])))
             .filter(|t| {
-                let (a, b) = (
-                    t.iter().map(|v| v.x).fold(f64::INFINITY, f64::min),
-                    t.iter().map(|v| v.x).fold(f64::NEG_INFINITY, f64::max),
-                );
-                let (ya, yb) = (
-                    t.iter().map(|v| v.y).fold(f64::INFINITY, f64::min),
-                    t.iter().map(|v| v.y).fold(f64::NEG_INFINITY, f64::max),
-                );
+                let ((a, b), (ya, yb)) = (span(t, |v| v.x), span(t, |v| v.y));
                 b >= x0 && a <= x1 && ya <= c.y && yb >= c.y
             })
             .collect();
-        let half_width = (2.0 * truth.gsd_m).max(0.05);
-        write_profile(
-            &cloud.points,
-            c.y,
-            half_width,
-            (x0, x1),
-            &|x| mesh_height(&tris, x, c.y),
-            method,
-            &format!("Profile through the cube at y = {:.2} m", c.y),
-            &dir.join("profile_cube.svg"),
-        )
-        .map_err(io)?;
+        Some(CubeSection {
+            y0: c.y,
+            half_width_m: (2.0 * truth.gsd_m).max(0.25),
+            x_range: (x0, x1),
+            truth: section_truth((x0, x1), &|x| mesh_height(&tris, x, c.y)),
+        })
     }
-    Ok(())
 }
 
 /// Scores and prints the headline numbers; the full report goes to `--json`, the pictures to

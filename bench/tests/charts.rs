@@ -290,15 +290,31 @@ fn write_everything(dir: &Path) -> Vec<PathBuf> {
             DVec3::new(x, 20.0 + 0.01 * jitter, truth(x).unwrap() + 0.05 * jitter)
         })
         .collect();
-    evaluate::figures::write_profile(
-        &points,
-        20.0,
-        0.05,
+    use evaluate::figures::{section_points, section_truth, write_profile};
+    let near = section_points(&points, 20.0, 0.05, (46.0, 54.0), 4000);
+    let line = section_truth((46.0, 54.0), &truth);
+    write_profile(
+        &[("rust:default".into(), near.clone())],
+        &line,
         (46.0, 54.0),
-        &truth,
-        "rust:default",
+        0.05,
         "Profile through the cube at y = 20.00 m",
         &f.join("profile_cube.svg"),
+    )
+    .unwrap();
+    // Levels of one method overlaid (the paper's Figure 7), a few points each.
+    let shifted = |dz: f64| near.iter().step_by(3).map(|(x, z)| (*x, z + dz)).collect();
+    write_profile(
+        &[
+            ("rust:dense-low".into(), shifted(0.1)),
+            ("rust:dense-medium".into(), shifted(0.0)),
+            ("rust:default".into(), shifted(-0.1)),
+        ],
+        &line,
+        (46.0, 54.0),
+        0.25,
+        "Profile through the cube at y = 20.00 m",
+        &f.join("profile_levels.svg"),
     )
     .unwrap();
 
@@ -319,7 +335,7 @@ fn write_everything(dir: &Path) -> Vec<PathBuf> {
 fn every_chart_written_has_short_distinct_tick_labels() {
     let s = Scratch::new("all");
     let all = write_everything(&s.0);
-    assert_eq!(all.len(), 5 + 2 + 3, "{all:?}");
+    assert_eq!(all.len(), 5 + 2 + 4, "{all:?}");
     for p in &all {
         assert_passes(p);
     }

@@ -383,32 +383,61 @@ pub fn write_histograms(
     geometry::colmap::write_atomic(path, svg.as_bytes())
 }
 
-/// A vertical profile: reconstructed points within `half_width_m` of the line `y = y0` between
-/// `x_range`, against the true surface along it (`truth(x)` = highest mesh z at (x, y0)); the
-/// points in the colour of `method` (a `METHOD:PRESET` label).
-#[allow(clippy::too_many_arguments)]
-pub fn write_profile(
+/// The points within `half_width_m` of the line `y = y0` between `x_range`, as (x, z), at most
+/// `max_points` of them (an even stride through the rest, so a dense cloud's section stays a
+/// readable figure).
+pub fn section_points(
     points: &[DVec3],
     y0: f64,
     half_width_m: f64,
     x_range: (f64, f64),
-    truth: &dyn Fn(f64) -> Option<f64>,
-    method: &str,
-    title: &str,
-    path: &Path,
-) -> std::io::Result<()> {
+    max_points: usize,
+) -> Vec<(f64, f64)> {
     let near: Vec<(f64, f64)> = points
         .iter()
         .filter(|p| (p.y - y0).abs() <= half_width_m && p.x >= x_range.0 && p.x <= x_range.1)
         .map(|p| (p.x, p.z))
         .collect();
-    let line: Vec<(f64, f64)> = (0..=800)
+    let stride = near.len().div_ceil(max_points.max(1)).max(1);
+    near.into_iter().step_by(stride).collect()
+}
+
+/// The true surface along the section: (x, `truth(x)`) at 801 positions across `x_range`.
+pub fn section_truth(x_range: (f64, f64), truth: &dyn Fn(f64) -> Option<f64>) -> Vec<(f64, f64)> {
+    (0..=800)
         .filter_map(|k| {
             let x = x_range.0 + (x_range.1 - x_range.0) * k as f64 / 800.0;
             truth(x).map(|z| (x, z))
         })
-        .collect();
-    let zs = near.iter().chain(&line).map(|p| p.1);
+        .collect()
+}
+
+/// The marker of the k-th series of one family in a profile: the family's colour, a shape of
+/// its own, so levels of one method stay apart.
+fn series_marker(label: &str, k: usize) -> style::MethodStyle {
+    use style::MarkerShape::*;
+    let mut s = style::method_style(label);
+    if k > 0 {
+        s.marker = [s.marker, Square, TriangleUp, Diamond, TriangleDown, Circle][k % 6];
+    }
+    s
+}
+
+/// A vertical profile through the section of [`section_points`]: each series' points (x, z)
+/// against the true surface `line`, in the colour of its `METHOD:PRESET` label.
+pub fn write_profile(
+    series: &[(String, Vec<(f64, f64)>)],
+    line: &[(f64, f64)],
+    x_range: (f64, f64),
+    half_width_m: f64,
+    title: &str,
+    path: &Path,
+) -> std::io::Result<()> {
+    let zs = series
+        .iter()
+        .flat_map(|s| s.1.iter())
+        .chain(line)
+        .map(|p| p.1);
     let (zlo, zhi) = zs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), z| {
         (a.min(z), b.max(z))
     });
@@ -419,32 +448,47 @@ pub fn write_profile(
     };
     let x = Axis::linear(x_range.0, x_range.1, 8);
     let z = Axis::linear(zlo, zhi, 5);
-    let s = style::method_style(method);
-    let entries = [
-        LegendEntry {
-            swatch: Swatch::Line {
-                colour: BLACK,
-                width: 2,
-                dash: None,
-            },
-            text: "true surface".into(),
+    let labels: Vec<&str> = series.iter().map(|s| s.0.as_str()).collect();
+    let dashes = style::series_styles(&labels);
+    let markers: Vec<style::MethodStyle> = labels
+        .iter()
+        .zip(&dashes)
+        .enumerate()
+        .map(|(i, (l, _))| {
+            let same = labels[..i]
+                .iter()
+                .filter(|m| style::family(m) == style::family(l));
+            series_marker(l, same.count())
+        })
+        .collect();
+    let mut entries = vec![LegendEntry {
+        swatch: Swatch::Line {
+            colour: BLACK,
+            width: 2,
+            dash: None,
         },
-        LegendEntry {
+        text: "true surface".into(),
+    }];
+    for ((name, _), m) in series.iter().zip(&markers) {
+        entries.push(LegendEntry {
             swatch: Swatch::Marker {
-                style: s,
+                style: *m,
                 filled: true,
                 size: 3,
             },
-            text: format!("{method} (within {half_width_m:.2} m)"),
-        },
-    ];
+            text: name.clone(),
+        });
+    }
     let legend_w = chart::legend_width(&entries);
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (860, 400)).into_drawing_area();
         root.fill(&WHITE).map_err(svg_err)?;
         let mut plot = ChartBuilder::on(&root)
-            .caption(title, chart::font(chart::TITLE_PX))
+            .caption(
+                format!("{title} (points within {half_width_m:.2} m)"),
+                chart::font(chart::TITLE_PX),
+            )
             .margin(12)
             .margin_right(legend_w + 24)
             .x_label_area_size(44)
@@ -452,10 +496,12 @@ pub fn write_profile(
             .build_cartesian_2d(x, z)
             .map_err(svg_err)?;
         chart::draw_axes(&mut plot, "x (m, east)", "z (m)")?;
-        plot.draw_series(LineSeries::new(line, BLACK.stroke_width(2)))
+        plot.draw_series(LineSeries::new(line.to_vec(), BLACK.stroke_width(2)))
             .map_err(svg_err)?;
-        plot.draw_series(near.iter().map(|p| s.marker(*p, 2, true)))
-            .map_err(svg_err)?;
+        for ((_, pts), m) in series.iter().zip(&markers) {
+            plot.draw_series(pts.iter().map(|p| m.marker(*p, 2, true)))
+                .map_err(svg_err)?;
+        }
         let r = chart::plot_rect(&plot);
         chart::draw_legend(&root, r.x1 as i32 + 16, r.y0 as i32, &entries)?;
         root.present().map_err(svg_err)?;

@@ -156,7 +156,7 @@ pub struct DistanceStats {
     pub median_abs_m: f64,
 }
 
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Histogram {
     /// Bin edges (m), `counts.len() + 1` of them.
     pub edges_m: Vec<f64>,

@@ -88,6 +88,10 @@ fn paired(
         .iter()
         .filter_map(|ra| {
             let rb = b.iter().find(|r| key(r) == key(ra))?;
+            // A method that could not run here (not installed, no CUDA) was not judged.
+            if ra.status == Status::Skipped || rb.status == Status::Skipped {
+                return None;
+            }
             Some((error_gsd(ra, cap_gsd), error_gsd(rb, cap_gsd)))
         })
         .collect();
@@ -295,5 +299,16 @@ mod tests {
             (v[0].difference_gsd - (10.0 - 0.35) / 27.0).abs() < 0.01,
             "{v:?}"
         );
+        // A skipped run (the tool cannot run here) is left out of the pairs, not a failure.
+        let mut c = rows(0.0, 2);
+        c[4].status = Status::Skipped;
+        let v = compare(&a, &c, 0.1, 10.0);
+        assert_eq!(v[0].pairs, 26, "{v:?}");
+        assert!(v[0].difference_gsd.abs() < 0.05, "{v:?}");
+        // Every run skipped: no verdict at all.
+        for r in c.iter_mut() {
+            r.status = Status::Skipped;
+        }
+        assert!(compare(&a, &c, 0.1, 10.0).is_empty());
     }
 }

@@ -65,6 +65,11 @@ pub struct Row {
     pub accuracy_2gsd: Option<f64>,
     pub completeness_2gsd: Option<f64>,
     pub f_score_2gsd: Option<f64>,
+    /// The signed error's mean and std inside and outside the scene's area of interest.
+    pub surface_mean_aoi_m: Option<f64>,
+    pub surface_std_aoi_m: Option<f64>,
+    pub surface_mean_outside_aoi_m: Option<f64>,
+    pub surface_std_outside_aoi_m: Option<f64>,
     /// Accuracy and completeness at 2 GSD inside the scene's area of interest.
     pub accuracy_2gsd_aoi: Option<f64>,
     pub completeness_2gsd_aoi: Option<f64>,
@@ -124,6 +129,10 @@ impl Row {
             accuracy_2gsd: None,
             completeness_2gsd: None,
             f_score_2gsd: None,
+            surface_mean_aoi_m: None,
+            surface_std_aoi_m: None,
+            surface_mean_outside_aoi_m: None,
+            surface_std_outside_aoi_m: None,
             accuracy_2gsd_aoi: None,
             completeness_2gsd_aoi: None,
             check_rmse_m: None,
@@ -171,6 +180,10 @@ impl Row {
             self.surface_mean_m = Some(p.all.mean_m);
             self.surface_std_m = Some(p.all.std_m);
             self.surface_median_abs_m = Some(p.all.median_abs_m);
+            self.surface_mean_aoi_m = p.inside_aoi.as_ref().map(|d| d.mean_m);
+            self.surface_std_aoi_m = p.inside_aoi.as_ref().map(|d| d.std_m);
+            self.surface_mean_outside_aoi_m = p.outside_aoi.as_ref().map(|d| d.mean_m);
+            self.surface_std_outside_aoi_m = p.outside_aoi.as_ref().map(|d| d.std_m);
         }
         if let Some(s) = surface.iter().find(|s| s.tolerance_gsd == 2.0) {
             self.accuracy_2gsd = Some(s.accuracy);
@@ -322,6 +335,30 @@ pub const METRICS: &[Metric] = &[
         "surface median |error| (m)",
         true,
         |r| r.surface_median_abs_m
+    ),
+    m!(
+        "surface_mean_aoi_m",
+        "signed mean in the AOI (m)",
+        true,
+        |r| r.surface_mean_aoi_m
+    ),
+    m!(
+        "surface_std_aoi_m",
+        "signed std in the AOI (m)",
+        true,
+        |r| r.surface_std_aoi_m
+    ),
+    m!(
+        "surface_mean_outside_aoi_m",
+        "signed mean outside the AOI (m)",
+        true,
+        |r| r.surface_mean_outside_aoi_m
+    ),
+    m!(
+        "surface_std_outside_aoi_m",
+        "signed std outside the AOI (m)",
+        true,
+        |r| r.surface_std_outside_aoi_m
     ),
     m!("f_score_2gsd", "F @ 2 GSD", false, |r| r.f_score_2gsd),
     m!(
@@ -812,15 +849,17 @@ fn per_method(aggs: &[Aggregate]) -> String {
 fn table6(these: &[&Aggregate]) -> String {
     let mut s = String::from(
         "Table 6 (the paper's form): the cloud of each method and setting (its dense cloud where \
-         it has one, else its sparse points); time is the whole run, dense time its dense stage.\n\n\
-         | method | time (s) | dense time (s) | points | signed error mean (m) | signed error std (m) | median abs error (m) | check-point RMSE (m) |\n\
-         |---|---:|---:|---:|---:|---:|---:|---:|\n",
+         it has one, else its sparse points); time is the whole run, dense time its dense stage. \
+         Every cloud overlaid: `charts/SCENE-histograms.svg` (the paper's Figure 8) and \
+         `charts/SCENE-profile.svg` (Figure 7, the section through the cube).\n\n\
+         | method | time (s) | dense time (s) | points | signed error mean (m) | signed error std (m) | median abs error (m) | in the AOI: mean, std (m) | outside: mean, std (m) | completeness @ 2 GSD in the AOI | check-point RMSE (m) |\n\
+         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     let mut sorted: Vec<&&Aggregate> = these.iter().collect();
     sorted.sort_by(|a, b| a.label.cmp(&b.label));
     for a in sorted {
         s += &format!(
-            "| {} | {} | {} | {} | {} | {} | {} | {} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} | {}, {} | {}, {} | {} | {} |\n",
             a.label,
             fmt_est(a, "time_s", 1),
             fmt_est(a, "dense_s", 1),
@@ -828,6 +867,11 @@ fn table6(these: &[&Aggregate]) -> String {
             fmt_est(a, "surface_mean_signed_m", 4),
             fmt_est(a, "surface_std_m", 4),
             fmt_est(a, "surface_median_abs_m", 4),
+            fmt(a.get("surface_mean_aoi_m"), 4),
+            fmt(a.get("surface_std_aoi_m"), 4),
+            fmt(a.get("surface_mean_outside_aoi_m"), 4),
+            fmt(a.get("surface_std_outside_aoi_m"), 4),
+            fmt(a.get("completeness_2gsd_aoi"), 3),
             fmt_est(a, "check_rmse_m", 4),
         );
     }
@@ -910,6 +954,10 @@ pub fn row_columns() -> Vec<&'static str> {
         "accuracy_2gsd",
         "completeness_2gsd",
         "f_score_2gsd",
+        "surface_mean_aoi_m",
+        "surface_std_aoi_m",
+        "surface_mean_outside_aoi_m",
+        "surface_std_outside_aoi_m",
         "accuracy_2gsd_aoi",
         "completeness_2gsd_aoi",
         "check_rmse_m",
@@ -1099,6 +1147,10 @@ mod tests {
             .map(|s| {
                 let mut r = row("a", "rust:dense-medium", s, 10.0, 0.01 * s as f64, 10);
                 (r.dense_s, r.dense_points) = (Some(4.0), Some(50_000));
+                (r.surface_mean_aoi_m, r.surface_std_aoi_m) = (Some(0.01), Some(0.03));
+                r.surface_mean_outside_aoi_m = Some(-0.01);
+                r.surface_std_outside_aoi_m = Some(0.05);
+                r.completeness_2gsd_aoi = Some(0.9);
                 r
             })
             .collect();

@@ -129,6 +129,22 @@ pub fn write(
                 .and_then(|r| r.gsd_m);
             let path = tmp.join(format!("{scene}.svg"));
             charts::write_pareto(scene, &these, gsd, &path).map_err(|e| io(&path, e))?;
+            if board.tables.iter().any(|t| t == "table6") {
+                // The paper's Figures 7 and 8: every row's cloud of the scene overlaid (its
+                // first seed's).
+                let sources: Vec<(String, PathBuf)> = these
+                    .iter()
+                    .filter_map(|a| {
+                        let r = rows
+                            .iter()
+                            .filter(|r| &r.scene == scene && r.label() == a.label)
+                            .filter(|r| r.figures.is_some())
+                            .min_by_key(|r| r.seed)?;
+                        Some((a.label.clone(), out.join(r.figures.as_ref()?)))
+                    })
+                    .collect();
+                crate::score::write_overlays(scene, &sources, tmp).map_err(|e| io(tmp, e))?;
+            }
         }
         Ok(())
     })?;
