@@ -742,6 +742,9 @@ pub fn score(
     Ok((report, cloud))
 }
 
+/// A dense cloud's score and its points with their signed distances.
+type ScoredDense = (CloudScore, ScoredCloud);
+
 /// The sparse points (in the scoring frame) and their score and signed distances, and the
 /// dense cloud's score, points and signed distances; nothing without a frame.
 fn clouds(
@@ -750,12 +753,7 @@ fn clouds(
     distance: &MeshDistance,
     opts: &ScoreOptions,
     to_frame: &Option<Sim3>,
-) -> (
-    Vec<DVec3>,
-    CloudScore,
-    Vec<f64>,
-    Option<(CloudScore, ScoredCloud)>,
-) {
+) -> (Vec<DVec3>, CloudScore, Vec<f64>, Option<ScoredDense>) {
     let samples = completeness_samples(truth, opts.completeness_spacing_gsd * truth.gsd_m);
     let sparse: Vec<DVec3> = match to_frame {
         Some(s) => recon
