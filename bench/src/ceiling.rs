@@ -80,6 +80,9 @@ pub struct CeilingReport {
     pub observations: usize,
 }
 
+/// A view with fewer tie-point observations is left out of the block.
+const MIN_OBSERVATIONS: usize = 10;
+
 /// A true view: its pose and z-depth map (width, height, metres).
 struct View {
     pose: Rigid3,
@@ -174,7 +177,18 @@ fn tie_points(
             camera_ids.len()
         ));
     };
-    let camera = truth.model.cameras[&camera_id].clone();
+    let camera = truth
+        .model
+        .cameras
+        .get(&camera_id)
+        .cloned()
+        .ok_or_else(|| {
+            format!(
+                "{}: gt/images.txt names camera {} and gt/cameras.txt has no such camera",
+                truth.dir.display(),
+                camera_id.0
+            )
+        })?;
     let views: Vec<Option<View>> = names
         .par_iter()
         .map(|n| match by_name.get(n.as_str()) {
@@ -233,13 +247,28 @@ fn tie_points(
         }
         points.push(MapPoint { xyz: x, track: t });
     }
+    // A view no tie point reached (nothing it sees is seen twice) has nothing to fix its pose.
+    let poses: BTreeMap<usize, Rigid3> = views
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| features[*i].keypoints.len() >= MIN_OBSERVATIONS)
+        .filter_map(|(i, v)| Some((i, v.as_ref()?.pose)))
+        .collect();
+    if poses.len() < 2 {
+        return Err(format!(
+            "{}: the truth ceiling found {} image(s) with {MIN_OBSERVATIONS} or more tie points (of {} with a true pose in gt/images.txt, matched by name to images/)",
+            truth.dir.display(),
+            poses.len(),
+            by_name.len()
+        ));
+    }
+    for p in points.iter_mut() {
+        p.track.retain(|(i, _)| poses.contains_key(i));
+    }
+    points.retain(|p| p.track.len() >= 2);
     let model = Model {
         camera,
-        poses: views
-            .iter()
-            .enumerate()
-            .filter_map(|(i, v)| Some((i, v.as_ref()?.pose)))
-            .collect(),
+        poses,
         points,
         bundle_reports: Vec::new(),
     };
@@ -328,7 +357,8 @@ fn adjust(
     let mut block = Block::new(model, &features, &s)?;
     let geo = georegistration::run(&mut block, inputs, &s)?;
     let t = Instant::now();
-    let fa = final_adjustment::run(&mut block, &features, &camera, &s);
+    // The focal prior as the methods have it: centred on the nominal camera, not the truth.
+    let fa = final_adjustment::run(&mut block, &features, &inputs.camera, &s);
     json.seconds.adjustment = t.elapsed().as_secs_f64();
     json.georegistered = geo.is_some();
     json.registered = block.images.len();

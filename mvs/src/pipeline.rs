@@ -355,6 +355,9 @@ pub fn run(
 ) -> Result<DenseReport, String> {
     let start = Instant::now();
     o.patch_match.check()?;
+    if o.fusion.owners == 0 || o.fusion.min_views == 0 {
+        return Err("fusion.owners and fusion.min_views must be at least 1".into());
+    }
     std::fs::create_dir_all(work).map_err(|e| format!("cannot create {}: {e}", work.display()))?;
     let st = setup(dataset, model, o)?;
     let t0 = Instant::now();

@@ -102,7 +102,7 @@ pub fn write_pareto(
 ) -> std::io::Result<()> {
     let use_check = aggs
         .iter()
-        .filter(|a| a.scored > 0)
+        .filter(|a| a.scored > 0 && !a.reference)
         .all(|a| a.get("check_rmse_m").is_some());
     let key = if use_check {
         "check_rmse_m"

@@ -150,8 +150,16 @@ pub fn against_best(
     cap_gsd: f64,
 ) -> Option<(String, Vec<Verdict>)> {
     let mean = |l: &str| {
-        let e: Vec<f64> = of(rows, l).iter().map(|r| error_gsd(r, cap_gsd)).collect();
-        e.iter().sum::<f64>() / e.len().max(1) as f64
+        let e: Vec<f64> = of(rows, l)
+            .iter()
+            .filter(|r| r.status != Status::Skipped)
+            .map(|r| error_gsd(r, cap_gsd))
+            .collect();
+        if e.is_empty() {
+            // Never ran here: it cannot be the best.
+            return f64::INFINITY;
+        }
+        e.iter().sum::<f64>() / e.len() as f64
     };
     let all = labels(rows);
     let best = all

@@ -517,7 +517,8 @@ impl Aggregate {
     /// The "x ceiling" cell: the headline error as a multiple of the reference row's.
     pub fn ceiling_cell(&self) -> String {
         match (self.reference, self.ceiling_multiple) {
-            (true, _) => "1".into(),
+            (true, _) if self.scored > 0 => "1".into(),
+            (true, _) => "-".into(),
             (false, Some(m)) if m >= 100.0 => format!("{m:.0}"),
             (false, Some(m)) => format!("{m:.1}"),
             (false, None) => "-".into(),

@@ -219,7 +219,13 @@ pub fn availability(method: &str) -> Result<String, String> {
             env!("CARGO_PKG_VERSION")
         )),
         "colmap" => match process::which("colmap") {
-            Some(p) => Ok(colmap_version(&p).unwrap_or_else(|| "COLMAP".into())),
+            // With or without CUDA: a skipped dense row is cached under this name, so a CUDA
+            // build of the same version runs it.
+            Some(p) => Ok(format!(
+                "{} ({})",
+                colmap_version(&p).unwrap_or_else(|| "COLMAP".into()),
+                if colmap_has_cuda() { "CUDA" } else { "no CUDA" }
+            )),
             None => Err(
                 "not installed: `apt-get install colmap` (or scripts/setup.sh) puts COLMAP on PATH"
                     .into(),
