@@ -2,7 +2,7 @@
 //! noise it is given, it is far below what a method reaches, it is the same on a rerun, and a
 //! dataset without true depth maps gets one clear error.
 
-use crate::common::{dataset, scratch};
+use crate::common::{copy_tree, dataset, scratch};
 use bench::ceiling::{self, CeilingPreset};
 use evaluate::distance::MeshDistance;
 use evaluate::{Recon, ScoreOptions, Truth};
@@ -77,17 +77,4 @@ fn a_dataset_without_true_depth_maps_gets_one_clear_error() {
         !out.join("images.txt").exists(),
         "a failed ceiling writes no model"
     );
-}
-
-fn copy_tree(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        let target = to.join(e.file_name());
-        if e.file_type().unwrap().is_dir() {
-            copy_tree(&e.path(), &target);
-        } else {
-            std::fs::copy(e.path(), target).unwrap();
-        }
-    }
 }

@@ -1,6 +1,6 @@
 //! The Rust pipeline end to end on a rendered dataset, scored by evaluate.
 
-use crate::common::{dataset, scratch};
+use crate::common::{copy_tree, dataset, scratch};
 use evaluate::distance::MeshDistance;
 use evaluate::{Recon, ScoreOptions, Truth};
 
@@ -363,17 +363,4 @@ fn metres_off_gnss_does_not_bend_a_block_without_gcps() {
         a <= 1.25 * b,
         "centres {a} m with the 3 m fixes, {b} m without"
     );
-}
-
-fn copy_tree(from: &std::path::Path, to: &std::path::Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        let target = to.join(e.file_name());
-        if e.file_type().unwrap().is_dir() {
-            copy_tree(&e.path(), &target);
-        } else {
-            std::fs::copy(e.path(), &target).unwrap();
-        }
-    }
 }
