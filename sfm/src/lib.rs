@@ -16,6 +16,7 @@ pub mod bundle;
 pub mod camera_choice;
 pub mod estimators;
 pub mod features;
+pub mod guided;
 pub mod image;
 pub mod mapper;
 pub mod matching;

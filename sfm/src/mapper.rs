@@ -76,6 +76,11 @@ impl Default for MapperOptions {
             filter_min_angle_deg: 1.5,
             bundle: BundleOptions {
                 max_iterations: 20,
+                // A step that lowers the cost by under 0.1 % moves the block less than the
+                // cost's own sampling noise (sqrt(2 / n) of it: 0.6 % at 50k observations),
+                // and the final adjustment converges further: a quarter of the iterations
+                // on uas-seed standard for the same centres and check points.
+                function_tolerance: 1e-3,
                 ..Default::default()
             },
             min_model_images: 3,

@@ -54,7 +54,7 @@ fn best_two(rows: usize, cols: usize, dist2: impl Fn(usize, usize) -> f32) -> Ve
         .collect()
 }
 
-fn filter(
+pub(crate) fn filter(
     forward: &[(f32, f32, u32)],
     backward_best: Option<&[u32]>,
     o: &MatchOptions,
@@ -143,16 +143,41 @@ fn top_two(row: &[f32]) -> (f32, f32) {
 /// on this VM, AVX2/FMA or SSE elsewhere); each block is scanned at once for its rows' best
 /// two and for every column's best row so far.
 pub fn match_float(a: &FeatureSet, b: &FeatureSet, o: &MatchOptions) -> Vec<Match> {
-    let (na, nb, d) = (a.len(), b.len(), a.descriptor_len);
-    if na == 0 || nb == 0 {
+    if a.is_empty() || b.is_empty() {
         return Vec::new();
     }
+    let (forward, col_arg) = scan_float(a, b, o.cross_check);
+    filter(
+        &forward,
+        o.cross_check.then_some(&col_arg[..]),
+        o,
+        o.max_distance * o.max_distance,
+    )
+}
+
+/// Each float descriptor of `a`: its nearest and second-nearest squared distance in `b` and
+/// the nearest's index (brute force, as in [`match_float`]).
+fn nearest_two_float(a: &FeatureSet, b: &FeatureSet) -> Vec<(f32, f32, u32)> {
+    if b.is_empty() {
+        return vec![(f32::INFINITY, f32::INFINITY, u32::MAX); a.len()];
+    }
+    scan_float(a, b, false).0
+}
+
+/// The rows' best two (squared distances, nearest index) and, with `columns`, each column's
+/// best row.
+fn scan_float(a: &FeatureSet, b: &FeatureSet, columns: bool) -> (Vec<(f32, f32, u32)>, Vec<u32>) {
+    let (na, nb, d) = (a.len(), b.len(), a.descriptor_len);
     assert_eq!(d, b.descriptor_len, "descriptor lengths differ");
     // Squared distance of unit vectors from their similarity; clamped at 0 against rounding.
     let dist2 = |s: f32| (2.0 - 2.0 * s).max(0.0);
     let mut sim = vec![0f32; ROW_BLOCK.min(na) * nb];
     let mut forward = Vec::with_capacity(na);
-    let (mut col_best, mut col_arg) = (vec![f32::NEG_INFINITY; nb], vec![u32::MAX; nb]);
+    let (mut col_best, mut col_arg) = if columns {
+        (vec![f32::NEG_INFINITY; nb], vec![u32::MAX; nb])
+    } else {
+        (Vec::new(), Vec::new())
+    };
     for start in (0..na).step_by(ROW_BLOCK) {
         let rows = ROW_BLOCK.min(na - start);
         let block = &mut sim[..rows * nb];
@@ -187,7 +212,7 @@ pub fn match_float(a: &FeatureSet, b: &FeatureSet, o: &MatchOptions) -> Vec<Matc
                 .position(|&v| v == s1)
                 .map_or(u32::MAX, |j| j as u32);
             forward.push((dist2(s1), dist2(s2), j1));
-            if o.cross_check {
+            if columns {
                 // Strictly greater: the first row holding a column's best value keeps it.
                 for ((v, best), arg) in row.iter().zip(&mut col_best).zip(&mut col_arg) {
                     let better = *v > *best;
@@ -197,21 +222,12 @@ pub fn match_float(a: &FeatureSet, b: &FeatureSet, o: &MatchOptions) -> Vec<Matc
             }
         }
     }
-    filter(
-        &forward,
-        o.cross_check.then_some(&col_arg[..]),
-        o,
-        o.max_distance * o.max_distance,
-    )
+    (forward, col_arg)
 }
 
-/// Matches binary descriptors by Hamming distance (`max_distance` in bits).
-pub fn match_binary(a: &FeatureSet, b: &FeatureSet, o: &MatchOptions) -> Vec<Match> {
-    let bytes = a.descriptor_len / 8;
-    let (na, nb) = (a.len(), b.len());
-    if na == 0 || nb == 0 {
-        return Vec::new();
-    }
+/// The squared Hamming distance of binary descriptors `i` of `a` and `j` of `b` (squared, so
+/// that the shared filter compares it as it does float distances).
+fn hamming2(a: &FeatureSet, b: &FeatureSet) -> impl Fn(usize, usize) -> f32 {
     let words = |f: &FeatureSet| -> Vec<u64> {
         f.binary_descriptors
             .chunks_exact(8)
@@ -219,16 +235,33 @@ pub fn match_binary(a: &FeatureSet, b: &FeatureSet, o: &MatchOptions) -> Vec<Mat
             .collect()
     };
     let (wa, wb) = (words(a), words(b));
-    let w = bytes / 8;
-    let ham = |i: usize, j: usize| -> f32 {
+    let w = a.descriptor_len / 64;
+    move |i: usize, j: usize| -> f32 {
         let mut d = 0;
         for k in 0..w {
             d += (wa[i * w + k] ^ wb[j * w + k]).count_ones();
         }
-        // Compared as "squared" distances by the shared filter: square the bit count.
         (d * d) as f32
-    };
-    nearest_matches(na, nb, ham, o)
+    }
+}
+
+/// Matches binary descriptors by Hamming distance (`max_distance` in bits).
+pub fn match_binary(a: &FeatureSet, b: &FeatureSet, o: &MatchOptions) -> Vec<Match> {
+    let (na, nb) = (a.len(), b.len());
+    if na == 0 || nb == 0 {
+        return Vec::new();
+    }
+    nearest_matches(na, nb, hamming2(a, b), o)
+}
+
+/// Each descriptor of `a`: its nearest and second-nearest squared distance in `b` and the
+/// nearest's index, by brute force.
+pub fn nearest_two(a: &FeatureSet, b: &FeatureSet) -> Vec<(f32, f32, u32)> {
+    if a.binary_descriptors.is_empty() {
+        nearest_two_float(a, b)
+    } else {
+        best_two(a.len(), b.len(), hamming2(a, b))
+    }
 }
 
 /// Matches two feature sets by their descriptor kind.

@@ -20,6 +20,9 @@ pub struct Settings {
     pub matching: MatchOptions,
     /// Nearest neighbours by GNSS prior; 0 matches all pairs.
     pub spatial_neighbors: usize,
+    /// Guided matching (guided.rs): the strongest features first, then every feature along
+    /// the epipolar lines of their geometry.
+    pub guided: crate::guided::GuidedOptions,
     pub two_view: TwoViewOptions,
     pub mapper: MapperOptions,
     /// Least-squares refinement of the mapped tracks' observations before the final adjustment.
@@ -103,6 +106,7 @@ impl Default for Settings {
             downsample: 0,
             matching: MatchOptions::default(),
             spatial_neighbors: 12,
+            guided: Default::default(),
             two_view: TwoViewOptions::default(),
             mapper: MapperOptions::default(),
             refine: Default::default(),

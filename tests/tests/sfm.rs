@@ -364,3 +364,81 @@ fn metres_off_gnss_does_not_bend_a_block_without_gcps() {
         "centres {a} m with the 3 m fixes, {b} m without"
     );
 }
+
+/// The verified matches of every pair of uas-seed ci under `s`, scored against the true
+/// correspondences (each match's first keypoint back-projected at its true depth and seen in
+/// the second image): (true matches, mismatches, pairs matched with guidance).
+fn matches_against_truth(s: &sfm::pipeline::Settings) -> (usize, usize, usize) {
+    use sfm::stages::{extraction, matching, verification};
+    let ds = dataset("uas-seed", "ci", 1);
+    let inputs = dataset::Inputs::read(ds).unwrap();
+    let truth = Truth::load(ds).unwrap();
+    let (extracted, _) = extraction::run(&inputs.images, s).unwrap();
+    let features = &extracted.features;
+    let (matches, report) = matching::run(&inputs, features, s);
+    let (geometries, _) = verification::run(&inputs.camera, features, &matches, s);
+    let by_name: std::collections::BTreeMap<&str, &geometry::colmap::Image> = truth
+        .model
+        .images
+        .values()
+        .map(|im| (im.name.as_str(), im))
+        .collect();
+    let view = |i: usize| by_name[inputs.images[i].name.as_str()];
+    let camera = truth.model.cameras.values().next().unwrap();
+    let depths: Vec<(usize, usize, Vec<f32>)> = inputs
+        .images
+        .iter()
+        .map(|im| truth.depth(&im.name).unwrap())
+        .collect();
+    let (mut good, mut bad) = (0, 0);
+    for (i, j, g) in &geometries {
+        for &(a, b) in &g.inliers {
+            let (ka, kb) = (
+                features[*i].keypoints[a as usize],
+                features[*j].keypoints[b as usize],
+            );
+            let (w, _, d) = &depths[*i];
+            let z = d[ka.y as usize * w + ka.x as usize] as f64;
+            let Ok(uv) = camera.cam_from_img(geometry::DVec2::new(ka.x as f64, ka.y as f64)) else {
+                continue;
+            };
+            let world = view(*i)
+                .cam_from_world
+                .inverse()
+                .transform_point(geometry::DVec3::new(uv.x * z, uv.y * z, z));
+            let Some(seen) = camera.img_from_cam(view(*j).cam_from_world.transform_point(world))
+            else {
+                continue;
+            };
+            if seen.distance(geometry::DVec2::new(kb.x as f64, kb.y as f64)) <= 2.0 {
+                good += 1;
+            } else {
+                bad += 1;
+            }
+        }
+    }
+    (good, bad, report.guided_pairs)
+}
+
+/// Guided matching (the default) finds as many true matches as brute force on every pair of
+/// uas-seed ci, and no larger share of mismatches: the ratio test still sees distractors.
+#[test]
+fn guided_matching_is_as_true_as_brute_force() {
+    let guided = sfm::pipeline::Settings::default();
+    let mut brute = guided.clone();
+    brute.guided.first_pass_features = 0;
+    let (g_good, g_bad, g_pairs) = matches_against_truth(&guided);
+    let (b_good, b_bad, b_pairs) = matches_against_truth(&brute);
+    assert!(g_pairs > 0 && b_pairs == 0, "{g_pairs} {b_pairs}");
+    let rate = |good: usize, bad: usize| bad as f64 / (good + bad).max(1) as f64;
+    assert!(
+        g_good as f64 >= 0.95 * b_good as f64,
+        "guided {g_good} true matches, brute force {b_good}"
+    );
+    assert!(
+        rate(g_good, g_bad) <= rate(b_good, b_bad) + 0.01,
+        "mismatches: guided {g_bad} of {}, brute force {b_bad} of {}",
+        g_good + g_bad,
+        b_good + b_bad
+    );
+}

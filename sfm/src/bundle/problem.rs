@@ -77,9 +77,8 @@ pub struct BundleOptions {
     /// Observation sigma (px).
     pub observation_sigma_px: f64,
     /// Stop when an accepted step decreases the cost by less than this fraction (Ceres's
-    /// `function_tolerance` and its default): tighter only buys iterations, and the mapper's
-    /// adjustments need it this tight to register every image (the pipeline's final adjustment
-    /// stops earlier, at `Settings::final_function_tolerance`).
+    /// `function_tolerance` and its default; the mapper's adjustments stop at 1e-3 and the
+    /// pipeline's final adjustment at `Settings::final_function_tolerance`).
     pub function_tolerance: f64,
     /// Stop when an accepted step is this small relative to the parameters (Ceres's
     /// `parameter_tolerance`): |dx| <= tol (|x| + tol). Near the optimum the cost is at

@@ -1,10 +1,14 @@
 //! Stage 3: which pairs to match (the nearest by GNSS prior when every image has one, else
-//! all) and their descriptor matches.
+//! all) and their descriptor matches: guided by the geometry of the strongest features
+//! (guided.rs), or by brute force.
 
 use crate::features::FeatureSet;
+use crate::guided::{GuidedImage, PairMatching, match_pair, strongest};
 use crate::matching::{Match, PairSelection, match_pairs, select_pairs};
 use crate::settings::Settings;
 use dataset::Inputs;
+use glam::DVec2;
+use rayon::prelude::*;
 use std::collections::BTreeMap;
 
 /// Matches of image pairs `(i, j)`, `i < j`.
@@ -17,6 +21,10 @@ pub struct MatchingReport {
     pub pairs_matched: usize,
     /// Spatial: how far beyond each image's nearest neighbours its pairs reached (m).
     pub widened_m: f64,
+    /// Guided matching: pairs matched along their first geometry, and pairs whose strongest
+    /// features gave none (matched by brute force).
+    pub guided_pairs: usize,
+    pub brute_force_pairs: usize,
 }
 
 pub fn run(
@@ -42,7 +50,11 @@ pub fn run(
         _ => PairSelection::Exhaustive,
     };
     let pairs = select_pairs(features.len(), &selection, centres.as_deref());
-    let matches = match_pairs(features, &pairs, &s.matching);
+    let (matches, guided) = if s.guided.first_pass_features > 0 {
+        guided_matches(inputs, features, &pairs, s)
+    } else {
+        (match_pairs(features, &pairs, &s.matching), 0)
+    };
     let report = MatchingReport {
         selection: match selection {
             PairSelection::Spatial { .. } => "spatial",
@@ -54,8 +66,62 @@ pub fn run(
             PairSelection::Spatial { widen_m, .. } => widen_m,
             _ => 0.0,
         },
+        guided_pairs: guided,
+        brute_force_pairs: pairs.len() - guided,
     };
     (matches, report)
+}
+
+/// The seed of a pair's RANSAC draws (the verification's; the first pass salts it).
+pub fn pair_seed(i: usize, j: usize, seed: u64) -> u64 {
+    (i * 100_003 + j) as u64 ^ seed.wrapping_mul(0x2545_f491_4f6c_dd1d)
+}
+
+/// Every pair matched with guidance (in parallel), and how many were guided.
+fn guided_matches(
+    inputs: &Inputs,
+    features: &[FeatureSet],
+    pairs: &[(usize, usize)],
+    s: &Settings,
+) -> (PairMatches, usize) {
+    let cam = &inputs.camera;
+    let k = s.guided.first_pass_features;
+    let subsets: Vec<FeatureSet> = features.par_iter().map(|f| strongest(f, k)).collect();
+    let px = |k: &crate::features::Keypoint| DVec2::new(k.x as f64, k.y as f64);
+    let pixels: Vec<Vec<Option<DVec2>>> = features
+        .iter()
+        .map(|f| f.keypoints.iter().map(|k| Some(px(k))).collect())
+        .collect();
+    let normalised: Vec<Vec<Option<DVec2>>> = features
+        .par_iter()
+        .map(|f| {
+            f.keypoints
+                .iter()
+                .map(|k| cam.cam_from_img(px(k)).ok())
+                .collect()
+        })
+        .collect();
+    let image = |i: usize| GuidedImage {
+        features: &features[i],
+        strongest: &subsets[i],
+        pixels: &pixels[i],
+        normalised: &normalised[i],
+    };
+    let focal = 0.5 * (cam.focal().0 + cam.focal().1);
+    let out: Vec<((usize, usize, Vec<Match>), PairMatching)> = pairs
+        .par_iter()
+        .map(|&(i, j)| {
+            let first = |seeds: &[Match]| {
+                let seed = pair_seed(i, j, s.seed) ^ 0x6a09_e667_f3bc_c909;
+                let (ki, kj) = (&features[i].keypoints, &features[j].keypoints);
+                crate::two_view::estimate(cam, ki, cam, kj, seeds, &s.two_view, seed)
+            };
+            let (m, how) = match_pair(&image(i), &image(j), first, focal, &s.guided, &s.matching);
+            ((i, j, m), how)
+        })
+        .collect();
+    let guided = out.iter().filter(|o| o.1 == PairMatching::Guided).count();
+    (out.into_iter().map(|o| o.0).collect(), guided)
 }
 
 /// How far beyond an image's nearest neighbours its pairs reach: two fixes' horizontal errors

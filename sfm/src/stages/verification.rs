@@ -33,7 +33,7 @@ pub fn run(
                 &features[*j].keypoints,
                 m,
                 &s.two_view,
-                (*i * 100_003 + *j) as u64 ^ s.seed.wrapping_mul(0x2545_f491_4f6c_dd1d),
+                super::matching::pair_seed(*i, *j, s.seed),
             );
             (*i, *j, g)
         })
