@@ -135,8 +135,11 @@ pub struct Template {
     /// Window weight per sample.
     weights: Vec<f32>,
     values: Vec<f32>,
-    /// Image gradient per sample (the steepest-descent images follow from it and the offset).
-    grads: Vec<[f32; 2]>,
+    /// The steepest-descent rows times the window weight, per sample (the gradient of the
+    /// cost is their sum weighted by the residuals).
+    weighted_steepest: Vec<[f32; 6]>,
+    /// Largest |offset| on either axis (px): the patch's corners.
+    extent: f32,
     /// Weighted standard deviation of `values`.
     std: f64,
     h_inv: Matrix6<f64>,
@@ -216,11 +219,15 @@ impl Template {
         }
         let h_inv = h.try_inverse()?;
         let h_inv_translation = nalgebra::Matrix2::new(a, b, h[(5, 4)], d).try_inverse()?;
+        let weighted_steepest = (0..offsets.len())
+            .map(|k| steepest(grads[k], offsets[k]).map(|x| x * weights[k]))
+            .collect();
         Some(Template {
+            weighted_steepest,
+            extent: (half * step as i64) as f32,
             offsets,
             weights,
             values,
-            grads,
             std: var.sqrt(),
             h_inv,
             h_inv_translation,
@@ -251,24 +258,17 @@ impl Template {
         for it in 0..o.max_iterations {
             // At most a quarter of the iterations on the translation alone.
             affine |= it >= o.max_iterations / 4;
-            for (w, &[uf, vf]) in warped.iter_mut().zip(&self.offsets) {
-                let (uf, vf) = (uf as f64, vf as f64);
-                *w = sample(
-                    img,
-                    a[0] * uf + a[1] * vf + b[0],
-                    a[2] * uf + a[3] * vf + b[1],
-                )?;
-            }
+            self.warp(img, &a, &b, &mut warped)?;
             let (mean, std) = weighted_mean_std(&warped, &self.weights, wsum);
             if std <= 1e-6 {
                 return None;
             }
             // Gain and offset: the target patch scaled to the template's contrast.
             let gain = (self.std / std) as f32;
+            let mean = mean as f32;
             let mut g = [0f32; 6];
-            for (k, &w) in warped.iter().enumerate() {
-                let e = ((w - mean as f32) * gain - self.values[k]) * self.weights[k];
-                let sd = steepest(self.grads[k], self.offsets[k]);
+            for ((&w, &v), sd) in warped.iter().zip(&self.values).zip(&self.weighted_steepest) {
+                let e = (w - mean) * gain - v;
                 for j in 0..6 {
                     g[j] += sd[j] * e;
                 }
@@ -343,6 +343,43 @@ impl Template {
     }
 }
 
+impl Template {
+    /// The target image sampled at the template's offsets under the affine warp `(a, b)`;
+    /// `None` where the patch leaves the image. The warped square is convex, so when its four
+    /// corners lie inside so does every sample, which is then read without a check.
+    fn warp(&self, img: &GrayImage, a: &[f64; 4], b: &[f64; 2], out: &mut [f32]) -> Option<()> {
+        let at = |u: f64, v: f64| (a[0] * u + a[1] * v + b[0], a[2] * u + a[3] * v + b[1]);
+        let e = self.extent as f64;
+        let inside = |(x, y): (f64, f64)| {
+            let (fx, fy) = (x - 0.5, y - 0.5);
+            fx >= 0.0 && fy >= 0.0 && fx < (img.width - 1) as f64 && fy < (img.height - 1) as f64
+        };
+        if ![at(-e, -e), at(e, -e), at(-e, e), at(e, e)]
+            .into_iter()
+            .all(inside)
+        {
+            for (w, &[u, v]) in out.iter_mut().zip(&self.offsets) {
+                let (x, y) = at(u as f64, v as f64);
+                *w = sample(img, x, y)?;
+            }
+            return Some(());
+        }
+        let width = img.width;
+        for (w, &[u, v]) in out.iter_mut().zip(&self.offsets) {
+            let (x, y) = at(u as f64, v as f64);
+            let (fx, fy) = (x - 0.5, y - 0.5);
+            let (x0, y0) = (fx as usize, fy as usize);
+            let (ax, ay) = ((fx - x0 as f64) as f32, (fy - y0 as f64) as f32);
+            let i = y0 * width + x0;
+            let (p, q) = (&img.data[i..i + 2], &img.data[i + width..i + width + 2]);
+            let top = p[0] + ax * (p[1] - p[0]);
+            let bottom = q[0] + ax * (q[1] - q[0]);
+            *w = top + ay * (bottom - top);
+        }
+        Some(())
+    }
+}
+
 /// An aligned observation: the refined position of the reference's centre and the aligned
 /// patches' normalised cross-correlation.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -365,15 +402,17 @@ fn narrow_radius(kp: &Keypoint, o: &RefineOptions) -> usize {
         .clamp(o.min_radius_px, o.max_radius_px.max(o.min_radius_px))
 }
 
+/// Weighted mean and standard deviation in one pass (sums in f64: intensities are in [0, 1],
+/// so E[x^2] - E[x]^2 loses nothing that matters at patch sizes).
 fn weighted_mean_std(x: &[f32], w: &[f32], wsum: f64) -> (f64, f64) {
-    let mean = x.iter().zip(w).map(|(&x, &w)| (x * w) as f64).sum::<f64>() / wsum;
-    let var = x
-        .iter()
-        .zip(w)
-        .map(|(&x, &w)| w as f64 * (x as f64 - mean).powi(2))
-        .sum::<f64>()
-        / wsum;
-    (mean, var.sqrt())
+    let (mut s1, mut s2) = (0f64, 0f64);
+    for (&x, &w) in x.iter().zip(w) {
+        let wx = (w * x) as f64;
+        s1 += wx;
+        s2 += wx * x as f64;
+    }
+    let mean = s1 / wsum;
+    (mean, (s2 / wsum - mean * mean).max(0.0).sqrt())
 }
 
 /// Refines the observations of `tracks` (per point, its (image, keypoint) pairs) in place in
@@ -527,6 +566,14 @@ impl Pass<'_> {
                 by_ref[*i].push(pi);
             }
         }
+        // Each image's patches in raster order: neighbouring patches share cache lines.
+        let raster = |i: usize, k: usize| {
+            let kp = &kps[i][k];
+            (kp.y.to_bits(), kp.x.to_bits())
+        };
+        for (i, list) in by_ref.iter_mut().enumerate() {
+            list.sort_by_key(|&pi| (raster(i, reference[pi].expect("grouped").1), pi));
+        }
         let per_image = self.each_image(&by_ref, |img, i, &pi| {
             let (_, k) = reference[pi].expect("grouped by reference");
             let kp = &kps[i][k];
@@ -549,6 +596,9 @@ impl Pass<'_> {
                     by_target[i].push((pi, k));
                 }
             }
+        }
+        for (i, list) in by_target.iter_mut().enumerate() {
+            list.sort_by_key(|&(pi, k)| (raster(i, k), pi));
         }
         self.each_image(&by_target, |img, i, &(pi, k)| {
             let t = templates[pi].as_ref().expect("filtered");

@@ -389,20 +389,19 @@ fn fast_atan2(y: f32, x: f32) -> f32 {
     if y < 0.0 { -r } else { r }
 }
 
-/// Gradient magnitude and angle (radians, (-pi, pi]) of one Gaussian level, per pixel; zero on
-/// the one-pixel border, which orientation and descriptor windows skip.
+/// Gradient magnitude and angle (radians, (-pi, pi]) of one Gaussian level, per pixel,
+/// interleaved (a window reads both, so one cache line serves both); zero on the one-pixel
+/// border, which orientation and descriptor windows skip.
 struct Gradients {
     width: usize,
     height: usize,
-    magnitude: Vec<f32>,
-    angle: Vec<f32>,
+    magnitude_angle: Vec<[f32; 2]>,
 }
 
 impl Gradients {
     fn of(g: &GrayImage) -> Self {
         let (w, h) = (g.width, g.height);
-        let mut magnitude = vec![0f32; w * h];
-        let mut angle = vec![0f32; w * h];
+        let mut magnitude_angle = vec![[0f32; 2]; w * h];
         for y in 1..h - 1 {
             let (up, row, down) = (
                 &g.data[(y - 1) * w..y * w],
@@ -412,22 +411,20 @@ impl Gradients {
             for x in 1..w - 1 {
                 let dx = 0.5 * (row[x + 1] - row[x - 1]);
                 let dy = 0.5 * (down[x] - up[x]);
-                magnitude[y * w + x] = (dx * dx + dy * dy).sqrt();
-                angle[y * w + x] = fast_atan2(dy, dx);
+                magnitude_angle[y * w + x] = [(dx * dx + dy * dy).sqrt(), fast_atan2(dy, dx)];
             }
         }
         Gradients {
             width: w,
             height: h,
-            magnitude,
-            angle,
+            magnitude_angle,
         }
     }
 
     #[inline]
     fn at(&self, x: usize, y: usize) -> (f32, f32) {
-        let i = y * self.width + x;
-        (self.magnitude[i], self.angle[i])
+        let [m, a] = self.magnitude_angle[y * self.width + x];
+        (m, a)
     }
 }
 
@@ -820,12 +817,21 @@ fn extract_from(
         }
     }
     let keep = select(&keypoints, img.width, img.height, o.max_features, o.grid);
-    let mut float_descriptors = Vec::with_capacity(keep.len() * DESCRIPTOR_LEN);
-    for &k in &keep {
-        let (i, angle) = sources[k];
+    // Descriptors computed level by level in raster order (neighbouring windows share cache
+    // lines of the gradient maps), stored in the kept order.
+    let mut order: Vec<usize> = (0..keep.len()).collect();
+    order.sort_by_key(|&n| {
+        let e = &found[sources[keep[n]].0];
+        let level = gradient_level(e, grads[e.octave].len());
+        (e.octave, level, e.y.to_bits(), e.x.to_bits(), n)
+    });
+    let mut descriptors = vec![[0f32; DESCRIPTOR_LEN]; keep.len()];
+    for n in order {
+        let (i, angle) = sources[keep[n]];
         let e = &found[i];
-        float_descriptors.extend_from_slice(&descriptor(gradients_of(e), e, angle, o));
+        descriptors[n] = descriptor(gradients_of(e), e, angle, o);
     }
+    let float_descriptors: Vec<f32> = descriptors.into_iter().flatten().collect();
     let features = FeatureSet {
         keypoints: keep.iter().map(|&i| keypoints[i]).collect(),
         descriptor_len: DESCRIPTOR_LEN,
