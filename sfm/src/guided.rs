@@ -266,27 +266,8 @@ impl Grid {
         }
     }
 
-    /// Points within `t` of `p`, appended to `out`.
-    fn near_point(&self, pts: &[Option<DVec2>], p: DVec2, t: f64, out: &mut Vec<u32>) {
-        let (Some((c0, c1)), Some((r0, r1))) = (
-            self.span(p.x - t, p.x + t, self.min.x, self.cols),
-            self.span(p.y - t, p.y + t, self.min.y, self.rows),
-        ) else {
-            return;
-        };
-        for r in r0..=r1 {
-            for c in c0..=c1 {
-                for &i in self.cell_items(r, c) {
-                    let q = pts[i as usize].expect("gridded points are valid");
-                    if q.distance_squared(p) <= t * t {
-                        out.push(i);
-                    }
-                }
-            }
-        }
-    }
-
-    /// Points within `t` of the segment `p0 p1`, appended to `out`.
+    /// Points within `t` of the segment `p0 p1` (of the point where they coincide), appended
+    /// to `out`.
     fn near_segment(
         &self,
         pts: &[Option<DVec2>],
@@ -337,7 +318,8 @@ impl Grid {
             Guide::Transfer(g) => {
                 let y = g * h;
                 if y.z.abs() > 1e-12 {
-                    self.near_point(pts, DVec2::new(y.x / y.z, y.y / y.z), t, out);
+                    let q = DVec2::new(y.x / y.z, y.y / y.z);
+                    self.near_segment(pts, q, q, t, out);
                 }
             }
             Guide::Segment { r, t: b, rho1, .. } => {
@@ -501,13 +483,6 @@ pub fn match_pair(
 ) -> (Vec<Match>, PairMatching) {
     let seeds = match_features(a.strongest, b.strongest, o);
     let geometry = first(&seeds);
-    if guide_of(&geometry, a.normalised, b.normalised, go.depth_margin).is_none() {
-        return (
-            match_features(a.features, b.features, o),
-            PairMatching::BruteForce,
-        );
-    }
-    let distractors = nearest_two(a.features, b.strongest);
     let Some((guide, space)) = guide_of(&geometry, a.normalised, b.normalised, go.depth_margin)
     else {
         return (
@@ -515,6 +490,7 @@ pub fn match_pair(
             PairMatching::BruteForce,
         );
     };
+    let distractors = nearest_two(a.features, b.strongest);
     let (pa, pb, t) = match space {
         Space::Pixels => (a.pixels, b.pixels, go.max_error_px),
         Space::Normalised => (a.normalised, b.normalised, go.max_error_px / focal_px),
@@ -537,33 +513,11 @@ pub fn match_pair(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::features::Keypoint;
 
-    /// Features at `pos` with descriptors `desc` (unit length after normalising).
+    /// Features at `pos` with descriptors `desc`, and their positions.
     fn set(pos: &[(f64, f64)], desc: &[[f32; 4]]) -> (FeatureSet, Vec<Option<DVec2>>) {
-        let f = FeatureSet {
-            keypoints: pos
-                .iter()
-                .map(|&(x, y)| Keypoint {
-                    x: x as f32,
-                    y: y as f32,
-                    scale: 1.0,
-                    orientation: 0.0,
-                    response: 1.0,
-                })
-                .collect(),
-            descriptor_len: 4,
-            float_descriptors: desc
-                .iter()
-                .flat_map(|d| {
-                    let n = d.iter().map(|v| v * v).sum::<f32>().sqrt();
-                    d.map(|v| v / n)
-                })
-                .collect(),
-            binary_descriptors: vec![],
-        };
         let p = pos.iter().map(|&(x, y)| Some(DVec2::new(x, y))).collect();
-        (f, p)
+        (crate::features::unit_features(pos, desc), p)
     }
 
     /// A pure horizontal translation: epipolar lines are the rows (`x2^T [e]x x1` with the

@@ -369,27 +369,7 @@ mod tests {
     use crate::features::Keypoint;
 
     fn set(desc: &[[f32; 4]]) -> FeatureSet {
-        FeatureSet {
-            keypoints: desc
-                .iter()
-                .map(|_| Keypoint {
-                    x: 0.0,
-                    y: 0.0,
-                    scale: 1.0,
-                    orientation: 0.0,
-                    response: 1.0,
-                })
-                .collect(),
-            descriptor_len: 4,
-            float_descriptors: desc
-                .iter()
-                .flat_map(|d| {
-                    let n = d.iter().map(|v| v * v).sum::<f32>().sqrt();
-                    d.map(|v| v / n)
-                })
-                .collect(),
-            binary_descriptors: vec![],
-        }
+        crate::features::unit_features(&vec![(0.0, 0.0); desc.len()], desc)
     }
 
     #[test]

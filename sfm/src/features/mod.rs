@@ -89,3 +89,29 @@ pub fn select(
     out.sort_unstable();
     out
 }
+
+/// Test features at `pos` with the float descriptors `desc`, normalised to unit length.
+#[cfg(test)]
+pub(crate) fn unit_features(pos: &[(f64, f64)], desc: &[[f32; 4]]) -> FeatureSet {
+    FeatureSet {
+        keypoints: pos
+            .iter()
+            .map(|&(x, y)| Keypoint {
+                x: x as f32,
+                y: y as f32,
+                scale: 1.0,
+                orientation: 0.0,
+                response: 1.0,
+            })
+            .collect(),
+        descriptor_len: 4,
+        float_descriptors: desc
+            .iter()
+            .flat_map(|d| {
+                let n = d.iter().map(|v| v * v).sum::<f32>().sqrt();
+                d.map(|v| v / n)
+            })
+            .collect(),
+        binary_descriptors: vec![],
+    }
+}
