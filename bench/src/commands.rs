@@ -26,6 +26,8 @@ pub struct RunArgs {
     pub time_limit_s: Option<f64>,
     /// Skip the cached datasets' sha256 check.
     pub no_verify: bool,
+    /// Results folders whose keyed rows stand in for cached ones.
+    pub reuse: Vec<PathBuf>,
 }
 
 fn fail(what: &str, e: impl std::fmt::Display) -> ExitCode {
@@ -175,6 +177,10 @@ pub fn run(a: &RunArgs) -> ExitCode {
         Some((i, n)) => PathBuf::from(format!("results/{}-shard-{i}-of-{n}", s.name)),
         None => PathBuf::from(format!("results/{}", s.name)),
     });
+    let reuse = match runner::reuse::Reused::load(&a.reuse) {
+        Ok(r) => r,
+        Err(e) => return fail("run", e),
+    };
     let o = RunOptions {
         matrix: s.jobs(),
         suite: s.clone(),
@@ -183,6 +189,7 @@ pub fn run(a: &RunArgs) -> ExitCode {
         shard,
         fresh: a.fresh,
         verify: !a.no_verify,
+        reuse,
     };
     crate::interrupt::on_interrupt_say("run", &o.cache);
     let start = Instant::now();
@@ -400,6 +407,7 @@ pub fn sweep(a: &SweepArgs) -> ExitCode {
         shard: None,
         fresh: a.fresh,
         verify: !a.no_verify,
+        reuse: Default::default(),
     };
     crate::interrupt::on_interrupt_say("sweep", &o.cache);
     let result = run_with_progress(&o);
@@ -434,6 +442,7 @@ pub struct StabilityArgs {
     pub cache: Option<PathBuf>,
     pub fresh: bool,
     pub no_verify: bool,
+    pub reuse: Vec<PathBuf>,
 }
 
 /// `bench stability`: the stability suite's matrix, then (without --shard) its pages.
@@ -460,6 +469,10 @@ pub fn stability(a: &StabilityArgs) -> ExitCode {
         Ok(x) => x,
         Err(e) => return fail("stability", e),
     };
+    let reuse = match runner::reuse::Reused::load(&a.reuse) {
+        Ok(r) => r,
+        Err(e) => return fail("stability", e),
+    };
     let o = RunOptions {
         matrix: s.jobs(),
         suite: s.suite(),
@@ -468,6 +481,7 @@ pub fn stability(a: &StabilityArgs) -> ExitCode {
         shard,
         fresh: a.fresh,
         verify: !a.no_verify,
+        reuse,
     };
     crate::interrupt::on_interrupt_say("stability", &o.cache);
     let result = run_with_progress(&o);

@@ -54,6 +54,10 @@ struct RunCli {
     /// Use cached datasets without checking them against their manifest's sha256.
     #[arg(long)]
     no_verify: bool,
+    /// Take finished rows from these results folders (a shard's, a committed suite's) where
+    /// their job key (code, settings, dataset, tool version) is this run's.
+    #[arg(long, value_delimiter = ',')]
+    reuse: Vec<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -183,6 +187,9 @@ enum Command {
         /// Use cached datasets without checking them against their manifest's sha256.
         #[arg(long)]
         no_verify: bool,
+        /// Take finished rows from these results folders where their job key is this run's.
+        #[arg(long, value_delimiter = ',')]
+        reuse: Vec<PathBuf>,
     },
     /// List the benchmark scenes: id, version, content hash, description.
     List {
@@ -291,6 +298,7 @@ fn main() -> ExitCode {
             fresh: r.fresh,
             time_limit_s: r.time_limit,
             no_verify: r.no_verify,
+            reuse: r.reuse,
         }),
         Command::Compare {
             a,
@@ -335,6 +343,7 @@ fn main() -> ExitCode {
             cache,
             fresh,
             no_verify,
+            reuse,
         } => bench::commands::stability(&bench::commands::StabilityArgs {
             file: stability_file,
             seeds,
@@ -343,6 +352,7 @@ fn main() -> ExitCode {
             cache,
             fresh,
             no_verify,
+            reuse,
         }),
         Command::List { json } => bench::scenes::list(json),
         Command::Render {

@@ -183,6 +183,55 @@ fn run_check_shard_merge_and_page() {
     assert_eq!(half.status.code(), Some(1));
     assert!(text(&half).contains("in no shard"), "{}", text(&half));
 
+    // The shards' outputs reused by a run on an empty cache: their rows, times included (no
+    // job ran again), with their figures. A row whose key is not the job's runs again.
+    let mut tampered = board(&d.root.join("s2"));
+    tampered["rows"][0]["key"] = serde_json::json!("0".repeat(64));
+    std::fs::create_dir_all(d.root.join("s2x")).unwrap();
+    std::fs::write(d.root.join("s2x/leaderboard.json"), tampered.to_string()).unwrap();
+    let suite = d.p("suite.toml");
+    for (out, reuse) in [
+        ("r", format!("{},{}", d.p("s1"), d.p("s2"))),
+        ("rx", d.p("s1") + "," + &d.p("s2x")),
+    ] {
+        let o = bench(&[
+            "run",
+            "--suite",
+            "tiny",
+            "--suite-file",
+            &suite,
+            "--cache",
+            &d.p(&format!("cache-{out}")),
+            "--out",
+            &d.p(out),
+            "--reuse",
+            &reuse,
+        ]);
+        assert!(o.status.success(), "{}", text(&o));
+    }
+    let r = board(&d.root.join("r"));
+    assert_eq!(r["rows"], m["rows"]);
+    for row in r["rows"].as_array().unwrap() {
+        let figs = d.root.join("r").join(row["figures"].as_str().unwrap());
+        assert!(
+            figs.join("map_signed_error.png").is_file(),
+            "{}",
+            figs.display()
+        );
+    }
+    let rx = board(&d.root.join("rx"));
+    let s2_row = &board(&d.root.join("s2"))["rows"][0];
+    let rerun = rx["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|x| x["name"] == s2_row["name"])
+        .unwrap();
+    assert_ne!(
+        rerun["time_s"], s2_row["time_s"],
+        "a row with another key was reused"
+    );
+
     // The page: every chart loads and nothing errs, in headless Chromium.
     let page = a.join("index.html");
     let profile = d.root.join("chromium-profile");

@@ -80,6 +80,13 @@ pub struct Row {
     pub reprojection_mean_px: Option<f64>,
     /// Folder of this row's figures, relative to the output folder.
     pub figures: Option<String>,
+    /// The job's cache key (sha256 of its code, settings, dataset, job and tool version), by
+    /// which `--reuse` takes the row into another run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub key: Option<String>,
+    /// The per-job time limit the row ran under (s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_limit_s: Option<f64>,
     /// Per control and check point: error, projections, reprojection error (Metashape's
     /// "Control points" / "Check points" tables). In leaderboard.json, not in the CSV.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -141,6 +148,8 @@ impl Row {
             reprojection_median_px: None,
             reprojection_mean_px: None,
             figures: None,
+            key: None,
+            time_limit_s: None,
             gcp_points: Vec::new(),
         }
     }

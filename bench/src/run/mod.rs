@@ -18,6 +18,7 @@ pub mod methods;
 pub mod openmvg;
 pub mod output;
 pub mod process;
+pub mod reuse;
 pub mod stability;
 pub mod suite;
 pub mod sweep;
@@ -48,6 +49,8 @@ pub struct RunOptions {
     pub fresh: bool,
     /// Check each cached dataset against its manifest's sha256 before it is used.
     pub verify: bool,
+    /// Finished rows of earlier results folders, taken where their job key is this run's.
+    pub reuse: reuse::Reused,
 }
 
 /// A finished run.
@@ -324,11 +327,21 @@ fn run_job(
         Ok(v) => v.clone(),
         Err(_) => "not installed".into(),
     };
+    let key = job_key(build, &dataset, job, &tool_name);
     let dir = job_dir(o, build, &dataset, job, &tool_name);
     let row_path = dir.join("row.json");
     if !o.fresh {
         if let Some(row) = cached_row(&dir, o.suite.def.time_limit_s) {
             return row;
+        }
+        match o.reuse.import(&key, &dir, LIMIT_FILE) {
+            Ok(true) => {
+                if let Some(row) = cached_row(&dir, o.suite.def.time_limit_s) {
+                    return row;
+                }
+            }
+            Ok(false) => {}
+            Err(e) => return Row::new(job, version, Status::Failed, Some(e)),
         }
     }
     let _ = std::fs::remove_dir_all(&dir);
@@ -381,6 +394,8 @@ fn run_job(
     let _ = std::fs::rename(&recon_tmp, &recon);
     let mut row = Row::new(job, version, r.status, r.error.clone());
     row.tool = tool.as_ref().ok().cloned();
+    row.key = Some(key);
+    row.time_limit_s = Some(o.suite.def.time_limit_s);
     if r.status != Status::Skipped {
         row.time_s = Some(r.seconds.total);
         row.features_s = Some(r.seconds.features);
