@@ -173,7 +173,7 @@ enum Command {
         /// Seeds 1..=N instead of the file's.
         #[arg(long)]
         seeds: Option<u64>,
-        /// Run only every N-th job from the I-th (I/N); the pages are written by a run
+        /// Run only part I of N of the job matrix (cut between datasets); the pages are written by a run
         /// without --shard over the same cache.
         #[arg(long)]
         shard: Option<String>,

@@ -176,14 +176,32 @@ pub fn parse_shard(s: &str) -> Result<(usize, usize), String> {
     Ok((i, n))
 }
 
-/// The jobs of shard `i` of `n`: every n-th job, starting at the i-th, so each shard gets a mix
-/// of scenes and methods.
+/// The jobs of shard `i` of `n`: a contiguous part of the matrix, cut between datasets (scene,
+/// preset, seed) where there are at least `n` of them, so each dataset is rendered by one shard
+/// only (rendering a standard dataset takes minutes; machines without a shared cache would
+/// each render every dataset of an interleaved shard). Fewer datasets than shards: `n` nearly
+/// equal runs of jobs.
 pub fn shard(jobs: &[JobKey], i: usize, n: usize) -> Vec<JobKey> {
-    jobs.iter()
-        .enumerate()
-        .filter(|(k, _)| k % n == i - 1)
-        .map(|(_, j)| j.clone())
-        .collect()
+    // Start of each dataset's run of jobs (the matrix lists a dataset's jobs together).
+    let starts: Vec<usize> = (0..jobs.len())
+        .filter(|&k| {
+            k == 0 || {
+                let (a, b) = (&jobs[k - 1], &jobs[k]);
+                (&a.scene, &a.preset, a.seed) != (&b.scene, &b.preset, b.seed)
+            }
+        })
+        .collect();
+    let cut = |part: usize| -> usize {
+        if starts.len() >= n {
+            starts
+                .get(part * starts.len() / n)
+                .copied()
+                .unwrap_or(jobs.len())
+        } else {
+            part * jobs.len() / n
+        }
+    };
+    jobs[cut(i - 1)..cut(i)].to_vec()
 }
 
 #[cfg(test)]
@@ -222,6 +240,24 @@ mod tests {
         let mut expected = jobs.clone();
         expected.sort();
         assert_eq!(all, expected);
+        // Each dataset in one shard only, where there are enough datasets.
+        let dataset = |j: &JobKey| (j.scene.clone(), j.preset.clone(), j.seed);
+        let datasets: std::collections::BTreeSet<_> = jobs.iter().map(dataset).collect();
+        assert!(datasets.len() >= 3);
+        for d in &datasets {
+            let holders = (1..=3)
+                .filter(|&i| shard(&jobs, i, 3).iter().any(|j| &dataset(j) == d))
+                .count();
+            assert_eq!(holders, 1, "{d:?}");
+        }
+        // More shards than datasets: runs of jobs, none empty.
+        let one: Vec<JobKey> = jobs
+            .iter()
+            .filter(|j| dataset(j) == dataset(&jobs[0]))
+            .cloned()
+            .collect();
+        assert!(one.len() >= 2);
+        assert!((1..=2).all(|i| !shard(&one, i, 2).is_empty()));
         assert!(parse_shard("0/3").is_err() && parse_shard("4/3").is_err());
         assert_eq!(parse_shard("2/3").unwrap(), (2, 3));
     }
