@@ -50,6 +50,10 @@ pub struct Settings {
     /// The best a GNSS receiver delivers (m, per axis; RTK fixed): the priors' sigma, stated or
     /// estimated from their residuals, never goes below it.
     pub gnss_min_sigma_m: f64,
+    /// Adjust one shift shared by every GNSS fix where control points hold the datum, its prior
+    /// sigma the fixes' own (`bundle::GnssShift`): a receiver's bias for the flight then moves
+    /// the block as a whole instead of bending it.
+    pub estimate_gnss_shift: bool,
     /// The GNSS priors' sigma (m) in the final adjustment's first pass where priors/gnss.csv
     /// states none, at least (the georegistration's robust scale of the fixes' residuals
     /// when larger); the later passes weight them by their residuals.
@@ -117,6 +121,7 @@ impl Default for Settings {
             camera_model_tolerance_px: 0.1,
             per_image_intrinsics: false,
             gnss_min_sigma_m: 0.01,
+            estimate_gnss_shift: true,
             gnss_initial_sigma_m: 0.05,
             georegistration_max_error_m: 3.0,
             gcp_sigma_m: 0.01,

@@ -53,6 +53,8 @@ pub(super) struct Layout {
     pub(super) camera_offset: Vec<Option<usize>>,
     /// Per camera, the indices of its refined parameters (`refined_params`).
     pub(super) camera_params: Vec<Vec<usize>>,
+    /// The offset of the GNSS shift's three unknowns, when it is adjusted.
+    pub(super) shift_offset: Option<usize>,
     /// Unknowns of the reduced camera system.
     pub(super) size: usize,
 }
@@ -93,10 +95,15 @@ pub(super) fn layout(p: &Problem, mode: IntrinsicsMode) -> Layout {
             })
         })
         .collect();
+    let shift_offset = (p.gnss_shift.is_some() && !p.position_priors.is_empty()).then(|| {
+        size += 3;
+        size - 3
+    });
     Layout {
         pose_offset,
         camera_offset,
         camera_params,
+        shift_offset,
         size,
     }
 }
@@ -134,8 +141,11 @@ pub(super) fn cost(p: &Problem, o: &BundleOptions) -> (f64, f64, usize) {
         n += pn;
     }
     for (i, prior) in &p.position_priors {
-        let r = prior.whitened(p.poses[*i].camera_center());
+        let r = p.prior_residual(*i, prior);
         c += 0.5 * o.prior_loss.eval(r.length_squared()).0;
+    }
+    if let Some(s) = &p.gnss_shift {
+        c += 0.5 * (s.shift_m / s.prior_sigma_m).length_squared();
     }
     for (i, (x0, s)) in &p.point_priors {
         c += 0.5 * ((p.points[*i] - *x0) / *s).length_squared();

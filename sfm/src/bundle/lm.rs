@@ -205,6 +205,9 @@ fn stepped(p: &Problem, lay: &Layout, dc: &DVector<f64>, dp: &[Vector3<f64>]) ->
             trial.cameras[ci].params[k] += dc[off + c];
         }
     }
+    if let (Some(so), Some(s)) = (lay.shift_offset, trial.gnss_shift.as_mut()) {
+        s.shift_m += DVec3::new(dc[so], dc[so + 1], dc[so + 2]);
+    }
     for (pi, d) in dp.iter().enumerate() {
         trial.points[pi] += DVec3::new(d.x, d.y, d.z);
     }

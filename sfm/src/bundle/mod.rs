@@ -33,7 +33,7 @@ mod tests;
 
 pub use lm::{adjust_points, bundle_adjust};
 pub use problem::{
-    BundleOptions, BundleReport, IntrinsicsMode, Loss, Observation, PositionPrior, Problem,
-    refined_params, residual_sigma_px,
+    BundleOptions, BundleReport, GnssShift, IntrinsicsMode, Loss, Observation, PositionPrior,
+    Problem, refined_params, residual_sigma_px,
 };
 pub use synthetic::{lcg, synthetic_block, synthetic_problem};

@@ -133,6 +133,20 @@ impl PositionPrior {
     }
 }
 
+/// One offset shared by every GNSS fix (m; east, north, up), adjusted with the block where
+/// control points hold the datum. A receiver without RTK errs mostly by one bias for the
+/// flight and a slow drift; weighted as independent, 77 fixes would impose that bias on the
+/// block at a ninth of their stated sigma, and in a nadir block it bends the focal length
+/// against the flying height (Ackermann's GPS-supported aerotriangulation estimates a shift
+/// per strip for the same reason). The shift's prior sigma is the fixes' own: a bias is at
+/// most what the receiver states, so an RTK fix (2 cm) still holds the heights.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GnssShift {
+    /// The fixes' common error: fix = camera centre + shift + noise.
+    pub shift_m: DVec3,
+    pub prior_sigma_m: DVec3,
+}
+
 /// Point `point` seen at pixel `xy` of image `image`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Observation {
@@ -156,6 +170,8 @@ pub struct Problem {
     pub fixed_translation: Option<(usize, usize)>,
     /// GNSS prior on an image's camera centre.
     pub position_priors: BTreeMap<usize, PositionPrior>,
+    /// The fixes' common offset, adjusted when set (`GnssShift`).
+    pub gnss_shift: Option<GnssShift>,
     /// Surveyed coordinates of a point (a control GCP): (position, sigma m).
     pub point_priors: BTreeMap<usize, (DVec3, f64)>,
     /// Prior on a camera's focal length(s) (`f`, `fx`, `fy`): (nominal px, sigma px). Nadir
@@ -168,6 +184,19 @@ pub struct Problem {
 }
 
 impl Problem {
+    /// The whitened residual of image `i`'s GNSS prior: its camera centre, plus the fixes'
+    /// common shift, less the fix.
+    #[inline]
+    pub fn prior_residual(&self, i: usize, prior: &PositionPrior) -> DVec3 {
+        prior.whitened(self.poses[i].camera_center() + self.shift_m())
+    }
+
+    /// The adjusted GNSS shift, zero when none is adjusted.
+    #[inline]
+    pub fn shift_m(&self) -> DVec3 {
+        self.gnss_shift.map_or(DVec3::ZERO, |s| s.shift_m)
+    }
+
     /// The sigma (px) of point `point`'s image observations under options `o`.
     #[inline]
     pub fn sigma_px(&self, point: usize, o: &BundleOptions) -> f64 {

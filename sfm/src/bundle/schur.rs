@@ -7,7 +7,7 @@
 //! thread count.
 
 use super::factor::Factor;
-use super::linearise::{CHUNK, Linearised, Mat6, Mat6xK, MatK, Vec6, VecK, m3, skew, v3};
+use super::linearise::{CHUNK, Linearised, Mat6, Mat6x3, Mat6xK, MatK, Vec6, VecK, m3, skew, v3};
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
@@ -21,6 +21,11 @@ pub(super) struct CameraSide {
     g_pose: Vec<Vec6>,
     intr: Vec<MatK>,
     g_intr: Vec<VecK>,
+    /// Per image, its pose's coupling to the GNSS shift (through its fix).
+    pose_shift: Vec<Mat6x3>,
+    /// The GNSS shift's block and gradient (its prior included).
+    shift: Matrix3<f64>,
+    g_shift: Vector3<f64>,
 }
 
 impl CameraSide {
@@ -71,6 +76,9 @@ impl CameraSide {
             g_pose: per_image.iter().map(|x| x.2).collect(),
             intr: vec![MatK::zeros(); p.cameras.len()],
             g_intr: vec![VecK::zeros(); p.cameras.len()],
+            pose_shift: vec![Mat6x3::zeros(); p.poses.len()],
+            shift: Matrix3::zeros(),
+            g_shift: Vector3::zeros(),
         }
     }
 
@@ -100,21 +108,33 @@ impl CameraSide {
         }
     }
 
-    /// The GNSS priors on the adjusted images' camera centres.
+    /// The GNSS priors on the adjusted images' camera centres, and on the shift they share
+    /// when it is adjusted (with its own prior).
     fn add_position_priors(&mut self, obs: Linearised) {
         let Linearised {
             p, lay, prior_loss, ..
         } = obs;
+        let shifted = lay.shift_offset.is_some();
         for (i, prior) in &p.position_priors {
-            if lay.pose_offset[*i].is_none() {
+            let free = lay.pose_offset[*i].is_some();
+            if !free && !shifted {
                 continue;
             }
             let pose = &p.poses[*i];
-            let rt = m3(pose.rotation_matrix()).transpose();
-            let white = prior.whitened(pose.camera_center());
+            let white = p.prior_residual(*i, prior);
             let r = v3(white);
             // Rows whitened by each axis's sigma; the whole fix weighted by the robust loss.
             let inv = nalgebra::Matrix3::from_diagonal(&v3(prior.sigma_m.recip()));
+            let (_, w) = prior_loss.eval(white.length_squared());
+            if shifted {
+                // d r / d shift = inv.
+                self.shift += w * inv * inv;
+                self.g_shift += w * inv * r;
+            }
+            if !free {
+                continue;
+            }
+            let rt = m3(pose.rotation_matrix()).transpose();
             let jw = -(inv * rt * skew(pose.translation));
             let mut jt = -(inv * rt);
             if let Some((img, axis)) = p.fixed_translation
@@ -125,9 +145,16 @@ impl CameraSide {
             let mut j = nalgebra::SMatrix::<f64, 3, 6>::zeros();
             j.fixed_view_mut::<3, 3>(0, 0).copy_from(&jw);
             j.fixed_view_mut::<3, 3>(0, 3).copy_from(&jt);
-            let (_, w) = prior_loss.eval(white.length_squared());
             self.pose[*i] += w * (j.transpose() * j);
             self.g_pose[*i] += w * (j.transpose() * r);
+            if shifted {
+                self.pose_shift[*i] += w * (j.transpose() * inv);
+            }
+        }
+        if let (true, Some(s)) = (shifted, &p.gnss_shift) {
+            let prior = v3(s.prior_sigma_m.recip());
+            self.shift += nalgebra::Matrix3::from_diagonal(&prior.component_mul(&prior));
+            self.g_shift += v3(s.shift_m).component_mul(&prior.component_mul(&prior));
         }
     }
 
@@ -179,6 +206,25 @@ impl CameraSide {
                 }
             }
         }
+        let Some(so) = lay.shift_offset else { return };
+        for (i, off) in lay.pose_offset.iter().enumerate() {
+            let Some(a) = *off else { continue };
+            if !p.position_priors.contains_key(&i) {
+                continue;
+            }
+            for r in 0..6 {
+                for c in 0..3 {
+                    let v = self.pose_shift[i][(r, c)];
+                    f(a + r, so + c, v);
+                    f(so + c, a + r, v);
+                }
+            }
+        }
+        for r in 0..3 {
+            for c in 0..3 {
+                f(so + r, so + c, self.shift[(r, c)]);
+            }
+        }
     }
 
     /// The gradient on the camera rows.
@@ -193,6 +239,9 @@ impl CameraSide {
             let Some(c) = *off else { continue };
             let k = lay.camera_params[ci].len();
             gc.rows_mut(c, k).copy_from(&self.g_intr[ci].rows(0, k));
+        }
+        if let Some(so) = lay.shift_offset {
+            gc.fixed_rows_mut::<3>(so).copy_from(&self.g_shift);
         }
         gc
     }

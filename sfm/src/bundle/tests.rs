@@ -200,7 +200,7 @@ fn a_focal_prior_pulls_the_focal_length_where_the_images_cannot() {
 
 #[test]
 fn the_sparse_factorization_takes_the_dense_ones_steps() {
-    // Poses, intrinsics (focal and radial), GNSS and point priors: every kind of block of
+    // Poses, intrinsics (focal and radial), GNSS (with their shift) and point priors: every kind of block of
     // the reduced camera system, solved once dense and once sparse.
     let truth = synthetic_problem();
     let mut p = truth.clone();
@@ -209,6 +209,10 @@ fn the_sparse_factorization_takes_the_dense_ones_steps() {
     gnss_priors_at_truth(&mut p, &truth, 0.05);
     p.point_priors.insert(3, (truth.points[3], 0.01));
     p.focal_priors.insert(0, (900.0, 45.0));
+    p.gnss_shift = Some(GnssShift {
+        shift_m: DVec3::new(0.01, 0.0, -0.02),
+        prior_sigma_m: DVec3::splat(0.05),
+    });
     let o = BundleOptions {
         intrinsics: IntrinsicsMode::FocalRadial,
         max_iterations: 8,
@@ -334,4 +338,89 @@ fn the_focal_covariance_of_a_nadir_block_at_one_height_is_the_priors() {
         "focal variance {var} px^2 against the prior's {}",
         prior_sigma * prior_sigma
     );
+}
+
+/// GNSS fixes at the true centres plus one common `bias`, every other observation exact, and
+/// three surveyed points: the problem a consumer receiver over GCPs poses.
+fn biased_gnss_over_control(bias: DVec3, sigma_m: f64) -> (Problem, Problem) {
+    let truth = synthetic_problem();
+    let mut p = truth.clone();
+    perturb(&mut p, 17);
+    for (i, pose) in truth.poses.iter().enumerate() {
+        p.position_priors.insert(
+            i,
+            PositionPrior::isotropic(pose.camera_center() + bias, sigma_m),
+        );
+    }
+    for k in [3, 150, 290] {
+        p.point_priors.insert(k, (truth.points[k], 0.005));
+    }
+    (p, truth)
+}
+
+#[test]
+fn the_gnss_shift_takes_the_fixes_common_error() {
+    // Everything consistent with the true block and a shift of exactly the bias: the adjusted
+    // shift must be the bias and the block the truth (a wrong Jacobian or coupling misses).
+    let bias = DVec3::new(0.4, -0.3, 1.5);
+    let (mut p, truth) = biased_gnss_over_control(bias, 1.0);
+    p.gnss_shift = Some(GnssShift {
+        shift_m: DVec3::ZERO,
+        prior_sigma_m: DVec3::splat(1e6),
+    });
+    for sparse_above in [usize::MAX, 0] {
+        let mut q = p.clone();
+        let o = BundleOptions {
+            loss: Loss::Trivial,
+            max_iterations: 100,
+            sparse_above,
+            ..Default::default()
+        };
+        let r = bundle_adjust(&mut q, &o);
+        let shift = q.gnss_shift.unwrap().shift_m;
+        assert!((shift - bias).length() < 1e-6, "{shift} {r:?}");
+        for (a, b) in q.poses.iter().zip(&truth.poses) {
+            assert!((a.camera_center() - b.camera_center()).length() < 1e-6);
+        }
+    }
+}
+
+#[test]
+fn a_gnss_bias_bends_the_focal_length_less_with_the_shift() {
+    // A nadir block at one height trades focal length against flying height; fixes 1.5 m high
+    // pull the heights (and the focal length) with them. With the shift (its prior the fixes'
+    // sigma) the bias counts once, not once per fix.
+    let (p, truth) = biased_gnss_over_control(DVec3::new(0.0, 0.0, 1.5), 1.0);
+    let f0 = truth.cameras[0].focal().0;
+    let run = |shift: bool| {
+        let mut q = p.clone();
+        q.focal_priors.insert(0, (f0, 0.05 * f0));
+        q.gnss_shift = shift.then_some(GnssShift {
+            shift_m: DVec3::ZERO,
+            prior_sigma_m: DVec3::splat(1.0),
+        });
+        bundle_adjust(
+            &mut q,
+            &BundleOptions {
+                intrinsics: IntrinsicsMode::Focal,
+                loss: Loss::Trivial,
+                max_iterations: 100,
+                ..Default::default()
+            },
+        );
+        let centres = q
+            .poses
+            .iter()
+            .zip(&truth.poses)
+            .map(|(a, b)| (a.camera_center() - b.camera_center()).length())
+            .fold(0.0, f64::max);
+        ((q.cameras[0].focal().0 - f0).abs(), centres, q.shift_m())
+    };
+    let (df_plain, dc_plain, _) = run(false);
+    let (df_shift, dc_shift, shift) = run(true);
+    assert!(
+        df_shift < 0.3 * df_plain && dc_shift < 0.3 * dc_plain,
+        "focal {df_plain} -> {df_shift} px, centres {dc_plain} -> {dc_shift} m"
+    );
+    assert!(shift.z > 0.5 * 1.5, "{shift}");
 }

@@ -7,7 +7,7 @@
 
 use super::block::Block;
 use super::gnss_accuracy::{self, GnssAccuracy};
-use crate::bundle::{BundleOptions, BundleReport, Observation, Problem, bundle_adjust};
+use crate::bundle::{BundleOptions, BundleReport, GnssShift, Observation, Problem, bundle_adjust};
 use crate::camera_choice::CameraModelChoice;
 use crate::features::FeatureSet;
 use crate::settings::Settings;
@@ -79,6 +79,9 @@ pub fn run(
             .focal_priors
             .insert(0, (f0, s.focal_prior_fraction * f0));
     }
+    if s.estimate_gnss_shift {
+        block.problem.gnss_shift = gnss_shift_for(&block.problem);
+    }
     let options = BundleOptions {
         intrinsics: s.final_intrinsics,
         max_iterations: 50,
@@ -114,6 +117,9 @@ pub fn run(
             None => break,
         }
     }
+    if let (Some(g), Some(shift)) = (&mut passes.block.gnss, passes.block.problem.gnss_shift) {
+        g.shift_m = Some(shift.shift_m.to_array());
+    }
     passes.report.gnss = passes.block.gnss.clone();
     if s.choose_camera_model {
         br = passes.choose_camera_model(br, s.camera_model_tolerance_px);
@@ -135,6 +141,34 @@ pub fn run(
 /// camera model keeps its other terms free.
 const NOMINAL_FOCAL_HOLD: f64 = 1e-5;
 
+/// The GNSS shift to adjust: where at least one control point holds the block's position
+/// (the fixes' relative positions still give its scale and orientation), starting at zero with
+/// the fixes' median sigma as its prior. `None` without control points (the fixes are then the
+/// datum, and their common error is not observable) or with fewer than three fixes.
+fn gnss_shift_for(p: &Problem) -> Option<GnssShift> {
+    if p.point_priors.is_empty() || p.position_priors.len() < 3 {
+        return None;
+    }
+    Some(GnssShift {
+        shift_m: DVec3::ZERO,
+        prior_sigma_m: median_prior_sigma(p),
+    })
+}
+
+/// The GNSS priors' median sigma per axis (east, north, up).
+fn median_prior_sigma(p: &Problem) -> DVec3 {
+    let median = |axis: usize| {
+        let mut v: Vec<f64> = p
+            .position_priors
+            .values()
+            .map(|q| q.sigma_m[axis])
+            .collect();
+        let mid = v.len() / 2;
+        *v.select_nth_unstable_by(mid, f64::total_cmp).1
+    };
+    DVec3::new(median(0), median(1), median(2))
+}
+
 /// GNSS re-weightings at most: variance components settle in two or three.
 const MAX_GNSS_REWEIGHTS: usize = 3;
 
@@ -149,10 +183,11 @@ impl Passes<'_> {
     fn reweight_gnss(&mut self, s: &Settings) -> Option<BundleReport> {
         let b = &mut *self.block;
         let p = &mut b.problem;
+        let shift = p.shift_m();
         let residuals: Vec<DVec3> = p
             .position_priors
             .iter()
-            .map(|(a, prior)| p.poses[*a].camera_center() - prior.centre)
+            .map(|(a, prior)| p.poses[*a].camera_center() + shift - prior.centre)
             .collect();
         // Without control points the priors hold the datum: a Sim3's 7 unknowns fit them.
         let absorbed = if p.point_priors.is_empty() { 7 } else { 0 };
@@ -175,8 +210,14 @@ impl Passes<'_> {
         let before = p.position_priors.len();
         let poses = &p.poses;
         p.position_priors.retain(|a, prior| {
-            prior.whitened(poses[*a].camera_center()).length() <= s.outlier_sigmas
+            prior.whitened(poses[*a].camera_center() + shift).length() <= s.outlier_sigmas
         });
+        if p.gnss_shift.is_some() && !p.position_priors.is_empty() {
+            let sigma = median_prior_sigma(p);
+            if let Some(g) = p.gnss_shift.as_mut() {
+                g.prior_sigma_m = sigma;
+            }
+        }
         let dropped = before - p.position_priors.len();
         let g = b.gnss.get_or_insert_with(GnssAccuracy::default);
         g.estimated_sigma_m.push(estimated);

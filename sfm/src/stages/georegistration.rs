@@ -171,6 +171,7 @@ fn from_gnss(
             let s = block.problem.position_priors[a].sigma_m;
             [s.x, s.z]
         })),
+        shift_m: None,
         priors: kept.len(),
         dropped: fixes.len() - kept.len(),
     });

@@ -14,6 +14,9 @@ pub struct GnssAccuracy {
     pub estimated_sigma_m: Vec<[f64; 2]>,
     /// The sigma the last pass weighted the priors by (median over the priors).
     pub used_sigma_m: Option<[f64; 2]>,
+    /// The fixes' common error the final adjustment estimated (m; east, north, up), where
+    /// control points let it (`bundle::GnssShift`).
+    pub shift_m: Option<[f64; 3]>,
     /// Priors in the last pass.
     pub priors: usize,
     /// Priors dropped for disagreeing with the block beyond the outlier bound (the
