@@ -47,7 +47,11 @@ impl Dirs {
         self.root.join(s).to_string_lossy().to_string()
     }
     fn run(&self, out: &str, extra: &[&str]) -> Output {
-        let (suite, cache, out) = (self.p("suite.toml"), self.p("cache"), self.p(out));
+        self.run_on("cache", out, extra)
+    }
+    /// `run` with its own cache folder.
+    fn run_on(&self, cache: &str, out: &str, extra: &[&str]) -> Output {
+        let (suite, cache, out) = (self.p("suite.toml"), self.p(cache), self.p(out));
         let mut args = vec![
             "run",
             "--suite",
@@ -189,24 +193,11 @@ fn run_check_shard_merge_and_page() {
     tampered["rows"][0]["key"] = serde_json::json!("0".repeat(64));
     std::fs::create_dir_all(d.root.join("s2x")).unwrap();
     std::fs::write(d.root.join("s2x/leaderboard.json"), tampered.to_string()).unwrap();
-    let suite = d.p("suite.toml");
     for (out, reuse) in [
         ("r", format!("{},{}", d.p("s1"), d.p("s2"))),
         ("rx", d.p("s1") + "," + &d.p("s2x")),
     ] {
-        let o = bench(&[
-            "run",
-            "--suite",
-            "tiny",
-            "--suite-file",
-            &suite,
-            "--cache",
-            &d.p(&format!("cache-{out}")),
-            "--out",
-            &d.p(out),
-            "--reuse",
-            &reuse,
-        ]);
+        let o = d.run_on(&format!("cache-{out}"), out, &["--reuse", &reuse]);
         assert!(o.status.success(), "{}", text(&o));
     }
     let r = board(&d.root.join("r"));

@@ -31,14 +31,6 @@ impl Reused {
         Ok(Reused { rows })
     }
 
-    pub fn len(&self) -> usize {
-        self.rows.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.rows.is_empty()
-    }
-
     /// Writes the row of job `key` (with its figures and the limit it ran under) into the
     /// cache folder `dir`, as a run of the job would have; false when no row has the key.
     pub fn import(&self, key: &str, dir: &Path, limit_file: &str) -> Result<bool, String> {
