@@ -99,6 +99,12 @@ fn report_check(baseline: &Path, rows: &[Row], expected: &[String]) -> Result<bo
     for line in &r.verdicts {
         println!("paired verdict: {line}");
     }
+    if r.time_scale.rows > 0 {
+        println!(
+            "times judged at the baseline machine's speed: this machine took {:.2}x its times (median over {} rows ok in both)",
+            r.time_scale.ratio, r.time_scale.rows
+        );
+    }
     if r.passed() {
         println!(
             "check against {}: passed ({} rows judged{})",

@@ -11,6 +11,13 @@
 //! may fail on the next run without anything having changed (pycolmap's global mapper made a
 //! 23-of-24 model of checker-room ci in one run and none in the next, from the same dataset).
 //! Such a row's failure is listed as unstable, not judged a regression.
+//!
+//! Times are judged at the baseline machine's speed: each is divided by the machine's time
+//! scale, the median over the rows ok in both of (time now / time in the baseline). The ci
+//! baseline's machine and a later CI machine differed by 2.6x on every method alike, which no
+//! tolerance both catches a regression through and survives; a ratio between methods of one
+//! run holds. The median is over every method, the peers' rows included, so one method slowing
+//! down does not move it.
 
 use super::job::Status;
 use super::leaderboard::{METRICS, Row};
@@ -155,6 +162,63 @@ pub struct CheckReport {
     /// (a `worse` one is also a regression).
     pub verdicts: Vec<String>,
     pub checked: usize,
+    /// This machine's times over the baseline's (the median ratio), and the rows it is the
+    /// median of; times are judged after dividing by it.
+    pub time_scale: TimeScale,
+}
+
+/// How much slower (> 1) or faster this run's machine is than the baseline's.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TimeScale {
+    pub ratio: f64,
+    pub rows: usize,
+}
+
+impl Default for TimeScale {
+    fn default() -> Self {
+        TimeScale {
+            ratio: 1.0,
+            rows: 0,
+        }
+    }
+}
+
+/// Rows faster than this carry mostly process start-up, whose cost does not scale with the
+/// machine's speed the way the work does.
+const TIME_SCALE_MIN_S: f64 = 1.0;
+/// Fewer rows than this leave the scale at 1: a median of a handful would absorb a real
+/// slowdown of one method.
+const TIME_SCALE_MIN_ROWS: usize = 5;
+
+/// The median of (time now / time in the baseline) over the expected rows ok in both.
+fn time_scale(
+    baseline: &Baseline,
+    by_name: &BTreeMap<&str, &Row>,
+    expected: &[String],
+) -> TimeScale {
+    let mut ratios: Vec<f64> = baseline
+        .rows
+        .iter()
+        .filter(|b| b.status == Status::Ok && expected.contains(&b.name))
+        .filter_map(|b| {
+            let r = by_name.get(b.name.as_str())?;
+            let was = *b.metrics.get("time_s")?;
+            let now = r.time_s?;
+            (r.status == Status::Ok && was >= TIME_SCALE_MIN_S && now >= TIME_SCALE_MIN_S)
+                .then(|| now / was)
+        })
+        .collect();
+    if ratios.len() < TIME_SCALE_MIN_ROWS {
+        return TimeScale::default();
+    }
+    ratios.sort_by(f64::total_cmp);
+    let n = ratios.len();
+    let ratio = if n % 2 == 1 {
+        ratios[n / 2]
+    } else {
+        0.5 * (ratios[n / 2 - 1] + ratios[n / 2])
+    };
+    TimeScale { ratio, rows: n }
 }
 
 impl CheckReport {
@@ -241,6 +305,7 @@ pub fn check(baseline: &Baseline, rows: &[Row], expected: &[String]) -> CheckRep
     let mut report = CheckReport::default();
     let by_name: BTreeMap<&str, &Row> = rows.iter().map(|r| (r.name.as_str(), r)).collect();
     let judged = verdicts(baseline, &by_name, expected);
+    report.time_scale = time_scale(baseline, &by_name, expected);
     for v in judged.values() {
         let line = format!(
             "{}: {} against the baseline over {} scene x seed pairs: {:+.3} GSD [{:+.3}, {:+.3}] (minimum effect {} GSD)",
@@ -351,12 +416,18 @@ fn check_metrics(
             .iter()
             .find(|m| m.key == key)
             .expect("checked on load");
-        let Some(now) = (metric.get)(r) else {
+        let Some(measured) = (metric.get)(r) else {
             report.regressions.push(format!(
                 "{}: {} was {was:.4}, now missing",
                 b.name, metric.label
             ));
             continue;
+        };
+        let scaled = key == "time_s" && report.time_scale.ratio != 1.0;
+        let now = if scaled {
+            measured / report.time_scale.ratio
+        } else {
+            measured
         };
         let allowed = tol.absolute.max(tol.relative * was.abs());
         let worse = if metric.lower_is_better {
@@ -365,8 +436,16 @@ fn check_metrics(
             was - now
         };
         if worse > allowed + 1e-12 {
+            let measured_note = if scaled {
+                format!(
+                    " at the baseline machine's speed; {measured:.4} measured, machine time scale {:.2}",
+                    report.time_scale.ratio
+                )
+            } else {
+                String::new()
+            };
             report.regressions.push(format!(
-                "{}: {} worsened from {was:.4} to {now:.4} (tolerance {allowed:.4})",
+                "{}: {} worsened from {was:.4} to {now:.4} (tolerance {allowed:.4}{measured_note})",
                 b.name, metric.label
             ));
         }
@@ -543,5 +622,50 @@ mod tests {
         assert!(r.regressions[1].contains("checker-room/ci/s1/pycolmap:fast: was ok"));
         assert_eq!(r.unstable.len(), 1, "{:?}", r.unstable);
         assert!(r.unstable[0].starts_with("checker-room/ci/s1/pycolmap:global-fast"));
+    }
+
+    /// Every row 3.4x slower is a slower machine, not a regression; one method 3.5x slower
+    /// than the rest on that machine is one, whatever the tolerance on the raw times.
+    #[test]
+    fn times_are_judged_at_the_baseline_machines_speed() {
+        let rows: Vec<Row> = ["rust:default", "colmap:fast", "pycolmap:fast"]
+            .iter()
+            .flat_map(|m| seeded(m, |_, _| 1.0))
+            .collect();
+        let names: Vec<String> = rows.iter().map(|r| r.name.clone()).collect();
+        let b = Baseline::from_rows("ci", default_tolerances(), &rows);
+        let mut slower_machine = rows.clone();
+        for r in &mut slower_machine {
+            r.time_s = Some(32.0 + r.seed as f64);
+        }
+        let r = check(&b, &slower_machine, &names);
+        assert!(r.passed(), "{:?}", r.regressions);
+        assert!(
+            (r.time_scale.ratio - 3.4).abs() < 1e-9,
+            "{:?}",
+            r.time_scale
+        );
+        assert_eq!(r.time_scale.rows, 27);
+        // rust:default 3.5x the others on that machine: 10 s became 119 s, judged as 35 s.
+        let mut one_slower = slower_machine.clone();
+        for r in one_slower.iter_mut().filter(|r| r.method == "rust") {
+            r.time_s = Some(119.0);
+        }
+        let r = check(&b, &one_slower, &names);
+        assert_eq!(r.regressions.len(), 9, "{:?}", r.regressions);
+        assert!(
+            r.regressions
+                .iter()
+                .all(|l| l.contains("rust:default: time"))
+        );
+        assert!(
+            r.regressions[0].contains("119.0000 measured"),
+            "{}",
+            r.regressions[0]
+        );
+        // Too few rows to tell a machine from a method: times are judged as measured.
+        let r = check(&b, &slower_machine[..4], &names[..4]);
+        assert_eq!(r.time_scale, TimeScale::default());
+        assert_eq!(r.regressions.len(), 4, "{:?}", r.regressions);
     }
 }
