@@ -13,6 +13,9 @@ pub struct Factor {
     pub name: &'static str,
     pub description: &'static str,
     pub allowed: Allowed,
+    /// A factor that makes methods fail (the stability suite sweeps each); the others change
+    /// the problem's size only, for cost curves (`bench scaling`).
+    pub stability: bool,
 }
 
 /// The values a factor takes: those the scene schema accepts for the key it sets, less those at
@@ -57,55 +60,78 @@ pub const FACTORS: &[Factor] = &[
         description: "Gaussian image noise sigma on the [0, 1] scale (degradations.noise_variance = sigma^2)",
         // The schema's noise variance is at most 0.25.
         allowed: Allowed::Closed(0.0, 0.5),
+        stability: true,
     },
     Factor {
         name: "blur",
         description: "Gaussian blur sigma in pixels (degradations.blur_sigma_px)",
         allowed: Allowed::Closed(0.0, 20.0),
+        stability: true,
     },
     Factor {
         name: "contrast",
         description: "texture contrast: every texture's contrast multiplied by the value (1 = the scene's)",
         // A texture's contrast is at most 4; zero erases every texture, a negative value inverts it.
         allowed: Allowed::AboveUpTo(0.0, 4.0),
+        stability: true,
     },
     Factor {
         name: "overlap",
         description: "forward overlap and sidelap of a grid flight, as a fraction (flight.forward_overlap, flight.sidelap)",
         // Without overlap no two images see the same ground; the schema stops at 0.95.
         allowed: Allowed::AboveUpTo(0.0, 0.95),
+        stability: true,
     },
     Factor {
         name: "images",
         description: "image count of an orbit (spread over its rings in proportion) or room flight; grid flights: use overlap",
         // Two images are the fewest that can be matched.
         allowed: Allowed::Whole(2, 10000),
+        stability: true,
+    },
+    Factor {
+        name: "aoi",
+        description: "side of a grid flight's area of interest in metres (flight.aoi_size_m, aspect kept): the image count at the scene's GSD and overlap, for cost curves; the terrain grows to keep its margin, with its hills, texels and texture tiles the same size in metres",
+        // The schema's textures stop at 16384 texels, which bounds the terrain a texture covers.
+        allowed: Allowed::AboveUpTo(0.0, 10000.0),
+        stability: false,
+    },
+    Factor {
+        name: "scale",
+        description: "image pixels per side as a fraction of the sensor's (camera.scale), the flight and textures unchanged: pixels per image at the same image count, for cost curves",
+        allowed: Allowed::AboveUpTo(0.0, 1.0),
+        stability: false,
     },
     Factor {
         name: "gcps",
         description: "GCP count (gcps.count); check points are the scene's check ids that remain, at least one GCP stays control",
         allowed: Allowed::Whole(1, 100),
+        stability: true,
     },
     Factor {
         name: "control",
         description: "control GCP count among a layout of that many plus 30 check points (ASPRS 2023 asks for at least 30), the control ones spread over the block by farthest-point order from a corner",
         allowed: Allowed::Whole(0, 70),
+        stability: true,
     },
     Factor {
         name: "pose-noise",
         description: "pose noise sigma in metres per axis (pose_noise.position_sigma_m)",
         allowed: Allowed::Closed(0.0, 100.0),
+        stability: true,
     },
     Factor {
         name: "gnss",
         description: "GNSS receiver noise sigma in metres (gnss.sigma_m)",
         allowed: Allowed::Closed(0.0, 100.0),
+        stability: true,
     },
     Factor {
         name: "tilt",
         description: "camera tilt off nadir in degrees, forward along each line of a grid flight, so neighbouring lines converge (flight.gimbal_pitch_deg); James and Robson 2014: a few degrees remove the dome a nadir block self-calibrates into",
         // The schema's gimbal pitch is at most 60 degrees.
         allowed: Allowed::Closed(0.0, 60.0),
+        stability: true,
     },
 ];
 
@@ -209,6 +235,8 @@ pub fn variant(
                 }
             }
         }
+        "aoi" => scale_area(&mut def, value).map_err(err)?,
+        "scale" => def.camera.scale = value,
         "gcps" => {
             let n = value as u32;
             let Some(g) = def.gcps.as_mut() else {
@@ -273,6 +301,82 @@ pub fn variant(
     Ok(out)
 }
 
+/// Sets a grid flight's AOI to `side_m` across (its aspect kept) and grows the terrain, if the
+/// new AOI needs more, by the factor that keeps the scene's margin around it. The terrain's
+/// textures grow with it at the same size per metre: a tiled (seamless) layer by its tiling, a
+/// layer spanning the terrain by its texels and base cycles. Hills are in metres already.
+fn scale_area(def: &mut crate::def::SceneDef, side_m: f64) -> Result<(), String> {
+    use crate::def::TextureKind;
+    let FlightDef::Grid { aoi_size_m, .. } = &mut def.flight else {
+        return Err(format!(
+            "scene `{}` does not fly a grid; aoi applies to grid flights (try images)",
+            def.id
+        ));
+    };
+    let old = *aoi_size_m;
+    *aoi_size_m = [side_m, side_m * old[1] / old[0]];
+    let new = *aoi_size_m;
+    let Some(t) = def.terrain.as_mut() else {
+        return Ok(());
+    };
+    let needed = (0..2)
+        .map(|k| (t.size_m[k] - old[k] + new[k]) / t.size_m[k])
+        .fold(1.0f64, f64::max);
+    if needed <= 1.0 {
+        return Ok(());
+    }
+    // Whole grid cells: the terrain's cells stay grid_m wide.
+    let size_m = t.size_m.map(|v| (v * needed / t.grid_m).ceil() * t.grid_m);
+    let scale = size_m[0] / t.size_m[0];
+    t.size_m = size_m;
+    let mut elsewhere: Vec<&crate::def::SurfaceDef> =
+        def.boxes.iter().map(|b| &b.surface).collect();
+    elsewhere.extend(def.buildings.iter().map(|b| &b.roof));
+    elsewhere.extend(def.roads.iter().map(|r| &r.surface));
+    if let Some(o) = &def.object {
+        elsewhere.extend([&o.surface, &o.plate]);
+    }
+    let shared: Vec<String> = elsewhere
+        .iter()
+        .flat_map(|s| s.layers.iter().map(|l| l.texture.clone()))
+        .collect();
+    let mut resized: Vec<String> = Vec::new();
+    for layer in &mut t.surface.layers {
+        let used_elsewhere = shared.contains(&layer.texture);
+        let tex = def
+            .textures
+            .get_mut(&layer.texture)
+            .ok_or_else(|| format!("terrain texture `{}` is not defined", layer.texture))?;
+        match tex.kind {
+            TextureKind::Grass | TextureKind::Rock => layer.tiling *= scale,
+            // A texture under two layers grows once.
+            _ if resized.contains(&layer.texture) => {}
+            kind => {
+                resized.push(layer.texture.clone());
+                if used_elsewhere {
+                    return Err(format!(
+                        "terrain texture `{}` is also on another surface; aoi would stretch it there",
+                        layer.texture
+                    ));
+                }
+                let Some(base) = tex
+                    .base_cycles
+                    .or(crate::textures::default_base_cycles(kind))
+                else {
+                    return Err(format!(
+                        "terrain texture `{}` ({kind:?}) has no scale aoi can keep",
+                        layer.texture
+                    ));
+                };
+                tex.base_cycles = Some(base * scale);
+                tex.texels = (tex.texels as f64 * scale).round() as u32;
+                tex.texels_v = tex.texels_v.map(|v| (v as f64 * scale).round() as u32);
+            }
+        }
+    }
+    Ok(())
+}
+
 /// The check points of a `control` variant: ASPRS 2023's minimum for an accuracy statement.
 pub const CHECK_POINTS: u32 = 30;
 
@@ -302,6 +406,25 @@ fn spread_control(g: &GcpDef, aoi_center_m: [f64; 2], aoi_size_m: [f64; 2], n: u
         }
     }
     chosen
+}
+
+/// The scene file holding preset `name` of `file`: `file` itself, or for a sweep's
+/// `BASE+FACTOR=VALUE` the one-factor variant of BASE.
+pub fn resolve_preset(file: &SceneFile, name: &str) -> Result<SceneFile, SceneError> {
+    let Some((base, change)) = name.split_once('+') else {
+        return Ok(file.clone());
+    };
+    let err = |message: String| SceneError {
+        file: file.file.clone(),
+        message,
+    };
+    let (factor, value) = change
+        .split_once('=')
+        .ok_or_else(|| err(format!("preset `{name}`: write BASE+FACTOR=VALUE")))?;
+    let value: f64 = value
+        .parse()
+        .map_err(|_| err(format!("preset `{name}`: `{value}` is not a number")))?;
+    variant(file, base, factor, value)
 }
 
 /// `PRESET+FACTOR=VALUE`.
@@ -424,6 +547,7 @@ mod tests {
             ("blur", f64::INFINITY, "[0, 20]"),
             ("tilt", -5.0, "[0, 60]"),
             ("tilt", 75.0, "[0, 60]"),
+            ("aoi", 0.0, "(0, 10000]"),
         ];
         for &(factor, value, range) in bad {
             let e = check_value(factor, value).unwrap_err();
@@ -448,11 +572,53 @@ mod tests {
             ("pose-noise", 0.0),
             ("gnss", 100.0),
             ("tilt", 15.0),
+            ("aoi", 30.0),
         ];
         for &(factor, value) in good {
             let file = if factor == "images" { &orbit } else { &grid };
             variant(file, "ci", factor, value).unwrap();
         }
+    }
+
+    /// A larger AOI flies more images at the same GSD and overlap over a terrain grown to keep
+    /// its margin, whose textures keep their size in metres; a smaller one leaves the terrain.
+    #[test]
+    fn aoi_scales_the_block_and_keeps_the_ground_per_metre() {
+        let f = catalog::find("uas-seed").unwrap();
+        let images = |d: &crate::def::SceneDef| {
+            let sensor = crate::dataset::sensor_of(d);
+            crate::flight::stations(&d.flight, &sensor, 0.0, 1).len()
+        };
+        let base = f.preset("standard").unwrap().clone();
+        let big = variant(&f, "standard", "aoi", 200.0).unwrap();
+        let big = big.preset("standard+aoi=200").unwrap();
+        let (t0, t1) = (
+            base.terrain.as_ref().unwrap(),
+            big.terrain.as_ref().unwrap(),
+        );
+        // 200 m of terrain around a 100 m AOI: 300 m around a 200 m one.
+        assert_eq!(t1.size_m, [300.0, 300.0]);
+        let (a0, a1) = (&base.textures["aerial"], &big.textures["aerial"]);
+        assert_eq!(a1.texels, a0.texels * 3 / 2);
+        assert_eq!(a1.base_cycles, Some(6.0 * 1.5));
+        let tiling = |t: &crate::def::TerrainDef| t.surface.layers[1].tiling;
+        assert_eq!(tiling(t1), tiling(t0) * 1.5);
+        assert_eq!(big.textures["grass"].texels, base.textures["grass"].texels);
+        assert_eq!(
+            format!("{:?}", big.textures["rock"]),
+            format!("{:?}", base.textures["rock"])
+        );
+        let (n0, n1) = (images(&base), images(big));
+        assert!(n0 == 77 && (250..=400).contains(&n1), "{n0} -> {n1} images");
+
+        let small = variant(&f, "standard", "aoi", 50.0).unwrap();
+        let small = small.preset("standard+aoi=50").unwrap();
+        assert_eq!(small.terrain.as_ref().unwrap().size_m, t0.size_m);
+        assert!(images(small) < 40, "{}", images(small));
+
+        let orbit = catalog::find("facade-orbit").unwrap();
+        let e = variant(&orbit, "ci", "aoi", 50.0).unwrap_err().to_string();
+        assert!(e.contains("aoi applies to grid flights"), "{e}");
     }
 
     #[test]

@@ -74,6 +74,26 @@ fn kind_salt(kind: TextureKind) -> u64 {
     }
 }
 
+/// The coarsest noise octave's cycles per texture side a kind gets when its definition states
+/// none (for a facade: texels per metre of wall); asphalt has no such scale.
+pub fn default_base_cycles(kind: TextureKind) -> Option<f64> {
+    match kind {
+        TextureKind::Aerial => Some(6.0),
+        TextureKind::Grass => Some(8.0),
+        TextureKind::Rock => Some(4.0),
+        TextureKind::Facade => Some(50.0),
+        TextureKind::Asphalt => None,
+        TextureKind::Speckle => Some(16.0),
+    }
+}
+
+/// The definition's base cycles, else its kind's default.
+fn base_cycles(def: &TextureDef) -> f64 {
+    def.base_cycles
+        .or(default_base_cycles(def.kind))
+        .expect("every kind that reads base_cycles has a default")
+}
+
 /// The octave count for `base` cycles, shortened by the definition's `detail`.
 fn octaves(def: &TextureDef, base: f64, texels: u32) -> u32 {
     let full = octaves_to_texel(base, texels);
@@ -101,7 +121,7 @@ fn rgb(r: u8, g: u8, b: u8) -> [f64; 3] {
 /// Land cover from a coarse field (meadow, dry grass, soil, shrub patches, a few paths), with
 /// brightness detail at every finer scale down to the texel.
 fn aerial(def: &TextureDef, seed: u64, u: f64, v: f64, i: i64, j: i64) -> [f64; 3] {
-    let base = def.base_cycles.unwrap_or(6.0);
+    let base = base_cycles(def);
     let n = octaves(def, base, def.texels);
     let cover = fbm(seed, u, v, base, 5.min(n), 0.55, false);
     let moisture = fbm(seed ^ 1, u, v, base * 1.7, 4.min(n), 0.5, false);
@@ -146,7 +166,7 @@ fn aerial(def: &TextureDef, seed: u64, u: f64, v: f64, i: i64, j: i64) -> [f64; 
 
 /// Seamless grass: fine periodic noise, greener and darker in clumps, with short bright blades.
 fn grass(def: &TextureDef, seed: u64, u: f64, v: f64, i: i64, j: i64) -> [f64; 3] {
-    let base = def.base_cycles.unwrap_or(8.0);
+    let base = base_cycles(def);
     let n = octaves(def, base, def.texels);
     let clump = fbm(seed, u, v, base, 3.min(n), 0.5, true);
     let fine = fbm(
@@ -169,7 +189,7 @@ fn grass(def: &TextureDef, seed: u64, u: f64, v: f64, i: i64, j: i64) -> [f64; 3
 
 /// Seamless rock: ridged periodic noise (cracks dark), grey-brown grains.
 fn rock(def: &TextureDef, seed: u64, u: f64, v: f64, i: i64, j: i64) -> [f64; 3] {
-    let base = def.base_cycles.unwrap_or(4.0);
+    let base = base_cycles(def);
     let n = octaves(def, base, def.texels);
     let grain = fbm(seed, u, v, base, n, 0.6, true);
     let ridge = 1.0 - fbm(seed ^ 7, u, v, base * 2.0, 4.min(n), 0.5, true).abs() * 3.0;
@@ -186,7 +206,7 @@ fn rock(def: &TextureDef, seed: u64, u: f64, v: f64, i: i64, j: i64) -> [f64; 3]
 #[allow(clippy::too_many_arguments)]
 fn facade(def: &TextureDef, seed: u64, u: f64, v: f64, w: u32, h: u32, i: i64, j: i64) -> [f64; 3] {
     // Brick 0.25 m x 0.075 m with the texel density implied by base_cycles (texels per metre).
-    let texels_per_m = def.base_cycles.unwrap_or(50.0);
+    let texels_per_m = base_cycles(def);
     let (x_m, y_m) = (u * w as f64 / texels_per_m, v * h as f64 / texels_per_m);
     let course = (y_m / 0.075).floor();
     let offset = if course as i64 % 2 == 0 { 0.0 } else { 0.125 };
@@ -255,7 +275,7 @@ fn asphalt(
 
 /// Multi-coloured blobs at several scales (a turntable mat or calibration speckle).
 fn speckle(def: &TextureDef, seed: u64, u: f64, v: f64) -> [f64; 3] {
-    let base = def.base_cycles.unwrap_or(16.0);
+    let base = base_cycles(def);
     let n = octaves(def, base, def.texels);
     let a = fbm(seed, u, v, base, n, 0.65, false);
     let b = fbm(seed ^ 14, u, v, base, n, 0.65, false);

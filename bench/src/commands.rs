@@ -277,6 +277,19 @@ pub fn compare(a: &Path, b: &Path, min_effect_gsd: f64) -> ExitCode {
 }
 
 /// `bench merge --out DIR SHARD...`.
+pub fn scaling(results: &[PathBuf], out: &Path) -> ExitCode {
+    let report = match crate::scaling::summarise(results) {
+        Ok(r) => r,
+        Err(e) => return fail("scaling", e),
+    };
+    if let Err(e) = crate::scaling::write(&report, out) {
+        return fail("scaling", e);
+    }
+    print!("{}", crate::scaling::markdown(&report));
+    println!("{} curves -> {}/", report.curves.len(), out.display());
+    ExitCode::SUCCESS
+}
+
 pub fn merge(out: &Path, shards: &[PathBuf], check_against: Option<&Path>) -> ExitCode {
     let (mut board, figures, missing) = match output::merge(shards) {
         Ok(x) => x,

@@ -11,12 +11,15 @@
 //!   method adapters (rust, colmap, pycolmap, openmvg-rs) in child processes with time limits, outputs,
 //!   charts, the HTML page and regression baselines; [`commands`] is its command-line face and
 //!   [`interrupt`] what Ctrl-C does to it.
+//! * [`scaling`]: `bench scaling`, the cost curves (time and memory against images and pixels)
+//!   fitted from earlier runs' rows.
 
 pub mod ceiling;
 pub mod commands;
 pub mod interrupt;
 pub mod reconstruct;
 pub mod run;
+pub mod scaling;
 pub mod scenes;
 pub mod score;
 pub mod validate;

@@ -109,6 +109,17 @@ enum Command {
         #[arg(long)]
         check: Option<PathBuf>,
     },
+    /// Cost curves: each method's time per stage and peak memory against the image count and
+    /// against the pixels per image, with the fitted exponents, from earlier runs' rows (for
+    /// example an `aoi` sweep and a `scale` sweep).
+    Scaling {
+        /// Results folders of `bench run` or `bench sweep`; each gives one curve per method.
+        #[arg(required = true)]
+        results: Vec<PathBuf>,
+        /// Output folder (scaling.md, scaling.json, time_vs_*.svg, memory_vs_*.svg).
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Paired verdicts of results B against results A, per method: better, worse, equivalent
     /// or inconclusive (bootstrap over the scene x seed pairs against a minimum effect).
     Compare {
@@ -121,15 +132,16 @@ enum Command {
         min_effect_gsd: f64,
     },
     /// Vary one factor of a scene and chart each method's error against it, marking where each
-    /// method breaks. Factors: noise, blur, contrast, overlap, images, gcps, control,
-    /// pose-noise, gnss, tilt.
+    /// method breaks. Factors: noise, blur, contrast, overlap, images, aoi, scale, gcps,
+    /// control, pose-noise, gnss, tilt.
     Sweep {
         /// A scene id (see `bench list`).
         scene: String,
         /// noise (sigma, [0, 1] scale), blur (sigma px), contrast (multiplier), overlap
-        /// (fraction), images (orbit and room flights), gcps (count), control (control GCPs
-        /// among 30 check points), pose-noise (sigma m), gnss (sigma m), tilt (deg off nadir,
-        /// grid flights).
+        /// (fraction), images (orbit and room flights), aoi (side m, grid flights), scale
+        /// (pixels per side over the sensor's), gcps (count), control (control GCPs among 30
+        /// check points), pose-noise (sigma m), gnss (sigma m), tilt (deg off nadir, grid
+        /// flights).
         #[arg(long)]
         factor: String,
         /// The values, in the order to judge them (a method breaks at the first bad one).
@@ -308,6 +320,7 @@ fn main() -> ExitCode {
         Command::Merge { shards, out, check } => {
             bench::commands::merge(&out, &shards, check.as_deref())
         }
+        Command::Scaling { results, out } => bench::commands::scaling(&results, &out),
         Command::Sweep {
             scene,
             factor,

@@ -1,13 +1,17 @@
 //! SIFT extraction and descriptor matching on two overlapping 600 x 400 nadir images of the
-//! uas-seed scene (its ci camera), rendered here without degradations.
+//! uas-seed scene (its ci camera), rendered here without degradations: brute force against
+//! guided matching (the strongest features' geometry first, then each feature against the
+//! candidates on its epipolar segment), both at the default preset's settings.
 //!
 //! `cargo bench -p sfm --bench features`.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use glam::DVec2;
 use sfm::features::sift::{SiftOptions, extract};
+use sfm::guided::{GuidedImage, PairMatching, match_pair, strongest};
 use sfm::image::GrayImage;
 
-fn two_images() -> (GrayImage, GrayImage) {
+fn two_images() -> (GrayImage, GrayImage, geometry::Camera) {
     let scene = bench_scenes::catalog::find("uas-seed").unwrap();
     let mut def = scene.preset("ci").unwrap().clone();
     def.degradations = Default::default();
@@ -30,11 +34,11 @@ fn two_images() -> (GrayImage, GrayImage) {
         out.push(GrayImage::from_rgb8(&r.to_srgb8(1.0)));
     }
     let b = out.pop().unwrap();
-    (out.pop().unwrap(), b)
+    (out.pop().unwrap(), b, camera)
 }
 
 fn features(c: &mut Criterion) {
-    let (a, b) = two_images();
+    let (a, b, camera) = two_images();
     let o = SiftOptions::default();
     let mut g = c.benchmark_group("sift");
     g.sample_size(10);
@@ -46,6 +50,52 @@ fn features(c: &mut Criterion) {
     g.throughput(Throughput::Elements((fa.len() * fb.len()) as u64));
     g.bench_function(format!("float_{}x{}", fa.len(), fb.len()), |bench| {
         bench.iter(|| sfm::matching::match_features(&fa, &fb, &Default::default()))
+    });
+    let s = sfm::settings::Settings::preset("default").unwrap();
+    let px = |f: &sfm::features::FeatureSet| -> Vec<Option<DVec2>> {
+        f.keypoints
+            .iter()
+            .map(|k| Some(DVec2::new(k.x as f64, k.y as f64)))
+            .collect()
+    };
+    let norm = |p: &[Option<DVec2>]| -> Vec<Option<DVec2>> {
+        p.iter()
+            .map(|x| camera.cam_from_img(x.unwrap()).ok())
+            .collect()
+    };
+    let (sa, sb) = (
+        strongest(&fa, s.guided.first_pass_features),
+        strongest(&fb, s.guided.first_pass_features),
+    );
+    let (pa, pb) = (px(&fa), px(&fb));
+    let (na, nb) = (norm(&pa), norm(&pb));
+    let image = |f, st, p, n| GuidedImage {
+        features: f,
+        strongest: st,
+        pixels: p,
+        normalised: n,
+    };
+    let (ia, ib) = (image(&fa, &sa, &pa, &na), image(&fb, &sb, &pb, &nb));
+    let focal = 0.5 * (camera.focal().0 + camera.focal().1);
+    let first = |seeds: &[sfm::matching::Match]| {
+        sfm::two_view::estimate(
+            &camera,
+            &fa.keypoints,
+            &camera,
+            &fb.keypoints,
+            seeds,
+            &s.two_view,
+            1,
+        )
+    };
+    let (_, how) = match_pair(&ia, &ib, first, focal, &s.guided, &s.matching);
+    assert_eq!(
+        how,
+        PairMatching::Guided,
+        "the pair must be guided to time guidance"
+    );
+    g.bench_function(format!("guided_{}x{}", fa.len(), fb.len()), |bench| {
+        bench.iter(|| match_pair(&ia, &ib, first, focal, &s.guided, &s.matching))
     });
     g.finish();
 }

@@ -243,7 +243,7 @@ mod tests {
         factors.sort_unstable();
         factors.dedup();
         assert!(factors.len() >= 10, "{factors:?}");
-        for f in bench_scenes::sweep::FACTORS {
+        for f in bench_scenes::sweep::FACTORS.iter().filter(|f| f.stability) {
             assert!(factors.contains(&f.name), "factor {} is not swept", f.name);
         }
         assert!(s.def.seeds >= 3);
