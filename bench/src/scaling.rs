@@ -34,8 +34,11 @@ impl Dimension {
     }
 }
 
+/// A cost's name and how to read it from a row.
+pub type Cost = (&'static str, fn(&Row) -> Option<f64>);
+
 /// The costs a curve fits, in the order its table lists them.
-pub const COSTS: &[(&str, fn(&Row) -> Option<f64>)] = &[
+pub const COSTS: &[Cost] = &[
     ("time_s", |r| r.time_s),
     ("features_s", |r| r.features_s),
     ("matching_s", |r| r.matching_s),
@@ -94,7 +97,9 @@ pub fn curves_of(
     rows: &[Row],
     pixels: &dyn Fn(&Row) -> Option<f64>,
 ) -> (Vec<CostCurve>, Vec<String>) {
-    let mut by_method: BTreeMap<(String, String), Vec<(f64, f64, &Row)>> = BTreeMap::new();
+    // (scene, method label) -> (images, pixels per image, row) of each finished run.
+    type Runs<'a> = Vec<(f64, f64, &'a Row)>;
+    let mut by_method: BTreeMap<(String, String), Runs> = BTreeMap::new();
     let mut notes = Vec::new();
     for r in rows {
         if !matches!(r.status, Status::Ok | Status::Inaccurate) || r.time_s.is_none() {
