@@ -32,6 +32,22 @@ impl Dimension {
             Dimension::Pixels => "pixels per image",
         }
     }
+
+    /// The one held fixed while this one varies.
+    pub fn other(self) -> Dimension {
+        match self {
+            Dimension::Images => Dimension::Pixels,
+            Dimension::Pixels => Dimension::Images,
+        }
+    }
+
+    /// The charts' file-name tag.
+    fn tag(self) -> &'static str {
+        match self {
+            Dimension::Images => "images",
+            Dimension::Pixels => "pixels",
+        }
+    }
 }
 
 /// A cost's name and how to read it from a row.
@@ -256,17 +272,8 @@ pub fn markdown(r: &ScalingReport) -> String {
             c.dimension.name(),
             c.scene,
             c.source,
-            match c.dimension {
-                Dimension::Images => Dimension::Pixels.name(),
-                Dimension::Pixels => Dimension::Images.name(),
-            },
-            fmt_x(
-                match c.dimension {
-                    Dimension::Images => Dimension::Pixels,
-                    Dimension::Pixels => Dimension::Images,
-                },
-                c.fixed
-            )
+            c.dimension.other().name(),
+            fmt_x(c.dimension.other(), c.fixed)
         ));
         let names: Vec<&str> = COSTS.iter().map(|(n, _)| *n).collect();
         md.push_str(&format!(
@@ -427,12 +434,8 @@ pub fn write(r: &ScalingReport, out: &Path) -> Result<(), String> {
         if !r.curves.iter().any(|c| c.dimension == dimension) {
             continue;
         }
-        let tag = match dimension {
-            Dimension::Images => "images",
-            Dimension::Pixels => "pixels",
-        };
         for (cost, name) in [("time_s", "time"), ("peak_memory_mib", "memory")] {
-            let p = out.join(format!("{name}_vs_{tag}.svg"));
+            let p = out.join(format!("{name}_vs_{}.svg", dimension.tag()));
             chart(r, dimension, cost, &p).map_err(|e| io(&p, e))?;
         }
     }
