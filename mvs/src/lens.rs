@@ -62,14 +62,26 @@ impl Lens {
         self.distorted
     }
 
+    /// Whether the model has the rational terms k4-k6 (FULL_OPENCV's denominator).
+    pub fn is_rational(&self) -> bool {
+        self.k[5..].iter().any(|&k| k != 0.0)
+    }
+
     /// [`Lens::pixel`] of a distorted lens without a branch: NaN past the valid radius.
+    /// `RATIONAL = false` drops the denominator, which is then 1 (see [`Lens::is_rational`]):
+    /// the same result without the division.
     #[inline(always)]
-    pub fn pixel_distorted_or_nan(&self, u: f32, v: f32) -> (f32, f32) {
+    pub fn pixel_distorted_or_nan<const RATIONAL: bool>(&self, u: f32, v: f32) -> (f32, f32) {
         let r2 = u * u + v * v;
         let [k1, k2, p1, p2, k3, k4, k5, k6] = self.k;
         let r4 = r2 * r2;
         let r6 = r4 * r2;
-        let radial = (1.0 + k1 * r2 + k2 * r4 + k3 * r6) / (1.0 + k4 * r2 + k5 * r4 + k6 * r6);
+        let numerator = 1.0 + k1 * r2 + k2 * r4 + k3 * r6;
+        let radial = if RATIONAL {
+            numerator / (1.0 + k4 * r2 + k5 * r4 + k6 * r6)
+        } else {
+            numerator
+        };
         let radial = if r2 > self.max_r2 { f32::NAN } else { radial };
         let ud = u * radial + 2.0 * p1 * u * v + p2 * (r2 + 2.0 * u * u);
         let vd = v * radial + 2.0 * p2 * u * v + p1 * (r2 + 2.0 * v * v);

@@ -193,27 +193,14 @@ impl<'a> Problem<'a> {
         let mut xs = [0.0f32; MAX_WINDOW_SAMPLES];
         let mut ys = [0.0f32; MAX_WINDOW_SAMPLES];
         let lens = &s.lens;
-        if lens.is_distorted() {
-            for i in 0..n_samples {
-                let (u, v) = (win.u[i], win.v[i]);
-                let pz = h20 * u + h21 * v + h22;
-                let iz = if pz > 0.0 { 1.0 / pz } else { f32::NAN };
-                let (x, y) = lens.pixel_distorted_or_nan(
-                    (h00 * u + h01 * v + h02) * iz,
-                    (h10 * u + h11 * v + h12) * iz,
-                );
-                xs[i] = x - 0.5;
-                ys[i] = y - 0.5;
-            }
+        let (xs_n, ys_n) = (&mut xs[..n_samples], &mut ys[..n_samples]);
+        let homography = [h00, h01, h02, h10, h11, h12, h20, h21, h22];
+        if !lens.is_distorted() {
+            project::<false, false>(lens, &homography, &win.u, &win.v, xs_n, ys_n);
+        } else if lens.is_rational() {
+            project::<true, true>(lens, &homography, &win.u, &win.v, xs_n, ys_n);
         } else {
-            let (fx, fy, cx, cy) = (lens.fx, lens.fy, lens.cx - 0.5, lens.cy - 0.5);
-            for i in 0..n_samples {
-                let (u, v) = (win.u[i], win.v[i]);
-                let pz = h20 * u + h21 * v + h22;
-                let iz = if pz > 0.0 { 1.0 / pz } else { f32::NAN };
-                xs[i] = fx * ((h00 * u + h01 * v + h02) * iz) + cx;
-                ys[i] = fy * ((h10 * u + h11 * v + h12) * iz) + cy;
-            }
+            project::<true, false>(lens, &homography, &win.u, &win.v, xs_n, ys_n);
         }
         let img = s.image;
         let (wmax, hmax) = ((img.width - 1) as f32, (img.height - 1) as f32);
@@ -221,19 +208,22 @@ impl<'a> Problem<'a> {
         // Reference sums over the whole window, less the samples that miss the source.
         let (mut miss_w, mut miss_wa, mut miss_waa) = (0.0f32, 0.0, 0.0);
         let (mut swb, mut swbb, mut swab) = (0.0f32, 0.0, 0.0);
-        for i in 0..n_samples {
-            let (fx, fy) = (xs[i], ys[i]);
-            let (wt, a) = (win.weight[i], win.grey[i]);
+        let samples = xs[..n_samples]
+            .iter()
+            .zip(&ys[..n_samples])
+            .zip(win.weight.iter().zip(&win.grey));
+        for ((&fx, &fy), (&wt, &a)) in samples {
             if !(fx >= 0.0 && fy >= 0.0 && fx < wmax && fy < hmax) {
                 miss_w += wt;
                 miss_wa += wt * a;
                 miss_waa += wt * a * a;
                 continue;
             }
-            let (x0, y0) = (fx as usize, fy as usize);
+            // 0 <= fx < width - 1 and 0 <= fy < height - 1 were just checked, so the
+            // truncations are floors that fit, and the four reads are in bounds.
+            let (x0, y0) = unsafe { (fx.to_int_unchecked::<u32>(), fy.to_int_unchecked::<u32>()) };
             let (ax, ay) = (fx - x0 as f32, fy - y0 as f32);
-            let q = y0 * stride + x0;
-            // In bounds: 0 <= x0 < width - 1 and 0 <= y0 < height - 1 were just checked.
+            let q = y0 as usize * stride + x0 as usize;
             let (g00, g01, g10, g11) = unsafe {
                 (
                     *g.get_unchecked(q),
@@ -368,6 +358,39 @@ impl<'a> Problem<'a> {
             Vec3::new(draws.next() - 0.5, draws.next() - 0.5, draws.next() - 0.5) * (2.0 * scale);
         let m = (n + d).normalize_or(n);
         if m.dot(view) < -0.1 { m } else { n }
+    }
+}
+
+/// The window's rays `(u, v, 1)` through the plane-induced `homography` (row-major) and the
+/// lens into source pixel positions less a half (corner-based for the bilinear lookup); NaN
+/// where a sample does not project. Monomorphised per lens kind and free of branches, so each
+/// kind's loop vectorises and a lens without rational terms skips their division.
+#[inline(always)]
+fn project<const DISTORTED: bool, const RATIONAL: bool>(
+    lens: &Lens,
+    homography: &[f32; 9],
+    us: &[f32],
+    vs: &[f32],
+    xs: &mut [f32],
+    ys: &mut [f32],
+) {
+    let [h00, h01, h02, h10, h11, h12, h20, h21, h22] = *homography;
+    let (fx, fy, cx, cy) = (lens.fx, lens.fy, lens.cx - 0.5, lens.cy - 0.5);
+    for ((xo, yo), (&u, &v)) in xs.iter_mut().zip(ys.iter_mut()).zip(us.iter().zip(vs)) {
+        let pz = h20 * u + h21 * v + h22;
+        let iz = if pz > 0.0 { 1.0 / pz } else { f32::NAN };
+        let (un, vn) = (
+            (h00 * u + h01 * v + h02) * iz,
+            (h10 * u + h11 * v + h12) * iz,
+        );
+        if DISTORTED {
+            let (x, y) = lens.pixel_distorted_or_nan::<RATIONAL>(un, vn);
+            *xo = x - 0.5;
+            *yo = y - 0.5;
+        } else {
+            *xo = fx * un + cx;
+            *yo = fy * vn + cy;
+        }
     }
 }
 
