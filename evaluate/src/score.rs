@@ -8,8 +8,10 @@
 //!   otherwise; `surface_frame` says which.
 //! * Unregistered images count as infinite centre error in the AUC.
 //! * Tolerances for accuracy / completeness / F-score are multiples of the dataset's GSD;
-//!   completeness is measured against samples (one per GSD^2) on the mesh faces seen from at
-//!   least two images (the renderer's triangle-id buffers, `gt/visibility.json`).
+//!   completeness is the area fraction of the mesh faces seen from at least two images (the
+//!   renderer's triangle-id buffers, `gt/visibility.json`) within the tolerance of the cloud,
+//!   from stratified samples (one per GSD^2, at most `max_completeness_samples`) weighted by
+//!   the area each carries.
 
 use crate::distance::MeshDistance;
 use crate::truth::{GcpRole, ScoreError, Truth};
@@ -33,8 +35,11 @@ pub struct ScoreOptions {
     /// A track is consistent when every observation's true surface point is within this many
     /// GSD of their centroid.
     pub track_tolerance_gsd: f64,
-    /// Completeness samples per face: one per (spacing x GSD)^2.
+    /// Completeness samples per face: one per (spacing x GSD)^2 ...
     pub completeness_spacing_gsd: f64,
+    /// ... or fewer, spaced wider, where the seen surface would need more than this many
+    /// (`completeness_samples`).
+    pub max_completeness_samples: usize,
 }
 
 impl Default for ScoreOptions {
@@ -45,6 +50,7 @@ impl Default for ScoreOptions {
             histogram_range_gsd: 20.0,
             track_tolerance_gsd: 2.0,
             completeness_spacing_gsd: 1.0,
+            max_completeness_samples: 4_000_000,
         }
     }
 }
@@ -427,25 +433,61 @@ fn intrinsics_error(truth: &Camera, est: &Camera) -> IntrinsicsError {
     }
 }
 
-/// Uniform samples (one per `spacing^2`) on the mesh faces seen from at least two images.
-pub fn completeness_samples(truth: &Truth, spacing_m: f64) -> Vec<DVec3> {
+/// Points on the reference surface (the mesh faces seen from at least two images), each
+/// standing for the area it carries: completeness is the area fraction within a tolerance of
+/// the cloud, estimated from these samples.
+#[derive(Debug, Clone, Default)]
+pub struct SurfaceSamples {
+    pub points: Vec<DVec3>,
+    pub area_m2: Vec<f64>,
+}
+
+impl SurfaceSamples {
+    /// The area fraction of the samples (those with `inside` true, when given) whose distance
+    /// `d` is within `tol`; 0 for none.
+    fn fraction_within(&self, d: &[f64], tol: f64, inside: Option<&[bool]>) -> f64 {
+        let (mut hit, mut total) = (0.0, 0.0);
+        for (k, (x, a)) in d.iter().zip(&self.area_m2).enumerate() {
+            if inside.is_some_and(|i| !i[k]) {
+                continue;
+            }
+            total += a;
+            if x.abs() <= tol {
+                hit += a;
+            }
+        }
+        if total > 0.0 { hit / total } else { 0.0 }
+    }
+}
+
+/// Stratified samples on the mesh faces seen from at least two images: each face split into
+/// k^2 equal sub-triangles, one sample at each one's centroid, with k the face's side over the
+/// spacing rounded up, and each sample carrying its share of the face's area (so faces smaller
+/// than the spacing do not count more than their area). The spacing is `spacing_m`, or wider
+/// where the seen surface would need more than `max_samples` at it: the area fraction is then
+/// estimated from fewer, still uniform samples (the stratified estimator's error is far below
+/// a per mille at millions), instead of 10^8 of them for a 1 cm GSD flight.
+pub fn completeness_samples(truth: &Truth, spacing_m: f64, max_samples: usize) -> SurfaceSamples {
     let mut seen: BTreeMap<u32, u32> = BTreeMap::new();
     for faces in truth.visibility.values() {
         for f in faces.keys() {
             *seen.entry(*f).or_default() += 1;
         }
     }
-    let faces: Vec<u32> = seen
+    let triangles: Vec<([DVec3; 3], f64)> = seen
         .into_iter()
         .filter(|(_, n)| *n >= 2)
-        .map(|(f, _)| f)
-        .collect();
-    faces
-        .par_iter()
-        .flat_map_iter(|&f| {
+        .map(|(f, _)| {
             let [a, b, c] =
                 truth.mesh.faces[f as usize].map(|i| DVec3::from(truth.mesh.vertices[i as usize]));
-            let area = 0.5 * (b - a).cross(c - a).length();
+            ([a, b, c], 0.5 * (b - a).cross(c - a).length())
+        })
+        .collect();
+    let area: f64 = triangles.iter().map(|(_, a)| a).sum();
+    let spacing_m = spacing_m.max((area / max_samples.max(1) as f64).sqrt());
+    let per_face: Vec<(Vec<DVec3>, f64)> = triangles
+        .par_iter()
+        .map(|&([a, b, c], area)| {
             let k = ((area.sqrt() / spacing_m).ceil() as usize).max(1);
             let mut out = Vec::with_capacity(k * k);
             let kf = k as f64;
@@ -460,9 +502,17 @@ pub fn completeness_samples(truth: &Truth, spacing_m: f64) -> Vec<DVec3> {
                     }
                 }
             }
-            out
+            (out, area / (k * k) as f64)
         })
-        .collect()
+        .collect();
+    let mut samples = SurfaceSamples::default();
+    for (points, share) in per_face {
+        samples
+            .area_m2
+            .extend(std::iter::repeat_n(share, points.len()));
+        samples.points.extend(points);
+    }
+    samples
 }
 
 /// Distance from each sample to its nearest cloud point (kiddo k-d tree over the cloud).
@@ -485,11 +535,13 @@ pub fn nearest_cloud_distance(cloud: &[DVec3], samples: &[DVec3]) -> Vec<f64> {
         .collect()
 }
 
-fn cloud_score(
+/// A cloud's signed distances to the true mesh, their statistics, and accuracy, completeness
+/// and F-score against `samples` (`completeness_samples`), overall and in the AOI.
+pub fn cloud_score(
     truth: &Truth,
     points: &[DVec3],
     distance: &MeshDistance,
-    samples: &[DVec3],
+    samples: &SurfaceSamples,
     opts: &ScoreOptions,
 ) -> (CloudScore, Vec<f64>) {
     let d = distance.signed_distances(points);
@@ -508,22 +560,18 @@ fn cloud_score(
             histogram: histogram(&d, opts.histogram_bin_gsd * g, opts.histogram_range_gsd * g),
         }
     });
-    let to_cloud = nearest_cloud_distance(points, samples);
-    let surface = surface_scores(&d, &to_cloud, &opts.tolerances_gsd, g);
+    let to_cloud = nearest_cloud_distance(points, &samples.points);
+    let tol = &opts.tolerances_gsd;
+    let surface = surface_scores(&d, samples, &to_cloud, None, tol, g);
     let surface_inside_aoi = truth.aoi_m.map(|_| {
-        let inside = |v: &[f64], at: &[DVec3]| -> Vec<f64> {
-            v.iter()
-                .zip(at)
-                .filter(|(_, p)| truth.in_aoi(**p))
-                .map(|(x, _)| *x)
-                .collect()
-        };
-        surface_scores(
-            &inside(&d, points),
-            &inside(&to_cloud, samples),
-            &opts.tolerances_gsd,
-            g,
-        )
+        let d_inside: Vec<f64> = d
+            .iter()
+            .zip(points)
+            .filter(|(_, p)| truth.in_aoi(**p))
+            .map(|(x, _)| *x)
+            .collect();
+        let sample_inside: Vec<bool> = samples.points.iter().map(|p| truth.in_aoi(*p)).collect();
+        surface_scores(&d_inside, samples, &to_cloud, Some(&sample_inside), tol, g)
     });
     (
         CloudScore {
@@ -537,10 +585,13 @@ fn cloud_score(
 }
 
 /// Accuracy, completeness and F-score at each tolerance (GSD multiples of `gsd_m`), from the
-/// points' distances to the surface `d` and the surface samples' distances to the cloud.
+/// points' distances to the surface `d` and the surface samples' distances to the cloud
+/// (those with `inside` true only, when given).
 fn surface_scores(
     d: &[f64],
+    samples: &SurfaceSamples,
     to_cloud: &[f64],
+    inside: Option<&[bool]>,
     tolerances_gsd: &[f64],
     gsd_m: f64,
 ) -> Vec<SurfaceScore> {
@@ -555,7 +606,8 @@ fn surface_scores(
         .iter()
         .map(|&t| {
             let tol = t * gsd_m;
-            let (accuracy, completeness) = (within(d, tol), within(to_cloud, tol));
+            let accuracy = within(d, tol);
+            let completeness = samples.fraction_within(to_cloud, tol, inside);
             let f_score = if accuracy + completeness > 0.0 {
                 2.0 * accuracy * completeness / (accuracy + completeness)
             } else {
@@ -754,7 +806,11 @@ fn clouds(
     opts: &ScoreOptions,
     to_frame: &Option<Sim3>,
 ) -> (Vec<DVec3>, CloudScore, Vec<f64>, Option<ScoredDense>) {
-    let samples = completeness_samples(truth, opts.completeness_spacing_gsd * truth.gsd_m);
+    let samples = completeness_samples(
+        truth,
+        opts.completeness_spacing_gsd * truth.gsd_m,
+        opts.max_completeness_samples,
+    );
     let sparse: Vec<DVec3> = match to_frame {
         Some(s) => recon
             .model
@@ -987,17 +1043,19 @@ mod tests {
     #[test]
     fn completeness_of_half_a_square_is_a_half() {
         let t = square_truth();
-        let samples = completeness_samples(&t, t.gsd_m);
+        let samples = completeness_samples(&t, t.gsd_m, usize::MAX);
         // 10^4 samples of 0.01 m^2 each cover the 100 m^2 exactly.
-        let n = samples.len();
+        let n = samples.points.len();
         assert!((9_000..=12_000).contains(&n), "{n}");
+        let area: f64 = samples.area_m2.iter().sum();
+        assert!((area - 100.0).abs() < 1e-9, "{area}");
         // A cloud covering the left half densely (every 5 cm).
         let cloud: Vec<DVec3> = (0..100)
             .flat_map(|i| (0..200).map(move |j| DVec3::new(i as f64 * 0.05, j as f64 * 0.05, 0.0)))
             .collect();
-        let d = nearest_cloud_distance(&cloud, &samples);
+        let d = nearest_cloud_distance(&cloud, &samples.points);
         // Brute force on every sample.
-        for (s, x) in samples.iter().zip(&d).step_by(37) {
+        for (s, x) in samples.points.iter().zip(&d).step_by(37) {
             let b = cloud
                 .iter()
                 .map(|c| (*c - *s).length())
@@ -1009,7 +1067,83 @@ mod tests {
         // Faces seen from one image only are not part of the reference surface.
         let mut one = square_truth();
         one.visibility.remove("b");
-        assert!(completeness_samples(&one, one.gsd_m).is_empty());
+        assert!(
+            completeness_samples(&one, one.gsd_m, usize::MAX)
+                .points
+                .is_empty()
+        );
+    }
+
+    /// Two 25 m^2 triangles on the left half of the 10 m square, and the right half as 400
+    /// triangles of 0.125 m^2, every face seen twice.
+    fn uneven_square_truth() -> Truth {
+        let mut t = square_truth();
+        let mut vertices = vec![
+            [0.0, 0.0, 0.0],
+            [5.0, 0.0, 0.0],
+            [5.0, 10.0, 0.0],
+            [0.0, 10.0, 0.0],
+        ];
+        let mut faces = vec![[0, 1, 2], [0, 2, 3]];
+        for i in 0..10 {
+            for j in 0..20 {
+                let (x, y) = (5.0 + 0.5 * i as f64, 0.5 * j as f64);
+                let v = vertices.len() as u32;
+                vertices.extend([
+                    [x, y, 0.0],
+                    [x + 0.5, y, 0.0],
+                    [x + 0.5, y + 0.5, 0.0],
+                    [x, y + 0.5, 0.0],
+                ]);
+                faces.extend([[v, v + 1, v + 2], [v, v + 2, v + 3]]);
+            }
+        }
+        let seen: BTreeMap<u32, u32> = (0..faces.len() as u32).map(|f| (f, 1)).collect();
+        t.mesh.vertices = vertices;
+        t.mesh.faces = faces;
+        t.visibility = [("a".to_string(), seen.clone()), ("b".to_string(), seen)]
+            .into_iter()
+            .collect();
+        t
+    }
+
+    /// The left half densely covered (every 5 cm).
+    fn left_half_cloud() -> Vec<DVec3> {
+        (0..100)
+            .flat_map(|i| (0..200).map(move |j| DVec3::new(i as f64 * 0.05, j as f64 * 0.05, 0.0)))
+            .collect()
+    }
+
+    #[test]
+    fn faces_smaller_than_the_spacing_count_by_their_area() {
+        let t = uneven_square_truth();
+        // At 1 m: 25 samples on each big face, one on each small one (450 in all, 400 of them
+        // on the right half).
+        let samples = completeness_samples(&t, 1.0, usize::MAX);
+        assert_eq!(samples.points.len(), 450);
+        let d = nearest_cloud_distance(&left_half_cloud(), &samples.points);
+        let by_count = d.iter().filter(|x| **x <= 0.1).count() as f64 / d.len() as f64;
+        assert!(by_count < 0.15, "{by_count}");
+        let by_area = samples.fraction_within(&d, 0.1, None);
+        assert!((by_area - 0.5).abs() < 1e-9, "{by_area}");
+    }
+
+    #[test]
+    fn a_capped_sample_count_widens_the_spacing_and_keeps_the_estimate() {
+        let t = square_truth();
+        let cloud = left_half_cloud();
+        let fine = completeness_samples(&t, 0.01, usize::MAX);
+        let capped = completeness_samples(&t, 0.01, 1000);
+        assert!(fine.points.len() >= 1_000_000);
+        let n = capped.points.len();
+        assert!((1000..=2500).contains(&n), "{n}");
+        let area: f64 = capped.area_m2.iter().sum();
+        assert!((area - 100.0).abs() < 1e-9, "{area}");
+        let at = |s: &SurfaceSamples| {
+            s.fraction_within(&nearest_cloud_distance(&cloud, &s.points), 0.1, None)
+        };
+        let (f, c) = (at(&fine), at(&capped));
+        assert!((f - c).abs() < 0.02, "fine {f}, capped {c}");
     }
 
     #[test]
@@ -1022,7 +1156,7 @@ mod tests {
             .collect();
         cloud.extend((0..100).map(|k| DVec3::new(7.0, k as f64 * 0.1, 1.0)));
         let md = crate::distance::MeshDistance::new(&t.mesh.vertices, &t.mesh.faces);
-        let samples = completeness_samples(&t, t.gsd_m);
+        let samples = completeness_samples(&t, t.gsd_m, usize::MAX);
         let opts = ScoreOptions {
             tolerances_gsd: vec![1.0],
             ..Default::default()

@@ -391,7 +391,7 @@ fn cloudcompare_c2m(mesh: &PlyData, pts: &[DVec3], dir: &std::path::Path) -> Vec
 fn completeness_samples_cover_seen_faces_and_nearest_matches_brute_force() {
     let t = truth();
     let spacing = t.gsd_m;
-    let samples = evaluate::score::completeness_samples(&t, spacing);
+    let samples = evaluate::score::completeness_samples(&t, spacing, usize::MAX);
     // The seen area divided by the sample area, within the rounding of whole subdivisions.
     let mut seen = std::collections::BTreeMap::<u32, u32>::new();
     for f in t.visibility.values() {
@@ -408,8 +408,14 @@ fn completeness_samples_cover_seen_faces_and_nearest_matches_brute_force() {
             0.5 * (b - a).cross(c - a).length()
         })
         .sum();
-    let ratio = samples.len() as f64 * spacing * spacing / area;
+    let ratio = samples.points.len() as f64 * spacing * spacing / area;
     assert!((1.0..2.5).contains(&ratio), "{ratio}");
+    // Each sample carries its share of its face: together, the seen area.
+    let carried: f64 = samples.area_m2.iter().sum();
+    assert!(
+        (carried - area).abs() < 1e-9 * area,
+        "{carried} against {area}"
+    );
     // Nearest cloud distance equals brute force.
     let mut s = 3u64;
     let cloud: Vec<DVec3> = (0..400)
@@ -421,7 +427,7 @@ fn completeness_samples_cover_seen_faces_and_nearest_matches_brute_force() {
             )
         })
         .collect();
-    let probe = &samples[..2000.min(samples.len())];
+    let probe = &samples.points[..2000.min(samples.points.len())];
     let fast = evaluate::score::nearest_cloud_distance(&cloud, probe);
     for (q, d) in probe.iter().zip(&fast) {
         let brute = cloud
