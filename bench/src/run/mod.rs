@@ -123,17 +123,8 @@ pub fn dataset_for(
     seed: u64,
     verify: bool,
 ) -> Result<PathBuf, String> {
-    let mut file = catalog::find(scene).map_err(|e| e.to_string())?;
-    if let Some((base, change)) = preset.split_once('+') {
-        let (factor, value) = change
-            .split_once('=')
-            .ok_or_else(|| format!("preset `{preset}`: write BASE+FACTOR=VALUE"))?;
-        let value: f64 = value
-            .parse()
-            .map_err(|_| format!("preset `{preset}`: `{value}` is not a number"))?;
-        file =
-            bench_scenes::sweep::variant(&file, base, factor, value).map_err(|e| e.to_string())?;
-    }
+    let file = catalog::find(scene).map_err(|e| e.to_string())?;
+    let file = bench_scenes::sweep::resolve_preset(&file, preset).map_err(|e| e.to_string())?;
     let def = file.preset(preset).map_err(|e| e.to_string())?;
     let hash = def.preset_hash();
     let dir = cache
@@ -328,7 +319,7 @@ fn run_job(
         Err(_) => "not installed".into(),
     };
     let key = job_key(build, &dataset, job, &tool_name);
-    let dir = job_dir(o, build, &dataset, job, &tool_name);
+    let dir = job_dir(o, job, &key);
     let row_path = dir.join("row.json");
     if !o.fresh {
         if let Some(row) = cached_row(&dir, o.suite.def.time_limit_s) {
@@ -376,7 +367,8 @@ fn run_job(
                     )),
                 );
             }
-            Some(job_dir(o, &sb, &dataset, &sj, &tool_name).join("recon"))
+            let sparse_key = job_key(&sb, &dataset, &sj, &tool_name);
+            Some(job_dir(o, &sj, &sparse_key).join("recon"))
         }
     };
     let deadline = Instant::now() + Duration::from_secs_f64(o.suite.def.time_limit_s);
@@ -420,9 +412,8 @@ fn run_job(
     row
 }
 
-/// The cache folder of a job.
-fn job_dir(o: &RunOptions, build: &str, dataset: &Path, job: &JobKey, tool_name: &str) -> PathBuf {
-    let key = job_key(build, dataset, job, tool_name);
+/// The cache folder of a job with key `key` (`job_key`).
+fn job_dir(o: &RunOptions, job: &JobKey, key: &str) -> PathBuf {
     o.cache
         .join("runs")
         .join(format!("{}-{}", job.slug(), &key[..12]))

@@ -155,18 +155,10 @@ fn gnss_shift_for(p: &Problem) -> Option<GnssShift> {
     })
 }
 
-/// The GNSS priors' median sigma per axis (east, north, up).
+/// The GNSS priors' median sigma per axis (east, north, up); there must be priors.
 fn median_prior_sigma(p: &Problem) -> DVec3 {
-    let median = |axis: usize| {
-        let mut v: Vec<f64> = p
-            .position_priors
-            .values()
-            .map(|q| q.sigma_m[axis])
-            .collect();
-        let mid = v.len() / 2;
-        *v.select_nth_unstable_by(mid, f64::total_cmp).1
-    };
-    DVec3::new(median(0), median(1), median(2))
+    let sigmas = p.position_priors.values().map(|q| q.sigma_m.to_array());
+    DVec3::from_array(gnss_accuracy::median_sigma(sigmas).expect("GNSS priors"))
 }
 
 /// GNSS re-weightings at most: variance components settle in two or three.

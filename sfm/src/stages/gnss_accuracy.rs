@@ -83,18 +83,17 @@ pub fn axes(s: [f64; 2]) -> DVec3 {
     DVec3::new(s[0], s[0], s[1])
 }
 
-/// Median per axis of a set of sigmas.
-pub fn median_sigma(sigmas: impl Iterator<Item = [f64; 2]>) -> Option<[f64; 2]> {
-    let mut all: Vec<[f64; 2]> = sigmas.collect();
+/// Median per axis of a set of sigmas (horizontal and vertical, or east, north and up).
+pub fn median_sigma<const N: usize>(sigmas: impl Iterator<Item = [f64; N]>) -> Option<[f64; N]> {
+    let mut all: Vec<[f64; N]> = sigmas.collect();
     if all.is_empty() {
         return None;
     }
     let mid = all.len() / 2;
-    let mut axis = |k: usize| {
+    Some(std::array::from_fn(|k| {
         all.sort_by(|a, b| a[k].total_cmp(&b[k]));
         all[mid][k]
-    };
-    Some([axis(0), axis(1)])
+    }))
 }
 
 #[cfg(test)]
