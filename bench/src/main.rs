@@ -17,7 +17,7 @@ struct Cli {
 
 #[derive(clap::Args, Default)]
 struct RunCli {
-    /// A suite of bench/suites.toml (ci, standard, full, paper) or of --suite-file.
+    /// A suite of bench/suites.toml (ci, standard, full, paper, paper-full, ablations) or of --suite-file.
     #[arg(long, default_value = "standard")]
     suite: String,
     /// Read the suites from this file (the format of bench/suites.toml) instead.

@@ -75,5 +75,45 @@ fn distance(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, distance);
+/// The whole dense score (signed distances, their statistics, accuracy, completeness and
+/// F-score at five tolerances, overall and in the AOI) of a 20 M point cloud within half a
+/// metre of the uas-seed mesh at the paper's 1 cm GSD, every face seen: the size of a
+/// full-resolution medium-to-high dense cloud. Goal: seconds, not minutes.
+fn dense_score(c: &mut Criterion) {
+    let mesh = uas_mesh();
+    let md = MeshDistance::new(&mesh.vertices, &mesh.faces);
+    let seen: std::collections::BTreeMap<u32, u32> =
+        (0..mesh.faces.len() as u32).map(|f| (f, 1)).collect();
+    let truth = evaluate::truth::Truth {
+        dir: "uas-seed".into(),
+        gsd_m: 0.01,
+        aoi_m: Some([-50.0, -50.0, 50.0, 50.0]),
+        model: Default::default(),
+        mesh: mesh.clone(),
+        gcps: vec![],
+        observations: vec![],
+        visibility: [("a".to_string(), seen.clone()), ("b".to_string(), seen)]
+            .into_iter()
+            .collect(),
+        objects: vec![],
+    };
+    let opts = evaluate::score::ScoreOptions::default();
+    let pts = points_near(&mesh, 20_000_000);
+    let mut g = c.benchmark_group("dense_score");
+    g.sample_size(10);
+    g.throughput(Throughput::Elements(pts.len() as u64));
+    g.bench_function("uas_seed_20M_points_1cm_gsd", |b| {
+        b.iter(|| {
+            let samples = evaluate::score::completeness_samples(
+                &truth,
+                opts.completeness_spacing_gsd * truth.gsd_m,
+                opts.max_completeness_samples,
+            );
+            evaluate::score::cloud_score(&truth, &pts, &md, &samples, &opts)
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, distance, dense_score);
 criterion_main!(benches);
