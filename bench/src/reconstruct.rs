@@ -286,11 +286,12 @@ fn densify(
                 serde_json::to_value(report).expect("report serialises"),
             );
             println!(
-                "ok: {} dense points at level {} (1/{} per side) in {:.1} s (photometric {:.1}, geometric {:.1}, fusion {:.1}); {:.1} s with the sparse model",
+                "ok: {} dense points at level {} (1/{} per side) in {:.1} s (images {:.1}, photometric {:.1}, geometric {:.1}, fusion {:.1}); {:.1} s with the sparse model",
                 report.points,
                 report.level,
                 report.downscale,
                 report.total_s,
+                report.images_s,
                 report.photometric_s,
                 report.geometric_s,
                 report.fusion_s,

@@ -4,7 +4,7 @@
 //! order the depth (f32, metres along the optical axis, 0 where there is none), the normal in
 //! the reference camera's frame (3 x i16, unit vector times 32767) and the cost (f32).
 
-use std::io::{Read, Write};
+use crate::raster_file;
 use std::path::Path;
 
 const MAGIC: &[u8; 8] = b"MVSDMAP1";
@@ -36,10 +36,7 @@ impl DepthMap {
 
     /// Writes the map to `path` through a temporary name, so a killed run leaves no half map.
     pub fn write(&self, path: &Path) -> std::io::Result<()> {
-        let mut bytes = Vec::with_capacity(16 + self.depth.len() * 14);
-        bytes.extend_from_slice(MAGIC);
-        bytes.extend_from_slice(&(self.width as u32).to_le_bytes());
-        bytes.extend_from_slice(&(self.height as u32).to_le_bytes());
+        let mut bytes = raster_file::header(MAGIC, self.width, self.height, 14);
         for k in 0..self.depth.len() {
             bytes.extend_from_slice(&self.depth[k].to_le_bytes());
             for c in self.normal[k] {
@@ -48,33 +45,15 @@ impl DepthMap {
             }
             bytes.extend_from_slice(&self.cost[k].to_le_bytes());
         }
-        let tmp = path.with_extension("partial");
-        std::fs::File::create(&tmp)?.write_all(&bytes)?;
-        std::fs::rename(&tmp, path)
+        raster_file::write(path, &bytes)
     }
 
     pub fn read(path: &Path) -> Result<DepthMap, String> {
-        let err = |m: String| format!("{}: {m}", path.display());
-        let mut bytes = Vec::new();
-        std::fs::File::open(path)
-            .and_then(|mut f| f.read_to_end(&mut bytes))
-            .map_err(|e| err(format!("cannot read the depth map: {e}")))?;
-        if bytes.len() < 16 || &bytes[..8] != MAGIC {
-            return Err(err("not a depth map (no MVSDMAP1 header)".into()));
-        }
-        let u32_at = |o: usize| u32::from_le_bytes(bytes[o..o + 4].try_into().unwrap()) as usize;
-        let (width, height) = (u32_at(8), u32_at(12));
+        let (width, height, bytes) = raster_file::read(path, MAGIC, "depth map", 14)?;
         let n = width * height;
-        if bytes.len() != 16 + n * 14 {
-            return Err(err(format!(
-                "{} bytes, but a {width} x {height} map has {}: the file is cut short; run the stereo again",
-                bytes.len(),
-                16 + n * 14
-            )));
-        }
         let mut m = DepthMap::empty(width, height);
         for k in 0..n {
-            let o = 16 + k * 14;
+            let o = k * 14;
             let f = |o: usize| f32::from_le_bytes(bytes[o..o + 4].try_into().unwrap());
             let i =
                 |o: usize| i16::from_le_bytes(bytes[o..o + 2].try_into().unwrap()) as f32 / 32767.0;

@@ -5,8 +5,9 @@
 //! Stages, each with its options and its report (`pipeline::run` calls them in order):
 //! `selection` (sources and depth range per image from the sparse model), `patch_match`
 //! (photometric pass over every image, then the geometric-consistency pass against the
-//! neighbours' photometric maps), `fusion` (agreeing maps into points). The maps go to disk
-//! between the passes (`depth_map`), so memory holds one reference and its sources at a time.
+//! neighbours' photometric maps), `fusion` (agreeing maps into points). Each image is decoded
+//! once and kept on disk at the level (`view`), as are the maps between the passes
+//! (`depth_map`), so memory holds one reference and its sources at a time.
 
 pub mod depth_map;
 pub mod fusion;
@@ -15,6 +16,7 @@ pub mod options;
 pub mod patch_match;
 pub mod pipeline;
 pub mod presets;
+mod raster_file;
 pub mod selection;
 pub mod synthetic;
 pub mod view;

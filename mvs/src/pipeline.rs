@@ -1,5 +1,6 @@
-//! The dense run: views from the sparse model, the photometric and geometric PatchMatch passes
-//! over every image (maps on disk between them), fusion, `dense.ply`.
+//! The dense run: views from the sparse model, every image decoded once at the level, the
+//! photometric and geometric PatchMatch passes over every image (images and maps on disk
+//! between them), fusion, `dense.ply`.
 
 use crate::depth_map::DepthMap;
 use crate::fusion::{self, FusedPoint, FusionStats, FusionView};
@@ -27,6 +28,8 @@ pub struct DenseReport {
     pub valid_pixel_fraction: f64,
     pub points: usize,
     pub fusion: FusionStats,
+    /// Decoding the dataset's images and downscaling them to the level, once each.
+    pub images_s: f64,
     pub photometric_s: f64,
     pub geometric_s: f64,
     pub fusion_s: f64,
@@ -231,19 +234,40 @@ fn map_path(work: &Path, index: usize, pass: &str) -> PathBuf {
     work.join(format!("{index:05}.{pass}.dmap"))
 }
 
+fn level_path(work: &Path, index: usize) -> PathBuf {
+    work.join(format!("{index:05}.level.limg"))
+}
+
+/// Decodes every image once, in parallel, and writes it at the level into `work`: the passes
+/// and the fusion read each image several times, and at full resolution a decode costs more
+/// than a lowest-level map. The first image (by index) that cannot be read is the error.
+fn decode_images(st: &Setup, o: &Options, work: &Path) -> Result<(), String> {
+    use rayon::prelude::*;
+    let s = o.level.downscale();
+    let results: Vec<Result<(), String>> = (0..st.views.len())
+        .into_par_iter()
+        .map(|i| {
+            let img = LevelImage::read(&st.paths[i], s)?;
+            let path = level_path(work, i);
+            img.write(&path)
+                .map_err(|e| format!("cannot write {}: {e}", path.display()))
+        })
+        .collect();
+    results.into_iter().collect()
+}
+
 /// One pass over every image: photometric (`geometric = false`) or geometric.
 fn pass(st: &Setup, o: &Options, work: &Path, geometric: bool) -> Result<usize, String> {
     let pm = &o.patch_match;
-    let s = o.level.downscale();
     let mut images: Recent<LevelImage> = Recent::new(2 * pm.max_source_views + 2);
     let mut maps: Recent<DepthMap> = Recent::new(2 * pm.max_source_views + 2);
     let mut valid = 0;
     for (i, view) in st.views.iter().enumerate() {
         let nb = &st.neighbourhoods[i];
-        let me = images.get(i, || LevelImage::read(&st.paths[i], s))?;
+        let me = images.get(i, || LevelImage::load(&level_path(work, i)))?;
         let mut loaded = Vec::new();
         for &j in &nb.sources {
-            let img = images.get(j, || LevelImage::read(&st.paths[j], s))?;
+            let img = images.get(j, || LevelImage::load(&level_path(work, j)))?;
             let map = if geometric {
                 Some(maps.get(j, || DepthMap::read(&map_path(work, j, "photometric")))?)
             } else {
@@ -315,7 +339,7 @@ fn fuse(
         if me.valid_pixels() == 0 {
             continue;
         }
-        let rgb = LevelImage::read(&st.paths[i], o.level.downscale())?.rgb;
+        let rgb = LevelImage::load(&level_path(work, i))?.rgb;
         let mut theirs = Vec::new();
         for &j in &neighbours[i] {
             theirs.push((
@@ -360,6 +384,9 @@ pub fn run(
     }
     std::fs::create_dir_all(work).map_err(|e| format!("cannot create {}: {e}", work.display()))?;
     let st = setup(dataset, model, o)?;
+    let t_images = Instant::now();
+    decode_images(&st, o, work)?;
+    let images_s = t_images.elapsed().as_secs_f64();
     let t0 = Instant::now();
     let mut valid = pass(&st, o, work, false)?;
     let photometric_s = t0.elapsed().as_secs_f64();
@@ -402,6 +429,7 @@ pub fn run(
         valid_pixel_fraction: valid as f64 / pixels.max(1) as f64,
         points: points.len(),
         fusion: fusion_stats,
+        images_s,
         photometric_s,
         geometric_s,
         fusion_s,

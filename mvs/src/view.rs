@@ -1,9 +1,17 @@
 //! One registered image at one level: its pixels (grey for matching, colour for the cloud),
-//! camera and pose.
+//! camera and pose, and the level image's file (the one owner of the format).
+//!
+//! File: the 8 bytes `MVSLIMG1`, width and height as u32 little-endian, then per pixel in row
+//! order the grey value (f32) and the colour (3 x u8). The passes read these instead of the
+//! dataset's images: at the paper's 5456 x 3632 px, one PNG decode costs more than a
+//! lowest-level depth map, and each image is read by several references and passes.
 
 use crate::lens::Lens;
+use crate::raster_file;
 use geometry::{Camera, Rigid3};
 use std::path::Path;
+
+const MAGIC: &[u8; 8] = b"MVSLIMG1";
 
 /// An image box-filtered by `downscale` per side (each output pixel the mean of a
 /// `downscale` x `downscale` block, as Photoscan's quality levels and COLMAP's `max_image_size`
@@ -56,6 +64,36 @@ impl LevelImage {
             grey,
             rgb,
         }
+    }
+
+    /// Writes the image to `path` through a temporary name, so a killed run leaves no half file.
+    pub fn write(&self, path: &Path) -> std::io::Result<()> {
+        let mut bytes = raster_file::header(MAGIC, self.width, self.height, 7);
+        for (g, c) in self.grey.iter().zip(&self.rgb) {
+            bytes.extend_from_slice(&g.to_le_bytes());
+            bytes.extend_from_slice(c);
+        }
+        raster_file::write(path, &bytes)
+    }
+
+    /// Reads a file [`LevelImage::write`] wrote.
+    pub fn load(path: &Path) -> Result<LevelImage, String> {
+        let (width, height, bytes) = raster_file::read(path, MAGIC, "level image", 7)?;
+        let (grey, rgb) = bytes
+            .chunks_exact(7)
+            .map(|p| {
+                (
+                    f32::from_le_bytes(p[..4].try_into().unwrap()),
+                    [p[4], p[5], p[6]],
+                )
+            })
+            .unzip();
+        Ok(LevelImage {
+            width,
+            height,
+            grey,
+            rgb,
+        })
     }
 
     /// Half the size per side by 2 x 2 means (an odd last row or column dropped): pixel
@@ -128,5 +166,29 @@ pub struct ViewGeometry {
 impl ViewGeometry {
     pub fn center(&self) -> glam::DVec3 {
         self.cam_from_world.camera_center()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_level_image_round_trips_and_a_cut_file_is_refused() {
+        let mut img = image::RgbImage::new(6, 4);
+        for (i, p) in img.pixels_mut().enumerate() {
+            *p = image::Rgb([(i * 7) as u8, (i * 13) as u8, 255 - i as u8]);
+        }
+        let level = LevelImage::from_rgb8(&img, 2);
+        let dir = std::env::temp_dir().join(format!("mvs-limg-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("a.limg");
+        level.write(&p).unwrap();
+        assert_eq!(LevelImage::load(&p).unwrap(), level);
+        let bytes = std::fs::read(&p).unwrap();
+        std::fs::write(&p, &bytes[..bytes.len() - 1]).unwrap();
+        let e = LevelImage::load(&p).unwrap_err();
+        assert!(e.contains("cut short"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
