@@ -342,8 +342,11 @@ fn adjust(
     // The true lens model, self-calibrated from the true start: no widening to another model
     // first and no simpler one chosen after (on uas-seed ci the choice drops the true
     // tangential terms, whose effect is under its tolerance, and the centres move 1.9 cm).
+    // The nominal focal length is tested as the methods test it: a method that holds it (it
+    // is the true one on a render) must not beat the ceiling by it.
     s.camera_model = camera.model.name().to_string();
-    s.choose_camera_model = false;
+    s.choose_camera_model = true;
+    s.simpler_camera_models = false;
     json.details.insert(
         "ceiling".into(),
         serde_json::to_value(CeilingReport {

@@ -164,15 +164,17 @@ fn effect_px(camera: &Camera, simple: &Camera, observed: &[glam::DVec2]) -> f64 
         .sqrt()
 }
 
-/// Tests the simpler models for camera 0 of `p`, fitted under `mode` by the adjustment that
-/// gave `report`, which weighted the observations by `weighted_sigma_px`. `None` when nothing
-/// was refined or no covariance is known.
+/// Tests the simpler models for camera 0 of `p` (unless `simpler` is false), then the nominal
+/// focal length, fitted under `mode` by the adjustment that gave `report`, which weighted the
+/// observations by `weighted_sigma_px`. `None` when nothing was refined or no covariance is
+/// known.
 pub fn choose(
     p: &Problem,
     report: &BundleReport,
     mode: IntrinsicsMode,
     tolerance_px: f64,
     weighted_sigma_px: f64,
+    simpler: bool,
 ) -> Option<CameraModelChoice> {
     let camera = p.cameras.first()?;
     let cov = report.intrinsics_covariance.first()?.as_ref()?;
@@ -206,7 +208,12 @@ pub fn choose(
             .map_or(f64::INFINITY, |ch| ct.dot(&ch.solve(&ct)))
     };
     let mut chosen_rows: Vec<Vec<f64>> = Vec::new();
-    for target in simpler_models(camera.model) {
+    let targets = if simpler {
+        simpler_models(camera.model)
+    } else {
+        Vec::new()
+    };
+    for target in targets {
         let rows = constraints(camera.model, &refined, target);
         if rows.is_empty() {
             continue;
@@ -395,7 +402,8 @@ mod tests {
             ..Default::default()
         };
         let r = bundle_adjust(&mut p, &o);
-        choose(&p, &r, IntrinsicsMode::All, tolerance_px, 1.0).expect("intrinsics were refined")
+        choose(&p, &r, IntrinsicsMode::All, tolerance_px, 1.0, true)
+            .expect("intrinsics were refined")
     }
 
     #[test]

@@ -38,6 +38,9 @@ pub struct Settings {
     /// ... also taking a simpler model when what it drops moves the observations by less than
     /// this (px RMS; `camera_choice` says why).
     pub camera_model_tolerance_px: f64,
+    /// The choice tests the simpler models of the chain; false keeps `camera_model` and tests
+    /// only the nominal focal length (the truth ceiling, which fits the true lens model).
+    pub simpler_camera_models: bool,
     /// After the shared camera's final passes (and its model's choice), give every image a
     /// camera of its own, started from the shared one with the same focal prior, and adjust
     /// again: COLMAP's `single_camera = false`, for images whose intrinsics may differ (a
@@ -119,6 +122,7 @@ impl Default for Settings {
             final_function_tolerance: 1e-4,
             choose_camera_model: true,
             camera_model_tolerance_px: 0.1,
+            simpler_camera_models: true,
             per_image_intrinsics: false,
             gnss_min_sigma_m: 0.01,
             estimate_gnss_shift: true,

@@ -122,7 +122,7 @@ pub fn run(
     }
     passes.report.gnss = passes.block.gnss.clone();
     if s.choose_camera_model {
-        br = passes.choose_camera_model(br, s.camera_model_tolerance_px);
+        br = passes.choose_camera_model(br, s.camera_model_tolerance_px, s.simpler_camera_models);
     }
     if s.per_image_intrinsics {
         br = passes.camera_per_image();
@@ -261,13 +261,19 @@ impl Passes<'_> {
 
     /// The simplest camera model the data do not reject (`camera_choice`); a pass with it
     /// when it differs from the fitted one.
-    fn choose_camera_model(&mut self, br: BundleReport, tolerance_px: f64) -> BundleReport {
+    fn choose_camera_model(
+        &mut self,
+        br: BundleReport,
+        tolerance_px: f64,
+        simpler: bool,
+    ) -> BundleReport {
         let Some(choice) = crate::camera_choice::choose(
             &self.block.problem,
             &br,
             self.options.intrinsics,
             tolerance_px,
             self.options.observation_sigma_px,
+            simpler,
         ) else {
             return br;
         };
