@@ -276,7 +276,7 @@ pub fn compare(a: &Path, b: &Path, min_effect_gsd: f64) -> ExitCode {
     ExitCode::SUCCESS
 }
 
-/// `bench merge --out DIR SHARD...`.
+/// `bench scaling --out DIR RESULTS...`.
 pub fn scaling(results: &[PathBuf], out: &Path) -> ExitCode {
     let report = match crate::scaling::summarise(results) {
         Ok(r) => r,
@@ -290,8 +290,14 @@ pub fn scaling(results: &[PathBuf], out: &Path) -> ExitCode {
     ExitCode::SUCCESS
 }
 
-pub fn merge(out: &Path, shards: &[PathBuf], check_against: Option<&Path>) -> ExitCode {
-    let (mut board, figures, missing) = match output::merge(shards) {
+/// `bench merge --out DIR SHARD... [--replace DIR]`.
+pub fn merge(
+    out: &Path,
+    shards: &[PathBuf],
+    replace: &[PathBuf],
+    check_against: Option<&Path>,
+) -> ExitCode {
+    let (mut board, figures, missing) = match output::merge(shards, replace) {
         Ok(x) => x,
         Err(e) => return fail("merge", e),
     };

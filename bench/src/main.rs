@@ -105,6 +105,10 @@ enum Command {
         /// The merged results folder.
         #[arg(long)]
         out: PathBuf,
+        /// A later run of the same suite for some of its jobs (`--methods`, `--scenes`): its
+        /// rows replace the shards' rows of the same name (repeatable, applied in order).
+        #[arg(long)]
+        replace: Vec<PathBuf>,
         /// Check the merged rows against a baseline (exit 1 on a regression).
         #[arg(long)]
         check: Option<PathBuf>,
@@ -317,9 +321,12 @@ fn main() -> ExitCode {
             b,
             min_effect_gsd,
         } => bench::commands::compare(&a, &b, min_effect_gsd),
-        Command::Merge { shards, out, check } => {
-            bench::commands::merge(&out, &shards, check.as_deref())
-        }
+        Command::Merge {
+            shards,
+            out,
+            replace,
+            check,
+        } => bench::commands::merge(&out, &shards, &replace, check.as_deref()),
         Command::Scaling { results, out } => bench::commands::scaling(&results, &out),
         Command::Sweep {
             scene,

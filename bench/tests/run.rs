@@ -223,6 +223,48 @@ fn run_check_shard_merge_and_page() {
         "a row with another key was reused"
     );
 
+    // A later run's row (here s2's, marked) takes the place of the shards' row of its name; a
+    // run of another suite is refused, naming the folder.
+    let mut later = board(&d.root.join("s2"));
+    later["rows"][0]["time_s"] = serde_json::json!(12345.0);
+    std::fs::create_dir_all(d.root.join("later")).unwrap();
+    std::fs::write(d.root.join("later/leaderboard.json"), later.to_string()).unwrap();
+    let replaced = bench(&[
+        "merge",
+        "--out",
+        &d.p("mr"),
+        &d.p("s1"),
+        &d.p("s2"),
+        "--replace",
+        &d.p("later"),
+    ]);
+    assert!(replaced.status.success(), "{}", text(&replaced));
+    let mr = board(&d.root.join("mr"));
+    let row = |b: &serde_json::Value| {
+        b["rows"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|x| x["name"] == s2_row["name"])
+            .unwrap()
+            .clone()
+    };
+    assert_eq!(row(&mr)["time_s"], 12345.0);
+    assert_eq!(mr["rows"].as_array().unwrap().len(), 2);
+    later["suite"] = serde_json::json!("another");
+    std::fs::write(d.root.join("later/leaderboard.json"), later.to_string()).unwrap();
+    let refused = bench(&[
+        "merge",
+        "--out",
+        &d.p("mr2"),
+        &d.p("s1"),
+        &d.p("s2"),
+        "--replace",
+        &d.p("later"),
+    ]);
+    assert_eq!(refused.status.code(), Some(2), "{}", text(&refused));
+    assert!(text(&refused).contains("--replace") && text(&refused).contains("later"));
+
     // The page: every chart loads and nothing errs, in headless Chromium.
     let page = a.join("index.html");
     let profile = d.root.join("chromium-profile");

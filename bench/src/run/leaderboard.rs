@@ -236,6 +236,17 @@ impl Row {
             ));
             return;
         }
+        // Too few images to align to the truth: no error exists to rank it by (openmvg-rs's
+        // incremental engine on checker-room standard: 2 of 48 images, once ranked first).
+        if let (Some(images), None, None) = (self.registered, self.centre_rmse_m, self.check_rmse_m)
+        {
+            self.status = Status::Inaccurate;
+            self.error = Some(format!(
+                "degenerate: {images} registered image(s) cannot be aligned to the true cameras \
+                 (a similarity needs 3), so no error is measured"
+            ));
+            return;
+        }
         let over = [
             ("camera-centre", self.centre_rmse_gsd),
             ("check-point", self.check_rmse_gsd),
@@ -1059,6 +1070,38 @@ mod tests {
         // The per-method summary and the verdicts judge methods only.
         let summary = md.split("## Per method").nth(1).unwrap();
         assert!(!summary.contains("truth"), "{summary}");
+    }
+
+    /// checker-room standard's other case: two of 48 images registered, so nothing to align
+    /// and no error. It is not ranked (and not first for want of a number).
+    #[test]
+    fn a_model_too_small_to_score_is_inaccurate() {
+        let mut rows = vec![
+            row("a", "openmvg-rs:incremental", 1, 4.0, 0.0, 2),
+            row("a", "rust:default", 1, 10.0, 0.02, 10),
+        ];
+        rows[0].centre_rmse_m = None;
+        for r in &mut rows {
+            r.gsd_m = Some(0.01);
+            r.centre_rmse_gsd = r.centre_rmse_m.map(|e| e / 0.01);
+            r.check_rmse_m = None;
+            r.judge(10.0);
+        }
+        assert_eq!(rows[0].status, Status::Inaccurate);
+        assert!(
+            rows[0]
+                .error
+                .as_deref()
+                .unwrap()
+                .contains("2 registered image(s)"),
+            "{:?}",
+            rows[0].error
+        );
+        assert_eq!(rows[1].status, Status::Ok);
+        // Alone on its scene (every other method failed, as there) it is still not first.
+        let alone = aggregate(&rows[..1]);
+        assert_eq!(alone[0].rank_cell(), "-");
+        assert_eq!(alone[0].failures, 1);
     }
 
     /// checker-room standard's case: a model of most images, hundreds of GSD off, with a tiny

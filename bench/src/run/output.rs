@@ -198,10 +198,13 @@ pub fn read(dir: &Path) -> Result<Leaderboard, String> {
     serde_json::from_str(&text).map_err(|e| format!("{}: {e}", p.display()))
 }
 
-/// Joins shard outputs: same suite and matrix, rows united. Returns the merged board, where each
+/// Joins shard outputs: same suite and matrix, rows united; then the rows of each `replace`
+/// folder (a later run of the same suite for some of its jobs, say after a fix of one method)
+/// take the place of the shards' rows of the same name. Returns the merged board, where each
 /// row's figures are, and the jobs no shard ran.
 pub fn merge(
     dirs: &[PathBuf],
+    replace: &[PathBuf],
 ) -> Result<(Leaderboard, Vec<(String, PathBuf)>, Vec<String>), String> {
     let mut merged: Option<Leaderboard> = None;
     let mut figures = Vec::new();
@@ -239,6 +242,9 @@ pub fn merge(
         }
     }
     let mut m = merged.ok_or("bench merge: give at least one shard folder")?;
+    for d in replace {
+        replace_rows(&mut m, &mut figures, d)?;
+    }
     m.shard = None;
     let missing = m
         .matrix
@@ -247,4 +253,41 @@ pub fn merge(
         .cloned()
         .collect();
     Ok((m, figures, missing))
+}
+
+/// Puts the rows of results folder `dir` in the place of `m`'s rows of the same name, with their
+/// figures and notes; `dir` must be a run of `m`'s suite whose jobs are all in `m`'s matrix.
+fn replace_rows(
+    m: &mut Leaderboard,
+    figures: &mut Vec<(String, PathBuf)>,
+    dir: &Path,
+) -> Result<(), String> {
+    let b = read(dir)?;
+    let foreign: Vec<&String> = b.matrix.iter().filter(|n| !m.matrix.contains(n)).collect();
+    if b.suite != m.suite || !foreign.is_empty() {
+        return Err(format!(
+            "--replace {}: suite `{}` with {} job(s) not in the shards' matrix of suite `{}` (first: {}): replace rows with a run of the same suite, filtered with --methods or --scenes",
+            dir.display(),
+            b.suite,
+            foreign.len(),
+            m.suite,
+            foreign.first().map_or("none", |n| n.as_str())
+        ));
+    }
+    for n in b.notes {
+        if !m.notes.contains(&n) {
+            m.notes.push(n);
+        }
+    }
+    for r in b.rows {
+        figures.retain(|(n, _)| n != &r.name);
+        if let Some(f) = &r.figures {
+            figures.push((r.name.clone(), dir.join(f)));
+        }
+        match m.rows.iter_mut().find(|x| x.name == r.name) {
+            Some(x) => *x = r,
+            None => m.rows.push(r),
+        }
+    }
+    Ok(())
 }
