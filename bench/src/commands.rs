@@ -297,10 +297,30 @@ pub fn merge(
     replace: &[PathBuf],
     check_against: Option<&Path>,
 ) -> ExitCode {
-    let (mut board, figures, missing) = match output::merge(shards, replace) {
+    let output::Merged {
+        mut board,
+        figures,
+        missing,
+        replaced,
+    } = match output::merge(shards, replace) {
         Ok(x) => x,
         Err(e) => return fail("merge", e),
     };
+    for r in &replaced {
+        eprintln!(
+            "bench merge: --replace {}: {} row(s) replaced, {} added (jobs no shard ran)",
+            r.dir.display(),
+            r.replaced,
+            r.added
+        );
+        if !r.no_longer_ok.is_empty() {
+            eprintln!(
+                "bench merge: warning: {} row(s) that were ok are not now: {}",
+                r.no_longer_ok.len(),
+                r.no_longer_ok.join(", ")
+            );
+        }
+    }
     // Rows are judged against the suite's bound as a run judges them (rows written before
     // there was one, too); a suite not in bench/suites.toml gets the default bound.
     let bound = suite::load("bench/suites.toml", suite::SUITES_TOML, &board.suite)

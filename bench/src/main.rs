@@ -105,8 +105,9 @@ enum Command {
         /// The merged results folder.
         #[arg(long)]
         out: PathBuf,
-        /// A later run of the same suite for some of its jobs (`--methods`, `--scenes`): its
-        /// rows replace the shards' rows of the same name (repeatable, applied in order).
+        /// A later run of the same suite for some of its jobs (`--methods`): its rows replace
+        /// the shards' rows of the same name and fill jobs no shard ran (repeatable, applied
+        /// in order).
         #[arg(long)]
         replace: Vec<PathBuf>,
         /// Check the merged rows against a baseline (exit 1 on a regression).

@@ -251,19 +251,47 @@ fn run_check_shard_merge_and_page() {
     };
     assert_eq!(row(&mr)["time_s"], 12345.0);
     assert_eq!(mr["rows"].as_array().unwrap().len(), 2);
-    later["suite"] = serde_json::json!("another");
-    std::fs::write(d.root.join("later/leaderboard.json"), later.to_string()).unwrap();
-    let refused = bench(&[
-        "merge",
-        "--out",
-        &d.p("mr2"),
-        &d.p("s1"),
-        &d.p("s2"),
-        "--replace",
-        &d.p("later"),
-    ]);
-    assert_eq!(refused.status.code(), Some(2), "{}", text(&refused));
-    assert!(text(&refused).contains("--replace") && text(&refused).contains("later"));
+    assert!(
+        text(&replaced).contains("1 row(s) replaced, 0 added"),
+        "{}",
+        text(&replaced)
+    );
+    // Refused, naming the folder, writing nothing: another suite, a job outside the shards'
+    // matrix (another seed count, say), a run with no rows.
+    let refuse = |later: &serde_json::Value, says: &str| {
+        std::fs::write(d.root.join("later/leaderboard.json"), later.to_string()).unwrap();
+        let refused = bench(&[
+            "merge",
+            "--out",
+            &d.p("mr2"),
+            &d.p("s1"),
+            &d.p("s2"),
+            "--replace",
+            &d.p("later"),
+        ]);
+        assert_eq!(refused.status.code(), Some(2), "{}", text(&refused));
+        let t = text(&refused);
+        assert!(
+            t.contains("--replace") && t.contains("later") && t.contains(says),
+            "{t}"
+        );
+        assert!(!d.root.join("mr2").exists());
+    };
+    let mut other_suite = later.clone();
+    other_suite["suite"] = serde_json::json!("another");
+    refuse(&other_suite, "a run of suite `another`");
+    let mut foreign = later.clone();
+    foreign["matrix"]
+        .as_array_mut()
+        .unwrap()
+        .push(serde_json::json!("uas-seed/ci/s9/rust:fast"));
+    refuse(
+        &foreign,
+        "not in the shards' matrix (first: uas-seed/ci/s9/rust:fast",
+    );
+    let mut empty = later.clone();
+    empty["rows"] = serde_json::json!([]);
+    refuse(&empty, "holds no rows");
 
     // The page: every chart loads and nothing errs, in headless Chromium.
     let page = a.join("index.html");

@@ -362,6 +362,23 @@ pub fn check(baseline: &Baseline, rows: &[Row], expected: &[String]) -> CheckRep
         let accuracy_checked = ["centre_rmse_gsd", "check_rmse_gsd"]
             .iter()
             .any(|k| tolerances.contains_key(*k));
+        // A baseline written before degenerate models were judged holds them as ok with no
+        // error: the rule changed, not the method.
+        let measured = ["centre_rmse_gsd", "check_rmse_gsd"]
+            .iter()
+            .any(|k| b.metrics.contains_key(*k));
+        let degenerate = r
+            .error
+            .as_deref()
+            .is_some_and(|e| e.starts_with("degenerate"));
+        if b.status == Status::Ok && r.status == Status::Inaccurate && !measured && degenerate {
+            report.unstable.push(format!(
+                "{}: was ok with no error measured, now inaccurate: {} (the baseline predates the rule; write it again with --update-baseline)",
+                b.name,
+                r.error.as_deref().unwrap_or("")
+            ));
+            continue;
+        }
         if b.status == Status::Ok && r.status == Status::Inaccurate && !accuracy_checked {
             report.unstable.push(format!(
                 "{}: was ok, now inaccurate: {}",
@@ -592,6 +609,30 @@ mod tests {
         assert!(r.regressions[0].contains("rust:default: was ok, now inaccurate"));
         assert_eq!(r.unstable.len(), 1, "{:?}", r.unstable);
         assert!(r.unstable[0].contains("colmap:fast: was ok, now inaccurate"));
+    }
+
+    #[test]
+    fn a_degenerate_row_ok_in_an_older_baseline_is_not_a_regression() {
+        // openmvg-rs on corridor ci: 2 of 22 images, no error measured, ok in the baseline.
+        let mut old = row("openmvg-rs:incremental", 0.0, Status::Ok);
+        (old.centre_rmse_gsd, old.registered, old.images) = (None, Some(2), Some(22));
+        let names = vec![old.name.clone()];
+        let b = Baseline::from_rows("ci", default_tolerances(), std::slice::from_ref(&old));
+        let mut now = old.clone();
+        now.judge(10.0);
+        assert_eq!(now.status, Status::Inaccurate);
+        let r = check(&b, &[now.clone()], &names);
+        assert!(r.passed(), "{:?}", r.regressions);
+        assert!(
+            r.unstable[0].contains("predates the rule"),
+            "{:?}",
+            r.unstable
+        );
+        // Any other way of turning inaccurate stays a regression for a method held to its
+        // accuracy.
+        now.error = Some("camera-centre RMSE 12.0 GSD, over the suite's bound".into());
+        let r = check(&b, &[now], &names);
+        assert_eq!(r.regressions.len(), 1, "{:?}", r.regressions);
     }
 
     #[test]

@@ -216,9 +216,11 @@ impl Row {
         }
     }
 
-    /// Marks a scored row whose camera-centre or check-point RMSE exceeds `bound_gsd` GSD as
-    /// `Inaccurate` (a model that registered the images but is wrong is not a result), with
-    /// the reason; other rows are left as they are.
+    /// Marks a scored row as `Inaccurate`, with the reason, when its camera-centre or
+    /// check-point RMSE exceeds `bound_gsd` GSD (a model that registered the images but is
+    /// wrong is not a result), or when it is degenerate: fewer observations than unknowns, or
+    /// no error measured (too few or collinear cameras for a similarity to the truth). Other
+    /// rows are left as they are.
     pub fn judge(&mut self, bound_gsd: f64) {
         if self.status != Status::Ok {
             return;
@@ -241,10 +243,17 @@ impl Row {
         if let (Some(images), None, None) = (self.registered, self.centre_rmse_m, self.check_rmse_m)
         {
             self.status = Status::Inaccurate;
-            self.error = Some(format!(
-                "degenerate: {images} registered image(s) cannot be aligned to the true cameras \
-                 (a similarity needs 3), so no error is measured"
-            ));
+            self.error = Some(if images < 3 {
+                format!(
+                    "degenerate: {images} registered image(s) cannot be aligned to the true \
+                     cameras (a similarity needs 3), so no error is measured"
+                )
+            } else {
+                format!(
+                    "degenerate: the {images} registered cameras fix no similarity to the true \
+                     ones (collinear centres?), so no error is measured"
+                )
+            });
             return;
         }
         let over = [

@@ -11,6 +11,7 @@
 //! Every file is written under a temporary name and renamed; `figures/` and `charts/` are
 //! replaced as a whole.
 
+use super::job::Status;
 use super::leaderboard::{self, Aggregate, Row};
 use super::{charts, html};
 use serde::{Deserialize, Serialize};
@@ -202,10 +203,7 @@ pub fn read(dir: &Path) -> Result<Leaderboard, String> {
 /// folder (a later run of the same suite for some of its jobs, say after a fix of one method)
 /// take the place of the shards' rows of the same name. Returns the merged board, where each
 /// row's figures are, and the jobs no shard ran.
-pub fn merge(
-    dirs: &[PathBuf],
-    replace: &[PathBuf],
-) -> Result<(Leaderboard, Vec<(String, PathBuf)>, Vec<String>), String> {
+pub fn merge(dirs: &[PathBuf], replace: &[PathBuf]) -> Result<Merged, String> {
     let mut merged: Option<Leaderboard> = None;
     let mut figures = Vec::new();
     for d in dirs {
@@ -242,8 +240,9 @@ pub fn merge(
         }
     }
     let mut m = merged.ok_or("bench merge: give at least one shard folder")?;
+    let mut replaced = Vec::new();
     for d in replace {
-        replace_rows(&mut m, &mut figures, d)?;
+        replaced.push(replace_rows(&mut m, &mut figures, d)?);
     }
     m.shard = None;
     let missing = m
@@ -252,26 +251,62 @@ pub fn merge(
         .filter(|n| !m.rows.iter().any(|r| &r.name == *n))
         .cloned()
         .collect();
-    Ok((m, figures, missing))
+    Ok(Merged {
+        board: m,
+        figures,
+        missing,
+        replaced,
+    })
+}
+
+/// What `bench merge` joined: the board, each row's figures folder, the matrix's jobs no
+/// folder ran, and what each `--replace` folder did.
+pub struct Merged {
+    pub board: Leaderboard,
+    pub figures: Vec<(String, PathBuf)>,
+    pub missing: Vec<String>,
+    pub replaced: Vec<Replaced>,
+}
+
+/// One `--replace` folder's effect: rows put in the place of the shards' rows of the same
+/// name, rows added for jobs of the matrix no shard ran, and the replaced rows that were ok
+/// and are not now (a peer missing on the later machine, say).
+pub struct Replaced {
+    pub dir: PathBuf,
+    pub replaced: usize,
+    pub added: usize,
+    pub no_longer_ok: Vec<String>,
 }
 
 /// Puts the rows of results folder `dir` in the place of `m`'s rows of the same name, with their
-/// figures and notes; `dir` must be a run of `m`'s suite whose jobs are all in `m`'s matrix.
+/// figures and notes; `dir` must be a run of `m`'s suite, with rows, whose jobs are all in
+/// `m`'s matrix.
 fn replace_rows(
     m: &mut Leaderboard,
     figures: &mut Vec<(String, PathBuf)>,
     dir: &Path,
-) -> Result<(), String> {
+) -> Result<Replaced, String> {
     let b = read(dir)?;
-    let foreign: Vec<&String> = b.matrix.iter().filter(|n| !m.matrix.contains(n)).collect();
-    if b.suite != m.suite || !foreign.is_empty() {
+    if b.suite != m.suite {
         return Err(format!(
-            "--replace {}: suite `{}` with {} job(s) not in the shards' matrix of suite `{}` (first: {}): replace rows with a run of the same suite, filtered with --methods or --scenes",
+            "--replace {}: a run of suite `{}`, the shards are of suite `{}`: replace rows with a run of the same suite (filtered with --methods)",
             dir.display(),
             b.suite,
-            foreign.len(),
-            m.suite,
-            foreign.first().map_or("none", |n| n.as_str())
+            m.suite
+        ));
+    }
+    let foreign: Vec<&String> = b.matrix.iter().filter(|n| !m.matrix.contains(n)).collect();
+    if let Some(first) = foreign.first() {
+        return Err(format!(
+            "--replace {}: {} job(s) not in the shards' matrix (first: {first}; another preset, seed count or suite file?): rerun with the shards' suite, --seeds and --preset",
+            dir.display(),
+            foreign.len()
+        ));
+    }
+    if b.rows.is_empty() {
+        return Err(format!(
+            "--replace {}: the run holds no rows, so nothing would be replaced",
+            dir.display()
         ));
     }
     for n in b.notes {
@@ -279,15 +314,32 @@ fn replace_rows(
             m.notes.push(n);
         }
     }
+    let mut report = Replaced {
+        dir: dir.to_path_buf(),
+        replaced: 0,
+        added: 0,
+        no_longer_ok: Vec::new(),
+    };
     for r in b.rows {
         figures.retain(|(n, _)| n != &r.name);
         if let Some(f) = &r.figures {
             figures.push((r.name.clone(), dir.join(f)));
         }
         match m.rows.iter_mut().find(|x| x.name == r.name) {
-            Some(x) => *x = r,
-            None => m.rows.push(r),
+            Some(x) => {
+                if x.status == Status::Ok && r.status != Status::Ok {
+                    report
+                        .no_longer_ok
+                        .push(format!("{} ({})", r.name, r.status.name()));
+                }
+                report.replaced += 1;
+                *x = r;
+            }
+            None => {
+                report.added += 1;
+                m.rows.push(r);
+            }
         }
     }
-    Ok(())
+    Ok(report)
 }
