@@ -296,6 +296,9 @@ fn verdicts(
         .collect()
 }
 
+/// The metrics that say how wrong a model is (the headline errors).
+const ERROR_METRICS: [&str; 2] = ["centre_rmse_gsd", "check_rmse_gsd"];
+
 /// Compares a run's rows with a baseline. Only the rows this run was asked for are judged, so a
 /// shard can be checked against the whole baseline: pass `expected` = the run's job names.
 /// A method with several seeds in both is judged by its paired verdict (a statistical
@@ -359,14 +362,10 @@ pub fn check(baseline: &Baseline, rows: &[Row], expected: &[String]) -> CheckRep
             .unwrap_or(&baseline.tolerances);
         // Accuracy the baseline does not hold a method to (the peers' run-to-run spread) may
         // cross the inaccurate bound either way without a regression.
-        let accuracy_checked = ["centre_rmse_gsd", "check_rmse_gsd"]
-            .iter()
-            .any(|k| tolerances.contains_key(*k));
+        let accuracy_checked = ERROR_METRICS.iter().any(|k| tolerances.contains_key(*k));
         // A baseline written before degenerate models were judged holds them as ok with no
         // error: the rule changed, not the method.
-        let measured = ["centre_rmse_gsd", "check_rmse_gsd"]
-            .iter()
-            .any(|k| b.metrics.contains_key(*k));
+        let measured = ERROR_METRICS.iter().any(|k| b.metrics.contains_key(*k));
         let degenerate = r
             .error
             .as_deref()
