@@ -98,6 +98,51 @@ fn features(c: &mut Criterion) {
         bench.iter(|| match_pair(&ia, &ib, first, focal, &s.guided, &s.matching))
     });
     g.finish();
+    let (matches, _) = match_pair(&ia, &ib, first, focal, &s.guided, &s.matching);
+    refinement(c, [a, b], [fa.keypoints, fb.keypoints], &matches, &s.refine);
+}
+
+/// Track refinement of the guided matches (tracks of two) on the pair with Gaussian noise of
+/// sigma 0.05 added (narrow fits correlating about 0.8 at the median, as on uas-seed standard): narrow fits, then the wide pass on the
+/// noise-limited tracks, as the default preset runs it on uas-seed.
+fn refinement(
+    c: &mut Criterion,
+    images: [GrayImage; 2],
+    keypoints: [Vec<sfm::features::Keypoint>; 2],
+    matches: &[sfm::matching::Match],
+    o: &sfm::refine::RefineOptions,
+) {
+    let mut state = 7u64;
+    let images = images.map(|mut img| {
+        for v in &mut img.data {
+            let (u, w) = (sfm::bundle::lcg(&mut state), sfm::bundle::lcg(&mut state));
+            let g = (-2.0 * u.max(1e-12).ln()).sqrt() * (std::f64::consts::TAU * w).cos();
+            *v += (0.05 * g) as f32;
+        }
+        img
+    });
+    let tracks: Vec<Vec<(usize, usize)>> = matches
+        .iter()
+        .map(|&(i, j)| vec![(0, i as usize), (1, j as usize)])
+        .collect();
+    let load = |i: usize| Ok(images[i].clone());
+    let run = || {
+        let mut kps = keypoints.to_vec();
+        sfm::refine::refine_tracks(&mut kps, &tracks, &load, o).unwrap()
+    };
+    let report = run();
+    assert!(
+        report.wide_tracks > 0,
+        "the bench must time the wide pass: {report:?}"
+    );
+    let mut g = c.benchmark_group("refine");
+    g.sample_size(10);
+    g.throughput(Throughput::Elements(tracks.len() as u64));
+    g.bench_function(
+        format!("tracks_{}_wide_{}", tracks.len(), report.wide_tracks),
+        |bench| bench.iter(run),
+    );
+    g.finish();
 }
 
 criterion_group!(benches, features);

@@ -23,6 +23,7 @@ pub mod matching;
 pub mod pipeline;
 pub mod refine;
 pub mod settings;
+pub mod simd;
 pub mod stages;
 pub mod triangulation;
 pub mod two_view;

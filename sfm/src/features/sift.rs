@@ -90,7 +90,13 @@ pub(crate) fn blur(img: &GrayImage, sigma: f32) -> GrayImage {
     k.iter_mut().for_each(|v| *v /= s);
     let (w, h) = (img.width, img.height);
     // The centre tap, then taps t and 2r - t (equal weights) added together.
-    fn accumulate<'a>(k: &[f32], r: usize, dst: &mut [f32], tap: impl Fn(usize) -> &'a [f32]) {
+    #[inline(always)]
+    fn accumulate_lanes<'a>(
+        k: &[f32],
+        r: usize,
+        dst: &mut [f32],
+        tap: impl Fn(usize) -> &'a [f32],
+    ) {
         for (d, c) in dst.iter_mut().zip(tap(r)) {
             *d = k[r] * c;
         }
@@ -99,6 +105,19 @@ pub(crate) fn blur(img: &GrayImage, sigma: f32) -> GrayImage {
                 *d += kv * (a + b);
             }
         }
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn accumulate_avx2<'a>(k: &[f32], r: usize, dst: &mut [f32], tap: impl Fn(usize) -> &'a [f32]) {
+        accumulate_lanes(k, r, dst, tap)
+    }
+    fn accumulate<'a>(k: &[f32], r: usize, dst: &mut [f32], tap: impl Fn(usize) -> &'a [f32]) {
+        #[cfg(target_arch = "x86_64")]
+        if crate::simd::has_avx2() {
+            // SAFETY: the CPU has AVX2.
+            return unsafe { accumulate_avx2(k, r, dst, tap) };
+        }
+        accumulate_lanes(k, r, dst, tap)
     }
     let mut tmp = vec![0f32; w * h];
     let mut padded = vec![0f32; w + 2 * r];
@@ -274,7 +293,8 @@ struct Extremum {
 fn is_extremum(dog: &[GrayImage], l: usize, x: usize, y: usize) -> bool {
     let v = dog[l].at(x, y);
     let (mut is_max, mut is_min) = (true, true);
-    for d in &dog[l - 1..=l + 1] {
+    // The sample's own level first: most candidates fail against their 8 neighbours there.
+    for d in [&dog[l], &dog[l - 1], &dog[l + 1]] {
         for dy in 0..3 {
             for dx in 0..3 {
                 let u = d.at(x + dx - 1, y + dy - 1);
@@ -369,7 +389,7 @@ fn refine(
 
 /// atan2 to within 2e-5 rad (Abramowitz and Stegun 4.4.49 on [0, 1] after octant reduction), several
 /// times faster than libm's; orientations are binned in 10 and 45 degree bins.
-#[inline]
+#[inline(always)]
 fn fast_atan2(y: f32, x: f32) -> f32 {
     use std::f32::consts::{FRAC_PI_2, PI};
     let (ax, ay) = (x.abs(), y.abs());
@@ -400,6 +420,20 @@ struct Gradients {
 
 impl Gradients {
     fn of(g: &GrayImage) -> Self {
+        #[cfg(target_arch = "x86_64")]
+        if crate::simd::has_avx2() {
+            #[target_feature(enable = "avx2")]
+            fn of_avx2(g: &GrayImage) -> Gradients {
+                Gradients::of_lanes(g)
+            }
+            // SAFETY: the CPU has AVX2.
+            return unsafe { of_avx2(g) };
+        }
+        Gradients::of_lanes(g)
+    }
+
+    #[inline(always)]
+    fn of_lanes(g: &GrayImage) -> Self {
         let (w, h) = (g.width, g.height);
         let mut magnitude_angle = vec![[0f32; 2]; w * h];
         for y in 1..h - 1 {
@@ -471,8 +505,9 @@ fn orientations(g: &Gradients, e: &Extremum, o: &SiftOptions) -> Vec<f32> {
             }
             let (m, a) = g.at(x as usize, y as usize);
             let wgt = wx[(dx + r) as usize] * wy[(dy + r) as usize];
-            let bin = ((a + std::f32::consts::PI) / std::f32::consts::TAU * 36.0).floor() as i64;
-            hist[bin.rem_euclid(36) as usize] += wgt * m;
+            // In [0, 36]: truncation is the floor, and 36 is bin 0.
+            let bin = ((a + std::f32::consts::PI) / std::f32::consts::TAU * 36.0) as i32 as usize;
+            hist[if bin >= 36 { bin - 36 } else { bin }] += wgt * m;
         }
     }
     for _ in 0..6 {
@@ -501,6 +536,30 @@ fn orientations(g: &Gradients, e: &Extremum, o: &SiftOptions) -> Vec<f32> {
 }
 
 fn descriptor(g: &Gradients, e: &Extremum, angle: f32, o: &SiftOptions) -> [f32; DESCRIPTOR_LEN] {
+    #[cfg(target_arch = "x86_64")]
+    if crate::simd::has_avx2() {
+        #[target_feature(enable = "avx2")]
+        fn descriptor_avx2(
+            g: &Gradients,
+            e: &Extremum,
+            angle: f32,
+            o: &SiftOptions,
+        ) -> [f32; DESCRIPTOR_LEN] {
+            descriptor_lanes(g, e, angle, o)
+        }
+        // SAFETY: the CPU has AVX2.
+        return unsafe { descriptor_avx2(g, e, angle, o) };
+    }
+    descriptor_lanes(g, e, angle, o)
+}
+
+#[inline(always)]
+fn descriptor_lanes(
+    g: &Gradients,
+    e: &Extremum,
+    angle: f32,
+    o: &SiftOptions,
+) -> [f32; DESCRIPTOR_LEN] {
     let s = o.levels_per_octave as f32;
     let sigma = o.sigma0 * 2f32.powf(e.level / s);
     let cell = 3.0 * sigma;
@@ -518,6 +577,7 @@ fn descriptor(g: &Gradients, e: &Extremum, angle: f32, o: &SiftOptions) -> [f32;
         gaussian_weights(cx - radius..=cx + radius, e.x, win * cell),
         gaussian_weights(cy - radius..=cy + radius, e.y, win * cell),
     );
+    let (mut bus, mut bvs, mut rels, mut wgts) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for dy in -radius..=radius {
         let y = cy + dy;
         if y < 1 || y >= g.height as i64 - 1 {
@@ -552,18 +612,37 @@ fn descriptor(g: &Gradients, e: &Extremum, angle: f32, o: &SiftOptions) -> [f32;
         let x_hi = ((e.x + hi).ceil() as i64 + 1)
             .min(cx + radius)
             .min(g.width as i64 - 2);
-        for x in x_lo..=x_hi {
-            let dx = x - cx;
-            let fx = x as f32 - e.x;
+        // Per sample of the row first (a loop the compiler vectorises): its bin coordinates,
+        // orientation bin and weight; then the trilinear updates, one sample at a time.
+        if x_hi < x_lo {
+            continue;
+        }
+        let len = (x_hi + 1 - x_lo) as usize;
+        for buf in [&mut bus, &mut bvs, &mut rels, &mut wgts] {
+            buf.clear();
+            buf.resize(len, 0.0);
+        }
+        let row = &g.magnitude_angle[y as usize * g.width..(y as usize + 1) * g.width];
+        let samples = &row[x_lo as usize..(x_hi + 1) as usize];
+        let wxs = &wx[(x_lo - cx + radius) as usize..(x_hi - cx + radius + 1) as usize];
+        let wyv = wy[(dy + radius) as usize];
+        for (k, ((&[m, a], &wxv), (((bu, bv), rel), wgt))) in samples
+            .iter()
+            .zip(wxs)
+            .zip(
+                bus.iter_mut()
+                    .zip(bvs.iter_mut())
+                    .zip(rels.iter_mut())
+                    .zip(wgts.iter_mut()),
+            )
+            .enumerate()
+        {
+            let fx = (x_lo + k as i64) as f32 - e.x;
             // Rotate into the keypoint frame, in cell units, bins centred at half integers.
             let u = (cos * fx + sin * fy) / cell;
             let v = (-sin * fx + cos * fy) / cell;
-            let (bu, bv) = (u + win - 0.5, v + win - 0.5);
-            if bu <= -1.0 || bv <= -1.0 || bu >= n || bv >= n {
-                continue;
-            }
-            let (m, a) = g.at(x as usize, y as usize);
-            let wgt = wx[(dx + radius) as usize] * wy[(dy + radius) as usize] * m;
+            (*bu, *bv) = (u + win - 0.5, v + win - 0.5);
+            *wgt = wxv * wyv * m;
             // a and angle are in [-pi, pi], so one turn added or taken wraps the difference
             // into [0, 2 pi) (cheaper than rem_euclid's fmod).
             let mut turn = a - angle;
@@ -573,10 +652,21 @@ fn descriptor(g: &Gradients, e: &Extremum, angle: f32, o: &SiftOptions) -> [f32;
             if turn >= std::f32::consts::TAU {
                 turn -= std::f32::consts::TAU;
             }
-            let rel = turn / std::f32::consts::TAU * ORIENTATION_BINS as f32;
+            *rel = turn / std::f32::consts::TAU * ORIENTATION_BINS as f32;
+        }
+        for k in 0..len {
+            let (bu, bv, rel, wgt) = (bus[k], bvs[k], rels[k], wgts[k]);
+            if bu <= -1.0 || bv <= -1.0 || bu >= n || bv >= n {
+                continue;
+            }
             // Trilinear binning into the padded histogram: cell indices shifted by one (the
             // floors are -1..=3, truncation of bu + 1 > 0), orientation bins unwrapped.
-            let (cu, cv, co) = ((bu + 1.0) as usize, (bv + 1.0) as usize, rel as usize);
+            // (Through i32: a saturating cast to usize costs several instructions more.)
+            let (cu, cv, co) = (
+                (bu + 1.0) as i32 as usize,
+                (bv + 1.0) as i32 as usize,
+                rel as i32 as usize,
+            );
             let (tu, tv, to) = (bu + 1.0 - cu as f32, bv + 1.0 - cv as f32, rel - co as f32);
             let base = (cv * PADDED_CELLS + cu) * PADDED_BINS + co;
             let (w0, w1) = (wgt * (1.0 - tv), wgt * tv);
@@ -689,8 +779,21 @@ fn detect(
     }
     let short: Vec<bool> = count.iter().map(|&c| c < share).collect();
     let floor = |sd: f32| (o.noise_sigmas * sd).min(o.peak_threshold);
-    let weak = scan(octaves, o, noise, floor, |v, (step, x, y)| {
-        v <= pre && short[cell(x as f32 * step + 0.5, y as f32 * step + 0.5)]
+    // The cell column of each sample column and the cell row of each sample row, per octave
+    // (`cell`'s own arithmetic, tabulated).
+    let tables: Vec<(Vec<usize>, Vec<usize>)> = octaves
+        .iter()
+        .map(|oct| {
+            let (w, h, step) = (oct.dog[0].width, oct.dog[0].height, oct.step);
+            let column = (0..w).map(|x| cell(x as f32 * step + 0.5, 0.5)).collect();
+            let row = (0..h)
+                .map(|y| cell(0.5, y as f32 * step + 0.5) / g * g)
+                .collect();
+            (column, row)
+        })
+        .collect();
+    let weak = scan(octaves, o, noise, floor, |v, (oi, x, y)| {
+        v <= pre && short[tables[oi].1[y] + tables[oi].0[x]]
     });
     let mut found = strong;
     let admitted = admit(&mut found, &mut count, weak, share, cell_of);
@@ -698,13 +801,13 @@ fn detect(
 }
 
 /// The extrema refined to at least `threshold(noise sd of the level)` from the samples that
-/// `start(|DoG|, (octave step, x, y))` accepts and whose |DoG| is above 0.8 times that bound.
+/// `start(|DoG|, (octave, x, y))` accepts and whose |DoG| is above 0.8 times that bound.
 fn scan(
     octaves: &[Octave],
     o: &SiftOptions,
     noise: f32,
     threshold: impl Fn(f32) -> f32,
-    start: impl Fn(f32, (f32, usize, usize)) -> bool,
+    start: impl Fn(f32, (usize, usize, usize)) -> bool,
 ) -> Vec<Extremum> {
     let mut found = Vec::new();
     for (oi, oct) in octaves.iter().enumerate() {
@@ -712,17 +815,30 @@ fn scan(
         for l in 1..oct.dog.len() - 1 {
             let sd = noise * dog_noise(o, oct.step, l);
             let t = threshold(sd);
+            let floor = 0.8 * t;
             for y in 1..h - 1 {
-                for x in 1..w - 1 {
-                    let v = oct.dog[l].at(x, y).abs();
-                    if v > 0.8 * t
-                        && start(v, (oct.step, x, y))
+                let row = &oct.dog[l].data[y * w..(y + 1) * w];
+                let mut x = 1;
+                while x < w - 1 {
+                    // Most samples are below the bound: 8 at a time (a vectorised test).
+                    if x + 8 < w
+                        && !row[x..x + 8]
+                            .iter()
+                            .fold(false, |any, v| any | (v.abs() > floor))
+                    {
+                        x += 8;
+                        continue;
+                    }
+                    let v = row[x].abs();
+                    if v > floor
+                        && start(v, (oi, x, y))
                         && is_extremum(&oct.dog, l, x, y)
                         && let Some(mut e) = refine(oct, oi, l, x, y, o, t)
                     {
                         e.snr = e.response.abs() / sd.max(f32::MIN_POSITIVE);
                         found.push(e);
                     }
+                    x += 1;
                 }
             }
         }
