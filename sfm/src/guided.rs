@@ -11,7 +11,7 @@
 //! so a hard pair loses nothing.
 
 use crate::features::FeatureSet;
-use crate::matching::{Match, MatchOptions, filter, match_features, nearest_two};
+use crate::matching::{Match, MatchOptions, filter, match_features};
 use crate::two_view::{Configuration, TwoViewGeometry};
 use glam::DVec2;
 use nalgebra::{Matrix3, Vector3};
@@ -396,9 +396,10 @@ fn best_two(a: &FeatureSet, i: usize, b: &FeatureSet, cands: &[u32]) -> (f32, f3
 /// Lowe's ratio test needs distractors: among a handful of candidates on a short segment the
 /// second nearest is far, and a feature whose true match was not detected takes the best of
 /// them (on uas-seed standard such two-view-consistent mismatches were a third of the points).
-/// `distractors` holds, per feature of `a`, its nearest two in a large subset of `b` (the
-/// strongest features, by brute force): the second nearest is the nearer of the candidates'
-/// and that subset's (excluding the match itself), as against all of `b` in brute force.
+/// `distractors` is a large subset of `b` (the strongest features): the second nearest is the
+/// nearer of the candidates' and, by brute force, that subset's (excluding the match itself),
+/// as against all of `b` in brute force. The subset only ever lowers the second distance, so
+/// it is searched for the matches that pass every other test only (a fraction of `a`).
 #[allow(clippy::too_many_arguments)]
 pub fn match_guided(
     a: &FeatureSet,
@@ -407,22 +408,17 @@ pub fn match_guided(
     pb: &[Option<DVec2>],
     guide: &Guide,
     t: f64,
-    distractors: Option<&[(f32, f32, u32)]>,
+    distractors: Option<&FeatureSet>,
     o: &MatchOptions,
 ) -> Vec<Match> {
     let (grid_b, grid_a) = (Grid::new(pb, t), Grid::new(pa, t));
     let back_guide = guide.reversed();
     let mut cands = Vec::new();
-    let forward: Vec<(f32, f32, u32)> = (0..a.len())
+    let mut forward: Vec<(f32, f32, u32)> = (0..a.len())
         .map(|i| match pa[i] {
             Some(x) => {
                 grid_b.candidates(pb, guide, x, t, &mut cands);
-                let (d1, d2, j) = best_two(a, i, b, &cands);
-                let other = distractors.map_or(f32::INFINITY, |d| {
-                    let (e1, e2, k) = d[i];
-                    if k == j { e2 } else { e1 }
-                });
-                (d1, d2.min(other), j)
+                best_two(a, i, b, &cands)
             }
             None => (f32::INFINITY, f32::INFINITY, u32::MAX),
         })
@@ -445,12 +441,47 @@ pub fn match_guided(
         }
         back
     });
-    filter(
-        &forward,
-        backward.as_deref(),
-        o,
-        o.max_distance * o.max_distance,
-    )
+    let max_d2 = o.max_distance * o.max_distance;
+    if let Some(subset) = distractors {
+        let passing: Vec<u32> = filter(&forward, backward.as_deref(), o, max_d2)
+            .into_iter()
+            .map(|(i, _)| i)
+            .collect();
+        let nearest = crate::matching::nearest_two(&rows(a, &passing), subset);
+        for (&i, (e1, e2, k)) in passing.iter().zip(nearest) {
+            let (_, d2, j) = &mut forward[i as usize];
+            *d2 = d2.min(if k == *j { e2 } else { e1 });
+        }
+    }
+    filter(&forward, backward.as_deref(), o, max_d2)
+}
+
+/// The features `which` of `f`, in that order.
+fn rows(f: &FeatureSet, which: &[u32]) -> FeatureSet {
+    let d = f.descriptor_len;
+    let (float, binary) = (
+        !f.float_descriptors.is_empty(),
+        !f.binary_descriptors.is_empty(),
+    );
+    let mut out = FeatureSet {
+        keypoints: Vec::with_capacity(which.len()),
+        descriptor_len: d,
+        float_descriptors: Vec::new(),
+        binary_descriptors: Vec::new(),
+    };
+    for &i in which {
+        let i = i as usize;
+        out.keypoints.push(f.keypoints[i]);
+        if float {
+            out.float_descriptors
+                .extend_from_slice(&f.float_descriptors[i * d..(i + 1) * d]);
+        }
+        if binary {
+            out.binary_descriptors
+                .extend_from_slice(&f.binary_descriptors[i * d / 8..(i + 1) * d / 8]);
+        }
+    }
+    out
 }
 
 /// How one pair was matched.
@@ -490,7 +521,6 @@ pub fn match_pair(
             PairMatching::BruteForce,
         );
     };
-    let distractors = nearest_two(a.features, b.strongest);
     let (pa, pb, t) = match space {
         Space::Pixels => (a.pixels, b.pixels, go.max_error_px),
         Space::Normalised => (a.normalised, b.normalised, go.max_error_px / focal_px),
@@ -503,7 +533,7 @@ pub fn match_pair(
             pb,
             &guide,
             t,
-            Some(&distractors),
+            Some(b.strongest),
             o,
         ),
         PairMatching::Guided,
@@ -553,8 +583,7 @@ mod tests {
         let m = match_guided(&a, &b, &pa, &pb, &rows_guide(), 0.5, None, &o);
         assert_eq!(m, vec![]);
         // With all of b as distractors the ratio test rejects a0 as brute force does.
-        let all = nearest_two(&a, &b);
-        let m = match_guided(&a, &b, &pa, &pb, &rows_guide(), 4.0, Some(&all), &o);
+        let m = match_guided(&a, &b, &pa, &pb, &rows_guide(), 4.0, Some(&b), &o);
         assert_eq!(m, vec![(1, 2)]);
     }
 
