@@ -368,7 +368,9 @@ impl Template {
         for (w, &[u, v]) in out.iter_mut().zip(&self.offsets) {
             let (x, y) = at(u as f64, v as f64);
             let (fx, fy) = (x - 0.5, y - 0.5);
-            let (x0, y0) = (fx as usize, fy as usize);
+            // In [0, size - 1) here: truncation through i32 is the floor, and cheaper than a
+            // saturating cast to usize.
+            let (x0, y0) = (fx as i32 as usize, fy as i32 as usize);
             let (ax, ay) = ((fx - x0 as f64) as f32, (fy - y0 as f64) as f32);
             let i = y0 * width + x0;
             let (p, q) = (&img.data[i..i + 2], &img.data[i + width..i + width + 2]);
