@@ -1,6 +1,7 @@
 //! The AVX2 builds of the vectorised loops give the bits of the baseline builds (`sfm::simd`):
 //! SIFT features of a textured image, extracted both ways. Its own test binary, because the
-//! switch holds for the whole process.
+//! switch holds for the whole process. (On a CPU without AVX2 both runs take the baseline
+//! build; the x86-64 machines this suite runs on have it.)
 
 use sfm::features::sift::{SiftOptions, extract};
 use sfm::image::GrayImage;
@@ -50,8 +51,8 @@ fn avx2_and_baseline_builds_extract_the_same_bits() {
     assert_eq!(fast.len(), baseline.len());
     for (a, b) in fast.keypoints.iter().zip(&baseline.keypoints) {
         assert_eq!(
-            [a.x, a.y, a.scale, a.orientation].map(f32::to_bits),
-            [b.x, b.y, b.scale, b.orientation].map(f32::to_bits)
+            [a.x, a.y, a.scale, a.orientation, a.response].map(f32::to_bits),
+            [b.x, b.y, b.scale, b.orientation, b.response].map(f32::to_bits)
         );
     }
     let bits = |f: &sfm::features::FeatureSet| -> Vec<u32> {

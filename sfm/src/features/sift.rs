@@ -780,12 +780,14 @@ fn detect(
     let short: Vec<bool> = count.iter().map(|&c| c < share).collect();
     let floor = |sd: f32| (o.noise_sigmas * sd).min(o.peak_threshold);
     // The cell column of each sample column and the cell row of each sample row, per octave
-    // (`cell`'s own arithmetic, tabulated).
+    // (`cell`'s own arithmetic, tabulated; the column table without its row term).
     let tables: Vec<(Vec<usize>, Vec<usize>)> = octaves
         .iter()
         .map(|oct| {
             let (w, h, step) = (oct.dog[0].width, oct.dog[0].height, oct.step);
-            let column = (0..w).map(|x| cell(x as f32 * step + 0.5, 0.5)).collect();
+            let column = (0..w)
+                .map(|x| cell(x as f32 * step + 0.5, 0.5) % g)
+                .collect();
             let row = (0..h)
                 .map(|y| cell(0.5, y as f32 * step + 0.5) / g * g)
                 .collect();
@@ -1031,6 +1033,24 @@ mod tests {
         assert!((var_x - 4.0).abs() < 0.01, "{var_x}");
         assert_eq!(b.at(20, 32 - 3), b.at(20, 32 + 3));
         assert_eq!(b.at(20 - 5, 32), b.at(20 + 5, 32));
+    }
+
+    /// A target grid finer than the image is tall: the weak scan's cell tables must still
+    /// give each sample its own cell (a column table that carried a row term read past the
+    /// cells here).
+    #[test]
+    fn a_target_grid_finer_than_the_image_keeps_the_weak_scan_in_its_cells() {
+        let blobs: Vec<(f32, f32, f32, f32)> = (0..24)
+            .map(|i| (4.0 + 5.0 * i as f32, 4.0 + (i % 3) as f32 * 4.0, 1.2, 0.02))
+            .collect();
+        let img = blob_image(128, 16, &blobs);
+        let o = SiftOptions {
+            target_grid: 32,
+            target_features: 4096,
+            ..Default::default()
+        };
+        let f = extract(&img, &o);
+        assert!(!f.is_empty(), "no features");
     }
 
     #[test]
