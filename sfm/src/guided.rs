@@ -447,41 +447,13 @@ pub fn match_guided(
             .into_iter()
             .map(|(i, _)| i)
             .collect();
-        let nearest = crate::matching::nearest_two(&rows(a, &passing), subset);
+        let nearest = crate::matching::nearest_two(&a.subset(&passing), subset);
         for (&i, (e1, e2, k)) in passing.iter().zip(nearest) {
             let (_, d2, j) = &mut forward[i as usize];
             *d2 = d2.min(if k == *j { e2 } else { e1 });
         }
     }
     filter(&forward, backward.as_deref(), o, max_d2)
-}
-
-/// The features `which` of `f`, in that order.
-fn rows(f: &FeatureSet, which: &[u32]) -> FeatureSet {
-    let d = f.descriptor_len;
-    let (float, binary) = (
-        !f.float_descriptors.is_empty(),
-        !f.binary_descriptors.is_empty(),
-    );
-    let mut out = FeatureSet {
-        keypoints: Vec::with_capacity(which.len()),
-        descriptor_len: d,
-        float_descriptors: Vec::new(),
-        binary_descriptors: Vec::new(),
-    };
-    for &i in which {
-        let i = i as usize;
-        out.keypoints.push(f.keypoints[i]);
-        if float {
-            out.float_descriptors
-                .extend_from_slice(&f.float_descriptors[i * d..(i + 1) * d]);
-        }
-        if binary {
-            out.binary_descriptors
-                .extend_from_slice(&f.binary_descriptors[i * d / 8..(i + 1) * d / 8]);
-        }
-    }
-    out
 }
 
 /// How one pair was matched.

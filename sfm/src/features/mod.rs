@@ -40,6 +40,30 @@ impl FeatureSet {
         self.keypoints.is_empty()
     }
 
+    /// The features `which`, in that order.
+    pub fn subset(&self, which: &[u32]) -> FeatureSet {
+        let d = self.descriptor_len;
+        let mut out = FeatureSet {
+            keypoints: Vec::with_capacity(which.len()),
+            descriptor_len: d,
+            float_descriptors: Vec::new(),
+            binary_descriptors: Vec::new(),
+        };
+        for &i in which {
+            let i = i as usize;
+            out.keypoints.push(self.keypoints[i]);
+            if !self.float_descriptors.is_empty() {
+                out.float_descriptors
+                    .extend_from_slice(&self.float_descriptors[i * d..(i + 1) * d]);
+            }
+            if !self.binary_descriptors.is_empty() {
+                out.binary_descriptors
+                    .extend_from_slice(&self.binary_descriptors[i * d / 8..(i + 1) * d / 8]);
+            }
+        }
+        out
+    }
+
     /// Positions scaled by `factor` (features found on a downsampled image, reported in the
     /// original image's pixels).
     pub fn scale_positions(&mut self, factor: f32) {
