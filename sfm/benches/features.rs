@@ -128,7 +128,9 @@ fn refinement(
     let load = |i: usize| Ok(images[i].clone());
     let run = || {
         let mut kps = keypoints.to_vec();
-        sfm::refine::refine_tracks(&mut kps, &tracks, &load, o).unwrap()
+        sfm::refine::refine_tracks(&mut kps, &tracks, &[usize::MAX; 2], &load, o)
+            .unwrap()
+            .report
     };
     let report = run();
     assert!(

@@ -9,12 +9,14 @@
 //! ratio test and cross check, Hamming, exhaustive / sequential / GNSS-spatial pairs);
 //! [`two_view`] (E, F or H as COLMAP chooses, on [`estimators`]: 8-point F, 4-point H, 5-point
 //! E, P3P, LO-RANSAC); [`mapper`] (incremental, with [`triangulation`] and [`bundle`]);
-//! [`refine`] (least-squares matching of each track); georegistration; the final adjustment
+//! [`extend`] (short tracks proposed in the images that should see them) and [`refine`]
+//! (least-squares matching of each track); georegistration; the final adjustment
 //! with [`camera_choice`]; the COLMAP model out. [`settings`]: every option and the presets.
 
 pub mod bundle;
 pub mod camera_choice;
 pub mod estimators;
+pub mod extend;
 pub mod features;
 pub mod guided;
 pub mod image;

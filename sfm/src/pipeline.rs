@@ -167,9 +167,9 @@ fn run_stages(
             ..retry
         });
     }
-    let model = model?;
+    let mut model = model?;
     let seconds: &mut StageSeconds = &mut r.summary.seconds;
-    r.stages.refinement = refinement::run(&mut extracted, &model, &inputs.images, s)?;
+    r.stages.refinement = refinement::run(&mut extracted, &mut model, &inputs.images, s)?;
     let features = extracted.features;
     let mut block = Block::new(model, &features, s)?;
     r.stages.georegistration = georegistration::run(&mut block, &inputs, s)?;

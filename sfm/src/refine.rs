@@ -103,7 +103,20 @@ pub struct RefineReport {
     pub wide_refined: usize,
     /// Median correlation of the narrow fits.
     pub narrow_correlation_median: f64,
+    /// Proposed observations (`crate::extend`) fitted, and those whose fit confirmed them.
+    pub proposed: usize,
+    pub confirmed: usize,
+    /// Points dropped because their proposals were confirmed nowhere (`ExtendOptions`).
+    pub refuted_points: usize,
     pub seconds: f64,
+}
+
+/// The refinement's result: its report and the proposed observations it confirmed, as
+/// (image, keypoint).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Refined {
+    pub report: RefineReport,
+    pub confirmed: Vec<(usize, usize)>,
 }
 
 /// Bilinear sample at a workspace position (pixel centres at half integers); `None` outside
@@ -422,26 +435,35 @@ fn weighted_mean_std(x: &[f32], w: &[f32], wsum: f64) -> (f64, f64) {
 /// finest scale is the reference and keeps its position; each other observation moves to its
 /// aligned position when the fit passes the checks, fitted first with a narrow patch and, for
 /// the tracks whose narrow fits are noise-limited, again with a wide one (`RefineOptions`).
+/// Keypoints of image `i` from `first_proposal[i]` on are proposals (`crate::extend`): never a
+/// reference, kept only where their fit confirms them.
 /// The result does not depend on the thread count (each observation is refined on its own).
 pub fn refine_tracks(
     keypoints: &mut [Vec<Keypoint>],
     tracks: &[Vec<(usize, usize)>],
+    first_proposal: &[usize],
     load: &(dyn Fn(usize) -> Result<GrayImage, String> + Sync),
     o: &RefineOptions,
-) -> Result<RefineReport, String> {
+) -> Result<Refined, String> {
     let start = std::time::Instant::now();
     let mut report = RefineReport::default();
+    let proposed = |(i, k): (usize, usize)| k >= first_proposal[i];
     // The reference of each track: smallest scale, then lowest image index.
     let reference: Vec<Option<(usize, usize)>> = tracks
         .iter()
         .map(|t| {
-            t.iter().copied().min_by(|a, b| {
+            t.iter().copied().filter(|&o| !proposed(o)).min_by(|a, b| {
                 let (sa, sb) = (keypoints[a.0][a.1].scale, keypoints[b.0][b.1].scale);
                 sa.total_cmp(&sb).then(a.0.cmp(&b.0))
             })
         })
         .collect();
-    report.observations = tracks.iter().map(|t| t.len().saturating_sub(1)).sum();
+    report.proposed = tracks.iter().flatten().filter(|&&o| proposed(o)).count();
+    report.observations = tracks
+        .iter()
+        .map(|t| t.len().saturating_sub(1))
+        .sum::<usize>()
+        - report.proposed;
     let kps: &[Vec<Keypoint>] = keypoints;
     let narrow = Pass {
         radius: &|kp| narrow_radius(kp, o),
@@ -505,19 +527,25 @@ pub fn refine_tracks(
         }
     }
     let mut shift_sum = 0.0;
+    let mut confirmed = Vec::new();
     for (i, list) in best.into_iter().enumerate() {
         for (_, k, fit) in list {
             let Some(f) = fit else { continue };
             let kp = &mut keypoints[i][k];
-            shift_sum += (f.xy[0] - kp.x as f64).hypot(f.xy[1] - kp.y as f64);
+            if proposed((i, k)) {
+                confirmed.push((i, k));
+            } else {
+                shift_sum += (f.xy[0] - kp.x as f64).hypot(f.xy[1] - kp.y as f64);
+                report.refined += 1;
+            }
             kp.x = f.xy[0] as f32;
             kp.y = f.xy[1] as f32;
-            report.refined += 1;
         }
     }
+    report.confirmed = confirmed.len();
     report.mean_shift_px = shift_sum / report.refined.max(1) as f64;
     report.seconds = start.elapsed().as_secs_f64();
-    Ok(report)
+    Ok(Refined { report, confirmed })
 }
 
 /// Per target image, each observation's (track, keypoint, fit); observations whose track has
@@ -691,6 +719,59 @@ mod tests {
         );
     }
 
+    /// A proposed observation near its point is confirmed and moved onto it; one where the
+    /// image shows other texture is not; neither becomes a track's reference.
+    #[test]
+    fn proposals_are_confirmed_where_the_patch_is_found_and_only_there() {
+        let tex = Texture::new(3, 400, 100.0);
+        let other = Texture::new(8, 400, 100.0);
+        let shifted =
+            |t: &Texture, (dx, dy): (f64, f64)| t.render(100, 100, |x, y| (x - dx, y - dy));
+        let images = [
+            shifted(&tex, (0.0, 0.0)),
+            shifted(&tex, (0.37, -0.21)),
+            shifted(&tex, (-0.5, 0.4)),
+            shifted(&other, (0.0, 0.0)),
+        ];
+        let (a, b) = ((50.0, 50.0), (45.0, 55.0));
+        let mut kps = vec![
+            vec![kp(a.0, a.1, 2.0, 0.0), kp(b.0, b.1, 2.0, 0.0)],
+            vec![
+                kp(a.0 + 0.37, a.1 - 0.21, 2.0, 0.0),
+                kp(b.0 + 0.37, b.1 - 0.21, 2.0, 0.0),
+            ],
+            // A proposal 0.8 px off, at a finer scale than the detections.
+            vec![kp(a.0 - 0.5 + 0.6, a.1 + 0.4 - 0.5, 1.0, 0.0)],
+            vec![kp(b.0, b.1, 1.0, 0.0)],
+        ];
+        let tracks = vec![vec![(0, 0), (1, 0), (2, 0)], vec![(0, 1), (1, 1), (3, 0)]];
+        let first_proposal = [usize::MAX, usize::MAX, 0, 0];
+        let o = RefineOptions::default();
+        let refined = refine_tracks(
+            &mut kps,
+            &tracks,
+            &first_proposal,
+            &|i| Ok(images[i].clone()),
+            &o,
+        )
+        .unwrap();
+        assert_eq!(refined.confirmed, [(2, 0)]);
+        let r = &refined.report;
+        assert_eq!(
+            (r.proposed, r.confirmed, r.observations),
+            (2, 1, 2),
+            "{r:?}"
+        );
+        let k = kps[2][0];
+        let err = (k.x as f64 - a.0 + 0.5).hypot(k.y as f64 - a.1 - 0.4);
+        assert!(
+            err < 0.05,
+            "the confirmed proposal is {err} px from the truth"
+        );
+        // The references kept their positions: the detections in image 0.
+        assert_eq!((kps[0][0].x, kps[0][1].y), (a.0 as f32, b.1 as f32));
+    }
+
     /// Smooth texture under heavy noise: the narrow fits are noise-limited, the wide pass
     /// takes over and lands nearer the truth.
     #[test]
@@ -746,7 +827,15 @@ mod tests {
             ];
             let tracks: Vec<Vec<(usize, usize)>> =
                 (0..grid.len()).map(|k| vec![(0, k), (1, k)]).collect();
-            let report = refine_tracks(&mut kps, &tracks, &|i| Ok(images[i].clone()), o).unwrap();
+            let report = refine_tracks(
+                &mut kps,
+                &tracks,
+                &[usize::MAX; 2],
+                &|i| Ok(images[i].clone()),
+                o,
+            )
+            .unwrap()
+            .report;
             let sq: f64 = grid
                 .iter()
                 .zip(&kps[1])

@@ -27,6 +27,8 @@ pub struct Settings {
     pub mapper: MapperOptions,
     /// Least-squares refinement of the mapped tracks' observations before the final adjustment.
     pub refine: crate::refine::RefineOptions,
+    /// Short tracks proposed in the images that should see them, for the refinement to confirm.
+    pub extend: crate::extend::ExtendOptions,
     /// Camera model refined in the final adjustment (the prior is PINHOLE).
     pub final_intrinsics: IntrinsicsMode,
     /// Model to refine: PINHOLE, SIMPLE_RADIAL, RADIAL or OPENCV.
@@ -117,6 +119,7 @@ impl Default for Settings {
             two_view: TwoViewOptions::default(),
             mapper: MapperOptions::default(),
             refine: Default::default(),
+            extend: Default::default(),
             final_intrinsics: IntrinsicsMode::All,
             camera_model: "OPENCV".into(),
             final_function_tolerance: 1e-4,
