@@ -74,12 +74,8 @@ pub fn propose(model: &Model, features: &[FeatureSet], o: &ExtendOptions) -> Vec
                 .iter()
                 .map(|&(i, _)| (p.xyz - model.poses[&i].camera_center()).normalize())
                 .collect();
-            let reference = p.track.iter().copied().min_by(|a, b| {
-                let (sa, sb) = (
-                    features[a.0].keypoints[a.1].scale,
-                    features[b.0].keypoints[b.1].scale,
-                );
-                sa.total_cmp(&sb).then(a.0.cmp(&b.0))
+            let reference = crate::refine::track_reference(p.track.iter().copied(), |(i, k)| {
+                features[i].keypoints[k].scale
             });
             let Some((ri, rk)) = reference else {
                 return Vec::new();

@@ -448,14 +448,11 @@ pub fn refine_tracks(
     let start = std::time::Instant::now();
     let mut report = RefineReport::default();
     let proposed = |(i, k): (usize, usize)| k >= first_proposal[i];
-    // The reference of each track: smallest scale, then lowest image index.
     let reference: Vec<Option<(usize, usize)>> = tracks
         .iter()
         .map(|t| {
-            t.iter().copied().filter(|&o| !proposed(o)).min_by(|a, b| {
-                let (sa, sb) = (keypoints[a.0][a.1].scale, keypoints[b.0][b.1].scale);
-                sa.total_cmp(&sb).then(a.0.cmp(&b.0))
-            })
+            let detected = t.iter().copied().filter(|&o| !proposed(o));
+            track_reference(detected, |(i, k)| keypoints[i][k].scale)
         })
         .collect();
     report.proposed = tracks.iter().flatten().filter(|&&o| proposed(o)).count();
@@ -546,6 +543,15 @@ pub fn refine_tracks(
     report.mean_shift_px = shift_sum / report.refined.max(1) as f64;
     report.seconds = start.elapsed().as_secs_f64();
     Ok(Refined { report, confirmed })
+}
+
+/// A track's reference among `observations` (image, keypoint): the one of smallest `scale`,
+/// then of lowest image index.
+pub fn track_reference(
+    observations: impl Iterator<Item = (usize, usize)>,
+    scale: impl Fn((usize, usize)) -> f32,
+) -> Option<(usize, usize)> {
+    observations.min_by(|&a, &b| scale(a).total_cmp(&scale(b)).then(a.0.cmp(&b.0)))
 }
 
 /// Per target image, each observation's (track, keypoint, fit); observations whose track has

@@ -57,8 +57,8 @@ pub fn run(
     Ok(Some(report))
 }
 
-/// Each proposal as a new keypoint of its image (with its reference's descriptor, so that the
-/// feature set stays whole) and an observation of its track.
+/// Each proposal as a new keypoint of its image (with the descriptor of its track's first
+/// observation, so that the feature set stays whole) and an observation of its track.
 fn append(features: &mut [FeatureSet], model: &mut Model, proposals: &[Proposal]) {
     for p in proposals {
         let track = &mut model.points[p.track].track;
@@ -111,38 +111,17 @@ fn keep_confirmed(
     let mut renumbered: Vec<Vec<Option<usize>>> = Vec::with_capacity(features.len());
     for (i, f) in features.iter_mut().enumerate() {
         let first = first_proposal[i];
-        let mut next = first;
+        let mut kept: Vec<u32> = (0..first as u32).collect();
         let map: Vec<Option<usize>> = (first..f.len())
             .map(|k| {
                 confirmed.contains(&(i, k)).then(|| {
-                    next += 1;
-                    next - 1
+                    kept.push(k as u32);
+                    kept.len() - 1
                 })
             })
             .collect();
-        let d = f.descriptor_len;
-        let (b, has_float, has_binary) = (
-            d / 8,
-            !f.float_descriptors.is_empty(),
-            !f.binary_descriptors.is_empty(),
-        );
-        for (k, new) in (first..f.len()).zip(&map) {
-            let Some(new) = *new else { continue };
-            f.keypoints[new] = f.keypoints[k];
-            if has_float {
-                f.float_descriptors.copy_within(k * d..(k + 1) * d, new * d);
-            }
-            if has_binary {
-                f.binary_descriptors
-                    .copy_within(k * b..(k + 1) * b, new * b);
-            }
-        }
-        f.keypoints.truncate(next);
-        if has_float {
-            f.float_descriptors.truncate(next * d);
-        }
-        if has_binary {
-            f.binary_descriptors.truncate(next * b);
+        if kept.len() < f.len() {
+            *f = f.subset(&kept);
         }
         renumbered.push(map);
     }
