@@ -218,7 +218,8 @@ enum Command {
     Render {
         /// A scene id (see `bench list`) or the path of a scene file (.toml).
         scene: String,
-        /// ci (seconds), standard (minutes) or full (the paper's resolution).
+        /// ci (seconds), standard (minutes) or full (the paper's resolution), or a sweep's
+        /// one-factor variant of one, as `bench sweep` names it (standard+noise=0.05).
         #[arg(long, default_value = "ci")]
         preset: String,
         /// Seed of everything random (pose noise, render jitter, degradations, priors).

@@ -66,7 +66,11 @@ pub fn render(
     force: bool,
     archive: bool,
 ) -> ExitCode {
-    let file = match catalog::find(scene) {
+    // A sweep's variant (`standard+noise=0.05`) renders like a committed preset.
+    let file = match catalog::find(scene)
+        .map_err(|e| e.to_string())
+        .and_then(|f| bench_scenes::sweep::resolve_preset(&f, preset).map_err(|e| e.to_string()))
+    {
         Ok(f) => f,
         Err(e) => {
             eprintln!("bench render: {e}");

@@ -46,7 +46,7 @@ fn list_json_lists_every_scene_with_version_and_hash() {
 }
 
 #[test]
-fn render_rejects_bad_input_with_one_line() {
+fn render_takes_a_sweep_variant_and_rejects_bad_input_with_one_line() {
     let dir = std::env::temp_dir().join(format!("bench-cli-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(dir.join("existing")).unwrap();
@@ -68,6 +68,40 @@ fn render_rejects_bad_input_with_one_line() {
         err.contains("no preset `huge`") && err.contains("ci, full, standard"),
         "{err}"
     );
+
+    // A sweep's one-factor variant renders as a dataset of its own, named by it.
+    let out = bench(&[
+        "render",
+        "turntable",
+        "--preset",
+        "ci+images=3",
+        "--out",
+        &d("tt3"),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let images = std::fs::read_dir(dir.join("tt3/images")).unwrap().count();
+    assert_eq!(images, 3);
+    let manifest = std::fs::read_to_string(dir.join("tt3/manifest.json")).unwrap();
+    assert!(manifest.contains("\"ci+images=3\""), "{manifest}");
+    let out = bench(&[
+        "render",
+        "turntable",
+        "--preset",
+        "ci+images=x",
+        "--out",
+        &d("tt4"),
+    ]);
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        err.contains("ci+images=x") && err.contains("not a number"),
+        "{err}"
+    );
+    assert!(!dir.join("tt4").exists());
 
     let out = bench(&["render", "uas-seed", "--out", &d("existing")]);
     let err = String::from_utf8(out.stderr).unwrap();

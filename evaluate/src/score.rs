@@ -522,22 +522,54 @@ pub fn completeness_samples(truth: &Truth, spacing_m: f64, max_samples: usize) -
     samples
 }
 
-/// Distance from each sample to its nearest cloud point (kiddo k-d tree over the cloud).
-pub fn nearest_cloud_distance(cloud: &[DVec3], samples: &[DVec3]) -> Vec<f64> {
+/// Distance from each sample to its nearest cloud point (kiddo k-d tree over the cloud), or
+/// infinity where no cloud point is within `max_m` (completeness needs no more: a distance
+/// beyond the largest tolerance counts the same at every tolerance). A sample first looks for
+/// cloud points in its 27 cells of a grid of side `max_m`, so a sample far from a partial
+/// cloud costs a hash lookup, not a k-d search whose ball sweeps the cloud's near side.
+pub fn nearest_cloud_distance(cloud: &[DVec3], samples: &[DVec3], max_m: f64) -> Vec<f64> {
     if cloud.is_empty() {
         return vec![f64::INFINITY; samples.len()];
     }
+    let cell = if max_m.is_finite() && max_m > 0.0 {
+        Some(max_m)
+    } else {
+        None
+    };
+    let key = |p: DVec3, side: f64| {
+        let c = (p / side).floor();
+        (c.x as i64, c.y as i64, c.z as i64)
+    };
+    let occupied: std::collections::HashSet<(i64, i64, i64)> = match cell {
+        Some(side) => cloud.iter().map(|p| key(*p, side)).collect(),
+        None => Default::default(),
+    };
+    let near = |s: DVec3| {
+        let Some(side) = cell else { return true };
+        let (i, j, k) = key(s, side);
+        (-1..=1)
+            .any(|a| (-1..=1).any(|b| (-1..=1).any(|c| occupied.contains(&(i + a, j + b, k + c)))))
+    };
     let pts: Vec<[f64; 3]> = cloud.iter().map(|p| p.to_array()).collect();
     let tree: kiddo::ImmutableKdTree<f64, 3> =
         kiddo::ImmutableKdTree::new_from_slice(&pts).expect("non-empty point set");
     samples
         .par_iter()
         .map(|s| {
-            tree.query(&s.to_array())
+            if !near(*s) {
+                return f64::INFINITY;
+            }
+            let d = tree
+                .query(&s.to_array())
                 .nearest_one::<kiddo::SquaredEuclidean<f64>>()
                 .execute()
                 .distance
-                .sqrt()
+                .sqrt();
+            if cell.is_some_and(|m| d > m) {
+                f64::INFINITY
+            } else {
+                d
+            }
         })
         .collect()
 }
@@ -569,8 +601,9 @@ pub fn cloud_score(
         outside_aoi: truth.aoi_m.and_then(|_| distance_stats(&d_outside)),
         histogram: histogram(&d, opts.histogram_bin_gsd * g, opts.histogram_range_gsd * g),
     });
-    let to_cloud = nearest_cloud_distance(points, &samples.points);
     let tol = &opts.tolerances_gsd;
+    let max_tolerance_m = tol.iter().copied().fold(0.0, f64::max) * g;
+    let to_cloud = nearest_cloud_distance(points, &samples.points, max_tolerance_m);
     let surface = surface_scores(&d, samples, &to_cloud, None, tol, g);
     let surface_inside_aoi = truth.aoi_m.map(|_| {
         let sample_inside: Vec<bool> = samples.points.iter().map(|p| truth.in_aoi(*p)).collect();
@@ -1065,7 +1098,7 @@ mod tests {
         let cloud: Vec<DVec3> = (0..100)
             .flat_map(|i| (0..200).map(move |j| DVec3::new(i as f64 * 0.05, j as f64 * 0.05, 0.0)))
             .collect();
-        let d = nearest_cloud_distance(&cloud, &samples.points);
+        let d = nearest_cloud_distance(&cloud, &samples.points, f64::INFINITY);
         // Brute force on every sample.
         for (s, x) in samples.points.iter().zip(&d).step_by(37) {
             let b = cloud
@@ -1133,7 +1166,7 @@ mod tests {
         // on the right half).
         let samples = completeness_samples(&t, 1.0, usize::MAX);
         assert_eq!(samples.points.len(), 450);
-        let d = nearest_cloud_distance(&left_half_cloud(), &samples.points);
+        let d = nearest_cloud_distance(&left_half_cloud(), &samples.points, 0.5);
         let by_count = d.iter().filter(|x| **x <= 0.1).count() as f64 / d.len() as f64;
         assert!(by_count < 0.15, "{by_count}");
         let by_area = samples.fraction_within(&d, 0.1, None);
@@ -1152,7 +1185,7 @@ mod tests {
         let area: f64 = capped.area_m2.iter().sum();
         assert!((area - 100.0).abs() < 1e-9, "{area}");
         let at = |s: &SurfaceSamples| {
-            s.fraction_within(&nearest_cloud_distance(&cloud, &s.points), 0.1, None)
+            s.fraction_within(&nearest_cloud_distance(&cloud, &s.points, 0.1), 0.1, None)
         };
         let (f, c) = (at(&fine), at(&capped));
         assert!((f - c).abs() < 0.02, "fine {f}, capped {c}");

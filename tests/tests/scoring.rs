@@ -428,14 +428,36 @@ fn completeness_samples_cover_seen_faces_and_nearest_matches_brute_force() {
         })
         .collect();
     let probe = &samples.points[..2000.min(samples.points.len())];
-    let fast = evaluate::score::nearest_cloud_distance(&cloud, probe);
-    for (q, d) in probe.iter().zip(&fast) {
-        let brute = cloud
-            .iter()
-            .map(|c| (*c - *q).length())
-            .fold(f64::INFINITY, f64::min);
-        assert!((brute - d).abs() < 1e-9);
+    let fast = evaluate::score::nearest_cloud_distance(&cloud, probe, f64::INFINITY);
+    let brute: Vec<f64> = probe
+        .iter()
+        .map(|q| {
+            cloud
+                .iter()
+                .map(|c| (*c - *q).length())
+                .fold(f64::INFINITY, f64::min)
+        })
+        .collect();
+    // Bounded at the median distance: the same distance within it, infinity beyond.
+    let mut sorted = brute.clone();
+    sorted.sort_by(f64::total_cmp);
+    let bound = sorted[sorted.len() / 2];
+    let bounded = evaluate::score::nearest_cloud_distance(&cloud, probe, bound);
+    let (mut within, mut beyond) = (0, 0);
+    for ((b, d), x) in brute.iter().zip(&fast).zip(&bounded) {
+        assert!((b - d).abs() < 1e-9);
+        if *b <= bound {
+            within += 1;
+            assert!((b - x).abs() < 1e-9, "{b} against {x}");
+        } else {
+            beyond += 1;
+            assert_eq!(*x, f64::INFINITY, "{b}");
+        }
     }
+    assert!(
+        within > 100 && beyond > 100,
+        "{within} within, {beyond} beyond"
+    );
 }
 
 #[test]
