@@ -18,6 +18,7 @@ pub mod camera_choice;
 pub mod estimators;
 pub mod extend;
 pub mod features;
+pub mod gnss_alignment;
 pub mod guided;
 pub mod image;
 pub mod mapper;

@@ -9,10 +9,13 @@
 //! since the last one. A global adjustment after every image costs O(n^2) image-adjustments
 //! over a flight; this costs O(n).
 
-use crate::bundle::{BundleOptions, BundleReport, Observation, Problem, bundle_adjust};
+use crate::bundle::{
+    BundleOptions, BundleReport, Observation, PositionPrior, Problem, bundle_adjust,
+};
 use crate::estimators::p3p::P3P;
 use crate::estimators::ransac::{RansacOptions, lo_ransac};
 use crate::features::FeatureSet;
+use crate::gnss_alignment;
 use crate::triangulation::{TriangulationOptions, View, max_ray_angle_deg, triangulate};
 use crate::two_view::{Configuration, TwoViewGeometry};
 use geometry::{Camera, Rigid3};
@@ -53,10 +56,23 @@ pub struct MapperOptions {
     pub global_ba_ratio: f64,
     /// The camera parameters the global adjustments refine once the model has
     /// `intrinsics_min_images` images (COLMAP's mapper refines focal length and distortion in
-    /// its global adjustments). Held by default: the final adjustment reaches the same camera
-    /// centres and check points without it, and refining them here doubles the mapping time.
+    /// its global adjustments). A nominal camera has no distortion (EXIF states none): held,
+    /// the lens's distortion bends the block as it grows, by metres over a 486-image flight
+    /// (uas-seed standard+aoi=250), past what the final adjustment takes out.
     pub global_intrinsics: crate::bundle::IntrinsicsMode,
     pub intrinsics_min_images: usize,
+    /// The global adjustments hold the registered images' GNSS fixes (`gnss`) once
+    /// `gnss_min_images` of them spread off a line: the model is moved onto the fixes by the
+    /// similarity `gnss_alignment` fits to them, and each fix that agrees with it becomes a
+    /// prior on its image's centre, weighted as it states or else at the alignment's robust
+    /// scale (COLMAP's mapper with pose priors does the same). Without them a long block
+    /// drifts and bends as it grows, by metres over 500 images, beyond what the final
+    /// adjustment can take out.
+    pub gnss_priors: bool,
+    pub gnss_min_images: usize,
+    /// The fixes, set by the pipeline from the inputs.
+    #[serde(skip)]
+    pub gnss: MapperGnss,
     /// Prior on the focal length (nominal px, sigma px), set by the pipeline from its settings.
     #[serde(skip)]
     pub focal_prior: Option<(f64, f64)>,
@@ -86,12 +102,28 @@ impl Default for MapperOptions {
             min_model_images: 3,
             local_ba_images: 6,
             global_ba_ratio: 1.1,
-            global_intrinsics: crate::bundle::IntrinsicsMode::Fixed,
+            global_intrinsics: crate::bundle::IntrinsicsMode::FocalRadial,
             intrinsics_min_images: 10,
+            gnss_priors: true,
+            gnss_min_images: 10,
+            gnss: MapperGnss::default(),
             focal_prior: None,
             seed: 0,
         }
     }
+}
+
+/// The GNSS fixes the mapper's global adjustments hold, and how they are weighted.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct MapperGnss {
+    /// Per image: the fix (m, the world frame) and its stated sigma (horizontal, vertical).
+    pub fixes: BTreeMap<usize, (DVec3, Option<[f64; 2]>)>,
+    /// A fix that states no sigma gets at least this one (m).
+    pub initial_sigma_m: f64,
+    /// No fix is trusted below this sigma (m).
+    pub min_sigma_m: f64,
+    /// The alignment's inlier bound is never tighter than this (m).
+    pub min_max_error_m: f64,
 }
 
 /// A reconstructed point with its track of (image, feature).
@@ -263,6 +295,7 @@ impl State<'_> {
         self.complete_and_merge_tracks(o);
         // Drops the emptied (merged) points, which the adjustment must not see.
         self.filter(o);
+        let priors = self.hold_gnss(o);
         let images: Vec<usize> = self.poses.keys().copied().collect();
         let points: Vec<usize> = (0..self.points.len()).collect();
         let options = BundleOptions {
@@ -273,16 +306,79 @@ impl State<'_> {
             },
             ..o.bundle.clone()
         };
-        self.bundle(&images, &points, |_| false, gauge, &options, o.focal_prior);
+        self.bundle(
+            &images,
+            &points,
+            |_| false,
+            gauge,
+            &options,
+            o.focal_prior,
+            &priors,
+        );
         self.last_global = self.poses.len();
         self.global_adjustments += 1;
         self.filter(o);
     }
 
+    /// The GNSS priors of a global adjustment, by image: the model moved onto the registered
+    /// images' fixes by their similarity, and each fix that agrees with it. None while fewer
+    /// than `gnss_min_images` fixes, or fixes near one line, which leave the rotation about it
+    /// open: the gauge images then hold the frame.
+    fn hold_gnss(&mut self, o: &MapperOptions) -> BTreeMap<usize, PositionPrior> {
+        let g = &o.gnss;
+        let fixed: Vec<(usize, DVec3, Option<[f64; 2]>)> = self
+            .poses
+            .keys()
+            .filter_map(|i| g.fixes.get(i).map(|(c, s)| (*i, *c, *s)))
+            .collect();
+        if !o.gnss_priors || fixed.len() < o.gnss_min_images.max(4) {
+            return BTreeMap::new();
+        }
+        let pairs: Vec<(DVec3, DVec3)> = fixed
+            .iter()
+            .map(|(i, c, _)| (self.poses[i].camera_center(), *c))
+            .collect();
+        let stated = crate::stages::gnss_accuracy::median_sigma(fixed.iter().filter_map(|f| f.2));
+        let Ok(fit) = gnss_alignment::align(&pairs, stated, g.min_max_error_m, o.seed ^ 0x6e55)
+        else {
+            return BTreeMap::new();
+        };
+        let world: Vec<DVec3> = fixed.iter().map(|f| f.1).collect();
+        if gnss_alignment::spread_off_line_m(&world) < fit.max_error_m {
+            return BTreeMap::new();
+        }
+        let sim = fit.world_from_model;
+        for pose in self.poses.values_mut() {
+            *pose = sim.transform_pose(pose);
+        }
+        for m in &mut self.points {
+            m.xyz = sim.transform_point(m.xyz);
+        }
+        let unstated = g.initial_sigma_m.max(fit.scale_m);
+        fixed
+            .iter()
+            .zip(&fit.inliers)
+            .filter(|(_, inlier)| **inlier)
+            .map(|((i, centre, own), _)| {
+                let [h, v] = own.unwrap_or([unstated; 2]).map(|x| x.max(g.min_sigma_m));
+                let sigma_m = DVec3::new(h, h, v);
+                (
+                    *i,
+                    PositionPrior {
+                        centre: *centre,
+                        sigma_m,
+                    },
+                )
+            })
+            .collect()
+    }
+
     /// One bundle adjustment of `points` (indices into `self.points`) and the poses of
     /// `images`, which must hold every image observing those points; `held(i)` holds image
-    /// i's pose, the gauge image's pose is always held and the gauge translation axis where
-    /// that image takes part. The results are written back.
+    /// i's pose. Without GNSS `priors` (by image) the gauge image's pose is held, and the
+    /// gauge translation axis where that image takes part; with them they hold the frame.
+    /// The results are written back.
+    #[allow(clippy::too_many_arguments)]
     fn bundle(
         &mut self,
         images: &[usize],
@@ -291,9 +387,15 @@ impl State<'_> {
         gauge: (usize, usize, usize),
         options: &BundleOptions,
         focal_prior: Option<(f64, f64)>,
+        priors: &BTreeMap<usize, PositionPrior>,
     ) {
         let index: BTreeMap<usize, usize> =
             images.iter().enumerate().map(|(a, b)| (*b, a)).collect();
+        let gauge = if priors.is_empty() {
+            gauge
+        } else {
+            (usize::MAX, usize::MAX, 0)
+        };
         let mut p = Problem {
             cameras: vec![self.camera.clone()],
             poses: images.iter().map(|i| self.poses[i]).collect(),
@@ -301,6 +403,7 @@ impl State<'_> {
             points: points.iter().map(|&pi| self.points[pi].xyz).collect(),
             fixed_poses: images.iter().map(|&i| held(i) || i == gauge.0).collect(),
             fixed_translation: index.get(&gauge.1).map(|&a| (a, gauge.2)),
+            position_priors: priors.iter().map(|(i, q)| (index[i], *q)).collect(),
             focal_priors: focal_prior
                 .filter(|_| options.intrinsics != crate::bundle::IntrinsicsMode::Fixed)
                 .into_iter()
@@ -466,6 +569,7 @@ impl State<'_> {
             gauge,
             &options,
             None,
+            &BTreeMap::new(),
         );
         self.local_adjustments += 1;
         self.filter(o);

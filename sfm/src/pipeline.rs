@@ -126,7 +126,7 @@ fn sparse_model(
     let (geometries, report) = verification::run(&inputs.camera, &extracted.features, &matches, s);
     r.stages.verification = report;
     r.summary.seconds.verification += lap(t);
-    let (model, report) = mapping::run(&inputs.camera, &extracted.features, &geometries, s);
+    let (model, report) = mapping::run(inputs, &extracted.features, &geometries, s);
     r.stages.mapper = report;
     r.summary.seconds.mapping += lap(t);
     Ok((extracted, model))

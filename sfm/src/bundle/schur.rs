@@ -7,7 +7,9 @@
 //! thread count.
 
 use super::factor::Factor;
-use super::linearise::{CHUNK, Linearised, Mat6, Mat6x3, Mat6xK, MatK, Vec6, VecK, m3, skew, v3};
+use super::linearise::{
+    CHUNK, Linearised, Mat6, Mat6x3, Mat6xK, MatK, MatKx3, Vec6, VecK, m3, skew, v3,
+};
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
@@ -365,10 +367,11 @@ pub(super) struct PointsPart {
 
 impl PointsPart {
     pub(super) fn new(obs: Linearised, vinv: &[Option<Matrix3<f64>>]) -> PointsPart {
+        let sums = intrinsics_sums(obs, vinv);
         PointsPart {
-            pose_rows: pose_rows(obs, vinv),
+            pose_rows: pose_rows(obs, vinv, &sums),
             intr_rows: if obs.lay.refines_intrinsics() {
-                intrinsics_rows(obs, vinv)
+                intrinsics_rows(obs, vinv, &sums)
             } else {
                 BTreeMap::new()
             },
@@ -376,8 +379,49 @@ impl PointsPart {
     }
 }
 
+/// Per point, the sum of its valid observations' `W` intrinsics blocks per refined camera:
+/// a point's couplings to the intrinsics are these sums times its `V^-1`, so each costs one
+/// product per camera rather than one per pair of observations (a shared camera's 12-wide
+/// blocks made the pairs cost six times the poses' own).
+fn intrinsics_sums(obs: Linearised, vinv: &[Option<Matrix3<f64>>]) -> Vec<Vec<(usize, MatKx3)>> {
+    let Linearised {
+        p,
+        lay,
+        lins,
+        by_point,
+        ..
+    } = obs;
+    if !lay.refines_intrinsics() {
+        return Vec::new();
+    }
+    (0..p.points.len())
+        .into_par_iter()
+        .map(|pi| {
+            let mut sums: Vec<(usize, MatKx3)> = Vec::new();
+            if vinv[pi].is_none() {
+                return sums;
+            }
+            for &ob in by_point.of(pi) {
+                let c = p.pose_camera[p.observations[ob].image];
+                if !lins[ob].valid || !lay.refines_camera(c) {
+                    continue;
+                }
+                match sums.iter_mut().find(|(c2, _)| *c2 == c) {
+                    Some((_, s)) => *s += lins[ob].w_intr,
+                    None => sums.push((c, lins[ob].w_intr)),
+                }
+            }
+            sums
+        })
+        .collect()
+}
+
 /// Pose rows: each image's blocks against every image and camera its points see.
-fn pose_rows(obs: Linearised, vinv: &[Option<Matrix3<f64>>]) -> Vec<PoseRow> {
+fn pose_rows(
+    obs: Linearised,
+    vinv: &[Option<Matrix3<f64>>],
+    sums: &[Vec<(usize, MatKx3)>],
+) -> Vec<PoseRow> {
     let Linearised {
         p,
         lay,
@@ -403,18 +447,13 @@ fn pose_rows(obs: Linearised, vinv: &[Option<Matrix3<f64>>]) -> Vec<PoseRow> {
                 let t = lins[ob].w_pose * vi;
                 for &ob2 in by_point.of(pi) {
                     let l2 = &lins[ob2];
-                    if !l2.valid {
-                        continue;
-                    }
                     let j = p.observations[ob2].image;
-                    if lay.pose_offset[j].is_some() {
+                    if l2.valid && lay.pose_offset[j].is_some() {
                         *row.entry(j).or_insert_with(Mat6::zeros) += t * l2.w_pose.transpose();
                     }
-                    let c2 = p.pose_camera[j];
-                    if lay.refines_camera(c2) {
-                        *to_intr.entry(c2).or_insert_with(Mat6xK::zeros) +=
-                            t * l2.w_intr.transpose();
-                    }
+                }
+                for (c, s) in sums.get(pi).into_iter().flatten() {
+                    *to_intr.entry(*c).or_insert_with(Mat6xK::zeros) += t * s.transpose();
                 }
             }
             (row, to_intr)
@@ -427,14 +466,9 @@ fn pose_rows(obs: Linearised, vinv: &[Option<Matrix3<f64>>]) -> Vec<PoseRow> {
 fn intrinsics_rows(
     obs: Linearised,
     vinv: &[Option<Matrix3<f64>>],
+    sums: &[Vec<(usize, MatKx3)>],
 ) -> BTreeMap<(usize, usize), MatK> {
-    let Linearised {
-        p,
-        lay,
-        lins,
-        by_point,
-        ..
-    } = obs;
+    let p = obs.p;
     let mut intr_rows: BTreeMap<(usize, usize), MatK> = BTreeMap::new();
     let partial: Vec<BTreeMap<(usize, usize), MatK>> = (0..p.points.len())
         .collect::<Vec<_>>()
@@ -443,18 +477,10 @@ fn intrinsics_rows(
             let mut acc: BTreeMap<(usize, usize), MatK> = BTreeMap::new();
             for &pi in pts {
                 let Some(vi) = vinv[pi] else { continue };
-                for &ob in by_point.of(pi) {
-                    let ci = p.pose_camera[p.observations[ob].image];
-                    if !lins[ob].valid || !lay.refines_camera(ci) {
-                        continue;
-                    }
-                    let t = lins[ob].w_intr * vi;
-                    for &ob2 in by_point.of(pi) {
-                        let c2 = p.pose_camera[p.observations[ob2].image];
-                        if lins[ob2].valid && lay.refines_camera(c2) {
-                            *acc.entry((ci, c2)).or_insert_with(MatK::zeros) +=
-                                t * lins[ob2].w_intr.transpose();
-                        }
+                for (ci, si) in &sums[pi] {
+                    let t = si * vi;
+                    for (c2, s2) in &sums[pi] {
+                        *acc.entry((*ci, *c2)).or_insert_with(MatK::zeros) += t * s2.transpose();
                     }
                 }
             }

@@ -10,9 +10,9 @@
 use super::block::Block;
 use super::gnss_accuracy::{self, GnssAccuracy};
 use crate::bundle::{Observation, PositionPrior};
-use crate::estimators::lmeds::lmeds;
 use crate::estimators::ransac::{RansacOptions, RansacReport, lo_ransac};
 use crate::estimators::sim3::Sim3Estimator;
+use crate::gnss_alignment;
 use crate::settings::Settings;
 use crate::triangulation::{View, triangulate_dlt};
 use dataset::{GcpRole, Inputs};
@@ -35,10 +35,6 @@ pub struct Georegistration {
 
 /// A GNSS fix of a registered image: problem image, position, stated sigma.
 type Fix = (usize, DVec3, Option<[f64; 2]>);
-
-/// Inliers of the GNSS Sim3 lie within this many robust sigmas (3-D): 3.4 passes a
-/// 3-D Gaussian's norm 99.4 % of the time.
-const GNSS_CUTOFF_SIGMAS: f64 = 3.4;
 
 /// A control GCP: surveyed coordinates and (problem image, clicked pixel) observations.
 type ControlGcp = (DVec3, Vec<(usize, DVec2)>);
@@ -115,26 +111,18 @@ fn from_gnss(
         .map(|(a, c, _)| (block.problem.poses[*a].camera_center(), *c))
         .collect();
     let stated = gnss_accuracy::median_sigma(fixes.iter().filter_map(|f| f.2));
-    // Never tighter than the generous fixed bound nor than 3 sigma of the stated accuracy: the
-    // block is not adjusted yet and may bend by a metre over a long strip.
-    let floor_m = stated.map_or(0.0, |[h, v]| 3.0 * (2.0 * h * h + v * v).sqrt());
-    let floor_m = floor_m.max(s.georegistration_max_error_m);
-    let fit = lmeds::<Sim3Estimator>(&pairs, 3, GNSS_CUTOFF_SIGMAS, floor_m, 500, s.seed ^ 0x5133)
-        .filter(|f| f.num_inliers >= 3);
-    let (sim, inliers, max_error_m, scale_m) = match fit {
-        Some(f) => (f.model, f.inliers, f.max_error, f.scale),
-        // Three fixes: no median to speak of; RANSAC at the bound.
-        None => {
-            let rep = ransac(&pairs, floor_m, s);
-            let sim = rep.model.filter(|_| rep.num_inliers >= 3).ok_or_else(|| {
-                format!(
-                    "the GNSS priors are degenerate (collinear or coincident) or fewer than 3 \
-                     agree with the model within {floor_m:.3} m"
-                )
-            })?;
-            (sim, rep.inliers, floor_m, 0.0)
-        }
-    };
+    let fit = gnss_alignment::align(
+        &pairs,
+        stated,
+        s.georegistration_max_error_m,
+        s.seed ^ 0x5133,
+    )?;
+    let (sim, inliers, max_error_m, scale_m) = (
+        fit.world_from_model,
+        fit.inliers,
+        fit.max_error_m,
+        fit.scale_m,
+    );
     block.apply_sim3(&sim);
     let kept: Vec<&Fix> = fixes
         .iter()
