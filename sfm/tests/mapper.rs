@@ -156,6 +156,7 @@ fn held_gnss_fixes_or_refined_distortion_keep_a_growing_block_straight() {
     let flight = flight();
     let bare = MapperOptions {
         gnss_priors: false,
+        global_intrinsics: IntrinsicsMode::Fixed,
         seed: 3,
         ..Default::default()
     };
