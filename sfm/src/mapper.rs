@@ -325,13 +325,16 @@ impl State<'_> {
     /// than `gnss_min_images` fixes, or fixes near one line, which leave the rotation about it
     /// open: the gauge images then hold the frame.
     fn hold_gnss(&mut self, o: &MapperOptions) -> BTreeMap<usize, PositionPrior> {
+        if !o.gnss_priors {
+            return BTreeMap::new();
+        }
         let g = &o.gnss;
         let fixed: Vec<(usize, DVec3, Option<[f64; 2]>)> = self
             .poses
             .keys()
             .filter_map(|i| g.fixes.get(i).map(|(c, s)| (*i, *c, *s)))
             .collect();
-        if !o.gnss_priors || fixed.len() < o.gnss_min_images.max(4) {
+        if fixed.len() < o.gnss_min_images.max(4) {
             return BTreeMap::new();
         }
         let pairs: Vec<(DVec3, DVec3)> = fixed

@@ -117,16 +117,10 @@ fn from_gnss(
         s.georegistration_max_error_m,
         s.seed ^ 0x5133,
     )?;
-    let (sim, inliers, max_error_m, scale_m) = (
-        fit.world_from_model,
-        fit.inliers,
-        fit.max_error_m,
-        fit.scale_m,
-    );
-    block.apply_sim3(&sim);
+    block.apply_sim3(&fit.world_from_model);
     let kept: Vec<&Fix> = fixes
         .iter()
-        .zip(&inliers)
+        .zip(&fit.inliers)
         .filter(|(_, k)| **k)
         .map(|(f, _)| f)
         .collect();
@@ -139,7 +133,7 @@ fn from_gnss(
     // centres 11.9 cm against 4.6 cm without the fixes).
     let floor = gnss_accuracy::floor_m(s.gnss_min_sigma_m, control_sigma_m, kept.len());
     for (a, c, own) in &kept {
-        let first = own.unwrap_or([s.gnss_initial_sigma_m.max(scale_m); 2]);
+        let first = own.unwrap_or([s.gnss_initial_sigma_m.max(fit.scale_m); 2]);
         let sigma = gnss_accuracy::used(Some(first), None, floor);
         block.problem.position_priors.insert(
             *a,
@@ -167,7 +161,7 @@ fn from_gnss(
         source: "gnss".into(),
         pairs: pairs.len(),
         inliers: kept.len(),
-        max_error_m,
+        max_error_m: fit.max_error_m,
         gcp_inliers: None,
     })
 }
