@@ -286,7 +286,7 @@ fn densify(
                 serde_json::to_value(report).expect("report serialises"),
             );
             println!(
-                "ok: {} dense points at level {} (1/{} per side) in {:.1} s (images {:.1}, photometric {:.1}, geometric {:.1}, fusion {:.1}); {:.1} s with the sparse model",
+                "ok: {} dense points at level {} (1/{} per side) in {:.1} s (images {:.1}, photometric {:.1}, geometric {:.1}, depth filter {:.1}, fusion {:.1}); {:.1} s with the sparse model",
                 report.points,
                 report.level,
                 report.downscale,
@@ -294,6 +294,7 @@ fn densify(
                 report.images_s,
                 report.photometric_s,
                 report.geometric_s,
+                report.depth_filter_s,
                 report.fusion_s,
                 json.seconds.total
             );

@@ -20,6 +20,8 @@ pub struct FusionView<'a> {
     pub view: &'a ViewGeometry,
     pub map: &'a DepthMap,
     pub rays: &'a [[f32; 2]],
+    /// The map's relative depth noise (`depth_filter`); 0 where unknown.
+    pub relative_noise: f32,
 }
 
 /// Why pixels were or were not fused (counts over pixels with a depth; the per-neighbour
@@ -86,6 +88,19 @@ pub fn fuse_view(
     let fi = frame(me.view);
     let fj: Vec<Frame> = neighbours.iter().map(|n| frame(n.view)).collect();
     let cos_max = (o.max_normal_error_deg as f64).to_radians().cos();
+    // Two maps agree in depth within `max_depth_deviations` of their combined noise, and
+    // never beyond `max_depth_error`.
+    let tolerances: Vec<f64> = neighbours
+        .iter()
+        .map(|nb| {
+            let sigma = (me.relative_noise as f64).hypot(nb.relative_noise as f64);
+            if sigma > 0.0 {
+                (o.max_depth_deviations as f64 * sigma).min(o.max_depth_error as f64)
+            } else {
+                o.max_depth_error as f64
+            }
+        })
+        .collect();
     let (w, h) = (me.map.width, me.map.height);
     let rows: Vec<(Vec<FusedPoint>, FusionStats)> = (0..h)
         .into_par_iter()
@@ -106,7 +121,7 @@ pub fn fuse_view(
                     .normalize();
                 let (mut depth_sum, mut normal_sum, mut count) = (d, n_i, 1usize);
                 let mut lower_owners = 0;
-                for (nb, f) in neighbours.iter().zip(&fj) {
+                for ((nb, f), &max_depth_error) in neighbours.iter().zip(&fj).zip(&tolerances) {
                     let pj = f.cam_from_world * xw + f.translation;
                     let Some(q) = (pj.z > 0.0)
                         .then(|| {
@@ -124,7 +139,7 @@ pub fn fuse_view(
                         continue;
                     };
                     let dj = nb.map.depth[q] as f64;
-                    if !(dj > 0.0) || ((pj.z - dj) / dj).abs() > o.max_depth_error as f64 {
+                    if !(dj > 0.0) || ((pj.z - dj) / dj).abs() > max_depth_error {
                         st.depth_disagrees += 1;
                         continue;
                     }

@@ -5,10 +5,12 @@
 //! Stages, each with its options and its report (`pipeline::run` calls them in order):
 //! `selection` (sources and depth range per image from the sparse model), `patch_match`
 //! (photometric pass over every image, then the geometric-consistency pass against the
-//! neighbours' photometric maps), `fusion` (agreeing maps into points). Each image is decoded
+//! neighbours' photometric maps), `depth_filter` (each depth the mean of its agreeing
+//! neighbours' planes, the map's noise measured), `fusion` (agreeing maps into points). Each image is decoded
 //! once and kept on disk at the level (`view`), as are the maps between the passes
 //! (`depth_map`), so memory holds one reference and its sources at a time.
 
+pub mod depth_filter;
 pub mod depth_map;
 pub mod fusion;
 pub mod lens;
@@ -21,5 +23,5 @@ pub mod selection;
 pub mod synthetic;
 pub mod view;
 
-pub use options::{FusionOptions, Level, Options, PatchMatchOptions};
+pub use options::{DepthFilterOptions, FusionOptions, Level, Options, PatchMatchOptions};
 pub use pipeline::{DenseReport, run};

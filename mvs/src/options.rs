@@ -61,6 +61,9 @@ pub struct PatchMatchOptions {
     /// Source images per reference, the best by the sparse model's co-visibility and
     /// triangulation angles.
     pub max_source_views: usize,
+    /// After the first iteration, the propagated candidates are costed only against the
+    /// sources where the pixel's current hypothesis matches best, this many (0: all).
+    pub candidate_sources: usize,
     /// Shared sparse points seen at less than this angle do not count towards a source.
     pub min_triangulation_angle_deg: f64,
     /// Photometric iterations (each a red and a black half-sweep; ACMH: 3). With
@@ -130,7 +133,8 @@ impl Default for PatchMatchOptions {
             window_step_px: 2,
             sigma_spatial_px: 5.0,
             sigma_color: 0.2,
-            max_source_views: 6,
+            max_source_views: 10,
+            candidate_sources: 4,
             min_triangulation_angle_deg: 1.0,
             iterations: 3,
             coarse_to_fine: true,
@@ -145,6 +149,29 @@ impl Default for PatchMatchOptions {
     }
 }
 
+/// The depth-map filter before fusion (`depth_filter`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DepthFilterOptions {
+    /// Half the neighbourhood (px at the level); 0 turns the filter off.
+    pub radius_px: usize,
+    /// A neighbour agrees when its plane meets the pixel's ray within this many of the map's
+    /// robust standard deviations.
+    pub max_deviations: f32,
+    /// A pixel is dropped when fewer neighbours agree with it, itself included.
+    pub min_agreeing: usize,
+}
+
+impl Default for DepthFilterOptions {
+    fn default() -> Self {
+        DepthFilterOptions {
+            radius_px: 1,
+            max_deviations: 3.0,
+            min_agreeing: 5,
+        }
+    }
+}
+
 /// Fusion of the depth maps into one cloud (COLMAP's `StereoFusionOptions`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -154,6 +181,9 @@ pub struct FusionOptions {
     /// Agreement: relative depth difference, reprojection error (px) and normal angle (deg);
     /// COLMAP: 1 %, 2 px and 10 deg.
     pub max_depth_error: f32,
+    /// Tighter than `max_depth_error` where the maps' noise is known: two maps agree within
+    /// this many of their combined relative noise (`depth_filter`'s estimate).
+    pub max_depth_deviations: f32,
     pub max_reprojection_error_px: f32,
     pub max_normal_error_deg: f32,
     /// A surface point is emitted by each of the first `owners` images (by index) that agree
@@ -170,6 +200,7 @@ impl Default for FusionOptions {
             owners: 3,
             min_views: 3,
             max_depth_error: 0.01,
+            max_depth_deviations: 5.0,
             max_reprojection_error_px: 2.0,
             max_normal_error_deg: 10.0,
         }
@@ -182,6 +213,7 @@ impl Default for FusionOptions {
 pub struct Options {
     pub level: Level,
     pub patch_match: PatchMatchOptions,
+    pub depth_filter: DepthFilterOptions,
     pub fusion: FusionOptions,
     /// Seeds the per-pixel random numbers (hashed with image and pixel, so any thread count
     /// gives the same maps).
@@ -193,6 +225,7 @@ impl Default for Options {
         Options {
             level: Level::Medium,
             patch_match: PatchMatchOptions::default(),
+            depth_filter: DepthFilterOptions::default(),
             fusion: FusionOptions::default(),
             seed: 1,
         }

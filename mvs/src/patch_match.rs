@@ -302,7 +302,8 @@ impl<'a> Problem<'a> {
 
     /// The cost of `h` against every source (photometric plus, where the source has a depth
     /// map, the weighted geometric error).
-    /// Sources whose `only` weight is zero are skipped (their cost left at 0).
+    /// Sources whose `only` weight is zero are skipped (their cost NaN, which the view
+    /// weights and the weighted cost pass over).
     fn costs(
         &self,
         win: &Window,
@@ -315,7 +316,7 @@ impl<'a> Problem<'a> {
         let k = y * self.width() + x;
         for (j, s) in self.sources.iter().enumerate() {
             if only.is_some_and(|w| w[j] == 0.0) {
-                out[j] = 0.0;
+                out[j] = f32::NAN;
                 continue;
             }
             let mut c = self.photometric_cost(win, k, s, h);
@@ -442,8 +443,10 @@ fn view_weights(costs: &[f32], n_sources: usize, iteration: usize, out: &mut [f3
 fn weighted(costs: &[f32], weights: &[f32]) -> f32 {
     let (mut s, mut w) = (0.0, 0.0);
     for (c, wt) in costs.iter().zip(weights) {
-        s += c * wt;
-        w += wt;
+        if *wt > 0.0 {
+            s += c * wt;
+            w += wt;
+        }
     }
     if w > 0.0 { s / w } else { MAX_COST }
 }
@@ -674,8 +677,24 @@ fn update_pixel(
         }
     }
     let rows = candidates.len();
-    for (r, cand) in candidates.iter().enumerate() {
-        p.costs(&win, x, y, cand, None, &mut matrix[r * n..(r + 1) * n]);
+    // The current hypothesis against every source; after the first iteration the others
+    // only against the sources it matches best (the rest cannot gain a view weight).
+    p.costs(&win, x, y, &candidates[0], None, &mut matrix[..n]);
+    let k_best = p.options.candidate_sources;
+    let only = if t > 0 && k_best > 0 && k_best < n {
+        // A source's rank: the sources that beat it (ties to the lower index).
+        for j in 0..n {
+            let rank = (0..n)
+                .filter(|&i| matrix[i].total_cmp(&matrix[j]).then(i.cmp(&j)).is_lt())
+                .count();
+            row[j] = if rank < k_best { 1.0 } else { 0.0 };
+        }
+        Some(&*row)
+    } else {
+        None
+    };
+    for (r, cand) in candidates.iter().enumerate().skip(1) {
+        p.costs(&win, x, y, cand, only, &mut matrix[r * n..(r + 1) * n]);
     }
     view_weights(&matrix[..rows * n], n, t + 1, weights);
     let (mut best, mut best_cost) = (candidates[0], f32::INFINITY);

@@ -1,7 +1,8 @@
 //! The dense run: views from the sparse model, every image decoded once at the level, the
 //! photometric and geometric PatchMatch passes over every image (images and maps on disk
-//! between them), fusion, `dense.ply`.
+//! between them), the depth filter, fusion, `dense.ply`.
 
+use crate::depth_filter::{self, DepthFilterStats};
 use crate::depth_map::DepthMap;
 use crate::fusion::{self, FusedPoint, FusionStats, FusionView};
 use crate::lens::{self, Lens};
@@ -27,11 +28,13 @@ pub struct DenseReport {
     /// Pixels with a depth after the geometric pass and the cost filter, over all pixels.
     pub valid_pixel_fraction: f64,
     pub points: usize,
+    pub depth_filter: DepthFilterStats,
     pub fusion: FusionStats,
     /// Decoding the dataset's images and downscaling them to the level, once each.
     pub images_s: f64,
     pub photometric_s: f64,
     pub geometric_s: f64,
+    pub depth_filter_s: f64,
     pub fusion_s: f64,
     pub total_s: f64,
 }
@@ -323,11 +326,38 @@ fn pass(st: &Setup, o: &Options, work: &Path, geometric: bool) -> Result<usize, 
     Ok(valid)
 }
 
+/// The depth filter over every map of `pass_name`, written as the `filtered` maps; the
+/// totals (the median of the maps' noise) and each map's relative noise.
+fn filter_maps(
+    st: &Setup,
+    o: &Options,
+    work: &Path,
+    pass_name: &str,
+) -> Result<(DepthFilterStats, Vec<f32>), String> {
+    let mut stats = DepthFilterStats::default();
+    let mut noise = Vec::with_capacity(st.views.len());
+    for (i, view) in st.views.iter().enumerate() {
+        let map = DepthMap::read(&map_path(work, i, pass_name))?;
+        let (out, s) = depth_filter::filter(&map, &st.rays[view.camera_index], &o.depth_filter);
+        let path = map_path(work, i, "filtered");
+        out.write(&path)
+            .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        stats.pixels += s.pixels;
+        stats.dropped += s.dropped;
+        noise.push(s.relative_noise);
+    }
+    let mut sorted: Vec<f32> = noise.iter().copied().filter(|n| *n > 0.0).collect();
+    sorted.sort_by(f32::total_cmp);
+    stats.relative_noise = sorted.get(sorted.len() / 2).copied().unwrap_or(0.0);
+    Ok((stats, noise))
+}
+
 fn fuse(
     st: &Setup,
     o: &Options,
     work: &Path,
     pass_name: &str,
+    noise: &[f32],
 ) -> Result<(Vec<FusedPoint>, FusionStats), String> {
     let neighbours = selection::symmetric(&st.neighbourhoods);
     let capacity = neighbours.iter().map(Vec::len).max().unwrap_or(0) + 2;
@@ -353,12 +383,14 @@ fn fuse(
                 view: &st.views[*j],
                 map: m,
                 rays: &st.rays[st.views[*j].camera_index],
+                relative_noise: noise[*j],
             })
             .collect();
         let mine = FusionView {
             view,
             map: &me,
             rays: &st.rays[view.camera_index],
+            relative_noise: noise[i],
         };
         let (p, s) = fusion::fuse_view(&mine, &rgb, &fv, &o.fusion);
         points.extend(p);
@@ -398,8 +430,11 @@ pub fn run(
         "photometric"
     };
     let geometric_s = t1.elapsed().as_secs_f64();
+    let t_filter = Instant::now();
+    let (filter_stats, noise) = filter_maps(&st, o, work, final_pass)?;
+    let depth_filter_s = t_filter.elapsed().as_secs_f64();
     let t2 = Instant::now();
-    let (points, fusion_stats) = fuse(&st, o, work, final_pass)?;
+    let (points, fusion_stats) = fuse(&st, o, work, "filtered", &noise)?;
     let cloud = PlyData {
         vertices: points.iter().map(|p| p.xyz.to_array()).collect(),
         normals: Some(points.iter().map(|p| p.normal).collect()),
@@ -428,10 +463,12 @@ pub fn run(
             / st.views.len().max(1) as f64,
         valid_pixel_fraction: valid as f64 / pixels.max(1) as f64,
         points: points.len(),
+        depth_filter: filter_stats,
         fusion: fusion_stats,
         images_s,
         photometric_s,
         geometric_s,
+        depth_filter_s,
         fusion_s,
         total_s: start.elapsed().as_secs_f64(),
     })

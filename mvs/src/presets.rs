@@ -1,7 +1,7 @@
 //! The dense presets (`mvs/presets.toml`): a quality level, the stereo's options and the sparse
 //! preset whose model they densify.
 
-use crate::options::{FusionOptions, Level, Options, PatchMatchOptions};
+use crate::options::{DepthFilterOptions, FusionOptions, Level, Options, PatchMatchOptions};
 use serde::{Deserialize, Serialize};
 
 /// The presets, compiled in.
@@ -17,6 +17,8 @@ pub struct DensePreset {
     #[serde(default)]
     pub patch_match: PatchMatchOptions,
     #[serde(default)]
+    pub depth_filter: DepthFilterOptions,
+    #[serde(default)]
     pub fusion: FusionOptions,
 }
 
@@ -25,6 +27,7 @@ impl DensePreset {
         Options {
             level: self.level,
             patch_match: self.patch_match.clone(),
+            depth_filter: self.depth_filter.clone(),
             fusion: self.fusion.clone(),
             seed,
         }

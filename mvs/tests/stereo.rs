@@ -196,6 +196,7 @@ fn fusion_emits_each_surface_point_once_per_owner_on_the_surface() {
                 view: &s.views[j],
                 map: &maps[j],
                 rays: &s.rays,
+                relative_noise: 0.0,
             };
             let others: Vec<FusionView> = (0..s.views.len()).filter(|j| *j != i).map(fv).collect();
             points.extend(fuse_view(&fv(i), &s.images[i].rgb, &others, fo).0);
