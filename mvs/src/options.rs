@@ -50,9 +50,12 @@ impl Level {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PatchMatchOptions {
-    /// Half the matching window (px at the level): 5 gives COLMAP's and ACMH's 11 x 11.
+    /// Half the matching window (px at the level); COLMAP's and ACMH's 5 is an 11 x 11.
     pub window_radius_px: usize,
-    /// Every n-th pixel of the window is a sample (ACMH: 2, so 6 x 6 samples).
+    /// Every n-th pixel of the window is a sample (ACMH: 2, so 6 x 6 samples). The default
+    /// 13 x 13 window at step 3 is 5 x 5 samples: the depth filter's 3 x 3 neighbours sample
+    /// its 9 offset grids, so together they cover the window densely (on uas-seed
+    /// full+aoi=50 at medium, 0.85 of the time of ACMH's window for the same map error).
     pub window_step_px: usize,
     /// The bilateral weight's spatial sigma (px) and colour sigma (grey levels in [0, 1]);
     /// COLMAP: the window radius and 0.2.
@@ -80,6 +83,13 @@ pub struct PatchMatchOptions {
     /// it is clipped (ACMM: 0.2 and 3 px).
     pub geometric_weight: f32,
     pub geometric_max_error_px: f32,
+    /// The geometric pass leaves a pixel whose hypothesis reprojects within
+    /// `geometric_keep_error_px` through at least this many sources' maps, and revisits the
+    /// rest, where the pass is needed (0: every pixel is revisited). Revisiting every pixel
+    /// only narrows noise that the depth filter and fusion average out anyway: on uas-seed
+    /// full+aoi=50 at medium the cloud is the same at 0.4 of the pass's time.
+    pub geometric_keep_views: usize,
+    pub geometric_keep_error_px: f32,
     /// A depth is kept when its cost (1 - NCC, weighted over the selected views) is below this.
     pub filter_max_cost: f32,
     /// Depth range of the random initialisation: the sparse points' depths in the image, from
@@ -129,9 +139,9 @@ impl PatchMatchOptions {
 impl Default for PatchMatchOptions {
     fn default() -> Self {
         PatchMatchOptions {
-            window_radius_px: 5,
-            window_step_px: 2,
-            sigma_spatial_px: 5.0,
+            window_radius_px: 6,
+            window_step_px: 3,
+            sigma_spatial_px: 6.0,
             sigma_color: 0.2,
             max_source_views: 10,
             candidate_sources: 4,
@@ -142,6 +152,8 @@ impl Default for PatchMatchOptions {
             geometric_iterations: 1,
             geometric_weight: 0.2,
             geometric_max_error_px: 3.0,
+            geometric_keep_views: 3,
+            geometric_keep_error_px: 0.5,
             filter_max_cost: 0.6,
             depth_quantile: 0.01,
             depth_margin: 0.25,

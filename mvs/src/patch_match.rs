@@ -645,11 +645,25 @@ fn update_pixel(
     if !p.ray(k).is_finite() {
         return None;
     }
-    let win = p.window(x, y)?;
     let at = |k: usize| Hypothesis {
         depth: state.depth[k],
         normal: Vec3::from_array(state.normal[k]),
     };
+    // The geometric pass leaves a pixel whose hypothesis the sources' maps already confirm.
+    let keep = p.options.geometric_keep_views;
+    if keep > 0 && state.depth[k] > 0.0 {
+        let h = at(k);
+        let limit = p.options.geometric_keep_error_px;
+        let agreeing = p
+            .sources
+            .iter()
+            .filter(|s| s.depth.is_some() && p.geometric_error(x, y, s, &h) < limit)
+            .count();
+        if agreeing >= keep {
+            return None;
+        }
+    }
+    let win = p.window(x, y)?;
     // The current hypothesis and the best of each area.
     let mut candidates: Vec<Hypothesis> = Vec::with_capacity(9);
     candidates.push(at(k));
