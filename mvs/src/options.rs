@@ -61,6 +61,11 @@ pub struct PatchMatchOptions {
     /// COLMAP: the window radius and 0.2.
     pub sigma_spatial_px: f32,
     pub sigma_color: f32,
+    /// The colour sigma narrows to this many times the window's median grey difference from
+    /// its centre, where the surface's texture is finer than `sigma_color` (0: fixed), and
+    /// not below `sigma_color_min`.
+    pub sigma_color_texture: f32,
+    pub sigma_color_min: f32,
     /// Source images per reference, the best by the sparse model's co-visibility and
     /// triangulation angles.
     pub max_source_views: usize,
@@ -70,12 +75,17 @@ pub struct PatchMatchOptions {
     /// Shared sparse points seen at less than this angle do not count towards a source.
     pub min_triangulation_angle_deg: f64,
     /// Photometric iterations (each a red and a black half-sweep; ACMH: 3). With
-    /// coarse-to-fine they run at half the size, then `fine_iterations` at the level.
+    /// coarse-to-fine they run at the coarsest scale, then `fine_iterations` at each finer one.
     pub iterations: usize,
-    /// Solve at half the size first and start from it (a quarter of the cost per iteration,
-    /// and the coarse scale's wider windows reach across weak texture).
-    pub coarse_to_fine: bool,
+    /// Coarse-to-fine (ACMM's multi-scale): solve at 1 / 2^`coarse_scales` of the level first,
+    /// then at each doubling start from the scale below (a quarter of the cost per halving, and
+    /// the coarse scales' wider windows reach across weak texture); 0 solves at the level only.
+    pub coarse_scales: usize,
     pub fine_iterations: usize,
+    /// The refinement trials with a random depth run only in the iterations at the coarsest
+    /// scale, which search from scratch; the finer scales and the geometric pass start from a
+    /// solved map and try random normals and perturbations only.
+    pub random_depths_coarse_only: bool,
     /// Iterations with the geometric-consistency term after every photometric map exists
     /// (ACMM's multi-view geometric consistency; 0 turns it off).
     pub geometric_iterations: usize,
@@ -104,6 +114,12 @@ impl PatchMatchOptions {
         2 * self.window_radius_px / self.window_step_px.max(1) + 1
     }
 
+    /// Iterations the photometric pass runs over all its scales (the geometric pass goes on
+    /// from there, at the finest perturbations).
+    pub fn photometric_iterations(&self) -> usize {
+        self.iterations + self.coarse_scales * self.fine_iterations
+    }
+
     /// Refuses options the stereo cannot run, naming the key.
     pub fn check(&self) -> Result<(), String> {
         let side = self.window_side_samples();
@@ -127,6 +143,12 @@ impl PatchMatchOptions {
         if !(self.sigma_spatial_px > 0.0 && self.sigma_color > 0.0) {
             return Err("patch_match.sigma_spatial_px and sigma_color must be positive".into());
         }
+        if !(self.sigma_color_texture >= 0.0
+            && self.sigma_color_min > 0.0
+            && self.sigma_color_min <= self.sigma_color)
+        {
+            return Err("patch_match.sigma_color_texture must be at least 0 and sigma_color_min in (0, sigma_color]".into());
+        }
         if !(0.0..0.5).contains(&self.depth_quantile) || !(self.depth_margin >= 0.0) {
             return Err(
                 "patch_match.depth_quantile must be in [0, 0.5) and depth_margin at least 0".into(),
@@ -143,11 +165,14 @@ impl Default for PatchMatchOptions {
             window_step_px: 3,
             sigma_spatial_px: 6.0,
             sigma_color: 0.2,
+            sigma_color_texture: 1.5,
+            sigma_color_min: 0.02,
             max_source_views: 10,
             candidate_sources: 4,
             min_triangulation_angle_deg: 1.0,
             iterations: 3,
-            coarse_to_fine: true,
+            coarse_scales: 2,
+            random_depths_coarse_only: true,
             fine_iterations: 1,
             geometric_iterations: 1,
             geometric_weight: 0.2,

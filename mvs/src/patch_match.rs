@@ -88,6 +88,9 @@ struct Window {
     sum_w: f32,
     sum_wa: f32,
     sum_waa: f32,
+    /// Scratch for the samples' positions in a source, reused by every cost of the window.
+    xs: Vec<f32>,
+    ys: Vec<f32>,
 }
 
 /// Window samples at most (11 x 11 at step 1, or 21 x 21 at step 2); options beyond are
@@ -131,20 +134,9 @@ impl<'a> Problem<'a> {
         let r = o.window_radius_px as i64;
         let step = o.window_step_px.max(1) as i64;
         let centre = self.image.grey[y * self.width() + x];
-        let cap = (2 * r as usize / step as usize + 1).pow(2);
-        let mut win = Window {
-            u: Vec::with_capacity(cap),
-            v: Vec::with_capacity(cap),
-            grey: Vec::with_capacity(cap),
-            weight: Vec::with_capacity(cap),
-            sum_w: 0.0,
-            sum_wa: 0.0,
-            sum_waa: 0.0,
-        };
-        let (ss, sc) = (
-            2.0 * o.sigma_spatial_px * o.sigma_spatial_px,
-            2.0 * o.sigma_color * o.sigma_color,
-        );
+        // The samples that lie in the image and have rays, with their squared offsets.
+        let mut keys = [(0usize, 0.0f32); MAX_WINDOW_SAMPLES];
+        let mut n = 0;
         let mut dy = -r;
         while dy <= r {
             let mut dx = -r;
@@ -154,27 +146,66 @@ impl<'a> Problem<'a> {
                     let k = (qy * w + qx) as usize;
                     let [u, v] = self.rays[k];
                     if u.is_finite() && v.is_finite() {
-                        let a = self.image.grey[k];
-                        let d2 = (dx * dx + dy * dy) as f32;
-                        let wt = (-d2 / ss - (a - centre) * (a - centre) / sc).exp();
-                        win.u.push(u);
-                        win.v.push(v);
-                        win.grey.push(a);
-                        win.weight.push(wt);
-                        win.sum_w += wt;
-                        win.sum_wa += wt * a;
-                        win.sum_waa += wt * a * a;
+                        keys[n] = (k, (dx * dx + dy * dy) as f32);
+                        n += 1;
                     }
                 }
                 dx += step;
             }
             dy += step;
         }
-        (win.u.len() >= 4).then_some(win)
+        if n < 4 {
+            return None;
+        }
+        let sc = 2.0 * self.colour_sigma(centre, &keys[..n]).powi(2);
+        let ss = 2.0 * o.sigma_spatial_px * o.sigma_spatial_px;
+        let mut win = Window {
+            u: Vec::with_capacity(n),
+            v: Vec::with_capacity(n),
+            grey: Vec::with_capacity(n),
+            weight: Vec::with_capacity(n),
+            sum_w: 0.0,
+            sum_wa: 0.0,
+            sum_waa: 0.0,
+            xs: vec![0.0; n],
+            ys: vec![0.0; n],
+        };
+        for &(k, d2) in &keys[..n] {
+            let [u, v] = self.rays[k];
+            let a = self.image.grey[k];
+            let wt = (-d2 / ss - (a - centre) * (a - centre) / sc).exp();
+            win.u.push(u);
+            win.v.push(v);
+            win.grey.push(a);
+            win.weight.push(wt);
+            win.sum_w += wt;
+            win.sum_wa += wt * a;
+            win.sum_waa += wt * a * a;
+        }
+        Some(win)
+    }
+
+    /// The bilateral weight's colour sigma at a window: `sigma_color`, or narrower where the
+    /// window's own texture is finer, `sigma_color_texture` times the median grey difference
+    /// of its samples from the centre (so a sample off by far more than the surface's own
+    /// texture, another surface's colour, weighs little), at least `sigma_color_min`.
+    fn colour_sigma(&self, centre: f32, keys: &[(usize, f32)]) -> f32 {
+        let o = self.options;
+        if o.sigma_color_texture <= 0.0 {
+            return o.sigma_color;
+        }
+        let mut diffs = [0.0f32; MAX_WINDOW_SAMPLES];
+        let diffs = &mut diffs[..keys.len()];
+        for (d, &(k, _)) in diffs.iter_mut().zip(keys) {
+            *d = (self.image.grey[k] - centre).abs();
+        }
+        let mid = diffs.len() / 2;
+        let (_, median, _) = diffs.select_nth_unstable_by(mid, f32::total_cmp);
+        (o.sigma_color_texture * *median).clamp(o.sigma_color_min, o.sigma_color)
     }
 
     /// `1 - NCC` of hypothesis `h` at pixel `k` against source `s`.
-    fn photometric_cost(&self, win: &Window, k: usize, s: &Source, h: &Hypothesis) -> f32 {
+    fn photometric_cost(&self, win: &mut Window, k: usize, s: &Source, h: &Hypothesis) -> f32 {
         let x0 = self.ray(k) * h.depth;
         let c = h.normal.dot(x0);
         if c >= 0.0 {
@@ -188,29 +219,45 @@ impl<'a> Problem<'a> {
         let (h10, h11, h12) = (m[1] + t.y * n.x, m[4] + t.y * n.y, m[7] + t.y * n.z);
         let (h20, h21, h22) = (m[2] + t.z * n.x, m[5] + t.z * n.y, m[8] + t.z * n.z);
         // First the window's positions in the source (no branches, so it vectorises; NaN
-        // where a sample does not project), then the lookups.
-        let n_samples = win.u.len();
-        let mut xs = [0.0f32; MAX_WINDOW_SAMPLES];
-        let mut ys = [0.0f32; MAX_WINDOW_SAMPLES];
-        let lens = &s.lens;
-        let (xs_n, ys_n) = (&mut xs[..n_samples], &mut ys[..n_samples]);
+        // where a sample does not project), then the lookups. The lens is linearised about
+        // the window's centre: exact for a pinhole, hundredths of a pixel off for a
+        // distorted lens across one window, and a third of the model's cost per sample.
         let homography = [h00, h01, h02, h10, h11, h12, h20, h21, h22];
-        if !lens.is_distorted() {
-            project::<false, false>(lens, &homography, &win.u, &win.v, xs_n, ys_n);
-        } else if lens.is_rational() {
-            project::<true, true>(lens, &homography, &win.u, &win.v, xs_n, ys_n);
-        } else {
-            project::<true, false>(lens, &homography, &win.u, &win.v, xs_n, ys_n);
+        let [uc, vc] = self.rays[k];
+        let pz = h20 * uc + h21 * vc + h22;
+        if !(pz > 0.0) {
+            return MAX_COST;
         }
+        let centre = (
+            (h00 * uc + h01 * vc + h02) / pz,
+            (h10 * uc + h11 * vc + h12) / pz,
+        );
+        let Some((pixel, jacobian)) = s.lens.linearised(centre.0, centre.1) else {
+            return MAX_COST;
+        };
+        let linear = LinearLens {
+            centre,
+            pixel: (pixel.0 - 0.5, pixel.1 - 0.5),
+            jacobian,
+        };
+        project(
+            &linear,
+            &homography,
+            &win.u,
+            &win.v,
+            &mut win.xs,
+            &mut win.ys,
+        );
         let img = s.image;
         let (wmax, hmax) = ((img.width - 1) as f32, (img.height - 1) as f32);
         let (stride, g) = (img.width, &img.grey[..]);
         // Reference sums over the whole window, less the samples that miss the source.
         let (mut miss_w, mut miss_wa, mut miss_waa) = (0.0f32, 0.0, 0.0);
         let (mut swb, mut swbb, mut swab) = (0.0f32, 0.0, 0.0);
-        let samples = xs[..n_samples]
+        let samples = win
+            .xs
             .iter()
-            .zip(&ys[..n_samples])
+            .zip(&win.ys)
             .zip(win.weight.iter().zip(&win.grey));
         for ((&fx, &fy), (&wt, &a)) in samples {
             if !(fx >= 0.0 && fy >= 0.0 && fx < wmax && fy < hmax) {
@@ -306,7 +353,7 @@ impl<'a> Problem<'a> {
     /// weights and the weighted cost pass over).
     fn costs(
         &self,
-        win: &Window,
+        win: &mut Window,
         x: usize,
         y: usize,
         h: &Hypothesis,
@@ -362,13 +409,20 @@ impl<'a> Problem<'a> {
     }
 }
 
+/// A lens to first order about one point (normalised undistorted `centre`), its pixel less
+/// a half (corner-based for the bilinear lookup) and its Jacobian.
+struct LinearLens {
+    centre: (f32, f32),
+    pixel: (f32, f32),
+    jacobian: [f32; 4],
+}
+
 /// The window's rays `(u, v, 1)` through the plane-induced `homography` (row-major) and the
-/// lens into source pixel positions less a half (corner-based for the bilinear lookup); NaN
-/// where a sample does not project. Monomorphised per lens kind and free of branches, so each
-/// kind's loop vectorises and a lens without rational terms skips their division.
+/// linearised lens into source pixel positions; NaN where a sample does not project. Free
+/// of branches, so the loop vectorises.
 #[inline(always)]
-fn project<const DISTORTED: bool, const RATIONAL: bool>(
-    lens: &Lens,
+fn project(
+    lens: &LinearLens,
     homography: &[f32; 9],
     us: &[f32],
     vs: &[f32],
@@ -376,22 +430,16 @@ fn project<const DISTORTED: bool, const RATIONAL: bool>(
     ys: &mut [f32],
 ) {
     let [h00, h01, h02, h10, h11, h12, h20, h21, h22] = *homography;
-    let (fx, fy, cx, cy) = (lens.fx, lens.fy, lens.cx - 0.5, lens.cy - 0.5);
+    let ((u0, v0), (x0, y0), [j00, j01, j10, j11]) = (lens.centre, lens.pixel, lens.jacobian);
     for ((xo, yo), (&u, &v)) in xs.iter_mut().zip(ys.iter_mut()).zip(us.iter().zip(vs)) {
         let pz = h20 * u + h21 * v + h22;
         let iz = if pz > 0.0 { 1.0 / pz } else { f32::NAN };
-        let (un, vn) = (
-            (h00 * u + h01 * v + h02) * iz,
-            (h10 * u + h11 * v + h12) * iz,
+        let (du, dv) = (
+            (h00 * u + h01 * v + h02) * iz - u0,
+            (h10 * u + h11 * v + h12) * iz - v0,
         );
-        if DISTORTED {
-            let (x, y) = lens.pixel_distorted_or_nan::<RATIONAL>(un, vn);
-            *xo = x - 0.5;
-            *yo = y - 0.5;
-        } else {
-            *xo = fx * un + cx;
-            *yo = fy * vn + cy;
-        }
+        *xo = x0 + j00 * du + j01 * dv;
+        *yo = y0 + j10 * du + j11 * dv;
     }
 }
 
@@ -486,13 +534,17 @@ pub fn estimate(
     first_iteration: usize,
 ) -> DepthMap {
     let mut map = estimate_unfiltered(p, init, iterations, first_iteration);
-    let max_cost = p.options.filter_max_cost;
+    drop_costly(&mut map, p.options.filter_max_cost);
+    map
+}
+
+/// Drops (depth 0) every pixel whose cost is not below `max_cost`.
+pub fn drop_costly(map: &mut DepthMap, max_cost: f32) {
     for k in 0..map.depth.len() {
         if !(map.cost[k] < max_cost) {
             map.depth[k] = 0.0;
         }
     }
-    map
 }
 
 /// [`estimate`] without the final cost filter: every pixel keeps its best hypothesis (the
@@ -528,8 +580,8 @@ pub fn estimate_unfiltered(
                         let mut draws = Draws::new(p.seed, k, 0);
                         let hyp = p.random_hypothesis(k, &mut draws);
                         let cost = match p.window(x, y) {
-                            Some(win) if p.ray(k).is_finite() => {
-                                p.costs(&win, x, y, &hyp, None, &mut costs);
+                            Some(mut win) if p.ray(k).is_finite() => {
+                                p.costs(&mut win, x, y, &hyp, None, &mut costs);
                                 costs.sort_by(f32::total_cmp);
                                 costs.iter().take(2).sum::<f32>() / n.min(2) as f32
                             }
@@ -663,7 +715,7 @@ fn update_pixel(
             return None;
         }
     }
-    let win = p.window(x, y)?;
+    let mut win = p.window(x, y)?;
     // The current hypothesis and the best of each area.
     let mut candidates: Vec<Hypothesis> = Vec::with_capacity(9);
     candidates.push(at(k));
@@ -693,7 +745,7 @@ fn update_pixel(
     let rows = candidates.len();
     // The current hypothesis against every source; after the first iteration the others
     // only against the sources it matches best (the rest cannot gain a view weight).
-    p.costs(&win, x, y, &candidates[0], None, &mut matrix[..n]);
+    p.costs(&mut win, x, y, &candidates[0], None, &mut matrix[..n]);
     let k_best = p.options.candidate_sources;
     let only = if t > 0 && k_best > 0 && k_best < n {
         // A source's rank: the sources that beat it (ties to the lower index).
@@ -708,7 +760,7 @@ fn update_pixel(
         None
     };
     for (r, cand) in candidates.iter().enumerate().skip(1) {
-        p.costs(&win, x, y, cand, only, &mut matrix[r * n..(r + 1) * n]);
+        p.costs(&mut win, x, y, cand, only, &mut matrix[r * n..(r + 1) * n]);
     }
     view_weights(&matrix[..rows * n], n, t + 1, weights);
     let (mut best, mut best_cost) = (candidates[0], f32::INFINITY);
@@ -727,16 +779,11 @@ fn update_pixel(
     let perturbed_depth =
         (best.depth * (1.0 + 0.04 * scale * (2.0 * draws.next() - 1.0))).clamp(lo, hi);
     let perturbed_normal = p.perturbed_normal(k, best.normal, 0.15 * scale, &mut draws);
-    let trials = [
-        Hypothesis {
-            depth: random.depth,
-            normal: best.normal,
-        },
+    let kept_depth = [
         Hypothesis {
             depth: best.depth,
             normal: random.normal,
         },
-        random,
         Hypothesis {
             depth: perturbed_depth,
             normal: best.normal,
@@ -750,8 +797,22 @@ fn update_pixel(
             normal: perturbed_normal,
         },
     ];
-    for trial in trials {
-        p.costs(&win, x, y, &trial, Some(weights), row);
+    let random_depth = [
+        Hypothesis {
+            depth: random.depth,
+            normal: best.normal,
+        },
+        random,
+    ];
+    // Random depths serve the search from scratch: a map started from a solved one (a finer
+    // scale, the geometric pass) knows its depths to within the perturbation, but not always
+    // its normals, whose perturbation has shrunk by then.
+    let from_scratch = t < p.options.iterations || !p.options.random_depths_coarse_only;
+    let trials = kept_depth
+        .iter()
+        .chain(random_depth.iter().filter(|_| from_scratch));
+    for &trial in trials {
+        p.costs(&mut win, x, y, &trial, Some(weights), row);
         let c = weighted(row, weights);
         if c < best_cost {
             best = trial;

@@ -76,9 +76,10 @@ impl<T> Recent<T> {
 struct Setup {
     views: Vec<ViewGeometry>,
     paths: Vec<PathBuf>,
-    /// Ray tables per camera at the level, and at half its size (coarse-to-fine).
+    /// Ray tables per camera at the level, and per camera at each coarser scale of
+    /// coarse-to-fine (`coarse_rays[camera][s]` at 1 / 2^(s + 1) of the level).
     rays: Vec<Vec<[f32; 2]>>,
-    coarse_rays: Vec<Vec<[f32; 2]>>,
+    coarse_rays: Vec<Vec<Vec<[f32; 2]>>>,
     neighbourhoods: Vec<Neighbourhood>,
 }
 
@@ -151,7 +152,11 @@ fn setup(dataset: &Path, model: &Reconstruction, o: &Options) -> Result<Setup, S
     let mut coarse_rays = vec![Vec::new(); rays.len()];
     for v in &views {
         if coarse_rays[v.camera_index].is_empty() {
-            coarse_rays[v.camera_index] = lens::ray_table(&half_view(v).camera);
+            let mut scale = v.clone();
+            for _ in 0..pm.coarse_scales {
+                scale = half_view(&scale);
+                coarse_rays[v.camera_index].push(lens::ray_table(&scale.camera));
+            }
         }
     }
     Ok(Setup {
@@ -176,7 +181,8 @@ fn half_view(v: &ViewGeometry) -> ViewGeometry {
     }
 }
 
-/// The photometric map of view `i`: at the level, or at half of it first (coarse-to-fine).
+/// The photometric map of view `i`: at the level, or solved at coarser scales first
+/// (coarse-to-fine, each scale starting from the one below it).
 fn photometric(
     st: &Setup,
     o: &Options,
@@ -185,52 +191,89 @@ fn photometric(
     sources: &[(usize, std::sync::Arc<LevelImage>)],
     depth_range: (f32, f32),
 ) -> DepthMap {
-    let pm = &o.patch_match;
     let view = &st.views[i];
     let seed = o.seed ^ (i as u64).wrapping_mul(0x2545_F491_4F6C_DD1D);
-    let fine_sources: Vec<Source> = sources
+    let sources: Vec<(ViewGeometry, &LevelImage)> = sources
         .iter()
-        .map(|(j, img)| Source::new(view, &st.views[*j], img, None))
+        .map(|(j, img)| (st.views[*j].clone(), &**img))
         .collect();
-    let fine = Problem {
+    let scale = Scale {
+        view,
         image: me,
-        lens: view.lens,
         rays: &st.rays[view.camera_index],
-        sources: fine_sources,
-        depth_range,
-        options: pm,
-        seed,
+        sources: &sources,
     };
-    if !pm.coarse_to_fine || view.width < 32 || view.height < 32 {
-        return patch_match::estimate(&fine, None, pm.iterations, 0);
-    }
-    let coarse_view = half_view(view);
-    let coarse_me = me.half();
-    let coarse_images: Vec<(ViewGeometry, LevelImage)> = sources
-        .iter()
-        .map(|(j, img)| (half_view(&st.views[*j]), img.half()))
-        .collect();
-    let coarse = Problem {
-        image: &coarse_me,
-        lens: coarse_view.lens,
-        rays: &st.coarse_rays[view.camera_index],
-        sources: coarse_images
+    let coarse_rays = &st.coarse_rays[view.camera_index];
+    let (mut map, _) = solve_scale(&scale, coarse_rays, o, depth_range, seed);
+    patch_match::drop_costly(&mut map, o.patch_match.filter_max_cost);
+    map
+}
+
+/// One scale of coarse-to-fine: the reference, its rays and its sources at that size.
+struct Scale<'a> {
+    view: &'a ViewGeometry,
+    image: &'a LevelImage,
+    rays: &'a [[f32; 2]],
+    sources: &'a [(ViewGeometry, &'a LevelImage)],
+}
+
+/// The unfiltered map at `s`'s size and the iterations spent on it: solved from random
+/// hypotheses where no coarser scale is left (`coarse_rays` is empty) or the image is too
+/// small, else started from the map at half the size.
+fn solve_scale(
+    s: &Scale,
+    coarse_rays: &[Vec<[f32; 2]>],
+    o: &Options,
+    depth_range: (f32, f32),
+    seed: u64,
+) -> (DepthMap, usize) {
+    let pm = &o.patch_match;
+    let problem = Problem {
+        image: s.image,
+        lens: s.view.lens,
+        rays: s.rays,
+        sources: s
+            .sources
             .iter()
-            .map(|(v, img)| Source::new(&coarse_view, v, img, None))
+            .map(|(v, img)| Source::new(s.view, v, img, None))
             .collect(),
         depth_range,
         options: pm,
         seed,
     };
-    let start = patch_match::estimate_unfiltered(&coarse, None, pm.iterations, 0);
-    let init = patch_match::upsample(
-        &start,
-        &st.coarse_rays[view.camera_index],
-        &st.rays[view.camera_index],
-        view.width,
-        view.height,
-    );
-    patch_match::estimate(&fine, Some(&init), pm.fine_iterations, pm.iterations)
+    let Some((half_rays, coarser_rays)) = coarse_rays.split_first() else {
+        return (
+            patch_match::estimate_unfiltered(&problem, None, pm.iterations, 0),
+            pm.iterations,
+        );
+    };
+    if s.view.width < 32 || s.view.height < 32 {
+        return (
+            patch_match::estimate_unfiltered(&problem, None, pm.iterations, 0),
+            pm.iterations,
+        );
+    }
+    let half = half_view(s.view);
+    let half_image = s.image.half();
+    let half_sources: Vec<(ViewGeometry, LevelImage)> = s
+        .sources
+        .iter()
+        .map(|(v, img)| (half_view(v), img.half()))
+        .collect();
+    let half_sources: Vec<(ViewGeometry, &LevelImage)> = half_sources
+        .iter()
+        .map(|(v, img)| (v.clone(), img))
+        .collect();
+    let coarse = Scale {
+        view: &half,
+        image: &half_image,
+        rays: half_rays,
+        sources: &half_sources,
+    };
+    let (start, done) = solve_scale(&coarse, coarser_rays, o, depth_range, seed);
+    let init = patch_match::upsample(&start, half_rays, s.rays, s.view.width, s.view.height);
+    let map = patch_match::estimate_unfiltered(&problem, Some(&init), pm.fine_iterations, done);
+    (map, done + pm.fine_iterations)
 }
 
 fn map_path(work: &Path, index: usize, pass: &str) -> PathBuf {
@@ -309,7 +352,7 @@ fn pass(st: &Setup, o: &Options, work: &Path, geometric: bool) -> Result<usize, 
                     &problem,
                     Some(&init),
                     pm.geometric_iterations,
-                    pm.iterations,
+                    pm.photometric_iterations(),
                 )
             }
             _ => DepthMap::empty(view.width, view.height),
