@@ -14,7 +14,6 @@
 
 use glam::DVec3;
 use rayon::prelude::*;
-use std::collections::HashMap;
 
 /// Which feature of a triangle the closest point lies on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -117,16 +116,27 @@ fn box_distance2(lo: DVec3, hi: DVec3, p: DVec3) -> f64 {
 impl MeshDistance {
     /// Builds the BVH and the pseudo-normals of a mesh (`faces` index `vertices`).
     pub fn new(vertices: &[[f64; 3]], faces: &[[u32; 3]]) -> Self {
-        // Weld by exact position.
-        let mut weld: HashMap<[u64; 3], u32> = HashMap::new();
-        let welded: Vec<u32> = vertices
+        // Weld by exact position: vertices sorted by their bits, each run of equal ones one
+        // id (a sort rather than a hash map: the truth meshes have millions of vertices).
+        let keys: Vec<[u64; 3]> = vertices
             .iter()
-            .map(|v| {
-                let key = v.map(|c| (c + 0.0).to_bits());
-                let n = weld.len() as u32;
-                *weld.entry(key).or_insert(n)
-            })
+            .map(|v| v.map(|c| (c + 0.0).to_bits()))
             .collect();
+        let mut by_key: Vec<u32> = (0..vertices.len() as u32).collect();
+        by_key.par_sort_unstable_by_key(|&i| (keys[i as usize], i));
+        let mut welded = vec![0u32; vertices.len()];
+        let mut n_welded = 0u32;
+        for (r, &i) in by_key.iter().enumerate() {
+            if r > 0 && keys[by_key[r - 1] as usize] != keys[i as usize] {
+                n_welded += 1;
+            }
+            welded[i as usize] = n_welded;
+        }
+        let n_welded = if vertices.is_empty() {
+            0
+        } else {
+            n_welded as usize + 1
+        };
         let faces_w: Vec<[u32; 3]> = faces
             .iter()
             .map(|f| f.map(|i| welded[i as usize]))
@@ -138,8 +148,7 @@ impl MeshDistance {
             .map(|t| (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero())
             .collect();
         // Angle-weighted vertex pseudo-normals and edge pseudo-normals over welded ids.
-        let mut vsum = vec![DVec3::ZERO; weld.len()];
-        let mut esum: HashMap<(u32, u32), DVec3> = HashMap::new();
+        let mut vsum = vec![DVec3::ZERO; n_welded];
         for (f, (t, n)) in faces_w.iter().zip(tris.iter().zip(&normals)) {
             for k in 0..3 {
                 let (a, b, c) = (t[k], t[(k + 1) % 3], t[(k + 2) % 3]);
@@ -147,23 +156,37 @@ impl MeshDistance {
                 if angle.is_finite() {
                     vsum[f[k] as usize] += angle * *n;
                 }
-                let (i, j) = (f[k], f[(k + 1) % 3]);
-                *esum.entry((i.min(j), i.max(j))).or_default() += *n;
             }
         }
         let vertex_normal: Vec<[DVec3; 3]> = faces_w
             .iter()
             .map(|f| f.map(|i| vsum[i as usize]))
             .collect();
-        let edge_normal: Vec<[DVec3; 3]> = faces_w
-            .iter()
-            .map(|f| {
-                [0, 1, 2].map(|k| {
-                    let (i, j) = (f[k], f[(k + 1) % 3]);
-                    esum[&(i.min(j), i.max(j))]
-                })
-            })
-            .collect();
+        // An edge's pseudo-normal sums its faces' normals: the face edges sorted by their
+        // welded ends (then by face, so each sum adds in face order), each run summed and
+        // handed back to its face edges.
+        let edge = |slot: usize| {
+            let f = faces_w[slot / 3];
+            let (i, j) = (f[slot % 3], f[(slot % 3 + 1) % 3]);
+            (i.min(j), i.max(j))
+        };
+        let mut by_edge: Vec<u32> = (0..3 * faces_w.len() as u32).collect();
+        by_edge.par_sort_unstable_by_key(|&s| (edge(s as usize), s));
+        let mut edge_normal = vec![[DVec3::ZERO; 3]; faces_w.len()];
+        let mut start = 0;
+        while start < by_edge.len() {
+            let key = edge(by_edge[start] as usize);
+            let mut end = start;
+            let mut sum = DVec3::ZERO;
+            while end < by_edge.len() && edge(by_edge[end] as usize) == key {
+                sum += normals[by_edge[end] as usize / 3];
+                end += 1;
+            }
+            for &s in &by_edge[start..end] {
+                edge_normal[s as usize / 3][s as usize % 3] = sum;
+            }
+            start = end;
+        }
 
         // BVH: median split of centroids on the widest axis.
         let mut order: Vec<u32> = (0..tris.len() as u32).collect();

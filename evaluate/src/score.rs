@@ -524,9 +524,10 @@ pub fn completeness_samples(truth: &Truth, spacing_m: f64, max_samples: usize) -
 
 /// Distance from each sample to its nearest cloud point (kiddo k-d tree over the cloud), or
 /// infinity where no cloud point is within `max_m` (completeness needs no more: a distance
-/// beyond the largest tolerance counts the same at every tolerance). A sample first looks for
-/// cloud points in its 27 cells of a grid of side `max_m`, so a sample far from a partial
-/// cloud costs a hash lookup, not a k-d search whose ball sweeps the cloud's near side.
+/// beyond the largest tolerance counts the same at every tolerance). A sample first looks up
+/// whether its cell of a grid of side `max_m` or one of the 26 around it holds a cloud point,
+/// so a sample far from a partial cloud costs one binary search, not a k-d search whose ball
+/// sweeps the cloud's near side.
 pub fn nearest_cloud_distance(cloud: &[DVec3], samples: &[DVec3], max_m: f64) -> Vec<f64> {
     if cloud.is_empty() {
         return vec![f64::INFINITY; samples.len()];
@@ -536,19 +537,39 @@ pub fn nearest_cloud_distance(cloud: &[DVec3], samples: &[DVec3], max_m: f64) ->
     } else {
         None
     };
+    // Cells as 21-bit coordinates packed in a u64 (a million cells per axis, far more than a
+    // scene's extent over the largest tolerance; a clamped cell only costs a k-d search),
+    // sorted: a parallel sort and a binary search cost a fraction of hashing every point.
     let key = |p: DVec3, side: f64| {
         let c = (p / side).floor();
-        (c.x as i64, c.y as i64, c.z as i64)
+        [c.x as i64, c.y as i64, c.z as i64]
     };
-    let occupied: std::collections::HashSet<(i64, i64, i64)> = match cell {
-        Some(side) => cloud.iter().map(|p| key(*p, side)).collect(),
-        None => Default::default(),
+    let pack = |[i, j, k]: [i64; 3]| {
+        let axis = |v: i64| ((v + (1 << 20)).clamp(0, (1 << 21) - 1)) as u64;
+        (axis(i) << 42) | (axis(j) << 21) | axis(k)
     };
-    let near = |s: DVec3| {
-        let Some(side) = cell else { return true };
-        let (i, j, k) = key(s, side);
-        (-1..=1)
-            .any(|a| (-1..=1).any(|b| (-1..=1).any(|c| occupied.contains(&(i + a, j + b, k + c)))))
+    // The cells with a cloud point in them or in one of their 26 neighbours: one lookup a
+    // sample.
+    let near_cells: Vec<u64> = match cell {
+        Some(side) => {
+            let mut cells: Vec<[i64; 3]> = cloud.par_iter().map(|p| key(*p, side)).collect();
+            cells.par_sort_unstable();
+            cells.dedup();
+            let mut near: Vec<u64> = cells
+                .par_iter()
+                .flat_map_iter(|&[i, j, k]| {
+                    (0..27).map(move |n| pack([i + n % 3 - 1, j + n / 3 % 3 - 1, k + n / 9 - 1]))
+                })
+                .collect();
+            near.par_sort_unstable();
+            near.dedup();
+            near
+        }
+        None => Vec::new(),
+    };
+    let near = |s: DVec3| match cell {
+        Some(side) => near_cells.binary_search(&pack(key(s, side))).is_ok(),
+        None => true,
     };
     let pts: Vec<[f64; 3]> = cloud.iter().map(|p| p.to_array()).collect();
     let tree: kiddo::ImmutableKdTree<f64, 3> =
