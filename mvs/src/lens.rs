@@ -62,8 +62,8 @@ impl Lens {
 
     /// The lens to first order about normalised undistorted `(u, v)`: its pixel `(x, y)` and
     /// Jacobian `[dx/du, dx/dv, dy/du, dy/dv]`; None past the valid radius. Across one
-    /// matching window the second-order term is hundredths of a pixel (see the tests), far
-    /// below the bilinear lookup's own error, and the linear map costs a third of the model.
+    /// matching window the second-order term is hundredths of a pixel (see the tests), and a
+    /// sample then costs four multiply-adds instead of the model.
     #[inline(always)]
     pub fn linearised(&self, u: f32, v: f32) -> Option<((f32, f32), [f32; 4])> {
         if !self.distorted {

@@ -220,8 +220,8 @@ impl<'a> Problem<'a> {
         let (h20, h21, h22) = (m[2] + t.z * n.x, m[5] + t.z * n.y, m[8] + t.z * n.z);
         // First the window's positions in the source (no branches, so it vectorises; NaN
         // where a sample does not project), then the lookups. The lens is linearised about
-        // the window's centre: exact for a pinhole, hundredths of a pixel off for a
-        // distorted lens across one window, and a third of the model's cost per sample.
+        // the window's centre (evaluated once per cost, not per sample): exact for a
+        // pinhole, hundredths of a pixel off for a distorted lens across one window.
         let homography = [h00, h01, h02, h10, h11, h12, h20, h21, h22];
         let [uc, vc] = self.rays[k];
         let pz = h20 * uc + h21 * vc + h22;

@@ -193,9 +193,9 @@ fn photometric(
 ) -> DepthMap {
     let view = &st.views[i];
     let seed = o.seed ^ (i as u64).wrapping_mul(0x2545_F491_4F6C_DD1D);
-    let sources: Vec<(ViewGeometry, &LevelImage)> = sources
+    let sources: Vec<(&ViewGeometry, &LevelImage)> = sources
         .iter()
-        .map(|(j, img)| (st.views[*j].clone(), &**img))
+        .map(|(j, img)| (&st.views[*j], &**img))
         .collect();
     let scale = Scale {
         view,
@@ -214,7 +214,7 @@ struct Scale<'a> {
     view: &'a ViewGeometry,
     image: &'a LevelImage,
     rays: &'a [[f32; 2]],
-    sources: &'a [(ViewGeometry, &'a LevelImage)],
+    sources: &'a [(&'a ViewGeometry, &'a LevelImage)],
 }
 
 /// The unfiltered map at `s`'s size and the iterations spent on it: solved from random
@@ -241,18 +241,13 @@ fn solve_scale(
         options: pm,
         seed,
     };
-    let Some((half_rays, coarser_rays)) = coarse_rays.split_first() else {
-        return (
-            patch_match::estimate_unfiltered(&problem, None, pm.iterations, 0),
-            pm.iterations,
-        );
+    let (half_rays, coarser_rays) = match coarse_rays.split_first() {
+        Some(split) if s.view.width >= 32 && s.view.height >= 32 => split,
+        _ => {
+            let map = patch_match::estimate_unfiltered(&problem, None, pm.iterations, 0);
+            return (map, pm.iterations);
+        }
     };
-    if s.view.width < 32 || s.view.height < 32 {
-        return (
-            patch_match::estimate_unfiltered(&problem, None, pm.iterations, 0),
-            pm.iterations,
-        );
-    }
     let half = half_view(s.view);
     let half_image = s.image.half();
     let half_sources: Vec<(ViewGeometry, LevelImage)> = s
@@ -260,10 +255,8 @@ fn solve_scale(
         .iter()
         .map(|(v, img)| (half_view(v), img.half()))
         .collect();
-    let half_sources: Vec<(ViewGeometry, &LevelImage)> = half_sources
-        .iter()
-        .map(|(v, img)| (v.clone(), img))
-        .collect();
+    let half_sources: Vec<(&ViewGeometry, &LevelImage)> =
+        half_sources.iter().map(|(v, img)| (v, img)).collect();
     let coarse = Scale {
         view: &half,
         image: &half_image,
