@@ -91,6 +91,29 @@ struct Window {
     /// Scratch for the samples' positions in a source, reused by every cost of the window.
     xs: Vec<f32>,
     ys: Vec<f32>,
+    /// Scratch of `fill`: the samples' pixels and squared offsets, their grey differences.
+    keys: Vec<(usize, f32)>,
+    diffs: Vec<f32>,
+}
+
+impl Window {
+    /// An empty window whose buffers every pixel of a row reuses.
+    fn new() -> Window {
+        let buffer = || Vec::with_capacity(MAX_WINDOW_SAMPLES);
+        Window {
+            u: buffer(),
+            v: buffer(),
+            grey: buffer(),
+            weight: buffer(),
+            sum_w: 0.0,
+            sum_wa: 0.0,
+            sum_waa: 0.0,
+            xs: buffer(),
+            ys: buffer(),
+            keys: Vec::with_capacity(MAX_WINDOW_SAMPLES),
+            diffs: buffer(),
+        }
+    }
 }
 
 /// Window samples at most (11 x 11 at step 1, or 21 x 21 at step 2); options beyond are
@@ -128,15 +151,15 @@ impl<'a> Problem<'a> {
         Vec3::new(u, v, 1.0)
     }
 
-    fn window(&self, x: usize, y: usize) -> Option<Window> {
+    /// Fills `win` with the window around pixel `(x, y)`; false where fewer than 4 of its
+    /// samples lie in the image and have rays.
+    fn window(&self, x: usize, y: usize, win: &mut Window) -> bool {
         let o = self.options;
         let (w, h) = (self.image.width as i64, self.image.height as i64);
         let r = o.window_radius_px as i64;
         let step = o.window_step_px.max(1) as i64;
         let centre = self.image.grey[y * self.width() + x];
-        // The samples that lie in the image and have rays, with their squared offsets.
-        let mut keys = [(0usize, 0.0f32); MAX_WINDOW_SAMPLES];
-        let mut n = 0;
+        win.keys.clear();
         let mut dy = -r;
         while dy <= r {
             let mut dx = -r;
@@ -146,31 +169,24 @@ impl<'a> Problem<'a> {
                     let k = (qy * w + qx) as usize;
                     let [u, v] = self.rays[k];
                     if u.is_finite() && v.is_finite() {
-                        keys[n] = (k, (dx * dx + dy * dy) as f32);
-                        n += 1;
+                        win.keys.push((k, (dx * dx + dy * dy) as f32));
                     }
                 }
                 dx += step;
             }
             dy += step;
         }
+        let n = win.keys.len();
         if n < 4 {
-            return None;
+            return false;
         }
-        let sc = 2.0 * self.colour_sigma(centre, &keys[..n]).powi(2);
+        let sc = 2.0 * self.colour_sigma(centre, &win.keys, &mut win.diffs).powi(2);
         let ss = 2.0 * o.sigma_spatial_px * o.sigma_spatial_px;
-        let mut win = Window {
-            u: Vec::with_capacity(n),
-            v: Vec::with_capacity(n),
-            grey: Vec::with_capacity(n),
-            weight: Vec::with_capacity(n),
-            sum_w: 0.0,
-            sum_wa: 0.0,
-            sum_waa: 0.0,
-            xs: vec![0.0; n],
-            ys: vec![0.0; n],
-        };
-        for &(k, d2) in &keys[..n] {
+        for buffer in [&mut win.u, &mut win.v, &mut win.grey, &mut win.weight] {
+            buffer.clear();
+        }
+        (win.sum_w, win.sum_wa, win.sum_waa) = (0.0, 0.0, 0.0);
+        for &(k, d2) in &win.keys {
             let [u, v] = self.rays[k];
             let a = self.image.grey[k];
             let wt = (-d2 / ss - (a - centre) * (a - centre) / sc).exp();
@@ -182,23 +198,25 @@ impl<'a> Problem<'a> {
             win.sum_wa += wt * a;
             win.sum_waa += wt * a * a;
         }
-        Some(win)
+        win.xs.resize(n, 0.0);
+        win.ys.resize(n, 0.0);
+        true
     }
 
     /// The bilateral weight's colour sigma at a window: `sigma_color`, or narrower where the
     /// window's own texture is finer, `sigma_color_texture` times the median grey difference
     /// of its samples from the centre (so a sample off by far more than the surface's own
     /// texture, another surface's colour, weighs little), at least `sigma_color_min`.
-    fn colour_sigma(&self, centre: f32, keys: &[(usize, f32)]) -> f32 {
+    fn colour_sigma(&self, centre: f32, keys: &[(usize, f32)], diffs: &mut Vec<f32>) -> f32 {
         let o = self.options;
         if o.sigma_color_texture <= 0.0 {
             return o.sigma_color;
         }
-        let mut diffs = [0.0f32; MAX_WINDOW_SAMPLES];
-        let diffs = &mut diffs[..keys.len()];
-        for (d, &(k, _)) in diffs.iter_mut().zip(keys) {
-            *d = (self.image.grey[k] - centre).abs();
-        }
+        diffs.clear();
+        diffs.extend(
+            keys.iter()
+                .map(|&(k, _)| (self.image.grey[k] - centre).abs()),
+        );
         let mid = diffs.len() / 2;
         let (_, median, _) = diffs.select_nth_unstable_by(mid, f32::total_cmp);
         (o.sigma_color_texture * *median).clamp(o.sigma_color_min, o.sigma_color)
@@ -351,6 +369,7 @@ impl<'a> Problem<'a> {
     /// map, the weighted geometric error).
     /// Sources whose `only` weight is zero are skipped (their cost NaN, which the view
     /// weights and the weighted cost pass over).
+    #[allow(clippy::too_many_arguments)]
     fn costs(
         &self,
         win: &mut Window,
@@ -358,20 +377,66 @@ impl<'a> Problem<'a> {
         y: usize,
         h: &Hypothesis,
         only: Option<&[f32]>,
+        known_errors: Option<&[f32]>,
         out: &mut [f32],
     ) {
-        let k = y * self.width() + x;
         for (j, s) in self.sources.iter().enumerate() {
-            if only.is_some_and(|w| w[j] == 0.0) {
-                out[j] = f32::NAN;
-                continue;
-            }
-            let mut c = self.photometric_cost(win, k, s, h);
-            if s.depth.is_some() {
-                c += self.options.geometric_weight * self.geometric_error(x, y, s, h);
-            }
-            out[j] = c;
+            out[j] = if only.is_some_and(|w| w[j] == 0.0) {
+                f32::NAN
+            } else {
+                self.cost(win, x, y, s, h, known_errors.map(|e| e[j]))
+            };
         }
+    }
+
+    /// The cost of `h` at pixel `(x, y)` against source `s`: photometric plus, where the source
+    /// has a depth map, the weighted geometric error (`known_error` if given). Never negative.
+    fn cost(
+        &self,
+        win: &mut Window,
+        x: usize,
+        y: usize,
+        s: &Source,
+        h: &Hypothesis,
+        known_error: Option<f32>,
+    ) -> f32 {
+        let mut c = self.photometric_cost(win, y * self.width() + x, s, h);
+        if s.depth.is_some() {
+            let e = known_error.unwrap_or_else(|| self.geometric_error(x, y, s, h));
+            c += self.options.geometric_weight * e;
+        }
+        c
+    }
+
+    /// [`weighted`] of `h`'s costs under `weights`, or None as soon as the sources costed so
+    /// far show it is not below `bound`. Costs are never negative, so the partial sum only
+    /// grows (float addition of a non-negative term is monotone too): the same choice as
+    /// costing every source, for fewer costs.
+    #[allow(clippy::too_many_arguments)]
+    fn weighted_cost_below(
+        &self,
+        win: &mut Window,
+        x: usize,
+        y: usize,
+        h: &Hypothesis,
+        weights: &[f32],
+        total_weight: f32,
+        bound: f32,
+    ) -> Option<f32> {
+        if !(total_weight > 0.0) {
+            return (MAX_COST < bound).then_some(MAX_COST);
+        }
+        let mut sum = 0.0f32;
+        for (s, &wt) in self.sources.iter().zip(weights) {
+            if wt > 0.0 {
+                sum += self.cost(win, x, y, s, h, None) * wt;
+                if sum / total_weight >= bound {
+                    return None;
+                }
+            }
+        }
+        let c = sum / total_weight;
+        (c < bound).then_some(c)
     }
 
     fn random_hypothesis(&self, k: usize, draws: &mut Draws) -> Hypothesis {
@@ -574,18 +639,18 @@ pub fn estimate_unfiltered(
             .into_par_iter()
             .map(|y| {
                 let mut costs = vec![0.0f32; n];
+                let mut win = Window::new();
                 (0..w)
                     .map(|x| {
                         let k = y * w + x;
                         let mut draws = Draws::new(p.seed, k, 0);
                         let hyp = p.random_hypothesis(k, &mut draws);
-                        let cost = match p.window(x, y) {
-                            Some(mut win) if p.ray(k).is_finite() => {
-                                p.costs(&mut win, x, y, &hyp, None, &mut costs);
-                                costs.sort_by(f32::total_cmp);
-                                costs.iter().take(2).sum::<f32>() / n.min(2) as f32
-                            }
-                            _ => MAX_COST,
+                        let cost = if p.window(x, y, &mut win) && p.ray(k).is_finite() {
+                            p.costs(&mut win, x, y, &hyp, None, None, &mut costs);
+                            costs.sort_by(f32::total_cmp);
+                            costs.iter().take(2).sum::<f32>() / n.min(2) as f32
+                        } else {
+                            MAX_COST
                         };
                         (hyp.depth, hyp.normal.to_array(), cost)
                     })
@@ -656,14 +721,10 @@ fn half_sweep(p: &Problem, map: &mut DepthMap, t: usize, colour: usize) {
         .into_par_iter()
         .map(|y| {
             let mut out = Vec::with_capacity(w / 2 + 1);
-            let mut matrix = vec![0.0f32; 9 * n];
-            let mut weights = vec![0.0f32; n];
-            let mut row = vec![0.0f32; n];
+            let mut scratch = Scratch::new(n);
             let mut x = (y + colour) % 2;
             while x < w {
-                if let Some(u) =
-                    update_pixel(p, state, x, y, t, &mut matrix, &mut weights, &mut row)
-                {
+                if let Some(u) = update_pixel(p, state, x, y, t, &mut scratch) {
                     out.push(u);
                 }
                 x += 2;
@@ -680,17 +741,47 @@ fn half_sweep(p: &Problem, map: &mut DepthMap, t: usize, colour: usize) {
     }
 }
 
-#[allow(clippy::too_many_arguments)]
+/// What one row's pixel updates reuse: the window, the candidates, their cost matrix
+/// (candidates x sources), the view weights, one row of costs, geometric errors.
+struct Scratch {
+    win: Window,
+    candidates: Vec<Hypothesis>,
+    matrix: Vec<f32>,
+    weights: Vec<f32>,
+    row: Vec<f32>,
+    /// The current hypothesis' geometric error per source (the geometric pass).
+    errors: Vec<f32>,
+}
+
+impl Scratch {
+    fn new(sources: usize) -> Scratch {
+        Scratch {
+            win: Window::new(),
+            candidates: Vec::with_capacity(9),
+            matrix: vec![0.0; 9 * sources],
+            weights: vec![0.0; sources],
+            row: vec![0.0; sources],
+            errors: vec![0.0; sources],
+        }
+    }
+}
+
 fn update_pixel(
     p: &Problem,
     state: &DepthMap,
     x: usize,
     y: usize,
     t: usize,
-    matrix: &mut [f32],
-    weights: &mut [f32],
-    row: &mut [f32],
+    scratch: &mut Scratch,
 ) -> Option<(usize, Hypothesis, f32)> {
+    let Scratch {
+        win,
+        candidates,
+        matrix,
+        weights,
+        row,
+        errors,
+    } = scratch;
     let (w, h) = (state.width as i32, state.height as i32);
     let n = p.sources.len();
     let k = y * state.width + x;
@@ -701,23 +792,32 @@ fn update_pixel(
         depth: state.depth[k],
         normal: Vec3::from_array(state.normal[k]),
     };
-    // The geometric pass leaves a pixel whose hypothesis the sources' maps already confirm.
+    // The geometric pass leaves a pixel whose hypothesis the sources' maps already confirm
+    // (and keeps the current hypothesis' errors for its costs).
     let keep = p.options.geometric_keep_views;
-    if keep > 0 && state.depth[k] > 0.0 {
+    let known_errors =
+        keep > 0 && state.depth[k] > 0.0 && p.sources.iter().any(|s| s.depth.is_some());
+    if known_errors {
         let h = at(k);
         let limit = p.options.geometric_keep_error_px;
+        for (e, s) in errors.iter_mut().zip(&p.sources) {
+            *e = p.geometric_error(x, y, s, &h);
+        }
         let agreeing = p
             .sources
             .iter()
-            .filter(|s| s.depth.is_some() && p.geometric_error(x, y, s, &h) < limit)
+            .zip(errors.iter())
+            .filter(|(s, e)| s.depth.is_some() && **e < limit)
             .count();
         if agreeing >= keep {
             return None;
         }
     }
-    let mut win = p.window(x, y)?;
+    if !p.window(x, y, win) {
+        return None;
+    }
     // The current hypothesis and the best of each area.
-    let mut candidates: Vec<Hypothesis> = Vec::with_capacity(9);
+    candidates.clear();
     candidates.push(at(k));
     for quarter in 0..4 {
         for area in [&NEAR_UP[..], &FAR_UP[..]] {
@@ -745,7 +845,16 @@ fn update_pixel(
     let rows = candidates.len();
     // The current hypothesis against every source; after the first iteration the others
     // only against the sources it matches best (the rest cannot gain a view weight).
-    p.costs(&mut win, x, y, &candidates[0], None, &mut matrix[..n]);
+    let current_errors = known_errors.then_some(&errors[..]);
+    p.costs(
+        win,
+        x,
+        y,
+        &candidates[0],
+        None,
+        current_errors,
+        &mut matrix[..n],
+    );
     let k_best = p.options.candidate_sources;
     let only = if t > 0 && k_best > 0 && k_best < n {
         // A source's rank: the sources that beat it (ties to the lower index).
@@ -755,14 +864,15 @@ fn update_pixel(
                 .count();
             row[j] = if rank < k_best { 1.0 } else { 0.0 };
         }
-        Some(&*row)
+        Some(&row[..])
     } else {
         None
     };
     for (r, cand) in candidates.iter().enumerate().skip(1) {
-        p.costs(&mut win, x, y, cand, only, &mut matrix[r * n..(r + 1) * n]);
+        p.costs(win, x, y, cand, only, None, &mut matrix[r * n..(r + 1) * n]);
     }
     view_weights(&matrix[..rows * n], n, t + 1, weights);
+    let total_weight = weights.iter().filter(|w| **w > 0.0).sum::<f32>();
     let (mut best, mut best_cost) = (candidates[0], f32::INFINITY);
     for (r, cand) in candidates.iter().enumerate() {
         let c = weighted(&matrix[r * n..(r + 1) * n], weights);
@@ -812,9 +922,8 @@ fn update_pixel(
         .iter()
         .chain(random_depth.iter().filter(|_| from_scratch));
     for &trial in trials {
-        p.costs(&mut win, x, y, &trial, Some(weights), row);
-        let c = weighted(row, weights);
-        if c < best_cost {
+        if let Some(c) = p.weighted_cost_below(win, x, y, &trial, weights, total_weight, best_cost)
+        {
             best = trial;
             best_cost = c;
         }
