@@ -1,6 +1,6 @@
 //! PatchMatch stereo for one reference image: a depth and a normal per pixel, found by random
-//! initialisation, checkerboard propagation and random refinement (Galliani et al. 2015,
-//! Gipuma), with ACMH's adaptive sampling of the neighbours and its per-pixel multi-view
+//! initialisation, checkerboard propagation of the neighbours' planes and random refinement
+//! (Galliani et al. 2015, Gipuma), with ACMH's adaptive sampling of the neighbours and its per-pixel multi-view
 //! selection (Xu and Tao 2019), and ACMM's geometric-consistency term (the same paper).
 //!
 //! The cost of a plane hypothesis against one source is `1 - NCC` over a bilaterally weighted
@@ -91,7 +91,7 @@ struct Window {
     /// Scratch for the samples' positions in a source, reused by every cost of the window.
     xs: Vec<f32>,
     ys: Vec<f32>,
-    /// Scratch of `fill`: the samples' pixels and squared offsets, their grey differences.
+    /// Scratch of `window`: the samples' pixels and squared offsets, their grey differences.
     keys: Vec<(usize, f32)>,
     diffs: Vec<f32>,
 }
@@ -437,6 +437,20 @@ impl<'a> Problem<'a> {
         }
         let c = sum / total_weight;
         (c < bound).then_some(c)
+    }
+
+    /// The plane of `h` at pixel `from` as a hypothesis at pixel `to`: its normal, and the
+    /// depth where `to`'s ray meets it (Gipuma's and COLMAP's propagation: a slanted surface's
+    /// plane carries over exactly, its depth does not); `h` itself where the ray misses.
+    fn propagated(&self, h: Hypothesis, from: usize, to: usize) -> Hypothesis {
+        let plane = h.normal.dot(self.ray(from) * h.depth);
+        let depth = plane / h.normal.dot(self.ray(to));
+        let (lo, hi) = self.depth_range;
+        if depth >= lo && depth <= hi {
+            Hypothesis { depth, ..h }
+        } else {
+            h
+        }
     }
 
     fn random_hypothesis(&self, k: usize, draws: &mut Draws) -> Hypothesis {
@@ -834,11 +848,13 @@ fn update_pixel(
                     best = Some((c, q));
                 }
             }
-            // A hypothesis propagated to several neighbours is evaluated once.
-            if let Some((_, q)) = best
-                && !candidates.contains(&at(q))
-            {
-                candidates.push(at(q));
+            // A neighbour's plane, at this pixel; one propagated from several areas is
+            // evaluated once.
+            if let Some((_, q)) = best {
+                let cand = p.propagated(at(q), q, k);
+                if !candidates.contains(&cand) {
+                    candidates.push(cand);
+                }
             }
         }
     }
