@@ -423,7 +423,7 @@ impl<'a> Problem<'a> {
         total_weight: f32,
         bound: f32,
     ) -> Option<f32> {
-        if !(total_weight > 0.0) {
+        if total_weight.is_nan() || total_weight <= 0.0 {
             return (MAX_COST < bound).then_some(MAX_COST);
         }
         let mut sum = 0.0f32;
