@@ -1,7 +1,8 @@
 //! PatchMatch stereo for one reference image: a depth and a normal per pixel, found by random
 //! initialisation, checkerboard propagation of the neighbours' planes and random refinement
 //! (Galliani et al. 2015, Gipuma), with ACMH's adaptive sampling of the neighbours and its
-//! per-pixel multi-view selection (Xu and Tao 2019), and ACMM's geometric-consistency term (the same paper).
+//! per-pixel multi-view selection (Xu and Tao 2019), and ACMM's geometric-consistency term
+//! (the same paper).
 //!
 //! The cost of a plane hypothesis against one source is `1 - NCC` over a bilaterally weighted
 //! window (COLMAP's `patch_match_stereo`), the reference window lifted to rays once and
