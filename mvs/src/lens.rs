@@ -3,8 +3,9 @@
 //! Images are never undistorted: the reference's pixels are lifted once to undistorted rays
 //! through `geometry::Camera::cam_from_img` (Newton, exact), and points are projected into the
 //! source images through the same Brown–Conrady model as `geometry::Camera::distort`, re-written
-//! here in f32. Each window is projected through the model linearised at its centre
-//! ([`Lens::linearised`]), which across a window is within hundredths of a pixel of the model.
+//! here in f32. Each window is projected through the model expanded to second order at its
+//! centre ([`Lens::expanded`]): a first-order map errs the same way on both sides of the
+//! centre, and that mean is a bias of the depth, not noise.
 //! Undistorting (COLMAP's `image_undistorter`) would resample every image once more and blur
 //! it; this way the only resampling is the one bilinear lookup of the photo-consistency itself.
 
@@ -25,6 +26,31 @@ pub struct Lens {
     /// Squared radius (normalised, undistorted) beyond which a point is not projected: a
     /// little past the image's corners, so a barrel lens' fold is never reached.
     max_r2: f32,
+}
+
+/// The lens about one point, to second order: a pixel `(du, dv)` (normalised) away is
+/// `pixel + J (du, dv) + (h0 du^2 + h1 du dv + h2 dv^2, h3 du^2 + h4 du dv + h5 dv^2)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Expansion {
+    pub pixel: (f32, f32),
+    /// `[dx/du, dx/dv, dy/du, dy/dv]`.
+    pub jacobian: [f32; 4],
+    /// The second-order coefficients `[h0 .. h5]` above: half the Hessian, the mixed terms
+    /// whole.
+    pub half_hessian: [f32; 6],
+}
+
+impl Expansion {
+    /// The pixel `(du, dv)` away.
+    #[inline(always)]
+    pub fn at(&self, du: f32, dv: f32) -> (f32, f32) {
+        let (j, h) = (self.jacobian, self.half_hessian);
+        let (uu, uv, vv) = (du * du, du * dv, dv * dv);
+        (
+            self.pixel.0 + j[0] * du + j[1] * dv + h[0] * uu + h[1] * uv + h[2] * vv,
+            self.pixel.1 + j[2] * du + j[3] * dv + h[3] * uu + h[4] * uv + h[5] * vv,
+        )
+    }
 }
 
 impl Lens {
@@ -60,17 +86,20 @@ impl Lens {
         }
     }
 
-    /// The lens to first order about normalised undistorted `(u, v)`: its pixel `(x, y)` and
-    /// Jacobian `[dx/du, dx/dv, dy/du, dy/dv]`; None past the valid radius. Across one
-    /// matching window the second-order term is hundredths of a pixel (see the tests), and a
-    /// sample then costs four multiply-adds instead of the model.
+    /// The lens to second order about normalised undistorted `(u, v)`: its pixel, Jacobian
+    /// and halved Hessian ([`Expansion`]); None past the valid radius. A window's samples sit
+    /// on both sides of its centre, so a first-order map errs the same way at all of them: by
+    /// half the Hessian times the window's spread, a bias of the match and so of the depth
+    /// (0.005 px at lowest on uas-seed, 4 mm at the image centre). The second-order term
+    /// takes that mean out; the third-order rest is odd about the centre and cancels.
     #[inline(always)]
-    pub fn linearised(&self, u: f32, v: f32) -> Option<((f32, f32), [f32; 4])> {
+    pub fn expanded(&self, u: f32, v: f32) -> Option<Expansion> {
         if !self.distorted {
-            return Some((
-                (self.fx * u + self.cx, self.fy * v + self.cy),
-                [self.fx, 0.0, 0.0, self.fy],
-            ));
+            return Some(Expansion {
+                pixel: (self.fx * u + self.cx, self.fy * v + self.cy),
+                jacobian: [self.fx, 0.0, 0.0, self.fy],
+                half_hessian: [0.0; 6],
+            });
         }
         let r2 = u * u + v * v;
         if r2 > self.max_r2 {
@@ -79,15 +108,20 @@ impl Lens {
         let [k1, k2, p1, p2, k3, k4, k5, k6] = self.k;
         let r4 = r2 * r2;
         let numerator = 1.0 + k1 * r2 + k2 * r4 + k3 * r4 * r2;
-        // d(radial) / d(r^2); a lens without the rational terms skips their division.
+        // The radial factor R and its first two derivatives in r^2; a lens without the
+        // rational terms skips their division.
         let dn = k1 + 2.0 * k2 * r2 + 3.0 * k3 * r4;
-        let (radial, dr) = if self.rational {
+        let ddn = 2.0 * k2 + 6.0 * k3 * r2;
+        let (radial, dr, ddr) = if self.rational {
             let denominator = 1.0 + k4 * r2 + k5 * r4 + k6 * r4 * r2;
             let dd = k4 + 2.0 * k5 * r2 + 3.0 * k6 * r4;
+            let ddd = 2.0 * k5 + 6.0 * k6 * r2;
             let inv = 1.0 / denominator;
-            (numerator * inv, (dn - numerator * inv * dd) * inv)
+            let radial = numerator * inv;
+            let dr = (dn - radial * dd) * inv;
+            (radial, dr, (ddn - 2.0 * dr * dd - radial * ddd) * inv)
         } else {
-            (numerator, dn)
+            (numerator, dn, ddn)
         };
         let ud = u * radial + 2.0 * p1 * u * v + p2 * (r2 + 2.0 * u * u);
         let vd = v * radial + 2.0 * p2 * u * v + p1 * (r2 + 2.0 * v * v);
@@ -95,15 +129,30 @@ impl Lens {
         let du_dv = 2.0 * u * v * dr + 2.0 * p1 * u + 2.0 * p2 * v;
         let dv_du = 2.0 * u * v * dr + 2.0 * p2 * v + 2.0 * p1 * u;
         let dv_dv = radial + 2.0 * v * v * dr + 2.0 * p2 * u + 6.0 * p1 * v;
-        Some((
-            (self.fx * ud + self.cx, self.fy * vd + self.cy),
-            [
+        let (uu, vv) = (u * u, v * v);
+        let x_uu = 6.0 * u * dr + 4.0 * uu * u * ddr + 6.0 * p2;
+        let x_uv = 2.0 * v * dr + 4.0 * uu * v * ddr + 2.0 * p1;
+        let x_vv = 2.0 * u * dr + 4.0 * u * vv * ddr + 2.0 * p2;
+        let y_uu = 2.0 * v * dr + 4.0 * uu * v * ddr + 2.0 * p1;
+        let y_uv = 2.0 * u * dr + 4.0 * u * vv * ddr + 2.0 * p2;
+        let y_vv = 6.0 * v * dr + 4.0 * vv * v * ddr + 6.0 * p1;
+        Some(Expansion {
+            pixel: (self.fx * ud + self.cx, self.fy * vd + self.cy),
+            jacobian: [
                 self.fx * du_du,
                 self.fx * du_dv,
                 self.fy * dv_du,
                 self.fy * dv_dv,
             ],
-        ))
+            half_hessian: [
+                0.5 * self.fx * x_uu,
+                self.fx * x_uv,
+                0.5 * self.fx * x_vv,
+                0.5 * self.fy * y_uu,
+                self.fy * y_uv,
+                0.5 * self.fy * y_vv,
+            ],
+        })
     }
 
     /// Normalised undistorted coordinates to pixels (corner-based: the first pixel's centre is
@@ -149,6 +198,44 @@ pub fn ray_table(camera: &Camera) -> Vec<[f32; 2]> {
 mod tests {
     use super::*;
     use geometry::{CameraId, CameraModel};
+
+    #[test]
+    fn a_window_projected_through_the_expansion_has_no_mean_offset() {
+        // uas-seed's lens at lowest (a focal of 235 px) and a 5 x 5 window of +-6 px: the
+        // first-order map's mean offset there is 0.005 px, which is 4 mm of depth.
+        let c = Camera::new(
+            CameraId(1),
+            CameraModel::OpenCv,
+            341,
+            227,
+            vec![235.17, 235.17, 170.5, 113.5, -0.04, 0.008, 0.0002, -0.0001],
+        )
+        .unwrap();
+        let lens = Lens::new(&c);
+        for &(u, v) in &[(0.4, 0.0), (0.3, -0.25), (-0.45, 0.3)] {
+            let e = lens.expanded(u, v).unwrap();
+            let (mut mean, mut first_order) = ((0.0f64, 0.0f64), (0.0f64, 0.0f64));
+            for dy in [-6.0f32, -3.0, 0.0, 3.0, 6.0] {
+                for dx in [-6.0f32, -3.0, 0.0, 3.0, 6.0] {
+                    let (du, dv) = (dx / 235.17, dy / 235.17);
+                    let (x, y) = lens.pixel(u + du, v + dv).unwrap();
+                    let (ex, ey) = e.at(du, dv);
+                    let j = e.jacobian;
+                    let (lx, ly) = (
+                        e.pixel.0 + j[0] * du + j[1] * dv,
+                        e.pixel.1 + j[2] * du + j[3] * dv,
+                    );
+                    mean.0 += (ex - x) as f64 / 25.0;
+                    mean.1 += (ey - y) as f64 / 25.0;
+                    first_order.0 += (lx - x) as f64 / 25.0;
+                    first_order.1 += (ly - y) as f64 / 25.0;
+                }
+            }
+            let norm = |p: (f64, f64)| (p.0 * p.0 + p.1 * p.1).sqrt();
+            assert!(norm(first_order) > 0.002, "{:?}", first_order);
+            assert!(norm(mean) < 1e-4, "at ({u}, {v}): mean offset {mean:?} px");
+        }
+    }
 
     #[test]
     fn the_f32_model_projects_as_geometry_does() {
@@ -200,24 +287,24 @@ mod tests {
                     c.model
                 );
             }
-            // The Jacobian is the model's: half a pixel away the linear map is within 0.002 px
-            // (f32). Across a 13 x 13 window at a focal of 500 px it is within 0.03 px even at
-            // the corners of these lenses (the second-order term grows as the window's side
-            // squared over the focal).
+            // The expansion is the model's: half a pixel away it is within 0.002 px (f32), and
+            // across a 13 x 13 window at a focal of 500 px within 0.003 px even at the corners
+            // of these lenses (the rest is third order).
             for &(u, v) in &[(0.0, 0.0), (0.3, -0.2), (-0.5, 0.4), (0.6, 0.45)] {
-                let ((x0, y0), j) = lens.linearised(u, v).unwrap();
-                for (offset_px, within_px) in [(0.5, 0.002), (6.0, 0.03)] {
+                let e = lens.expanded(u, v).unwrap();
+                for (offset_px, within_px) in [(0.5, 0.002), (6.0, 0.003)] {
                     for &(du, dv) in &[
                         (1.0, 1.0),
                         (-1.0, 1.0),
                         (1.0, -1.0),
                         (-1.0, -1.0),
                         (1.0, 0.0),
+                        (0.0, -1.0),
                     ] {
                         let (du, dv) = (du * offset_px / 500.0, dv * offset_px / 500.0);
                         let (x, y) = lens.pixel(u + du, v + dv).unwrap();
-                        let (lx, ly) = (x0 + j[0] * du + j[1] * dv, y0 + j[2] * du + j[3] * dv);
-                        let err = ((x - lx).powi(2) + (y - ly).powi(2)).sqrt();
+                        let (ex, ey) = e.at(du, dv);
+                        let err = ((x - ex).powi(2) + (y - ey).powi(2)).sqrt();
                         assert!(err < within_px, "{:?} at ({u}, {v}): {err} px", c.model);
                     }
                 }

@@ -11,7 +11,7 @@
 //! (seed, image, pixel, iteration, draw), so the maps are the same at any thread count.
 
 use crate::depth_map::DepthMap;
-use crate::lens::Lens;
+use crate::lens::{Expansion, Lens};
 use crate::options::PatchMatchOptions;
 use crate::view::{LevelImage, ViewGeometry};
 use glam::{Mat3, Vec3};
@@ -238,9 +238,10 @@ impl<'a> Problem<'a> {
         let (h10, h11, h12) = (m[1] + t.y * n.x, m[4] + t.y * n.y, m[7] + t.y * n.z);
         let (h20, h21, h22) = (m[2] + t.z * n.x, m[5] + t.z * n.y, m[8] + t.z * n.z);
         // First the window's positions in the source (no branches, so it vectorises; NaN
-        // where a sample does not project), then the lookups. The lens is linearised about
-        // the window's centre (evaluated once per cost, not per sample): exact for a
-        // pinhole, hundredths of a pixel off for a distorted lens across one window.
+        // where a sample does not project), then the lookups. The lens is expanded to second
+        // order about the window's centre (evaluated once per cost, not per sample): exact for
+        // a pinhole, and without the first order's bias for a distorted lens (see
+        // `Lens::expanded`).
         let homography = [h00, h01, h02, h10, h11, h12, h20, h21, h22];
         let [uc, vc] = self.rays[k];
         let pz = h20 * uc + h21 * vc + h22;
@@ -251,16 +252,14 @@ impl<'a> Problem<'a> {
             (h00 * uc + h01 * vc + h02) / pz,
             (h10 * uc + h11 * vc + h12) / pz,
         );
-        let Some((pixel, jacobian)) = s.lens.linearised(centre.0, centre.1) else {
+        let Some(mut expansion) = s.lens.expanded(centre.0, centre.1) else {
             return MAX_COST;
         };
-        let linear = LinearLens {
-            centre,
-            pixel: (pixel.0 - 0.5, pixel.1 - 0.5),
-            jacobian,
-        };
+        // Corner-based pixels less a half: the bilinear lookup's grid.
+        expansion.pixel = (expansion.pixel.0 - 0.5, expansion.pixel.1 - 0.5);
         project(
-            &linear,
+            centre,
+            &expansion,
             &homography,
             &win.u,
             &win.v,
@@ -489,20 +488,13 @@ impl<'a> Problem<'a> {
     }
 }
 
-/// A lens to first order about one point (normalised undistorted `centre`), its pixel less
-/// a half (corner-based for the bilinear lookup) and its Jacobian.
-struct LinearLens {
-    centre: (f32, f32),
-    pixel: (f32, f32),
-    jacobian: [f32; 4],
-}
-
 /// The window's rays `(u, v, 1)` through the plane-induced `homography` (row-major) and the
-/// linearised lens into source pixel positions; NaN where a sample does not project. Free
-/// of branches, so the loop vectorises.
+/// lens expanded about normalised undistorted `centre` into source pixel positions; NaN where
+/// a sample does not project. Free of branches, so the loop vectorises.
 #[inline(always)]
 fn project(
-    lens: &LinearLens,
+    centre: (f32, f32),
+    lens: &Expansion,
     homography: &[f32; 9],
     us: &[f32],
     vs: &[f32],
@@ -510,7 +502,7 @@ fn project(
     ys: &mut [f32],
 ) {
     let [h00, h01, h02, h10, h11, h12, h20, h21, h22] = *homography;
-    let ((u0, v0), (x0, y0), [j00, j01, j10, j11]) = (lens.centre, lens.pixel, lens.jacobian);
+    let (u0, v0) = centre;
     for ((xo, yo), (&u, &v)) in xs.iter_mut().zip(ys.iter_mut()).zip(us.iter().zip(vs)) {
         let pz = h20 * u + h21 * v + h22;
         let iz = if pz > 0.0 { 1.0 / pz } else { f32::NAN };
@@ -518,8 +510,7 @@ fn project(
             (h00 * u + h01 * v + h02) * iz - u0,
             (h10 * u + h11 * v + h12) * iz - v0,
         );
-        *xo = x0 + j00 * du + j01 * dv;
-        *yo = y0 + j10 * du + j11 * dv;
+        (*xo, *yo) = lens.at(du, dv);
     }
 }
 
