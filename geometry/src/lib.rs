@@ -25,5 +25,5 @@ pub mod transform;
 pub use camera::{Camera, CameraId, CameraModel, Projection, UndistortError};
 pub use colmap::{Image, ImageId, Point2D, Point3D, Point3DId, Reconstruction, TrackElement};
 pub use glam::{DMat3, DQuat, DVec2, DVec3};
-pub use ply::{PlyData, PlyFormat};
+pub use ply::{PlyData, PlyFormat, PointCloudWriter};
 pub use transform::{Rigid3, Sim3};

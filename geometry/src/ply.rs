@@ -5,7 +5,7 @@
 //! (`float`) and `red green blue` colours (`uchar`), and triangle faces as
 //! `list uchar int vertex_indices`. Reads ASCII and binary little-endian files with any scalar
 //! property types, ignores properties and elements it does not know, and fan-triangulates
-//! polygons.
+//! polygons. [`PointCloudWriter`] streams a cloud too large to hold.
 
 use std::io::{self, BufRead, BufReader, Read};
 use std::path::Path;
@@ -286,24 +286,13 @@ impl PlyData {
 
     /// Serialises to PLY bytes.
     pub fn to_bytes(&self, format: PlyFormat) -> Vec<u8> {
-        let mut h = String::from("ply\n");
-        h.push_str(match format {
-            PlyFormat::Ascii => "format ascii 1.0\n",
-            PlyFormat::BinaryLittleEndian => "format binary_little_endian 1.0\n",
-        });
-        h.push_str(&format!("element vertex {}\n", self.vertices.len()));
-        h.push_str("property double x\nproperty double y\nproperty double z\n");
-        if self.normals.is_some() {
-            h.push_str("property float nx\nproperty float ny\nproperty float nz\n");
-        }
-        if self.colors.is_some() {
-            h.push_str("property uchar red\nproperty uchar green\nproperty uchar blue\n");
-        }
-        if !self.faces.is_empty() {
-            h.push_str(&format!("element face {}\n", self.faces.len()));
-            h.push_str("property list uchar int vertex_indices\n");
-        }
-        h.push_str("end_header\n");
+        let h = header(
+            format,
+            self.vertices.len(),
+            self.normals.is_some(),
+            self.colors.is_some(),
+            self.faces.len(),
+        );
         let mut b = h.into_bytes();
         match format {
             PlyFormat::BinaryLittleEndian => {
@@ -354,6 +343,109 @@ impl PlyData {
     }
 }
 
+/// The header of a file with `vertices` (and their optional normals and colours) and
+/// `faces`: the one place its layout is written.
+fn header(format: PlyFormat, vertices: usize, normals: bool, colors: bool, faces: usize) -> String {
+    let mut h = String::from("ply\n");
+    h.push_str(match format {
+        PlyFormat::Ascii => "format ascii 1.0\n",
+        PlyFormat::BinaryLittleEndian => "format binary_little_endian 1.0\n",
+    });
+    h.push_str(&format!("element vertex {vertices}\n"));
+    h.push_str("property double x\nproperty double y\nproperty double z\n");
+    if normals {
+        h.push_str("property float nx\nproperty float ny\nproperty float nz\n");
+    }
+    if colors {
+        h.push_str("property uchar red\nproperty uchar green\nproperty uchar blue\n");
+    }
+    if faces > 0 {
+        h.push_str(&format!("element face {faces}\n"));
+        h.push_str("property list uchar int vertex_indices\n");
+    }
+    h.push_str("end_header\n");
+    h
+}
+
+/// A binary point cloud with normals and colours written as it is made, so that memory does
+/// not grow with the cloud: the vertices go to a body file beside `path`, and
+/// [`PointCloudWriter::finish`] writes the header with their count, appends the body and
+/// renames into place. The bytes are [`PlyData::to_bytes`]'s for the same points; a writer
+/// dropped unfinished removes its body and leaves `path` as it was.
+pub struct PointCloudWriter {
+    path: std::path::PathBuf,
+    body_path: std::path::PathBuf,
+    body: Option<io::BufWriter<std::fs::File>>,
+    count: usize,
+}
+
+impl PointCloudWriter {
+    pub fn create(path: &Path) -> io::Result<PointCloudWriter> {
+        let mut body_path = path.as_os_str().to_owned();
+        body_path.push(".body.tmp");
+        let body_path = std::path::PathBuf::from(body_path);
+        let body = io::BufWriter::new(std::fs::File::create(&body_path)?);
+        Ok(PointCloudWriter {
+            path: path.to_path_buf(),
+            body_path,
+            body: Some(body),
+            count: 0,
+        })
+    }
+
+    pub fn push(&mut self, xyz: [f64; 3], normal: [f32; 3], color: [u8; 3]) -> io::Result<()> {
+        use io::Write;
+        let mut b = [0u8; 39];
+        for (i, c) in xyz.iter().enumerate() {
+            b[8 * i..8 * i + 8].copy_from_slice(&c.to_le_bytes());
+        }
+        for (i, c) in normal.iter().enumerate() {
+            b[24 + 4 * i..28 + 4 * i].copy_from_slice(&c.to_le_bytes());
+        }
+        b[36..].copy_from_slice(&color);
+        self.body.as_mut().expect("not finished").write_all(&b)?;
+        self.count += 1;
+        Ok(())
+    }
+
+    /// Points pushed so far.
+    pub fn count(&self) -> usize {
+        self.count
+    }
+
+    /// Header, then the body, written to a temporary name and renamed to `path`; returns the
+    /// number of points.
+    pub fn finish(mut self) -> io::Result<usize> {
+        use io::Write;
+        let mut body = self.body.take().expect("not finished");
+        body.flush()?;
+        drop(body);
+        let h = header(PlyFormat::BinaryLittleEndian, self.count, true, true, 0);
+        let mut tmp = self.path.as_os_str().to_owned();
+        tmp.push(".tmp");
+        let tmp = std::path::PathBuf::from(tmp);
+        let written = (|| {
+            let mut out = std::fs::File::create(&tmp)?;
+            out.write_all(h.as_bytes())?;
+            io::copy(&mut std::fs::File::open(&self.body_path)?, &mut out)?;
+            out.flush()?;
+            std::fs::rename(&tmp, &self.path)
+        })();
+        if written.is_err() {
+            let _ = std::fs::remove_file(&tmp);
+        }
+        written.map(|()| self.count)
+    }
+}
+
+impl Drop for PointCloudWriter {
+    /// The body is scratch: removed whether or not the cloud was finished.
+    fn drop(&mut self) {
+        drop(self.body.take());
+        let _ = std::fs::remove_file(&self.body_path);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -392,6 +484,43 @@ mod tests {
             cloud.write(&p, fmt).unwrap();
             assert_eq!(PlyData::read(&p).unwrap(), cloud, "{name} cloud");
         }
+    }
+
+    #[test]
+    fn a_streamed_cloud_is_the_same_bytes_and_an_abandoned_one_leaves_nothing() {
+        let dir = std::env::temp_dir().join(format!("geometry-ply-stream-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let cloud = PlyData {
+            faces: vec![],
+            ..mesh()
+        };
+        let path = dir.join("dense.ply");
+        let mut w = PointCloudWriter::create(&path).unwrap();
+        for (i, v) in cloud.vertices.iter().enumerate() {
+            w.push(
+                *v,
+                cloud.normals.as_ref().unwrap()[i],
+                cloud.colors.as_ref().unwrap()[i],
+            )
+            .unwrap();
+        }
+        assert_eq!(w.count(), 4);
+        assert_eq!(w.finish().unwrap(), 4);
+        assert_eq!(
+            std::fs::read(&path).unwrap(),
+            cloud.to_bytes(PlyFormat::BinaryLittleEndian)
+        );
+        // Dropped before finishing: the old file stays and no scratch is left beside it.
+        let mut w = PointCloudWriter::create(&path).unwrap();
+        w.push([9.0; 3], [0.0, 0.0, 1.0], [1, 1, 1]).unwrap();
+        drop(w);
+        assert_eq!(PlyData::read(&path).unwrap(), cloud);
+        let names: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, vec![std::ffi::OsString::from("dense.ply")]);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -4,13 +4,13 @@
 
 use crate::depth_filter::{self, DepthFilterStats};
 use crate::depth_map::DepthMap;
-use crate::fusion::{self, FusedPoint, FusionStats, FusionView};
+use crate::fusion::{self, FusionStats, FusionView};
 use crate::lens::{self, Lens};
 use crate::options::Options;
 use crate::patch_match::{self, Problem, Source, SourceDepth};
 use crate::selection::{self, Neighbourhood};
 use crate::view::{LevelImage, ViewGeometry};
-use geometry::{CameraId, ImageId, PlyData, PlyFormat, Reconstruction};
+use geometry::{CameraId, ImageId, PointCloudWriter, Reconstruction};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -388,17 +388,19 @@ fn filter_maps(
     Ok((stats, noise))
 }
 
+/// Fuses every view's filtered map in turn and streams its points into `cloud`, so that
+/// memory holds one view's points, never the cloud.
 fn fuse(
     st: &Setup,
     o: &Options,
     work: &Path,
     pass_name: &str,
     noise: &[f32],
-) -> Result<(Vec<FusedPoint>, FusionStats), String> {
+    cloud: &mut PointCloudWriter,
+) -> Result<FusionStats, String> {
     let neighbours = selection::symmetric(&st.neighbourhoods);
     let capacity = neighbours.iter().map(Vec::len).max().unwrap_or(0) + 2;
     let mut maps: Recent<DepthMap> = Recent::new(2 * capacity);
-    let mut points = Vec::new();
     let mut stats = FusionStats::default();
     for (i, view) in st.views.iter().enumerate() {
         let me = maps.get(i, || DepthMap::read(&map_path(work, i, pass_name)))?;
@@ -429,10 +431,14 @@ fn fuse(
             relative_noise: noise[i],
         };
         let (p, s) = fusion::fuse_view(&mine, &rgb, &fv, &o.fusion);
-        points.extend(p);
+        for q in &p {
+            cloud
+                .push(q.xyz.to_array(), q.normal, q.color)
+                .map_err(|e| format!("cannot write the dense cloud: {e}"))?;
+        }
         stats.add(&s);
     }
-    Ok((points, stats))
+    Ok(stats)
 }
 
 /// Dense stereo on `dataset`'s images with the sparse `model`: writes `out_ply` (binary, world
@@ -470,14 +476,11 @@ pub fn run(
     let (filter_stats, noise) = filter_maps(&st, o, work, final_pass)?;
     let depth_filter_s = t_filter.elapsed().as_secs_f64();
     let t2 = Instant::now();
-    let (points, fusion_stats) = fuse(&st, o, work, "filtered", &noise)?;
-    let cloud = PlyData {
-        vertices: points.iter().map(|p| p.xyz.to_array()).collect(),
-        normals: Some(points.iter().map(|p| p.normal).collect()),
-        colors: Some(points.iter().map(|p| p.color).collect()),
-        faces: Vec::new(),
-    };
-    geometry::colmap::write_atomic(out_ply, &cloud.to_bytes(PlyFormat::BinaryLittleEndian))
+    let mut cloud = PointCloudWriter::create(out_ply)
+        .map_err(|e| format!("cannot write {}: {e}", out_ply.display()))?;
+    let fusion_stats = fuse(&st, o, work, "filtered", &noise, &mut cloud)?;
+    let points = cloud
+        .finish()
         .map_err(|e| format!("cannot write {}: {e}", out_ply.display()))?;
     let fusion_s = t2.elapsed().as_secs_f64();
     let pixels: usize = st.views.iter().map(|v| v.width * v.height).sum();
@@ -498,7 +501,7 @@ pub fn run(
             .sum::<usize>() as f64
             / st.views.len().max(1) as f64,
         valid_pixel_fraction: valid as f64 / pixels.max(1) as f64,
-        points: points.len(),
+        points,
         depth_filter: filter_stats,
         fusion: fusion_stats,
         images_s,
