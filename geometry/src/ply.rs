@@ -408,6 +408,11 @@ impl PointCloudWriter {
         Ok(())
     }
 
+    /// The file `finish` writes.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
     /// Points pushed so far.
     pub fn count(&self) -> usize {
         self.count

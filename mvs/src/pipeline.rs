@@ -434,7 +434,7 @@ fn fuse(
         for q in &p {
             cloud
                 .push(q.xyz.to_array(), q.normal, q.color)
-                .map_err(|e| format!("cannot write the dense cloud: {e}"))?;
+                .map_err(|e| format!("cannot write {}: {e}", cloud.path().display()))?;
         }
         stats.add(&s);
     }
