@@ -249,7 +249,7 @@ pub fn run(
         let truth = Truth::load_checked(dataset, verify)?;
         let recon = Recon::load(recon)?;
         let distance = MeshDistance::new(&truth.mesh.vertices, &truth.mesh.faces);
-        let (report, cloud) = evaluate::score(&truth, &recon, &distance, &ScoreOptions::default())?;
+        let (report, cloud) = evaluate::score(&truth, recon, &distance, &ScoreOptions::default())?;
         if let Some(dir) = figures {
             write_figures(&truth, &report, &cloud, cell, "reconstruction", dir)?;
         }
@@ -346,14 +346,14 @@ pub fn summary(r: &evaluate::ScoreReport) -> String {
         &format!("{} sparse points ({})", r.points, r.surface_frame),
         &r.point_to_mesh,
         &r.surface,
-        &r.surface_inside_aoi,
+        [&r.surface_inside_aoi, &r.surface_outside_aoi],
     );
     if let Some(d) = &r.dense {
         s += &cloud_lines(
             &format!("{} dense points ({})", d.points, r.surface_frame),
             &d.point_to_mesh,
             &d.surface,
-            &d.surface_inside_aoi,
+            [&d.surface_inside_aoi, &d.surface_outside_aoi],
         );
     }
     if let Some(c) = &r.check_points {
@@ -393,12 +393,12 @@ pub fn summary(r: &evaluate::ScoreReport) -> String {
 }
 
 /// A cloud's signed distance to the true surface and its accuracy and completeness per
-/// tolerance, overall and inside the area of interest.
+/// tolerance, overall, inside the area of interest and outside it.
 fn cloud_lines(
     what: &str,
     p: &Option<evaluate::score::PointToMesh>,
     surface: &[evaluate::score::SurfaceScore],
-    inside_aoi: &Option<Vec<evaluate::score::SurfaceScore>>,
+    [inside_aoi, outside_aoi]: [&Option<Vec<evaluate::score::SurfaceScore>>; 2],
 ) -> String {
     let mut s = String::new();
     if let Some(p) = p {
@@ -412,19 +412,19 @@ fn cloud_lines(
             "  tolerance {:>4} GSD ({:.3} m): accuracy {:.3}, completeness {:.3}, F {:.3}",
             f.tolerance_gsd, f.tolerance_m, f.accuracy, f.completeness, f.f_score
         );
-        match inside_aoi
-            .iter()
-            .flatten()
-            .find(|a| a.tolerance_gsd == f.tolerance_gsd)
-        {
-            Some(a) => {
+        for (side, scores) in [("in the AOI", inside_aoi), ("outside", outside_aoi)] {
+            if let Some(a) = scores
+                .iter()
+                .flatten()
+                .find(|a| a.tolerance_gsd == f.tolerance_gsd)
+            {
                 s += &format!(
-                    "; in the AOI {:.3}, {:.3}, F {:.3}\n",
+                    "; {side} {:.3}, {:.3}, F {:.3}",
                     a.accuracy, a.completeness, a.f_score
-                )
+                );
             }
-            None => s += "\n",
         }
+        s += "\n";
     }
     s
 }

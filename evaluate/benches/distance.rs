@@ -78,7 +78,8 @@ fn distance(c: &mut Criterion) {
 /// The whole dense score (signed distances, their statistics, accuracy, completeness and
 /// F-score at five tolerances, overall and in the AOI) of a 20 M point cloud within half a
 /// metre of the uas-seed mesh at the paper's 1 cm GSD, every face seen: the size of a
-/// full-resolution medium-to-high dense cloud. Goal: seconds, not minutes.
+/// full-resolution medium-to-high dense cloud, put in Morton order first as `score` does.
+/// Goal: seconds, not minutes.
 fn dense_score(c: &mut Criterion) {
     let mesh = uas_mesh();
     let md = MeshDistance::new(&mesh.vertices, &mesh.faces);
@@ -109,7 +110,8 @@ fn dense_score(c: &mut Criterion) {
                 opts.completeness_spacing_gsd * truth.gsd_m,
                 opts.max_completeness_samples,
             );
-            evaluate::score::cloud_score(&truth, &pts, &md, &samples, &opts)
+            let cloud = evaluate::cloud_tree::into_morton_order(pts.clone());
+            evaluate::score::cloud_score(&truth, &cloud, &md, &samples, &opts)
         })
     });
     g.finish();

@@ -12,6 +12,7 @@
 //! Written by hand: no Rust crate offers closest-point queries with pseudo-normal signs
 //! (parry's point projection has no feature-based sign and would be a second geometry stack).
 
+use crate::cloud_tree::{box_distance2, in_morton_order, morton_order};
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -93,24 +94,6 @@ pub struct MeshDistance {
     /// Pseudo-normal per corner and per edge of each triangle (leaf order).
     vertex_normal: Vec<[DVec3; 3]>,
     edge_normal: Vec<[DVec3; 3]>,
-}
-
-/// Interleaves the low 21 bits of x, y, z (Morton code).
-fn morton3(x: u64, y: u64, z: u64) -> u64 {
-    fn spread(mut v: u64) -> u64 {
-        v &= 0x1f_ffff;
-        v = (v | v << 32) & 0x1f00000000ffff;
-        v = (v | v << 16) & 0x1f0000ff0000ff;
-        v = (v | v << 8) & 0x100f00f00f00f00f;
-        v = (v | v << 4) & 0x10c30c30c30c30c3;
-        (v | v << 2) & 0x1249249249249249
-    }
-    spread(x) | spread(y) << 1 | spread(z) << 2
-}
-
-fn box_distance2(lo: DVec3, hi: DVec3, p: DVec3) -> f64 {
-    let d = (lo - p).max(DVec3::ZERO).max(p - hi);
-    d.length_squared()
 }
 
 impl MeshDistance {
@@ -340,41 +323,28 @@ impl MeshDistance {
     /// point's triangle: neighbours share most of their traversal and their cache lines. The
     /// values are those of [`Self::nearest`], whatever the thread count.
     pub fn signed_distances(&self, points: &[DVec3]) -> Vec<f64> {
-        if points.is_empty() {
-            return Vec::new();
+        let visit = |run: &[DVec3]| {
+            let mut hint = None;
+            run.iter()
+                .map(move |p| {
+                    let (n, k) = self.nearest_from(*p, hint);
+                    hint = Some(k);
+                    n.signed_distance
+                })
+                .collect::<Vec<f64>>()
+        };
+        // A cloud sorted beforehand (`cloud_tree::into_morton_order`) is answered in place.
+        if in_morton_order(points) {
+            return points.par_chunks(1024).flat_map_iter(visit).collect();
         }
-        let (mut lo, mut hi) = (points[0], points[0]);
-        for p in points {
-            lo = lo.min(*p);
-            hi = hi.max(*p);
-        }
-        let scale = (hi - lo).max_element().max(f64::MIN_POSITIVE);
-        let mut order: Vec<(u64, u32)> = points
-            .par_iter()
-            .enumerate()
-            .map(|(i, p)| {
-                let q = ((*p - lo) / scale * 2097151.0).clamp(DVec3::ZERO, DVec3::splat(2097151.0));
-                (morton3(q.x as u64, q.y as u64, q.z as u64), i as u32)
-            })
-            .collect();
-        order.par_sort_unstable();
+        let order = morton_order(points);
         let mut out = vec![0.0; points.len()];
-        let chunks: Vec<Vec<(u32, f64)>> = order
-            .par_chunks(1024)
-            .map(|chunk| {
-                let mut hint = None;
-                chunk
-                    .iter()
-                    .map(|&(_, i)| {
-                        let (n, k) = self.nearest_from(points[i as usize], hint);
-                        hint = Some(k);
-                        (i, n.signed_distance)
-                    })
-                    .collect()
-            })
-            .collect();
-        for (i, d) in chunks.into_iter().flatten() {
-            out[i as usize] = d;
+        for chunk in order.chunks(1 << 16) {
+            let run: Vec<DVec3> = chunk.iter().map(|&(_, i)| points[i as usize]).collect();
+            let d: Vec<f64> = run.par_chunks(1024).flat_map_iter(visit).collect();
+            for (&(_, i), d) in chunk.iter().zip(d) {
+                out[i as usize] = d;
+            }
         }
         out
     }
@@ -462,10 +432,12 @@ mod tests {
         for (p, d) in pts.iter().zip(&batch) {
             assert_eq!(*d, md.nearest(*p).signed_distance);
         }
-        assert_eq!(morton3(1, 0, 0), 1);
-        assert_eq!(morton3(0, 1, 0), 2);
-        assert_eq!(morton3(0, 0, 1), 4);
-        assert_eq!(morton3(3, 0, 0), 9);
+        // Sorted beforehand, the points are answered in place.
+        let sorted = crate::cloud_tree::into_morton_order(pts.clone());
+        assert_ne!(sorted, pts);
+        for (p, d) in sorted.iter().zip(md.signed_distances(&sorted)) {
+            assert_eq!(d, md.nearest(*p).signed_distance);
+        }
     }
 
     #[test]

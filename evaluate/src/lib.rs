@@ -2,6 +2,7 @@
 //! Evaluate never runs a method.
 //!
 //! * [`distance`]: signed point-to-mesh distance (BVH, angle-weighted pseudo-normals).
+//! * [`cloud_tree`]: a cloud in Morton order and its box tree (nearest cloud point to a sample).
 //! * [`truth`]: a dataset folder's ground truth.
 //! * [`score`]: poses, intrinsics, surface, check points, tracks of one reconstruction.
 //! * [`figures`]: gridded maps (PNG heatmaps), signed-error histograms and a cube profile (SVG).
@@ -10,6 +11,7 @@
 //!   bench crate's leaderboard and sweep charts draw with it too.
 
 pub mod chart;
+pub mod cloud_tree;
 pub mod distance;
 pub mod figures;
 pub mod score;

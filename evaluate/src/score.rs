@@ -13,13 +13,14 @@
 //!   from stratified samples (one per GSD^2, at most `max_completeness_samples`) weighted by
 //!   the area each carries.
 
+use crate::cloud_tree::{CloudTree, in_morton_order, into_morton_order};
 use crate::distance::MeshDistance;
 use crate::truth::{GcpRole, ScoreError, Truth};
 use geometry::transform::rotation_angle_deg;
 use geometry::{Camera, DVec2, DVec3, ImageId, PlyData, Reconstruction, Rigid3, Sim3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
 /// Centre-error thresholds of the AUC (m), as in the COLMAP/ETH3D pose benchmarks.
@@ -58,7 +59,8 @@ impl Default for ScoreOptions {
 /// A reconstruction folder: COLMAP model, optional `dense.ply`, optional `run.json`.
 pub struct Recon {
     pub model: Reconstruction,
-    pub dense: Option<PlyData>,
+    /// `dense.ply`'s points (its normals and colours are not scored).
+    pub dense: Option<Vec<DVec3>>,
     pub georegistered: bool,
     pub run: Option<serde_json::Value>,
 }
@@ -80,14 +82,14 @@ impl Recon {
             })
         })?;
         let dense_path = dir.join("dense.ply");
-        let dense =
-            if dense_path.exists() {
-                Some(PlyData::read(&dense_path).map_err(|e| {
-                    ScoreError(format!("cannot read {}: {e}", dense_path.display()))
-                })?)
-            } else {
-                None
-            };
+        let dense = if dense_path.exists() {
+            let xyz = PlyData::read_vertices(&dense_path)
+                .map_err(|e| ScoreError(format!("cannot read {}: {e}", dense_path.display())))?;
+            // The same size and alignment: collected in place, not copied.
+            Some(xyz.into_iter().map(DVec3::from).collect())
+        } else {
+            None
+        };
         let run_path = dir.join("run.json");
         let run: Option<serde_json::Value> = if run_path.exists() {
             let text = std::fs::read_to_string(&run_path)
@@ -197,6 +199,8 @@ pub struct CloudScore {
     /// The same inside the area of interest, where the scene has one: accuracy over the cloud's
     /// points inside it, completeness over the reference surface's samples inside it.
     pub surface_inside_aoi: Option<Vec<SurfaceScore>>,
+    /// The same outside it.
+    pub surface_outside_aoi: Option<Vec<SurfaceScore>>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -262,6 +266,7 @@ pub struct ScoreReport {
     pub point_to_mesh: Option<PointToMesh>,
     pub surface: Vec<SurfaceScore>,
     pub surface_inside_aoi: Option<Vec<SurfaceScore>>,
+    pub surface_outside_aoi: Option<Vec<SurfaceScore>>,
     pub dense: Option<CloudScore>,
     /// 3-D RMSE of the check points (never used in the adjustment), triangulated from their
     /// image observations with the estimated cameras.
@@ -297,16 +302,22 @@ fn median(v: &mut [f64]) -> f64 {
 }
 
 pub fn distance_stats(d: &[f64]) -> Option<DistanceStats> {
-    if d.is_empty() {
+    stats_of(d.iter().copied())
+}
+
+/// [`distance_stats`] of the distances `d` yields, walked once for each statistic: a subset of
+/// a dense cloud's distances is not copied, but for the absolute values the median needs.
+fn stats_of(d: impl Iterator<Item = f64> + Clone) -> Option<DistanceStats> {
+    let mut abs: Vec<f64> = d.clone().map(f64::abs).collect();
+    if abs.is_empty() {
         return None;
     }
-    let n = d.len() as f64;
-    let mean = d.iter().sum::<f64>() / n;
-    let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n;
-    let rmse = (d.iter().map(|x| x * x).sum::<f64>() / n).sqrt();
-    let mut abs: Vec<f64> = d.iter().map(|x| x.abs()).collect();
+    let n = abs.len() as f64;
+    let mean = d.clone().sum::<f64>() / n;
+    let var = d.clone().map(|x| (x - mean).powi(2)).sum::<f64>() / n;
+    let rmse = (d.map(|x| x * x).sum::<f64>() / n).sqrt();
     Some(DistanceStats {
-        count: d.len(),
+        count: abs.len(),
         mean_m: mean,
         std_m: var.sqrt(),
         rmse_m: rmse,
@@ -440,6 +451,19 @@ fn intrinsics_error(truth: &Camera, est: &Camera) -> IntrinsicsError {
     }
 }
 
+/// Which entries of a per-point (or per-sample) list count: all of them, or those whose AOI
+/// flag is the one given.
+#[derive(Debug, Clone, Copy)]
+pub struct Subset<'a>(pub Option<(&'a [bool], bool)>);
+
+impl Subset<'_> {
+    pub const ALL: Subset<'static> = Subset(None);
+
+    fn has(&self, k: usize) -> bool {
+        self.0.is_none_or(|(flags, want)| flags[k] == want)
+    }
+}
+
 /// Points on the reference surface (the mesh faces seen from at least two images), each
 /// standing for the area it carries: completeness is the area fraction within a tolerance of
 /// the cloud, estimated from these samples.
@@ -450,12 +474,12 @@ pub struct SurfaceSamples {
 }
 
 impl SurfaceSamples {
-    /// The area fraction of the samples (those with `inside` true, when given) whose distance
-    /// `d` is within `tol`; 0 for none.
-    fn fraction_within(&self, d: &[f64], tol: f64, inside: Option<&[bool]>) -> f64 {
+    /// The area fraction of the samples (of `subset`) whose distance `d` is within `tol`; 0
+    /// for none.
+    fn fraction_within(&self, d: &[f64], tol: f64, subset: Subset) -> f64 {
         let (mut hit, mut total) = (0.0, 0.0);
         for (k, (x, a)) in d.iter().zip(&self.area_m2).enumerate() {
-            if inside.is_some_and(|i| !i[k]) {
+            if !subset.has(k) {
                 continue;
             }
             total += a;
@@ -522,76 +546,28 @@ pub fn completeness_samples(truth: &Truth, spacing_m: f64, max_samples: usize) -
     samples
 }
 
-/// Distance from each sample to its nearest cloud point (kiddo k-d tree over the cloud), or
-/// infinity where no cloud point is within `max_m` (completeness needs no more: a distance
-/// beyond the largest tolerance counts the same at every tolerance). A sample first looks up
-/// whether its cell of a grid of side `max_m` or one of the 26 around it holds a cloud point,
-/// so a sample far from a partial cloud costs one binary search, not a k-d search whose ball
-/// sweeps the cloud's near side.
+/// Distance from each sample to its nearest cloud point, or infinity where no cloud point is
+/// within `max_m` (completeness needs no more: a distance beyond the largest tolerance counts
+/// the same at every tolerance; `max_m` not positive and finite bounds nothing). The search
+/// runs on the cloud in Morton order (a sorted copy, unless it is sorted already), where the
+/// box tree is tight and a sample far from a partial cloud is dismissed at its top boxes.
 pub fn nearest_cloud_distance(cloud: &[DVec3], samples: &[DVec3], max_m: f64) -> Vec<f64> {
-    if cloud.is_empty() {
-        return vec![f64::INFINITY; samples.len()];
-    }
-    let cell = if max_m.is_finite() && max_m > 0.0 {
-        Some(max_m)
+    let sorted;
+    let cloud = if in_morton_order(cloud) {
+        cloud
     } else {
-        None
+        sorted = into_morton_order(cloud.to_vec());
+        &sorted
     };
-    // Cells as 21-bit coordinates packed in a u64 (a million cells per axis, far more than a
-    // scene's extent over the largest tolerance; a clamped cell only costs a k-d search),
-    // sorted: a parallel sort and a binary search cost a fraction of hashing every point.
-    let key = |p: DVec3, side: f64| {
-        let c = (p / side).floor();
-        [c.x as i64, c.y as i64, c.z as i64]
+    let bound_m = if max_m.is_finite() && max_m > 0.0 {
+        max_m
+    } else {
+        f64::INFINITY
     };
-    let pack = |[i, j, k]: [i64; 3]| {
-        let axis = |v: i64| ((v + (1 << 20)).clamp(0, (1 << 21) - 1)) as u64;
-        (axis(i) << 42) | (axis(j) << 21) | axis(k)
-    };
-    // The cells with a cloud point in them or in one of their 26 neighbours: one lookup a
-    // sample.
-    let near_cells: Vec<u64> = match cell {
-        Some(side) => {
-            let mut cells: Vec<[i64; 3]> = cloud.par_iter().map(|p| key(*p, side)).collect();
-            cells.par_sort_unstable();
-            cells.dedup();
-            let mut near: Vec<u64> = cells
-                .par_iter()
-                .flat_map_iter(|&[i, j, k]| {
-                    (0..27).map(move |n| pack([i + n % 3 - 1, j + n / 3 % 3 - 1, k + n / 9 - 1]))
-                })
-                .collect();
-            near.par_sort_unstable();
-            near.dedup();
-            near
-        }
-        None => Vec::new(),
-    };
-    let near = |s: DVec3| match cell {
-        Some(side) => near_cells.binary_search(&pack(key(s, side))).is_ok(),
-        None => true,
-    };
-    let pts: Vec<[f64; 3]> = cloud.iter().map(|p| p.to_array()).collect();
-    let tree: kiddo::ImmutableKdTree<f64, 3> =
-        kiddo::ImmutableKdTree::new_from_slice(&pts).expect("non-empty point set");
+    let tree = CloudTree::new(cloud);
     samples
         .par_iter()
-        .map(|s| {
-            if !near(*s) {
-                return f64::INFINITY;
-            }
-            let d = tree
-                .query(&s.to_array())
-                .nearest_one::<kiddo::SquaredEuclidean<f64>>()
-                .execute()
-                .distance
-                .sqrt();
-            if cell.is_some_and(|m| d > m) {
-                f64::INFINITY
-            } else {
-                d
-            }
-        })
+        .map(|s| tree.nearest_within(*s, bound_m).unwrap_or(f64::INFINITY))
         .collect()
 }
 
@@ -606,57 +582,76 @@ pub fn cloud_score(
 ) -> (CloudScore, Vec<f64>) {
     let d = distance.signed_distances(points);
     let g = truth.gsd_m;
-    let (mut d_inside, mut d_outside) = (Vec::new(), Vec::new());
-    if truth.aoi_m.is_some() {
-        for (x, p) in d.iter().zip(points) {
-            if truth.in_aoi(*p) {
-                d_inside.push(*x);
-            } else {
-                d_outside.push(*x);
-            }
-        }
-    }
+    // Which points are in the AOI: a flag a point, not the distances copied twice.
+    let inside: Option<Vec<bool>> = truth
+        .aoi_m
+        .map(|_| points.par_iter().map(|p| truth.in_aoi(*p)).collect());
+    let subset = |want: bool| {
+        let inside = inside.as_deref().expect("an AOI");
+        stats_of(
+            d.iter()
+                .zip(inside)
+                .filter(move |(_, i)| **i == want)
+                .map(|(x, _)| *x),
+        )
+    };
     let point_to_mesh = distance_stats(&d).map(|all| PointToMesh {
         all,
-        inside_aoi: truth.aoi_m.and_then(|_| distance_stats(&d_inside)),
-        outside_aoi: truth.aoi_m.and_then(|_| distance_stats(&d_outside)),
+        inside_aoi: inside.as_ref().and_then(|_| subset(true)),
+        outside_aoi: inside.as_ref().and_then(|_| subset(false)),
         histogram: histogram(&d, opts.histogram_bin_gsd * g, opts.histogram_range_gsd * g),
     });
     let tol = &opts.tolerances_gsd;
     let max_tolerance_m = tol.iter().copied().fold(0.0, f64::max) * g;
     let to_cloud = nearest_cloud_distance(points, &samples.points, max_tolerance_m);
-    let surface = surface_scores(&d, samples, &to_cloud, None, tol, g);
-    let surface_inside_aoi = truth.aoi_m.map(|_| {
-        let sample_inside: Vec<bool> = samples.points.iter().map(|p| truth.in_aoi(*p)).collect();
-        surface_scores(&d_inside, samples, &to_cloud, Some(&sample_inside), tol, g)
-    });
+    let scores = |points: Subset, samples_of: Subset| {
+        surface_scores(&d, points, samples, &to_cloud, samples_of, tol, g)
+    };
+    let surface = scores(Subset::ALL, Subset::ALL);
+    let sample_inside: Option<Vec<bool>> = inside
+        .as_ref()
+        .map(|_| samples.points.iter().map(|p| truth.in_aoi(*p)).collect());
+    let aoi = |want: bool| {
+        let (p, s) = (inside.as_deref()?, sample_inside.as_deref()?);
+        Some(scores(Subset(Some((p, want))), Subset(Some((s, want)))))
+    };
+    let (surface_inside_aoi, surface_outside_aoi) = (aoi(true), aoi(false));
     (
         CloudScore {
             points: points.len(),
             point_to_mesh,
             surface,
             surface_inside_aoi,
+            surface_outside_aoi,
         },
         d,
     )
 }
 
 /// Accuracy, completeness and F-score at each tolerance (GSD multiples of `gsd_m`), from the
-/// points' distances to the surface `d` and the surface samples' distances to the cloud
-/// (those with `inside` true only, when given).
+/// distances to the surface `d` of the points of `points` and the distances to the cloud of the
+/// surface samples of `samples_of`.
 fn surface_scores(
     d: &[f64],
+    points: Subset,
     samples: &SurfaceSamples,
     to_cloud: &[f64],
-    inside: Option<&[bool]>,
+    samples_of: Subset,
     tolerances_gsd: &[f64],
     gsd_m: f64,
 ) -> Vec<SurfaceScore> {
-    let within = |v: &[f64], tol: f64| {
-        if v.is_empty() {
+    let within = |d: &[f64], tol: f64| {
+        let (mut hit, mut total) = (0usize, 0usize);
+        for (k, x) in d.iter().enumerate() {
+            if points.has(k) {
+                total += 1;
+                hit += usize::from(x.abs() <= tol);
+            }
+        }
+        if total == 0 {
             0.0
         } else {
-            v.iter().filter(|x| x.abs() <= tol).count() as f64 / v.len() as f64
+            hit as f64 / total as f64
         }
     };
     tolerances_gsd
@@ -664,7 +659,7 @@ fn surface_scores(
         .map(|&t| {
             let tol = t * gsd_m;
             let accuracy = within(d, tol);
-            let completeness = samples.fraction_within(to_cloud, tol, inside);
+            let completeness = samples.fraction_within(to_cloud, tol, samples_of);
             let f_score = if accuracy + completeness > 0.0 {
                 2.0 * accuracy * completeness / (accuracy + completeness)
             } else {
@@ -724,13 +719,16 @@ pub fn rmse_of(points: &[CheckPoint], role: GcpRole) -> Option<CheckPoints> {
 
 /// Scores `recon` against `truth`. `distance` is the truth mesh prepared once (it is reused
 /// across reconstructions of one dataset). Returns the report and the scored cloud: the dense
-/// one where `recon` has one, else the sparse points.
+/// one where `recon` has one (its points moved into the scoring frame where they are, not
+/// copied: a dense cloud is the largest thing scoring holds), else the sparse points.
 pub fn score(
     truth: &Truth,
-    recon: &Recon,
+    mut recon: Recon,
     distance: &MeshDistance,
     opts: &ScoreOptions,
 ) -> Result<(ScoreReport, ScoredCloud), ScoreError> {
+    let dense_points = recon.dense.take();
+    let recon = &recon;
     let true_by_name: BTreeMap<&str, &geometry::Image> = truth
         .model
         .images
@@ -795,7 +793,8 @@ pub fn score(
             Some(intrinsics_error(t, c))
         })
         .collect();
-    let (sparse, sparse_score, sparse_d, dense) = clouds(truth, recon, distance, opts, &to_frame);
+    let (sparse, sparse_score, sparse_d, dense) =
+        clouds(truth, recon, dense_points, distance, opts, &to_frame);
     let (dense, dense_cloud) = match dense {
         Some((score, cloud)) => (Some(score), Some(cloud)),
         None => (None, None),
@@ -835,6 +834,7 @@ pub fn score(
         point_to_mesh: sparse_score.point_to_mesh,
         surface: sparse_score.surface,
         surface_inside_aoi: sparse_score.surface_inside_aoi,
+        surface_outside_aoi: sparse_score.surface_outside_aoi,
         dense,
         check_points_rmse_m: check_points.as_ref().map(|c| c.rmse_m),
         check_points,
@@ -859,6 +859,7 @@ type ScoredDense = (CloudScore, ScoredCloud);
 fn clouds(
     truth: &Truth,
     recon: &Recon,
+    dense: Option<Vec<DVec3>>,
     distance: &MeshDistance,
     opts: &ScoreOptions,
     to_frame: &Option<Sim3>,
@@ -878,18 +879,20 @@ fn clouds(
         None => Vec::new(),
     };
     let (sparse_score, sparse_d) = cloud_score(truth, &sparse, distance, &samples, opts);
-    let dense = match (&recon.dense, to_frame) {
-        (Some(ply), Some(s)) => {
-            let pts: Vec<DVec3> = ply
-                .vertices
-                .iter()
-                .map(|v| s.transform_point(DVec3::from(*v)))
-                .collect();
-            let (score, d) = cloud_score(truth, &pts, distance, &samples, opts);
+    let dense = match (dense, to_frame) {
+        (Some(mut points), Some(s)) => {
+            if *s != Sim3::IDENTITY {
+                points
+                    .par_iter_mut()
+                    .for_each(|p| *p = s.transform_point(*p));
+            }
+            // Both the signed distance and the completeness search visit points in this order.
+            let points = into_morton_order(points);
+            let (score, d) = cloud_score(truth, &points, distance, &samples, opts);
             Some((
                 score,
                 ScoredCloud {
-                    points: pts,
+                    points,
                     signed_distance_m: d,
                 },
             ))
@@ -959,6 +962,68 @@ fn gcp_points(
     gcp_points
 }
 
+/// The true surface point under each observation in a track, by (image, index in its
+/// `points2d`): the image's true depth at the observed pixel (scaled to the true image's
+/// size), back-projected with the true camera. None where the pixel is outside the image or
+/// sees no surface. One depth map is open a thread, read at the observed pixels only.
+fn observed_surface(
+    truth: &Truth,
+    recon: &Recon,
+) -> Result<HashMap<(ImageId, u32), DVec3>, ScoreError> {
+    let true_by_name: BTreeMap<&str, &geometry::Image> = truth
+        .model
+        .images
+        .values()
+        .map(|i| (i.name.as_str(), i))
+        .collect();
+    let mut observed: BTreeMap<ImageId, Vec<u32>> = BTreeMap::new();
+    for p in recon.model.points3d.values() {
+        for t in &p.track {
+            observed.entry(t.image_id).or_default().push(t.point2d_idx);
+        }
+    }
+    let per_image: Vec<Vec<((ImageId, u32), DVec3)>> = observed
+        .into_iter()
+        .collect::<Vec<_>>()
+        .into_par_iter()
+        .map(|(id, mut indices)| {
+            let mut out = Vec::new();
+            let Some(im) = recon.model.images.get(&id) else {
+                return Ok(out);
+            };
+            let (Some(ti), Some(cam)) = (
+                true_by_name.get(im.name.as_str()),
+                recon.model.cameras.get(&im.camera_id),
+            ) else {
+                return Ok(out);
+            };
+            let tc = &truth.model.cameras[&ti.camera_id];
+            let to_true_px = tc.width as f64 / cam.width as f64;
+            let world_from_cam = ti.cam_from_world.inverse();
+            let mut depth = truth.depth_map(&im.name)?;
+            indices.sort_unstable();
+            indices.dedup();
+            for i in indices {
+                let Some(obs) = im.points2d.get(i as usize) else {
+                    continue;
+                };
+                let xy = obs.xy * to_true_px;
+                let (px, py) = (xy.x.floor(), xy.y.floor());
+                if px < 0.0 || py < 0.0 || px >= depth.width as f64 || py >= depth.height as f64 {
+                    continue;
+                }
+                let z = depth.at(px as usize, py as usize)? as f64;
+                let Ok(u) = tc.cam_from_img(xy) else { continue };
+                if z.is_finite() {
+                    out.push(((id, i), world_from_cam.transform_point(u.extend(1.0) * z)));
+                }
+            }
+            Ok(out)
+        })
+        .collect::<Result<_, ScoreError>>()?;
+    Ok(per_image.into_iter().flatten().collect())
+}
+
 /// Track consistency (from the true depth of every observed pixel) and reprojection errors.
 fn track_diagnostics(
     truth: &Truth,
@@ -968,20 +1033,12 @@ fn track_diagnostics(
     if recon.model.points3d.is_empty() {
         return Ok(None);
     }
-    let true_by_name: BTreeMap<&str, &geometry::Image> = truth
-        .model
-        .images
-        .values()
-        .map(|i| (i.name.as_str(), i))
-        .collect();
-    // Depth maps of the images that observe something, where the dataset has them.
     let has_depth = truth.dir.join("gt/depth").is_dir();
-    let mut depth: BTreeMap<ImageId, (usize, usize, Vec<f32>)> = BTreeMap::new();
-    for im in recon.model.images.values() {
-        if has_depth && true_by_name.contains_key(im.name.as_str()) && !im.points2d.is_empty() {
-            depth.insert(im.id, truth.depth(&im.name)?);
-        }
-    }
+    let surface_at = if has_depth {
+        observed_surface(truth, recon)?
+    } else {
+        HashMap::new()
+    };
     let tol = opts.track_tolerance_gsd * truth.gsd_m;
     let results: Vec<(Option<bool>, Vec<f64>)> = recon
         .model
@@ -1004,28 +1061,9 @@ fn track_diagnostics(
                 {
                     reproj.push((xy - obs.xy).length());
                 }
-                let (Some(ti), Some((w, h, d))) =
-                    (true_by_name.get(im.name.as_str()), depth.get(&im.id))
-                else {
-                    continue;
-                };
-                let tc = &truth.model.cameras[&ti.camera_id];
-                let xy =
-                    obs.xy * (tc.width as f64 / recon.model.cameras[&im.camera_id].width as f64);
-                let (px, py) = (xy.x.floor(), xy.y.floor());
-                if px < 0.0 || py < 0.0 || px >= *w as f64 || py >= *h as f64 {
-                    continue;
+                if let Some(s) = surface_at.get(&(t.image_id, t.point2d_idx)) {
+                    surface.push(*s);
                 }
-                let z = d[py as usize * w + px as usize] as f64;
-                let Ok(u) = tc.cam_from_img(xy) else { continue };
-                if !z.is_finite() {
-                    continue;
-                }
-                surface.push(
-                    ti.cam_from_world
-                        .inverse()
-                        .transform_point(u.extend(1.0) * z),
-                );
             }
             let consistent = (surface.len() >= 2).then(|| {
                 let c = surface.iter().copied().sum::<DVec3>() / surface.len() as f64;
@@ -1190,7 +1228,7 @@ mod tests {
         let d = nearest_cloud_distance(&left_half_cloud(), &samples.points, 0.5);
         let by_count = d.iter().filter(|x| **x <= 0.1).count() as f64 / d.len() as f64;
         assert!(by_count < 0.15, "{by_count}");
-        let by_area = samples.fraction_within(&d, 0.1, None);
+        let by_area = samples.fraction_within(&d, 0.1, Subset::ALL);
         assert!((by_area - 0.5).abs() < 1e-9, "{by_area}");
     }
 
@@ -1206,7 +1244,11 @@ mod tests {
         let area: f64 = capped.area_m2.iter().sum();
         assert!((area - 100.0).abs() < 1e-9, "{area}");
         let at = |s: &SurfaceSamples| {
-            s.fraction_within(&nearest_cloud_distance(&cloud, &s.points, 0.1), 0.1, None)
+            s.fraction_within(
+                &nearest_cloud_distance(&cloud, &s.points, 0.1),
+                0.1,
+                Subset::ALL,
+            )
         };
         let (f, c) = (at(&fine), at(&capped));
         assert!((f - c).abs() < 0.02, "fine {f}, capped {c}");
@@ -1238,14 +1280,14 @@ mod tests {
         assert!(inside.completeness > 0.98, "{}", inside.completeness);
         // The far points are outside the AOI: they lower the accuracy overall only.
         assert!(all.accuracy < 0.997 && inside.accuracy == 1.0);
+        // Outside it are the far points only, and the right half the cloud leaves bare.
+        let outside = &c.surface_outside_aoi.as_ref().unwrap()[0];
+        assert_eq!(outside.accuracy, 0.0);
+        assert!(outside.completeness < 0.05, "{}", outside.completeness);
         // Without an AOI there is no such split.
         t.aoi_m = None;
-        assert!(
-            cloud_score(&t, &cloud, &md, &samples, &opts)
-                .0
-                .surface_inside_aoi
-                .is_none()
-        );
+        let (c, _) = cloud_score(&t, &cloud, &md, &samples, &opts);
+        assert!(c.surface_inside_aoi.is_none() && c.surface_outside_aoi.is_none());
     }
 
     #[test]

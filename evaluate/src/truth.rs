@@ -143,6 +143,12 @@ impl Truth {
             .ok_or_else(|| ScoreError(format!("{}: not a float32 .npy", path.display())))
     }
 
+    /// The z-depth map of one image, opened to be read a pixel at a time.
+    pub fn depth_map(&self, image: &str) -> Result<DepthMap, ScoreError> {
+        let stem = image.rsplit_once('.').map_or(image, |(s, _)| s);
+        DepthMap::open(self.dir.join(format!("gt/depth/{stem}.npy")))
+    }
+
     /// Bounding box (min, max) of a named object's faces.
     pub fn object_bounds(&self, name: &str) -> Option<(DVec3, DVec3)> {
         let (_, first, count) = self.objects.iter().find(|o| o.0 == name)?;
@@ -165,8 +171,9 @@ impl Truth {
     }
 }
 
-/// `(width, height, data)` of a little-endian float32 2-D `.npy`.
-pub fn read_npy_f32(b: &[u8]) -> Option<(usize, usize, Vec<f32>)> {
+/// `(width, height, data offset)` of a little-endian float32 2-D `.npy` from its first bytes
+/// (at least the header's).
+fn npy_f32_header(b: &[u8]) -> Option<(usize, usize, usize)> {
     if b.len() < 10 || &b[..6] != b"\x93NUMPY" {
         return None;
     }
@@ -182,11 +189,71 @@ pub fn read_npy_f32(b: &[u8]) -> Option<(usize, usize, Vec<f32>)> {
         .map(|s| s.trim().parse().ok())
         .collect::<Option<_>>()?;
     let [h, w] = dims[..] else { return None };
-    let data: Vec<f32> = b[10 + hl..]
+    Some((w, h, 10 + hl))
+}
+
+/// `(width, height, data)` of a little-endian float32 2-D `.npy`.
+pub fn read_npy_f32(b: &[u8]) -> Option<(usize, usize, Vec<f32>)> {
+    let (w, h, start) = npy_f32_header(b)?;
+    let data: Vec<f32> = b[start..]
         .chunks_exact(4)
         .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
         .collect();
     (data.len() == w * h).then_some((w, h, data))
+}
+
+/// One image's true depth map (`gt/depth/NAME.npy`), read a pixel at a time: judging a
+/// model's tracks looks up the few thousand pixels its observations fall on, where reading
+/// every map whole holds 80 MB an image at 20 Mpx.
+pub struct DepthMap {
+    file: std::fs::File,
+    path: PathBuf,
+    pub width: usize,
+    pub height: usize,
+    data_start: u64,
+}
+
+impl DepthMap {
+    fn open(path: PathBuf) -> Result<DepthMap, ScoreError> {
+        use std::io::Read;
+        let io = |e: std::io::Error| ScoreError(format!("cannot read {}: {e}", path.display()));
+        let mut file = std::fs::File::open(&path).map_err(io)?;
+        let mut head = vec![0u8; 10];
+        file.read_exact(&mut head).map_err(io)?;
+        let hl = u16::from_le_bytes([head[8], head[9]]) as usize;
+        head.resize(10 + hl, 0);
+        file.read_exact(&mut head[10..]).map_err(io)?;
+        let (width, height, start) = npy_f32_header(&head)
+            .ok_or_else(|| ScoreError(format!("{}: not a float32 .npy", path.display())))?;
+        let len = file.metadata().map_err(io)?.len();
+        if len != (start + 4 * width * height) as u64 {
+            return Err(ScoreError(format!(
+                "{}: {len} bytes, not the {} of a {width} x {height} float32 map; render the dataset again",
+                path.display(),
+                start + 4 * width * height
+            )));
+        }
+        Ok(DepthMap {
+            file,
+            path,
+            width,
+            height,
+            data_start: start as u64,
+        })
+    }
+
+    /// The depth (m) at pixel `(x, y)`, which must be inside the map.
+    pub fn at(&mut self, x: usize, y: usize) -> Result<f32, ScoreError> {
+        use std::io::{Read, Seek, SeekFrom};
+        assert!(x < self.width && y < self.height, "pixel outside the map");
+        let mut b = [0u8; 4];
+        let offset = self.data_start + 4 * (y * self.width + x) as u64;
+        self.file
+            .seek(SeekFrom::Start(offset))
+            .and_then(|_| self.file.read_exact(&mut b))
+            .map_err(|e| ScoreError(format!("cannot read {}: {e}", self.path.display())))?;
+        Ok(f32::from_le_bytes(b))
+    }
 }
 
 /// The GCPs' true positions with their roles, and their image observations (checked against
@@ -264,4 +331,58 @@ fn read_gcps(
     let observations =
         dataset::inputs::read_observations(dir, &surveyed, &sizes).map_err(dataset_error)?;
     Ok((gcps, observations))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A float32 `.npy` as numpy writes it: the header padded to 64 bytes.
+    fn npy(width: usize, height: usize, data: &[f32]) -> Vec<u8> {
+        let mut header =
+            format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({height}, {width}), }}");
+        while (10 + header.len() + 1) % 64 != 0 {
+            header.push(' ');
+        }
+        header.push('\n');
+        let mut b = b"\x93NUMPY\x01\x00".to_vec();
+        b.extend((header.len() as u16).to_le_bytes());
+        b.extend(header.as_bytes());
+        b.extend(data.iter().flat_map(|v| v.to_le_bytes()));
+        b
+    }
+
+    #[test]
+    fn a_depth_map_read_a_pixel_at_a_time_is_the_whole_map() {
+        let (w, h) = (7, 5);
+        let data: Vec<f32> = (0..w * h)
+            .map(|k| {
+                if k == 11 {
+                    f32::NAN
+                } else {
+                    10.0 + k as f32 * 0.25
+                }
+            })
+            .collect();
+        let bytes = npy(w, h, &data);
+        let path = std::env::temp_dir().join(format!("evaluate-depth-{}.npy", std::process::id()));
+        std::fs::write(&path, &bytes).unwrap();
+        let (ww, hh, whole) = read_npy_f32(&bytes).unwrap();
+        let mut map = DepthMap::open(path.clone()).unwrap();
+        assert_eq!((map.width, map.height), (ww, hh));
+        for y in (0..h).rev() {
+            for x in 0..w {
+                let v = map.at(x, y).unwrap();
+                assert_eq!(v.to_bits(), whole[y * w + x].to_bits(), "({x}, {y})");
+            }
+        }
+        // Cut short: one error naming the file, before any pixel is read.
+        std::fs::write(&path, &bytes[..bytes.len() - 4]).unwrap();
+        let msg = DepthMap::open(path.clone()).err().unwrap().to_string();
+        assert!(
+            msg.contains(&path.display().to_string()) && msg.contains("7 x 5"),
+            "{msg}"
+        );
+        std::fs::remove_file(&path).unwrap();
+    }
 }

@@ -52,42 +52,34 @@ impl Scalar {
         })
     }
 
+    fn size(self) -> usize {
+        match self {
+            Scalar::I8 | Scalar::U8 => 1,
+            Scalar::I16 | Scalar::U16 => 2,
+            Scalar::I32 | Scalar::U32 | Scalar::F32 => 4,
+            Scalar::F64 => 8,
+        }
+    }
+
+    /// The little-endian value at the start of `b` (at least `size()` bytes).
+    fn decode(self, b: &[u8]) -> f64 {
+        let a4 = || [b[0], b[1], b[2], b[3]];
+        match self {
+            Scalar::I8 => b[0] as i8 as f64,
+            Scalar::U8 => b[0] as f64,
+            Scalar::I16 => i16::from_le_bytes([b[0], b[1]]) as f64,
+            Scalar::U16 => u16::from_le_bytes([b[0], b[1]]) as f64,
+            Scalar::I32 => i32::from_le_bytes(a4()) as f64,
+            Scalar::U32 => u32::from_le_bytes(a4()) as f64,
+            Scalar::F32 => f32::from_le_bytes(a4()) as f64,
+            Scalar::F64 => f64::from_le_bytes(b[..8].try_into().expect("8 bytes")),
+        }
+    }
+
     fn read_binary(self, r: &mut impl Read) -> io::Result<f64> {
         let mut b = [0u8; 8];
-        Ok(match self {
-            Scalar::I8 => {
-                r.read_exact(&mut b[..1])?;
-                b[0] as i8 as f64
-            }
-            Scalar::U8 => {
-                r.read_exact(&mut b[..1])?;
-                b[0] as f64
-            }
-            Scalar::I16 => {
-                r.read_exact(&mut b[..2])?;
-                i16::from_le_bytes([b[0], b[1]]) as f64
-            }
-            Scalar::U16 => {
-                r.read_exact(&mut b[..2])?;
-                u16::from_le_bytes([b[0], b[1]]) as f64
-            }
-            Scalar::I32 => {
-                r.read_exact(&mut b[..4])?;
-                i32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64
-            }
-            Scalar::U32 => {
-                r.read_exact(&mut b[..4])?;
-                u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64
-            }
-            Scalar::F32 => {
-                r.read_exact(&mut b[..4])?;
-                f32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64
-            }
-            Scalar::F64 => {
-                r.read_exact(&mut b)?;
-                f64::from_le_bytes(b)
-            }
-        })
+        r.read_exact(&mut b[..self.size()])?;
+        Ok(self.decode(&b))
     }
 }
 
@@ -118,8 +110,74 @@ fn bad(path: &Path, msg: impl std::fmt::Display) -> io::Error {
     )
 }
 
+/// Where a vertex record's fields are among its properties.
+struct VertexLayout {
+    xyz: [usize; 3],
+    normal: Option<[usize; 3]>,
+    color: Option<[usize; 3]>,
+}
+
+impl VertexLayout {
+    fn push(&self, values: &[f64], out: &mut PlyData) {
+        out.vertices.push(self.xyz.map(|i| values[i]));
+        if let (Some(n), Some(nv)) = (self.normal, out.normals.as_mut()) {
+            nv.push(n.map(|i| values[i] as f32));
+        }
+        if let (Some(c), Some(cv)) = (self.color, out.colors.as_mut()) {
+            cv.push(c.map(|i| values[i] as u8));
+        }
+    }
+}
+
+/// Records a block read of a binary element holds: decoding at fixed offsets from a block is
+/// several times faster than a reader call per value.
+const BLOCK_RECORDS: usize = 1 << 16;
+
+/// Reads `count` records of scalar properties (`types`), calling `each` with each record's
+/// values; `decode` false skips them unread.
+fn read_scalar_records(
+    r: &mut impl Read,
+    types: &[Scalar],
+    count: usize,
+    decode: bool,
+    mut each: impl FnMut(&[f64]),
+) -> io::Result<()> {
+    let record: usize = types.iter().map(|t| t.size()).sum();
+    let mut block = vec![0u8; record * count.min(BLOCK_RECORDS)];
+    let mut values = vec![0.0f64; types.len()];
+    let mut left = count;
+    while left > 0 {
+        let n = left.min(BLOCK_RECORDS);
+        r.read_exact(&mut block[..n * record])?;
+        if decode {
+            for rec in block[..n * record].chunks_exact(record) {
+                let mut at = 0;
+                for (v, t) in values.iter_mut().zip(types) {
+                    *v = t.decode(&rec[at..]);
+                    at += t.size();
+                }
+                each(&values);
+            }
+        }
+        left -= n;
+    }
+    Ok(())
+}
+
 impl PlyData {
+    /// Reads a mesh or a cloud: its vertices with their normals and colours where it has
+    /// them, and its faces.
     pub fn read(path: &Path) -> io::Result<PlyData> {
+        Self::read_with(path, true)
+    }
+
+    /// A cloud's vertex positions only (what scoring needs): a cloud of tens of millions of
+    /// points without the normals and colours it does not use.
+    pub fn read_vertices(path: &Path) -> io::Result<Vec<[f64; 3]>> {
+        Ok(Self::read_with(path, false)?.vertices)
+    }
+
+    fn read_with(path: &Path, attributes: bool) -> io::Result<PlyData> {
         let file = std::fs::File::open(path)
             .map_err(|e| io::Error::new(e.kind(), format!("{}: {e}", path.display())))?;
         let mut r = BufReader::new(file);
@@ -212,9 +270,14 @@ impl PlyData {
             }
         };
 
+        let mut vertices_read = false;
         for el in &elements {
             let is_vertex = el.name == "vertex";
-            let is_face = el.name == "face";
+            let is_face = el.name == "face" && attributes;
+            if vertices_read && !attributes {
+                break; // what follows the vertices is not wanted
+            }
+            vertices_read |= is_vertex;
             let names: Vec<&str> = el
                 .properties
                 .iter()
@@ -222,18 +285,46 @@ impl PlyData {
                     Property::Scalar { name, .. } | Property::List { name, .. } => name.as_str(),
                 })
                 .collect();
-            let has = |n: &str| names.contains(&n);
-            if is_vertex {
-                if !(has("x") && has("y") && has("z")) {
+            let at = |n: &str| names.iter().position(|x| *x == n);
+            let three = |a: &str, b: &str, c: &str| Some([at(a)?, at(b)?, at(c)?]);
+            let layout = if is_vertex {
+                let Some(xyz) = three("x", "y", "z") else {
                     return Err(bad(path, "vertex element lacks x, y, z"));
-                }
-                if has("nx") && has("ny") && has("nz") {
-                    out.normals = Some(Vec::with_capacity(el.count));
-                }
-                if has("red") && has("green") && has("blue") {
-                    out.colors = Some(Vec::with_capacity(el.count));
-                }
+                };
+                let layout = VertexLayout {
+                    xyz,
+                    normal: three("nx", "ny", "nz").filter(|_| attributes),
+                    color: three("red", "green", "blue").filter(|_| attributes),
+                };
+                out.normals = layout.normal.map(|_| Vec::with_capacity(el.count));
+                out.colors = layout.color.map(|_| Vec::with_capacity(el.count));
                 out.vertices.reserve(el.count);
+                Some(layout)
+            } else {
+                None
+            };
+            let scalars: Option<Vec<Scalar>> = el
+                .properties
+                .iter()
+                .map(|p| match p {
+                    Property::Scalar { ty, .. } => Some(*ty),
+                    Property::List { .. } => None,
+                })
+                .collect();
+            if let (PlyFormat::BinaryLittleEndian, Some(types)) = (format, &scalars) {
+                read_scalar_records(&mut r, types, el.count, layout.is_some(), |values| {
+                    if let Some(l) = &layout {
+                        l.push(values, &mut out);
+                    }
+                })
+                .map_err(|e| match e.kind() {
+                    io::ErrorKind::UnexpectedEof => bad(
+                        path,
+                        format!("file ends inside its {} {} records", el.count, el.name),
+                    ),
+                    _ => e,
+                })?;
+                continue;
             }
             let mut values = vec![0.0f64; el.properties.len()];
             let mut list: Vec<f64> = Vec::new();
@@ -262,15 +353,8 @@ impl PlyData {
                         }
                     }
                 }
-                if is_vertex {
-                    let get = |n: &str| values[names.iter().position(|x| *x == n).unwrap()];
-                    out.vertices.push([get("x"), get("y"), get("z")]);
-                    if let Some(nv) = out.normals.as_mut() {
-                        nv.push([get("nx") as f32, get("ny") as f32, get("nz") as f32]);
-                    }
-                    if let Some(cv) = out.colors.as_mut() {
-                        cv.push([get("red") as u8, get("green") as u8, get("blue") as u8]);
-                    }
+                if let Some(l) = &layout {
+                    l.push(&values, &mut out);
                 }
             }
         }
@@ -540,6 +624,64 @@ mod tests {
         assert_eq!(m.vertices.len(), 4);
         assert_eq!(m.faces, vec![[0, 1, 2], [0, 2, 3]]);
         assert!(m.normals.is_none() && m.colors.is_none());
+    }
+
+    /// A binary cloud as other tools write them: mixed scalar types, a property before the
+    /// position, positions in `float` and `double`, and a face element after the vertices.
+    fn foreign_binary(n: usize) -> (Vec<u8>, Vec<[f64; 3]>) {
+        let mut b = format!("ply\nformat binary_little_endian 1.0\nelement vertex {n}\nproperty uchar flag\nproperty float x\nproperty double y\nproperty float z\nproperty short extra\nproperty uchar red\nproperty uchar green\nproperty uchar blue\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n").into_bytes();
+        let mut xyz = Vec::new();
+        for i in 0..n {
+            let p = [
+                i as f32 as f64 * 0.5,
+                -(i as f64) / 3.0,
+                2.0 + i as f32 as f64,
+            ];
+            b.push(7);
+            b.extend((p[0] as f32).to_le_bytes());
+            b.extend(p[1].to_le_bytes());
+            b.extend((p[2] as f32).to_le_bytes());
+            b.extend((-3i16).to_le_bytes());
+            b.extend([(i % 256) as u8, 1, 2]);
+            xyz.push(p);
+        }
+        b.push(3);
+        for v in [0i32, 1, 2] {
+            b.extend(v.to_le_bytes());
+        }
+        (b, xyz)
+    }
+
+    #[test]
+    fn reads_a_foreign_binary_cloud_across_blocks_and_its_positions_alone() {
+        let p =
+            std::env::temp_dir().join(format!("geometry-ply-foreign-{}.ply", std::process::id()));
+        let n = BLOCK_RECORDS + 3;
+        let (bytes, xyz) = foreign_binary(n);
+        std::fs::write(&p, &bytes).unwrap();
+        let m = PlyData::read(&p).unwrap();
+        assert_eq!(m.vertices, xyz);
+        assert_eq!(m.faces, vec![[0, 1, 2]]);
+        assert_eq!(
+            m.colors.as_ref().unwrap()[n - 1],
+            [((n - 1) % 256) as u8, 1, 2]
+        );
+        assert!(m.normals.is_none());
+        assert_eq!(PlyData::read_vertices(&p).unwrap(), xyz);
+        // Cut inside the last vertex: an error naming the file and the element.
+        std::fs::write(&p, &bytes[..bytes.len() - 20]).unwrap();
+        for e in [
+            PlyData::read(&p).unwrap_err(),
+            PlyData::read_vertices(&p).unwrap_err(),
+        ] {
+            let msg = e.to_string();
+            assert!(msg.contains(&p.display().to_string()), "{msg}");
+            assert!(
+                msg.contains(&format!("inside its {n} vertex records")),
+                "{msg}"
+            );
+        }
+        std::fs::remove_file(&p).unwrap();
     }
 
     #[test]

@@ -23,7 +23,7 @@ fn ceiling_at(ds: &Path, out: &Path, sigma_px: f64) -> (f64, f64) {
     let md = MeshDistance::new(&truth.mesh.vertices, &truth.mesh.faces);
     let (r, _) = evaluate::score(
         &truth,
-        &Recon::load(out).unwrap(),
+        Recon::load(out).unwrap(),
         &md,
         &ScoreOptions::default(),
     )

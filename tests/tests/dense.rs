@@ -75,7 +75,7 @@ fn dense_medium_on_uas_seed_ci_is_accurate_and_the_same_at_one_and_two_threads()
     let truth = Truth::load(ds).unwrap();
     let recon = Recon::load(&one).unwrap();
     let md = MeshDistance::new(&truth.mesh.vertices, &truth.mesh.faces);
-    let (r, cloud) = evaluate::score(&truth, &recon, &md, &ScoreOptions::default()).unwrap();
+    let (r, cloud) = evaluate::score(&truth, recon, &md, &ScoreOptions::default()).unwrap();
     let d = r.dense.expect("a dense score");
     assert_eq!(d.points, report.points);
     // The figures' cloud is the dense one.

@@ -47,7 +47,7 @@ fn the_truth_scores_perfectly() {
     let md = MeshDistance::new(&t.mesh.vertices, &t.mesh.faces);
     let (r, _) = evaluate::score(
         &t,
-        &recon(truth_with_points(&t), true),
+        recon(truth_with_points(&t), true),
         &md,
         &ScoreOptions::default(),
     )
@@ -118,7 +118,7 @@ fn a_known_sim3_is_undone() {
     for p in m.points3d.values_mut() {
         p.xyz = moved.transform_point(p.xyz);
     }
-    let (r, _) = evaluate::score(&t, &recon(m, false), &md, &ScoreOptions::default()).unwrap();
+    let (r, _) = evaluate::score(&t, recon(m, false), &md, &ScoreOptions::default()).unwrap();
     let a = r.alignment.as_ref().unwrap();
     assert!((a.scale - 1.0 / 0.37).abs() < 1e-9, "{a:?}");
     assert!(r.camera_center_rmse_m.unwrap() < 1e-9);
@@ -151,7 +151,7 @@ fn a_known_perturbation_gives_its_error_and_unregistered_images_count() {
     for id in drop {
         m.images.remove(&id);
     }
-    let (r, _) = evaluate::score(&t, &recon(m, true), &md, &ScoreOptions::default()).unwrap();
+    let (r, _) = evaluate::score(&t, recon(m, true), &md, &ScoreOptions::default()).unwrap();
     assert_eq!((r.registered, r.images), (20, 24));
     let g = r.georegistered.as_ref().unwrap();
     for e in &g.per_image {
@@ -471,7 +471,7 @@ fn figures_are_written_for_a_scored_cloud() {
             p.xyz.z += 0.05;
         }
     }
-    let (r, cloud) = evaluate::score(&t, &recon(m, true), &md, &ScoreOptions::default()).unwrap();
+    let (r, cloud) = evaluate::score(&t, recon(m, true), &md, &ScoreOptions::default()).unwrap();
     let p = r.point_to_mesh.as_ref().unwrap();
     assert!((p.all.mean_m - 0.025).abs() < 0.003, "{:?}", p.all);
     let dir = scratch("figures");
@@ -563,7 +563,7 @@ fn track_diagnostics_and_intrinsics_errors_are_what_was_put_in() {
         }
     }
     let (r, _) =
-        evaluate::score(&t, &recon(m.clone(), true), &md, &ScoreOptions::default()).unwrap();
+        evaluate::score(&t, recon(m.clone(), true), &md, &ScoreOptions::default()).unwrap();
     let tr = r.tracks.as_ref().unwrap();
     assert!(tr.tracks > 100, "{tr:?}");
     assert_eq!(tr.consistent_fraction, Some(1.0), "{tr:?}");
@@ -585,7 +585,7 @@ fn track_diagnostics_and_intrinsics_errors_are_what_was_put_in() {
         let _ = k;
     }
     let (r, _) =
-        evaluate::score(&t, &recon(m.clone(), true), &md, &ScoreOptions::default()).unwrap();
+        evaluate::score(&t, recon(m.clone(), true), &md, &ScoreOptions::default()).unwrap();
     let tr = r.tracks.as_ref().unwrap();
     let want = 1.0 - bad as f64 / tr.tracks as f64;
     assert!(
@@ -598,7 +598,7 @@ fn track_diagnostics_and_intrinsics_errors_are_what_was_put_in() {
     let c = m.cameras.values_mut().next().unwrap();
     c.params[0] *= 1.01;
     c.params[1] *= 1.01;
-    let (r, _) = evaluate::score(&t, &recon(m, true), &md, &ScoreOptions::default()).unwrap();
+    let (r, _) = evaluate::score(&t, recon(m, true), &md, &ScoreOptions::default()).unwrap();
     let i = &r.intrinsics[0];
     assert!((i.focal_error_pct - 1.0).abs() < 1e-9, "{i:?}");
     assert!(i.principal_point_error_px < 1e-12);
@@ -721,7 +721,7 @@ fn a_hand_made_dataset_without_depth_maps_and_with_text_labels_scores() {
     model.write_text(&recon_dir).unwrap();
     let recon = Recon::load(&recon_dir).unwrap();
     let md = MeshDistance::new(&truth.mesh.vertices, &truth.mesh.faces);
-    let (r, _) = evaluate::score(&truth, &recon, &md, &ScoreOptions::default()).unwrap();
+    let (r, _) = evaluate::score(&truth, recon, &md, &ScoreOptions::default()).unwrap();
     assert_eq!((r.registered, r.images, r.unknown_images), (4, 4, 0));
     assert!(r.camera_center_rmse_m.unwrap() < 1e-9);
     assert!(

@@ -54,8 +54,9 @@ fn rust_pipeline_reconstructs_uas_seed_ci() {
     let truth = Truth::load(ds).unwrap();
     let recon = Recon::load(&out).unwrap();
     assert!(recon.georegistered, "run.json says georegistered");
+    let camera_model = recon.model.cameras.values().next().unwrap().model.name();
     let md = MeshDistance::new(&truth.mesh.vertices, &truth.mesh.faces);
-    let (r, _) = evaluate::score(&truth, &recon, &md, &ScoreOptions::default()).unwrap();
+    let (r, _) = evaluate::score(&truth, recon, &md, &ScoreOptions::default()).unwrap();
     eprintln!(
         "rust on uas-seed ci: {}/{} registered, centre RMSE {:.4} m, check points {:.4} m, {} points, reprojection median {:.3} px, {:.1} s",
         r.registered,
@@ -112,10 +113,7 @@ fn rust_pipeline_reconstructs_uas_seed_ci() {
         ["SIMPLE_RADIAL", "RADIAL", "OPENCV"].contains(&choice.chosen.as_str()),
         "{choice:?}"
     );
-    assert_eq!(
-        recon.model.cameras.values().next().unwrap().model.name(),
-        choice.chosen
-    );
+    assert_eq!(camera_model, choice.chosen);
 }
 
 /// At a quarter of the ci resolution (`low`: about 150 px across) no pair has the 100 inliers
@@ -138,7 +136,7 @@ fn initial_pair_bounds_relax_on_small_images() {
     let truth = Truth::load(ds).unwrap();
     let recon = Recon::load(&out).unwrap();
     let md = MeshDistance::new(&truth.mesh.vertices, &truth.mesh.faces);
-    let (r, _) = evaluate::score(&truth, &recon, &md, &ScoreOptions::default()).unwrap();
+    let (r, _) = evaluate::score(&truth, recon, &md, &ScoreOptions::default()).unwrap();
     assert_eq!(r.registered, r.images);
     assert!(
         r.camera_center_rmse_gsd.unwrap() < 1.0,
@@ -219,7 +217,7 @@ fn control_gcps_georegister_a_flight_without_gnss() {
     let truth = Truth::load(&dir).unwrap();
     let recon = Recon::load(&out).unwrap();
     let md = MeshDistance::new(&truth.mesh.vertices, &truth.mesh.faces);
-    let (r, _) = evaluate::score(&truth, &recon, &md, &ScoreOptions::default()).unwrap();
+    let (r, _) = evaluate::score(&truth, recon, &md, &ScoreOptions::default()).unwrap();
     assert!(
         r.check_points_rmse_m.unwrap() < r.gsd_m,
         "check points {:?} vs GSD {}",
@@ -285,7 +283,7 @@ fn metre_level_drifting_gnss_is_weighted_as_it_behaves() {
         let truth = Truth::load(dir).unwrap();
         let recon = Recon::load(&out).unwrap();
         let md = MeshDistance::new(&truth.mesh.vertices, &truth.mesh.faces);
-        let (r, _) = evaluate::score(&truth, &recon, &md, &ScoreOptions::default()).unwrap();
+        let (r, _) = evaluate::score(&truth, recon, &md, &ScoreOptions::default()).unwrap();
         let check = r.check_points_rmse_m.unwrap();
         eprintln!(
             "{}: check points {check:.4} m, priors at {h:.3} / {v:.3} m",
@@ -314,9 +312,10 @@ fn per_image_intrinsics_give_every_image_its_own_camera() {
     let ids: std::collections::BTreeSet<_> =
         recon.model.images.values().map(|i| i.camera_id).collect();
     assert_eq!(ids.len(), recon.model.images.len(), "images share a camera");
+    let images = recon.model.images.len();
     let md = MeshDistance::new(&truth.mesh.vertices, &truth.mesh.faces);
-    let (r, _) = evaluate::score(&truth, &recon, &md, &ScoreOptions::default()).unwrap();
-    assert_eq!(r.intrinsics.len(), recon.model.images.len());
+    let (r, _) = evaluate::score(&truth, recon, &md, &ScoreOptions::default()).unwrap();
+    assert_eq!(r.intrinsics.len(), images);
     for e in &r.intrinsics {
         assert!(e.focal_error_pct < 1.0, "{e:?}");
     }
@@ -355,7 +354,7 @@ fn metres_off_gnss_does_not_bend_a_block_without_gcps() {
         let truth = Truth::load(ds).unwrap();
         let recon = Recon::load(&out).unwrap();
         let md = MeshDistance::new(&truth.mesh.vertices, &truth.mesh.faces);
-        let (r, _) = evaluate::score(&truth, &recon, &md, &ScoreOptions::default()).unwrap();
+        let (r, _) = evaluate::score(&truth, recon, &md, &ScoreOptions::default()).unwrap();
         r.camera_center_rmse_m.expect("registered")
     };
     let (a, b) = (centres(&with), centres(&without));

@@ -448,7 +448,7 @@ fn score_into(
     }
     let c = cache.as_ref().expect("just filled");
     let recon = Recon::load(recon).map_err(|e| e.to_string())?;
-    let (report, cloud) = evaluate::score(&c.truth, &recon, &c.distance, &ScoreOptions::default())
+    let (report, cloud) = evaluate::score(&c.truth, recon, &c.distance, &ScoreOptions::default())
         .map_err(|e| e.to_string())?;
     let text = serde_json::to_string_pretty(&report).expect("report serialises");
     let _ = geometry::colmap::write_atomic(&dir.join("score.json"), text.as_bytes());
