@@ -83,8 +83,15 @@ impl Recon {
         })?;
         let dense_path = dir.join("dense.ply");
         let dense = if dense_path.exists() {
-            let xyz = PlyData::read_vertices(&dense_path)
-                .map_err(|e| ScoreError(format!("cannot read {}: {e}", dense_path.display())))?;
+            // The reader's errors name the file.
+            let xyz = PlyData::read_vertices(&dense_path).map_err(|e| ScoreError(e.to_string()))?;
+            if let Some(k) = xyz.iter().position(|v| !v.iter().all(|c| c.is_finite())) {
+                return Err(ScoreError(format!(
+                    "{}: vertex {k} is at {:?}, not a finite position (the method that wrote it failed or the file was damaged)",
+                    dense_path.display(),
+                    xyz[k]
+                )));
+            }
             // The same size and alignment: collected in place, not copied.
             Some(xyz.into_iter().map(DVec3::from).collect())
         } else {
@@ -278,7 +285,8 @@ pub struct ScoreReport {
     pub per_image: Vec<ImageError>,
 }
 
-/// Signed distances of a scored cloud, for maps and histograms.
+/// Signed distances of a scored cloud, for maps and histograms (a dense cloud's points in
+/// Morton order, not `dense.ply`'s).
 pub struct ScoredCloud {
     pub points: Vec<DVec3>,
     pub signed_distance_m: Vec<f64>,
@@ -1020,6 +1028,9 @@ fn observed_surface(
             }
             Ok(out)
         })
+        .collect::<Vec<Result<_, ScoreError>>>()
+        .into_iter()
+        // The first error in image order, whatever the thread count.
         .collect::<Result<_, ScoreError>>()?;
     Ok(per_image.into_iter().flatten().collect())
 }
@@ -1142,6 +1153,62 @@ mod tests {
                 .collect(),
             objects: vec![],
         }
+    }
+
+    #[test]
+    fn a_cloud_scores_the_same_at_one_and_two_threads_and_in_any_order() {
+        let mut t = square_truth();
+        t.aoi_m = Some([2.0, 2.0, 6.0, 8.0]);
+        let mut s = 5u64;
+        let mut r = move || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        // Half the square, noisy, with a patch of strays above it: every tolerance decides.
+        let cloud: Vec<DVec3> = (0..200_000)
+            .map(|k| {
+                let z = if k % 50 == 0 {
+                    1.0 + r()
+                } else {
+                    0.3 * (r() - 0.5)
+                };
+                DVec3::new(6.0 * r(), 10.0 * r(), z)
+            })
+            .collect();
+        let md = crate::distance::MeshDistance::new(&t.mesh.vertices, &t.mesh.faces);
+        let samples = completeness_samples(&t, t.gsd_m, usize::MAX);
+        let opts = ScoreOptions::default();
+        let run = |threads: usize, cloud: &[DVec3]| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| cloud_score(&t, cloud, &md, &samples, &opts))
+        };
+        let (one, d1) = run(1, &cloud);
+        let (two, d2) = run(2, &cloud);
+        assert_eq!(one, two);
+        assert!(d1.iter().zip(&d2).all(|(a, b)| a.to_bits() == b.to_bits()));
+        assert!(one.surface_outside_aoi.is_some());
+        // Sorted first, as `score` does: each point keeps its distance, and the score is the
+        // same but for the order its sums ran in.
+        let sorted = crate::cloud_tree::into_morton_order(cloud.clone());
+        let (three, d3) = run(2, &sorted);
+        assert_eq!(run(1, &sorted), (three.clone(), d3.clone()));
+        let mut a: Vec<u64> = d1.iter().map(|x| x.to_bits()).collect();
+        let mut b: Vec<u64> = d3.iter().map(|x| x.to_bits()).collect();
+        a.sort_unstable();
+        b.sort_unstable();
+        assert_eq!(a, b);
+        assert_eq!(one.surface, three.surface);
+        assert_eq!(one.surface_inside_aoi, three.surface_inside_aoi);
+        let (p, q) = (one.point_to_mesh.unwrap(), three.point_to_mesh.unwrap());
+        assert_eq!(p.histogram, q.histogram);
+        assert!(
+            (p.all.mean_m - q.all.mean_m).abs() < 1e-15 && p.all.median_abs_m == q.all.median_abs_m
+        );
     }
 
     #[test]
@@ -1288,6 +1355,26 @@ mod tests {
         t.aoi_m = None;
         let (c, _) = cloud_score(&t, &cloud, &md, &samples, &opts);
         assert!(c.surface_inside_aoi.is_none() && c.surface_outside_aoi.is_none());
+    }
+
+    #[test]
+    fn a_dense_cloud_with_a_point_not_finite_is_refused_with_its_file_and_index() {
+        let dir = std::env::temp_dir().join(format!("evaluate-nan-dense-{}", std::process::id()));
+        Reconstruction::default().write_text(&dir).unwrap();
+        let cloud = PlyData {
+            vertices: vec![[0.0, 1.0, 2.0], [3.0, f64::NAN, 5.0]],
+            ..Default::default()
+        };
+        let path = dir.join("dense.ply");
+        cloud
+            .write(&path, geometry::PlyFormat::BinaryLittleEndian)
+            .unwrap();
+        let msg = Recon::load(&dir).err().unwrap().to_string();
+        assert!(
+            msg.contains(&path.display().to_string()) && msg.contains("vertex 1 "),
+            "{msg}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -79,8 +79,8 @@ impl Truth {
         let aoi_m = manifest.aoi_m;
         let model = Reconstruction::read(&dir.join("gt")).map_err(|e| ScoreError(e.to_string()))?;
         let mesh_path = dir.join("gt/mesh.ply");
-        let mesh = PlyData::read(&mesh_path)
-            .map_err(|e| ScoreError(format!("cannot read {}: {e}", mesh_path.display())))?;
+        // The reader's errors name the file.
+        let mesh = PlyData::read(&mesh_path).map_err(|e| ScoreError(e.to_string()))?;
         if mesh.faces.is_empty() {
             return Err(ScoreError(format!(
                 "{}: the mesh has no faces",
@@ -217,14 +217,25 @@ impl DepthMap {
     fn open(path: PathBuf) -> Result<DepthMap, ScoreError> {
         use std::io::Read;
         let io = |e: std::io::Error| ScoreError(format!("cannot read {}: {e}", path.display()));
+        let not_npy = || {
+            ScoreError(format!(
+                "{}: not a 2-D float32 .npy depth map; render the dataset again",
+                path.display()
+            ))
+        };
         let mut file = std::fs::File::open(&path).map_err(io)?;
         let mut head = vec![0u8; 10];
-        file.read_exact(&mut head).map_err(io)?;
+        let read = |file: &mut std::fs::File, b: &mut [u8]| {
+            file.read_exact(b).map_err(|e| match e.kind() {
+                std::io::ErrorKind::UnexpectedEof => not_npy(),
+                _ => io(e),
+            })
+        };
+        read(&mut file, &mut head)?;
         let hl = u16::from_le_bytes([head[8], head[9]]) as usize;
         head.resize(10 + hl, 0);
-        file.read_exact(&mut head[10..]).map_err(io)?;
-        let (width, height, start) = npy_f32_header(&head)
-            .ok_or_else(|| ScoreError(format!("{}: not a float32 .npy", path.display())))?;
+        read(&mut file, &mut head[10..])?;
+        let (width, height, start) = npy_f32_header(&head).ok_or_else(not_npy)?;
         let len = file.metadata().map_err(io)?.len();
         if len != (start + 4 * width * height) as u64 {
             return Err(ScoreError(format!(

@@ -7,7 +7,7 @@
 //! property types, ignores properties and elements it does not know, and fan-triangulates
 //! polygons. [`PointCloudWriter`] streams a cloud too large to hold.
 
-use std::io::{self, BufRead, BufReader, Read};
+use std::io::{self, BufRead, BufReader, Read, Seek};
 use std::path::Path;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -177,9 +177,21 @@ impl PlyData {
         Ok(Self::read_with(path, false)?.vertices)
     }
 
+    /// [`Self::parse`], every error naming the file.
     fn read_with(path: &Path, attributes: bool) -> io::Result<PlyData> {
-        let file = std::fs::File::open(path)
-            .map_err(|e| io::Error::new(e.kind(), format!("{}: {e}", path.display())))?;
+        Self::parse(path, attributes).map_err(|e| {
+            let name = path.display().to_string();
+            if e.to_string().starts_with(&name) {
+                e
+            } else {
+                io::Error::new(e.kind(), format!("{name}: {e}"))
+            }
+        })
+    }
+
+    fn parse(path: &Path, attributes: bool) -> io::Result<PlyData> {
+        let file = std::fs::File::open(path)?;
+        let file_len = file.metadata()?.len();
         let mut r = BufReader::new(file);
         let mut line = String::new();
         r.read_line(&mut line)?;
@@ -296,9 +308,12 @@ impl PlyData {
                     normal: three("nx", "ny", "nz").filter(|_| attributes),
                     color: three("red", "green", "blue").filter(|_| attributes),
                 };
-                out.normals = layout.normal.map(|_| Vec::with_capacity(el.count));
-                out.colors = layout.color.map(|_| Vec::with_capacity(el.count));
-                out.vertices.reserve(el.count);
+                // No more than the file can hold (3 bytes a vertex at least): a damaged count
+                // is an error below, not an allocation that aborts.
+                let capacity = el.count.min(file_len as usize / 3);
+                out.normals = layout.normal.map(|_| Vec::with_capacity(capacity));
+                out.colors = layout.color.map(|_| Vec::with_capacity(capacity));
+                out.vertices.reserve(capacity);
                 Some(layout)
             } else {
                 None
@@ -312,6 +327,17 @@ impl PlyData {
                 })
                 .collect();
             if let (PlyFormat::BinaryLittleEndian, Some(types)) = (format, &scalars) {
+                let record: u64 = types.iter().map(|t| t.size() as u64).sum();
+                let left = file_len.saturating_sub(r.stream_position()?);
+                if (el.count as u64).saturating_mul(record) > left {
+                    return Err(bad(
+                        path,
+                        format!(
+                            "the header declares {} {} records of {record} bytes, but {left} bytes follow it: the file is cut short or its header is wrong; write it again",
+                            el.count, el.name
+                        ),
+                    ));
+                }
                 read_scalar_records(&mut r, types, el.count, layout.is_some(), |values| {
                     if let Some(l) = &layout {
                         l.push(values, &mut out);
@@ -320,7 +346,10 @@ impl PlyData {
                 .map_err(|e| match e.kind() {
                     io::ErrorKind::UnexpectedEof => bad(
                         path,
-                        format!("file ends inside its {} {} records", el.count, el.name),
+                        format!(
+                            "file ends inside its {} {} records; write it again",
+                            el.count, el.name
+                        ),
                     ),
                     _ => e,
                 })?;
@@ -675,12 +704,47 @@ mod tests {
             PlyData::read_vertices(&p).unwrap_err(),
         ] {
             let msg = e.to_string();
-            assert!(msg.contains(&p.display().to_string()), "{msg}");
+            assert_eq!(msg.matches(&p.display().to_string()).count(), 1, "{msg}");
             assert!(
-                msg.contains(&format!("inside its {n} vertex records")),
+                msg.contains(&format!("declares {n} vertex records")),
                 "{msg}"
             );
         }
+        // A count no file could hold is the same error, not an allocation that aborts.
+        let end = bytes
+            .windows(11)
+            .position(|w| w == b"end_header\n")
+            .unwrap()
+            + 11;
+        let header = String::from_utf8(bytes[..end].to_vec()).unwrap().replace(
+            &format!("element vertex {n}\n"),
+            "element vertex 999999999999999\n",
+        );
+        std::fs::write(&p, header).unwrap();
+        let msg = PlyData::read_vertices(&p).unwrap_err().to_string();
+        assert!(
+            msg.contains("declares 999999999999999 vertex records"),
+            "{msg}"
+        );
+        // The positions alone of an ASCII cloud, and of a binary file with faces first.
+        std::fs::write(&p, "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n1 2 3 4 5 6\n-1 -2 -3.5 0 0 0\n").unwrap();
+        assert_eq!(
+            PlyData::read_vertices(&p).unwrap(),
+            vec![[1.0, 2.0, 3.0], [-1.0, -2.0, -3.5]]
+        );
+        let mut b = b"ply\nformat binary_little_endian 1.0\nelement face 1\nproperty list uchar int vertex_indices\nelement vertex 3\nproperty double x\nproperty double y\nproperty double z\nend_header\n".to_vec();
+        b.push(3);
+        for v in [0i32, 1, 2] {
+            b.extend(v.to_le_bytes());
+        }
+        for k in 0..9 {
+            b.extend((k as f64).to_le_bytes());
+        }
+        std::fs::write(&p, &b).unwrap();
+        let xyz = vec![[0.0, 1.0, 2.0], [3.0, 4.0, 5.0], [6.0, 7.0, 8.0]];
+        assert_eq!(PlyData::read_vertices(&p).unwrap(), xyz);
+        let m = PlyData::read(&p).unwrap();
+        assert_eq!((m.vertices, m.faces), (xyz, vec![[0, 1, 2]]));
         std::fs::remove_file(&p).unwrap();
     }
 
