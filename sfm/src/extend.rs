@@ -30,16 +30,22 @@ pub struct ExtendOptions {
     pub border_px: f64,
     /// A point with this many proposals and none confirmed is dropped (0: never).
     pub refuting_proposals: usize,
+    /// A point is also dropped when a point on its surface would confirm as few of its
+    /// proposals with at most this probability, at the rate this run's proposals are
+    /// confirmed (a binomial tail; 0: no such test): a mismatch is confirmed almost nowhere,
+    /// and a true point in most of the images that should see it.
+    pub refuting_probability: f64,
 }
 
 impl Default for ExtendOptions {
     fn default() -> Self {
         ExtendOptions {
             enabled: true,
-            min_track_length: 4,
+            min_track_length: 8,
             max_view_angle_deg: 30.0,
             border_px: 50.0,
             refuting_proposals: 2,
+            refuting_probability: 1e-3,
         }
     }
 }
@@ -160,6 +166,26 @@ fn warped(
     })
 }
 
+/// P(X <= k) for X ~ Binomial(n, p): the chance that a point confirmed in each image with
+/// probability `p` is confirmed in `k` or fewer of `n`.
+pub fn binomial_cdf(k: usize, n: usize, p: f64) -> f64 {
+    if k >= n || p <= 0.0 {
+        return 1.0;
+    }
+    if p >= 1.0 {
+        return 0.0;
+    }
+    // Terms from P(X = 0) = (1 - p)^n up, each from the last: n is a track's proposals.
+    let ratio = p / (1.0 - p);
+    let mut term = (n as f64 * (1.0 - p).ln()).exp();
+    let mut sum = term;
+    for i in 0..k {
+        term *= ratio * (n - i) as f64 / (i + 1) as f64;
+        sum += term;
+    }
+    sum.min(1.0)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -184,6 +210,21 @@ mod tests {
             points,
             bundle_reports: Vec::new(),
         }
+    }
+
+    /// The binomial tail against its terms summed by hand and the edge cases.
+    #[test]
+    fn binomial_cdf_is_the_lower_tail() {
+        assert!((binomial_cdf(0, 2, 0.5) - 0.25).abs() < 1e-15);
+        assert!((binomial_cdf(1, 2, 0.5) - 0.75).abs() < 1e-15);
+        // n = 10, p = 0.3: P(X <= 3) = 0.6496107184.
+        assert!((binomial_cdf(3, 10, 0.3) - 0.649_610_718_4).abs() < 1e-10);
+        // Fourteen proposals at a rate of 0.8, two confirmed: about 1.1e-7.
+        let two = 0.2f64.powi(14) + 14.0 * 0.8 * 0.2f64.powi(13) + 91.0 * 0.64 * 0.2f64.powi(12);
+        assert!((binomial_cdf(2, 14, 0.8) / two - 1.0).abs() < 1e-12);
+        assert_eq!(binomial_cdf(5, 5, 0.9), 1.0);
+        assert_eq!(binomial_cdf(0, 3, 0.0), 1.0);
+        assert_eq!(binomial_cdf(2, 3, 1.0), 0.0);
     }
 
     fn features_at(model: &Model, x: DVec3, scale: f32) -> Vec<FeatureSet> {

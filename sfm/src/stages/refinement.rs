@@ -78,23 +78,35 @@ fn append(features: &mut [FeatureSet], model: &mut Model, proposals: &[Proposal]
 }
 
 /// Drops the points that `o.refuting_proposals` or more proposals found in none of the images
-/// that should see them: a true point's patch is confirmed in most (four in five on uas-seed),
-/// a point off its surface, a mismatch along an epipolar line, in almost none. Returns how
-/// many were dropped.
+/// that should see them, or that confirm fewer of them than a true point would but with
+/// probability `o.refuting_probability`, at the rate this run's proposals are confirmed: a true
+/// point's patch is confirmed in most (four in five on uas-seed standard, three in five at
+/// full resolution), a point off its surface, a mismatch along an epipolar line, in almost
+/// none. Returns how many were dropped.
 fn drop_refuted(
     model: &mut Model,
     first_proposal: &[usize],
     confirmed: &BTreeSet<(usize, usize)>,
     o: &crate::extend::ExtendOptions,
 ) -> usize {
+    let proposals = |p: &crate::mapper::MapPoint| {
+        let proposed = p.track.iter().filter(|(i, k)| *k >= first_proposal[*i]);
+        let n = proposed.clone().count();
+        (n, proposed.filter(|o| confirmed.contains(o)).count())
+    };
+    let (n_all, c_all) = model
+        .points
+        .iter()
+        .map(proposals)
+        .fold((0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+    // The rate includes the false points' proposals, so it errs low: towards keeping.
+    let rate = c_all as f64 / n_all.max(1) as f64;
     let before = model.points.len();
     model.points.retain(|p| {
-        let proposed: Vec<&(usize, usize)> = p
-            .track
-            .iter()
-            .filter(|(i, k)| *k >= first_proposal[*i])
-            .collect();
-        proposed.len() < o.refuting_proposals || proposed.iter().any(|o| confirmed.contains(o))
+        let (n, c) = proposals(p);
+        let none = o.refuting_proposals > 0 && n >= o.refuting_proposals && c == 0;
+        let too_few = crate::extend::binomial_cdf(c, n, rate) < o.refuting_probability;
+        !(none || too_few)
     });
     before - model.points.len()
 }
@@ -205,5 +217,45 @@ mod tests {
         let first = [1, 3];
         assert_eq!(drop_refuted(&mut model, &first, &BTreeSet::new(), &o), 1);
         assert_eq!(model.points.len(), 2);
+    }
+
+    /// A point confirmed in one of nine images that should see it goes, where the run's
+    /// proposals are confirmed nine times in ten; one confirmed in seven of nine stays.
+    #[test]
+    fn points_confirmed_far_below_the_runs_rate_are_refuted() {
+        let first = [1; 10];
+        // Point j's proposal in image i is keypoint j + 1 there.
+        let point = |j: usize| MapPoint {
+            xyz: DVec3::ZERO,
+            track: std::iter::once((0, 0))
+                .chain((1..10).map(|i| (i, j + 1)))
+                .collect(),
+        };
+        let mut confirmed = BTreeSet::new();
+        for j in 0..8 {
+            confirmed.extend((1..10).map(|i| (i, j + 1)));
+        }
+        confirmed.insert((4, 9));
+        confirmed.extend((1..8).map(|i| (i, 10)));
+        let mut model = Model {
+            camera: geometry::Camera::pinhole_from_hfov(geometry::CameraId(1), 10, 10, 60.0),
+            poses: Default::default(),
+            points: (0..10).map(point).collect(),
+            bundle_reports: Vec::new(),
+        };
+        let o = crate::extend::ExtendOptions::default();
+        assert_eq!(drop_refuted(&mut model, &first, &confirmed, &o), 1);
+        let kept: Vec<usize> = model.points.iter().map(|p| p.track[1].1 - 1).collect();
+        assert_eq!(kept, [0, 1, 2, 3, 4, 5, 6, 7, 9]);
+        // Without the test only a point confirmed nowhere would go.
+        let mut model = Model {
+            points: (0..10).map(point).collect(),
+            ..model
+        };
+        let o = crate::extend::ExtendOptions {
+            refuting_probability: 0.0,
+            ..o
+        };
+        assert_eq!(drop_refuted(&mut model, &first, &confirmed, &o), 0);
     }
 }
