@@ -92,6 +92,11 @@ pub struct Settings {
     /// mismatch along the epipolar line goes unseen (facade-orbit standard: two-view tracks at
     /// 3.6 degrees 18 m off a facade). 0: no such test.
     pub max_uncertainty_ratio: f64,
+    /// The final filter drops a point left with two observations where the reprojection bound
+    /// dropped its others: those disagreed, and two views cannot show a mismatch along their
+    /// epipolar line (on uas-seed standard a third of the final two-view points, and the
+    /// heaviest part of the sparse cloud's tail).
+    pub drop_two_view_remnants: bool,
     /// Sigma of the prior on the focal length in the final adjustment, as a fraction of the
     /// nominal focal length (a lens is within a few percent of its label); 0 = no prior.
     pub focal_prior_fraction: f64,
@@ -137,6 +142,7 @@ impl Default for Settings {
             outlier_sigmas: 5.0,
             depth_outlier_sigmas: 5.0,
             max_uncertainty_ratio: 15.0,
+            drop_two_view_remnants: true,
             focal_prior_fraction: 0.05,
             use_gcps: true,
             escalate_unregistered_fraction: 0.1,

@@ -38,6 +38,8 @@ pub struct FinalAdjustmentReport {
 pub struct PointFilterReport {
     /// Left with fewer than two observations within the reprojection bound.
     pub reprojection: usize,
+    /// Left with two when the reprojection bound dropped its others (`drop_two_view_remnants`).
+    pub two_view_remnant: usize,
     /// Whose widest pair of rays is under the triangulation angle.
     pub angle: usize,
     /// Whose depth their neighbours in the images contradict (`depth_outliers`).
@@ -53,6 +55,7 @@ struct FilterBounds {
     min_angle_deg: f64,
     depth_fence_sigmas: f64,
     max_uncertainty_ratio: f64,
+    drop_two_view_remnants: bool,
 }
 
 /// The passes' shared state: the options (re-weighted as the sigma is estimated) and the
@@ -102,6 +105,7 @@ pub fn run(
             min_angle_deg: s.mapper.triangulation.min_angle_deg,
             depth_fence_sigmas: s.depth_outlier_sigmas,
             max_uncertainty_ratio: s.max_uncertainty_ratio,
+            drop_two_view_remnants: s.drop_two_view_remnants,
         },
         report: FinalAdjustmentReport::default(),
     };
@@ -322,7 +326,8 @@ impl Passes<'_> {
 
 /// The final filter: in `points` (the model's, which are `p.points[..points.len()]`; GCPs follow
 /// them in `p`), drops observations reprojecting worse than `max_error_px` with the adjusted
-/// cameras, then points left with fewer than two, whose widest pair of rays is under
+/// cameras, then points left with fewer than two (or with two of more, with
+/// `drop_two_view_remnants`), whose widest pair of rays is under
 /// `min_angle_deg`, or whose reconstruction uncertainty exceeds `max_uncertainty_ratio`
 /// (0: no such test). `p` is rebuilt to match (GCP points, observations, priors and sigmas kept,
 /// renumbered).
@@ -340,6 +345,7 @@ fn filter_final(
         min_angle_deg,
         depth_fence_sigmas,
         max_uncertainty_ratio,
+        drop_two_view_remnants,
     } = bounds;
     let n_model = points.len();
     let before: usize = points.iter().map(|m| m.track.len()).sum();
@@ -356,6 +362,7 @@ fn filter_final(
             report.depth += 1;
             continue;
         }
+        let observed = m.track.len();
         m.track.retain(|&(i, k)| {
             let kp = &features[i].keypoints[k];
             let a = index[&i];
@@ -367,6 +374,12 @@ fn filter_final(
         });
         if m.track.len() < 2 {
             report.reprojection += 1;
+            continue;
+        }
+        // Its other views disagree, and two rays always meet up to their epipolar error: the
+        // two left cannot show whether they are a mismatch.
+        if drop_two_view_remnants && m.track.len() == 2 && observed > 2 {
+            report.two_view_remnant += 1;
             continue;
         }
         let rays: Vec<DVec3> = m
@@ -519,6 +532,7 @@ mod tests {
                 min_angle_deg: 0.0,
                 depth_fence_sigmas: 0.0,
                 max_uncertainty_ratio: 0.0,
+                drop_two_view_remnants: true,
             },
             &mut report,
         );
@@ -589,10 +603,70 @@ mod tests {
                 min_angle_deg: 0.0,
                 depth_fence_sigmas: 0.0,
                 max_uncertainty_ratio: 15.0,
+                drop_two_view_remnants: true,
             },
             &mut report,
         );
         assert_eq!(report.uncertainty, 1, "{report:?}");
         assert_eq!(p.points, vec![ground, seen_by_all]);
+    }
+
+    /// A point whose third and fourth observations the reprojection bound drops is dropped
+    /// with `drop_two_view_remnants`, and kept without it; a two-view point that loses
+    /// nothing and a four-view one left with three stay either way.
+    #[test]
+    fn two_view_remnants_of_longer_tracks_are_dropped() {
+        let run = |drop_two_view_remnants: bool| {
+            let mut p = crate::bundle::synthetic_problem();
+            let x = DVec3::new(2.0, 1.0, -30.0);
+            p.points = vec![x; 3];
+            p.observations.clear();
+            // Point 0: four views, two 10 px off; point 1: two exact views; point 2: four
+            // views, one 10 px off.
+            let views: [&[(usize, f64)]; 3] = [
+                &[(0, 0.0), (1, 0.0), (2, 10.0), (3, 10.0)],
+                &[(4, 0.0), (5, 0.0)],
+                &[(0, 0.0), (1, 0.0), (2, 0.0), (3, 10.0)],
+            ];
+            let mut features = no_features(p.poses.len());
+            let mut points = Vec::new();
+            for track_views in views {
+                let mut track = Vec::new();
+                for &(i, off) in track_views {
+                    let xy = p.cameras[0]
+                        .img_from_cam(p.poses[i].transform_point(x))
+                        .expect("in front of the camera");
+                    track.push((i, features[i].keypoints.len()));
+                    features[i].keypoints.push(crate::features::Keypoint {
+                        x: (xy.x + off) as f32,
+                        y: xy.y as f32,
+                        scale: 1.0,
+                        orientation: 0.0,
+                        response: 1.0,
+                    });
+                }
+                points.push(crate::mapper::MapPoint { xyz: x, track });
+            }
+            let index: BTreeMap<usize, usize> = (0..p.poses.len()).map(|i| (i, i)).collect();
+            let mut report = PointFilterReport::default();
+            filter_final(
+                &mut p,
+                &mut points,
+                &features,
+                &index,
+                FilterBounds {
+                    max_error_px: 4.0,
+                    min_angle_deg: 0.0,
+                    depth_fence_sigmas: 0.0,
+                    max_uncertainty_ratio: 0.0,
+                    drop_two_view_remnants,
+                },
+                &mut report,
+            );
+            let lengths: Vec<usize> = points.iter().map(|m| m.track.len()).collect();
+            (report.two_view_remnant, lengths)
+        };
+        assert_eq!(run(true), (1, vec![2, 3]));
+        assert_eq!(run(false), (0, vec![2, 2, 3]));
     }
 }
