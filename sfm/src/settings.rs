@@ -94,8 +94,8 @@ pub struct Settings {
     pub max_uncertainty_ratio: f64,
     /// The final filter drops a point left with two observations where the reprojection bound
     /// dropped its others: those disagreed, and two views cannot show a mismatch along their
-    /// epipolar line (on uas-seed standard a third of the final two-view points, and the
-    /// heaviest part of the sparse cloud's tail).
+    /// epipolar line (on uas-seed standard a quarter of the final two-view points, and
+    /// among the worst of the sparse cloud's tail).
     pub drop_two_view_remnants: bool,
     /// Sigma of the prior on the focal length in the final adjustment, as a fraction of the
     /// nominal focal length (a lens is within a few percent of its label); 0 = no prior.

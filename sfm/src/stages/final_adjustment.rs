@@ -326,8 +326,8 @@ impl Passes<'_> {
 
 /// The final filter: in `points` (the model's, which are `p.points[..points.len()]`; GCPs follow
 /// them in `p`), drops observations reprojecting worse than `max_error_px` with the adjusted
-/// cameras, then points left with fewer than two (or with two of more, with
-/// `drop_two_view_remnants`), whose widest pair of rays is under
+/// cameras, then points left with fewer than two (or, with `drop_two_view_remnants`, with two
+/// of three or more), whose widest pair of rays is under
 /// `min_angle_deg`, or whose reconstruction uncertainty exceeds `max_uncertainty_ratio`
 /// (0: no such test). `p` is rebuilt to match (GCP points, observations, priors and sigmas kept,
 /// renumbered).
