@@ -486,6 +486,34 @@ mod tests {
             .collect()
     }
 
+    /// Features and model points for `p.points`: point k observed at its exact projection in
+    /// each image of `views[k]`, moved by the given offset (px) along x.
+    fn tracks_seen(
+        p: &Problem,
+        views: &[&[(usize, f64)]],
+    ) -> (Vec<FeatureSet>, Vec<crate::mapper::MapPoint>) {
+        let mut features = no_features(p.poses.len());
+        let mut points = Vec::new();
+        for (&x, track_views) in p.points.iter().zip(views) {
+            let mut track = Vec::new();
+            for &(i, off) in *track_views {
+                let xy = p.cameras[0]
+                    .img_from_cam(p.poses[i].transform_point(x))
+                    .expect("in front of the camera");
+                track.push((i, features[i].keypoints.len()));
+                features[i].keypoints.push(crate::features::Keypoint {
+                    x: (xy.x + off) as f32,
+                    y: xy.y as f32,
+                    scale: 1.0,
+                    orientation: 0.0,
+                    response: 1.0,
+                });
+            }
+            points.push(crate::mapper::MapPoint { xyz: x, track });
+        }
+        (features, points)
+    }
+
     /// The final filter renumbers the GCP points behind the model points it keeps: their
     /// priors and their own observation sigma must follow them.
     #[test]
@@ -564,26 +592,9 @@ mod tests {
         let deep = DVec3::new(2.0, 1.0, -60.0);
         let seen_by_all = DVec3::new(2.0, 1.0, -30.0);
         p.points = vec![ground, deep, seen_by_all];
-        let tracks: [&[usize]; 3] = [&[0, 1], &[0, 1], &[0, 1, 2, 3, 4, 5, 6, 7]];
-        let mut features = no_features(p.poses.len());
-        let mut points = Vec::new();
-        for (x, images) in p.points.clone().into_iter().zip(tracks) {
-            let mut track = Vec::new();
-            for &i in images {
-                let xy = p.cameras[0]
-                    .img_from_cam(p.poses[i].transform_point(x))
-                    .expect("in front of the camera");
-                track.push((i, features[i].keypoints.len()));
-                features[i].keypoints.push(crate::features::Keypoint {
-                    x: xy.x as f32,
-                    y: xy.y as f32,
-                    scale: 1.0,
-                    orientation: 0.0,
-                    response: 1.0,
-                });
-            }
-            points.push(crate::mapper::MapPoint { xyz: x, track });
-        }
+        let all: Vec<(usize, f64)> = (0..8).map(|i| (i, 0.0)).collect();
+        let (features, mut points) =
+            tracks_seen(&p, &[&[(0, 0.0), (1, 0.0)], &[(0, 0.0), (1, 0.0)], &all]);
         p.observations.clear();
         let index: BTreeMap<usize, usize> = (0..p.poses.len()).map(|i| (i, i)).collect();
         let ratio = |k: usize| uncertainty_ratio(&p, &index, &points[k].track, p.points[k]);
@@ -628,25 +639,7 @@ mod tests {
                 &[(4, 0.0), (5, 0.0)],
                 &[(0, 0.0), (1, 0.0), (2, 0.0), (3, 10.0)],
             ];
-            let mut features = no_features(p.poses.len());
-            let mut points = Vec::new();
-            for track_views in views {
-                let mut track = Vec::new();
-                for &(i, off) in track_views {
-                    let xy = p.cameras[0]
-                        .img_from_cam(p.poses[i].transform_point(x))
-                        .expect("in front of the camera");
-                    track.push((i, features[i].keypoints.len()));
-                    features[i].keypoints.push(crate::features::Keypoint {
-                        x: (xy.x + off) as f32,
-                        y: xy.y as f32,
-                        scale: 1.0,
-                        orientation: 0.0,
-                        response: 1.0,
-                    });
-                }
-                points.push(crate::mapper::MapPoint { xyz: x, track });
-            }
+            let (features, mut points) = tracks_seen(&p, &views);
             let index: BTreeMap<usize, usize> = (0..p.poses.len()).map(|i| (i, i)).collect();
             let mut report = PointFilterReport::default();
             filter_final(
