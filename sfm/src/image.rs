@@ -51,6 +51,26 @@ impl GrayImage {
         }
     }
 
+    /// The image resampled to `width x height` with a triangle filter widened to the scale
+    /// (area-weighted, so shrinking does not alias). Positions scale as `x' = x * width /
+    /// self.width` in the pixel-centre convention.
+    pub fn resized(&self, width: usize, height: usize) -> GrayImage {
+        let buf: image::ImageBuffer<image::Luma<f32>, Vec<f32>> =
+            image::ImageBuffer::from_raw(self.width as u32, self.height as u32, self.data.clone())
+                .expect("the buffer holds width x height samples");
+        let out = image::imageops::resize(
+            &buf,
+            width as u32,
+            height as u32,
+            image::imageops::FilterType::Triangle,
+        );
+        GrayImage {
+            width,
+            height,
+            data: out.into_raw(),
+        }
+    }
+
     /// The image quantised to 8 bits (what the track refinement keeps in memory).
     pub fn to_u8(&self) -> Vec<u8> {
         self.data
@@ -66,5 +86,50 @@ impl GrayImage {
             height,
             data: data.iter().map(|&v| v as f32 / 255.0).collect(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A Gaussian blob of `sigma` px centred at (cx, cy) in the pixel-centre convention.
+    fn blob(width: usize, height: usize, cx: f32, cy: f32, sigma: f32) -> GrayImage {
+        let data = (0..width * height)
+            .map(|i| {
+                let (x, y) = ((i % width) as f32 + 0.5 - cx, (i / width) as f32 + 0.5 - cy);
+                (-(x * x + y * y) / (2.0 * sigma * sigma)).exp()
+            })
+            .collect();
+        GrayImage {
+            width,
+            height,
+            data,
+        }
+    }
+
+    fn centroid(g: &GrayImage) -> (f32, f32) {
+        let (mut sx, mut sy, mut s) = (0.0, 0.0, 0.0);
+        for y in 0..g.height {
+            for x in 0..g.width {
+                let v = g.at(x, y);
+                sx += v * (x as f32 + 0.5);
+                sy += v * (y as f32 + 0.5);
+                s += v;
+            }
+        }
+        (sx / s, sy / s)
+    }
+
+    #[test]
+    fn resizing_scales_positions_in_the_pixel_centre_convention() {
+        let g = blob(400, 300, 123.3, 201.7, 6.0);
+        let r = g.resized(235, 176);
+        let (x, y) = centroid(&r);
+        assert!((x - 123.3 * 235.0 / 400.0).abs() < 0.02, "x {x}");
+        assert!((y - 201.7 * 176.0 / 300.0).abs() < 0.02, "y {y}");
+        // Shrinking averages: the blob's mass per area is kept, not sampled.
+        let mass = |g: &GrayImage| g.data.iter().sum::<f32>() / (g.width * g.height) as f32;
+        assert!((mass(&r) / mass(&g) - 1.0).abs() < 0.01);
     }
 }

@@ -17,6 +17,12 @@ pub struct Settings {
     pub orb: crate::features::orb::OrbOptions,
     /// Halve the images this many times before extracting (positions are scaled back).
     pub downsample: u32,
+    /// Then shrink them to at most this many pixels on the longer side (COLMAP's
+    /// `SiftExtraction.max_image_size`; 0: no bound). Sensors this large are sharper than
+    /// their lens and noisier per pixel than the texture: their finest scale holds mostly
+    /// unrepeatable extrema, which crowd out the rest of the per-image feature cap. The
+    /// refinement still fits the tracks in the full-size images.
+    pub max_image_size: usize,
     pub matching: MatchOptions,
     /// Nearest neighbours by GNSS prior; 0 matches all pairs.
     pub spatial_neighbors: usize,
@@ -102,8 +108,8 @@ pub struct Settings {
     pub focal_prior_fraction: f64,
     pub use_gcps: bool,
     /// When the mapper leaves more than this fraction of the images unregistered (or finds no
-    /// model), features, pairs and mapping run once more with denser features, the images at
-    /// full size, the upsampled first octave and at least 8192 features (COLMAP's defaults),
+    /// model), features, pairs and mapping run once more with denser features, the images not
+    /// halved, the upsampled first octave and at least 8192 features (COLMAP's defaults),
     /// and the model registering more images is kept: faint or noisy texture gives too few
     /// repeatable extrema for the per-image target. 0: never.
     pub escalate_unregistered_fraction: f64,
@@ -118,6 +124,7 @@ impl Default for Settings {
             sift: SiftOptions::default(),
             orb: Default::default(),
             downsample: 0,
+            max_image_size: 3200,
             matching: MatchOptions::default(),
             spatial_neighbors: 12,
             guided: Default::default(),

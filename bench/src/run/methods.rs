@@ -100,6 +100,10 @@ pub struct ExternalPreset {
     /// Rust pipeline's default).
     pub first_octave: i32,
     pub downsample: u32,
+    /// Then at most this many pixels on the longer side (COLMAP's
+    /// `SiftExtraction.max_image_size`, whose default this is, as the Rust pipeline's; 0: no
+    /// bound).
+    pub max_image_size: u64,
     pub matcher: Matcher,
     pub exhaustive_max_images: usize,
     pub spatial_neighbors: usize,
@@ -122,6 +126,7 @@ impl Default for ExternalPreset {
             max_num_features: 8192,
             first_octave: -1,
             downsample: 0,
+            max_image_size: 3200,
             matcher: Matcher::Auto,
             exhaustive_max_images: 50,
             spatial_neighbors: 20,
@@ -505,7 +510,17 @@ pub(super) fn dataset_info(dataset: &Path) -> Result<DatasetInfo, String> {
 }
 
 fn max_image_size(info: &DatasetInfo, p: &ExternalPreset) -> u64 {
-    (info.width.max(info.height) >> p.downsample).max(16)
+    extraction_side(info.width.max(info.height), p)
+}
+
+/// The longer side of the image SIFT runs on, for images whose longer side is `long_px`.
+fn extraction_side(long_px: u64, p: &ExternalPreset) -> u64 {
+    let halved = long_px >> p.downsample;
+    match p.max_image_size {
+        0 => halved,
+        bound => halved.min(bound),
+    }
+    .max(16)
 }
 
 fn use_spatial(info: &DatasetInfo, p: &ExternalPreset) -> bool {
@@ -988,6 +1003,23 @@ mod tests {
         assert!(e.contains("default") && e.contains("fast"), "{e}");
         let e = MethodSpec::parse("rust:turbo").unwrap_err();
         assert!(e.contains("accurate"), "{e}");
+    }
+
+    #[test]
+    fn peers_extract_at_most_at_colmaps_default_size_after_halving() {
+        let p = ExternalPreset::load("colmap", "default").unwrap();
+        assert_eq!(extraction_side(5456, &p), 3200);
+        assert_eq!(extraction_side(1364, &p), 1364);
+        let low = ExternalPreset {
+            downsample: 1,
+            ..p.clone()
+        };
+        assert_eq!(extraction_side(5456, &low), 2728);
+        let unbounded = ExternalPreset {
+            max_image_size: 0,
+            ..p
+        };
+        assert_eq!(extraction_side(5456, &unbounded), 5456);
     }
 
     #[test]

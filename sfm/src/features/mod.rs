@@ -64,13 +64,14 @@ impl FeatureSet {
         out
     }
 
-    /// Positions scaled by `factor` (features found on a downsampled image, reported in the
-    /// original image's pixels).
-    pub fn scale_positions(&mut self, factor: f32) {
+    /// Positions scaled by `fx` and `fy` (features found on a downsampled image, reported in
+    /// the original image's pixels); blur scales by their geometric mean.
+    pub fn scale_positions(&mut self, fx: f32, fy: f32) {
+        let fs = (fx * fy).sqrt();
         for k in &mut self.keypoints {
-            k.x *= factor;
-            k.y *= factor;
-            k.scale *= factor;
+            k.x *= fx;
+            k.y *= fy;
+            k.scale *= fs;
         }
     }
 }
