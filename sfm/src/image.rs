@@ -53,10 +53,11 @@ impl GrayImage {
 
     /// The image resampled to `width x height` with a triangle filter widened to the scale
     /// (area-weighted, so shrinking does not alias). Positions scale as `x' = x * width /
-    /// self.width` in the pixel-centre convention.
-    pub fn resized(&self, width: usize, height: usize) -> GrayImage {
+    /// self.width` in the pixel-centre convention. Consumes the image: its buffer is the
+    /// resampler's input, not copied.
+    pub fn resized(self, width: usize, height: usize) -> GrayImage {
         let buf: image::ImageBuffer<image::Luma<f32>, Vec<f32>> =
-            image::ImageBuffer::from_raw(self.width as u32, self.height as u32, self.data.clone())
+            image::ImageBuffer::from_raw(self.width as u32, self.height as u32, self.data)
                 .expect("the buffer holds width x height samples");
         let out = image::imageops::resize(
             &buf,
@@ -124,7 +125,7 @@ mod tests {
     #[test]
     fn resizing_scales_positions_in_the_pixel_centre_convention() {
         let g = blob(400, 300, 123.3, 201.7, 6.0);
-        let r = g.resized(235, 176);
+        let r = g.clone().resized(235, 176);
         let (x, y) = centroid(&r);
         assert!((x - 123.3 * 235.0 / 400.0).abs() < 0.02, "x {x}");
         assert!((y - 201.7 * 176.0 / 300.0).abs() < 0.02, "y {y}");

@@ -82,10 +82,9 @@ pub fn run(images: &[ImageFile], s: &Settings) -> Result<(Extracted, ExtractionR
         .par_iter()
         .map(
             |im| -> Result<((FeatureSet, Detection), Option<KeptImage>), String> {
-                let mut g = load_gray(&im.path)?;
+                let g = load_gray(&im.path)?;
                 let kept = keep_images.then(|| (g.width, g.height, g.to_u8()));
-                let (fx, fy);
-                (g, fx, fy) = extraction_image(g, s.downsample, s.max_image_size);
+                let (g, fx, fy) = extraction_image(g, s.downsample, s.max_image_size);
                 let (mut f, d) = match s.features {
                     FeatureKind::Sift => extract_with_detection(&g, &s.sift),
                     FeatureKind::Orb => (
