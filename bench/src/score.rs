@@ -389,6 +389,36 @@ pub fn summary(r: &evaluate::ScoreReport) -> String {
             t.reprojection_error_median_px, t.reprojection_error_p95_px
         );
     }
+    if let Some(p) = &r.sparse_precision {
+        s += &precision_lines(p, r.point_to_mesh.as_ref().map(|d| d.all.std_m));
+    }
+    s
+}
+
+/// The sparse cloud's std by track length beside the std its observations allow.
+fn precision_lines(p: &evaluate::precision::SparsePrecision, std_m: Option<f64>) -> String {
+    let measured = std_m.map_or(String::new(), |m| {
+        format!(
+            " (measured {m:.4} m, {:.1}x)",
+            m / p.predicted_std_m.max(1e-12)
+        )
+    });
+    let mut s = format!(
+        "sparse precision: image noise {:.3} px from the residuals; the std these observations allow {:.4} m{measured}
+",
+        p.sigma_px, p.predicted_std_m
+    );
+    for c in p.classes.iter().filter(|c| c.points > 0) {
+        let views = match c.max_views {
+            Some(hi) if hi == c.min_views => format!("{hi}"),
+            Some(hi) => format!("{}-{hi}", c.min_views),
+            None => format!("{}+", c.min_views),
+        };
+        s += &format!(
+            "  {views:>5} views: {:>6} points, std {:.4} m, allowed {:.4} m\n",
+            c.points, c.std_m, c.predicted_std_m
+        );
+    }
     s
 }
 

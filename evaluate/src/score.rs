@@ -15,6 +15,7 @@
 
 use crate::cloud_tree::{CloudTree, in_morton_order, into_morton_order};
 use crate::distance::MeshDistance;
+use crate::precision::{SparsePrecision, sparse_precision};
 use crate::truth::{GcpRole, ScoreError, Truth};
 use geometry::transform::rotation_angle_deg;
 use geometry::{Camera, DVec2, DVec3, ImageId, PlyData, Reconstruction, Rigid3, Sim3};
@@ -282,6 +283,9 @@ pub struct ScoreReport {
     pub control_points: Option<CheckPoints>,
     pub gcp_points: Vec<CheckPoint>,
     pub tracks: Option<Tracks>,
+    /// The sparse cloud's signed error by track length against the precision its observations
+    /// allow (`crate::precision`).
+    pub sparse_precision: Option<SparsePrecision>,
     pub per_image: Vec<ImageError>,
 }
 
@@ -814,6 +818,9 @@ pub fn score(
     let control_points = rmse_of(&gcp_points, GcpRole::Control);
 
     let tracks = track_diagnostics(truth, recon, opts)?;
+    let sparse_precision = to_frame
+        .as_ref()
+        .and_then(|f| sparse_precision(recon, &sparse_d, f));
     let report = ScoreReport {
         images: truth.model.images.len(),
         registered: registered.len(),
@@ -849,6 +856,7 @@ pub fn score(
         control_points,
         gcp_points,
         tracks,
+        sparse_precision,
         per_image: poses.per_image,
     };
     // The figures show the cloud the row is scored by: the dense one where there is one.

@@ -568,6 +568,11 @@ fn track_diagnostics_and_intrinsics_errors_are_what_was_put_in() {
     assert!(tr.tracks > 100, "{tr:?}");
     assert_eq!(tr.consistent_fraction, Some(1.0), "{tr:?}");
     assert!(tr.reprojection_error_p95_px < 1e-6, "{tr:?}");
+    // Exact observations: no image noise, and every point in the class of its track length.
+    let sp = r.sparse_precision.as_ref().unwrap();
+    assert!(sp.sigma_px < 1e-6, "{sp:?}");
+    let classed: usize = sp.classes.iter().map(|c| c.points).sum();
+    assert_eq!(classed, tr.tracks, "{sp:?}");
 
     // Every 4th track gets one observation of another point 10 m away: those are inconsistent.
     let ids: Vec<Point3DId> = m.points3d.keys().copied().collect();
