@@ -141,16 +141,22 @@ fn sample(img: &GrayImage, x: f64, y: f64) -> Option<f32> {
 
 /// The reference patch of one point: mean-free intensities, their gradients (whence the
 /// steepest-descent images of the affine warp) and the inverse of the Gauss-Newton matrix.
+/// Per sample arrays (structure of arrays, padded to a multiple of `LANES` with zero-weight
+/// samples at the centre), so that a Gauss-Newton pass runs in SIMD lanes.
 #[derive(Debug, Clone)]
 pub struct Template {
     /// Sample offsets from the reference position (px).
-    offsets: Vec<[f32; 2]>,
+    u: Vec<f32>,
+    v: Vec<f32>,
     /// Window weight per sample.
     weights: Vec<f32>,
     values: Vec<f32>,
-    /// The steepest-descent rows times the window weight, per sample (the gradient of the
-    /// cost is their sum weighted by the residuals).
-    weighted_steepest: Vec<[f32; 6]>,
+    /// The steepest-descent images times the window weight, one array per warp parameter
+    /// (the gradient of the cost is their sum weighted by the residuals).
+    weighted_steepest: [Vec<f32>; 6],
+    /// Sums over the samples of `weighted_steepest`, and of it times `values`.
+    steepest_sum: [f64; 6],
+    steepest_values: [f64; 6],
     /// Largest |offset| on either axis (px): the patch's corners.
     extent: f32,
     /// Weighted standard deviation of `values`.
@@ -161,6 +167,18 @@ pub struct Template {
     /// The reference keypoint's scale and orientation (the warp's starting guess).
     scale: f64,
     orientation: f64,
+}
+
+/// Samples per SIMD pass (8 f32 lanes of AVX2).
+const LANES: usize = 8;
+
+/// One pass's sums over the warped patch, of its intensities less a shift `x` (near their
+/// mean, so that the f32 sums do not cancel): sum w x, sum w x^2, and per warp parameter
+/// sum (w steepest) x.
+struct PatchSums {
+    s1: f64,
+    s2: f64,
+    g: [f64; 6],
 }
 
 impl Template {
@@ -232,15 +250,29 @@ impl Template {
         }
         let h_inv = h.try_inverse()?;
         let h_inv_translation = nalgebra::Matrix2::new(a, b, h[(5, 4)], d).try_inverse()?;
-        let weighted_steepest = (0..offsets.len())
-            .map(|k| steepest(grads[k], offsets[k]).map(|x| x * weights[k]))
-            .collect();
+        let padded = offsets.len().div_ceil(LANES) * LANES;
+        let column = |f: &dyn Fn(usize) -> f32| -> Vec<f32> {
+            let mut c: Vec<f32> = (0..offsets.len()).map(f).collect();
+            c.resize(padded, 0.0);
+            c
+        };
+        let weighted_steepest: [Vec<f32>; 6] =
+            std::array::from_fn(|j| column(&|k| steepest(grads[k], offsets[k])[j] * weights[k]));
+        let steepest_sum =
+            std::array::from_fn(|j| weighted_steepest[j].iter().map(|&x| x as f64).sum());
+        let steepest_values = std::array::from_fn(|j| {
+            let sd = weighted_steepest[j].iter();
+            sd.zip(&values).map(|(&x, &c)| x as f64 * c as f64).sum()
+        });
         Some(Template {
+            u: column(&|k| offsets[k][0]),
+            v: column(&|k| offsets[k][1]),
+            weights: column(&|k| weights[k]),
+            values: column(&|k| values[k]),
             weighted_steepest,
+            steepest_sum,
+            steepest_values,
             extent: (half * step as i64) as f32,
-            offsets,
-            weights,
-            values,
             std: var.sqrt(),
             h_inv,
             h_inv_translation,
@@ -268,28 +300,27 @@ impl Template {
         let h_inv_t = self.h_inv_translation;
         let mut converged = false;
         let mut affine = false;
+        let mut shift = sample(img, b[0], b[1]).unwrap_or(0.5);
         for it in 0..o.max_iterations {
             // At most a quarter of the iterations on the translation alone.
             affine |= it >= o.max_iterations / 4;
-            self.warp(img, &a, &b, &mut warped)?;
-            let (mean, std) = weighted_mean_std(&warped, &self.weights, wsum);
+            let sums = self.warp(img, &a, &b, shift, &mut warped)?;
+            let mean = sums.s1 / wsum;
+            let std = (sums.s2 / wsum - mean * mean).max(0.0).sqrt();
             if std <= 1e-6 {
                 return None;
             }
-            // Gain and offset: the target patch scaled to the template's contrast.
-            let gain = (self.std / std) as f32;
-            let mean = mean as f32;
-            let mut g = [0f32; 6];
-            for ((&w, &v), sd) in warped.iter().zip(&self.values).zip(&self.weighted_steepest) {
-                let e = (w - mean) * gain - v;
-                for j in 0..6 {
-                    g[j] += sd[j] * e;
-                }
-            }
+            // Gain and offset: the target patch scaled to the template's contrast; the
+            // gradient sum (w sd) ((x - mean) gain - value) from the pass's sums.
+            let gain = self.std / std;
+            let g: [f64; 6] = std::array::from_fn(|j| {
+                gain * (sums.g[j] - mean * self.steepest_sum[j]) - self.steepest_values[j]
+            });
+            shift = (shift as f64 + mean) as f32;
             let dp = if affine {
-                self.h_inv * Vector6::from_iterator(g.iter().map(|&x| x as f64))
+                self.h_inv * Vector6::from(g)
             } else {
-                let t = h_inv_t * nalgebra::Vector2::new(g[4] as f64, g[5] as f64);
+                let t = h_inv_t * nalgebra::Vector2::new(g[4], g[5]);
                 Vector6::new(0.0, 0.0, 0.0, 0.0, t.x, t.y)
             };
             // W <- W o W(dp)^-1, with W(dp) = (I + D) x + db.
@@ -357,42 +388,157 @@ impl Template {
 }
 
 impl Template {
-    /// The target image sampled at the template's offsets under the affine warp `(a, b)`;
-    /// `None` where the patch leaves the image. The warped square is convex, so when its four
-    /// corners lie inside so does every sample, which is then read without a check.
-    fn warp(&self, img: &GrayImage, a: &[f64; 4], b: &[f64; 2], out: &mut [f32]) -> Option<()> {
-        let at = |u: f64, v: f64| (a[0] * u + a[1] * v + b[0], a[2] * u + a[3] * v + b[1]);
-        let e = self.extent as f64;
-        let inside = |(x, y): (f64, f64)| {
-            let (fx, fy) = (x - 0.5, y - 0.5);
-            fx >= 0.0 && fy >= 0.0 && fx < (img.width - 1) as f64 && fy < (img.height - 1) as f64
-        };
-        if ![at(-e, -e), at(e, -e), at(-e, e), at(e, e)]
-            .into_iter()
-            .all(inside)
-        {
-            for (w, &[u, v]) in out.iter_mut().zip(&self.offsets) {
-                let (x, y) = at(u as f64, v as f64);
-                *w = sample(img, x, y)?;
+    /// The target image sampled at the template's offsets under the affine warp `(a, b)`, into
+    /// `out`, and the pass's sums of those intensities less `shift`; `None` where the patch
+    /// leaves the image. Positions are taken in f32 from the pixel below `b` (the patch spans
+    /// tens of pixels, so a millionth of a pixel is kept). The warped square is convex, so when
+    /// its four corners lie a pixel inside so does every sample, which is then read without a
+    /// check.
+    fn warp(
+        &self,
+        img: &GrayImage,
+        a: &[f64; 4],
+        b: &[f64; 2],
+        shift: f32,
+        out: &mut [f32],
+    ) -> Option<PatchSums> {
+        let af = a.map(|x| x as f32);
+        let (bx, by) = ((b[0] - 0.5).floor(), (b[1] - 0.5).floor());
+        let r = [(b[0] - 0.5 - bx) as f32, (b[1] - 0.5 - by) as f32];
+        let base = [bx as i64, by as i64];
+        let e = self.extent;
+        let (w, h) = (img.width as i64, img.height as i64);
+        let mut inside = true;
+        for (u, v) in [(-e, -e), (e, -e), (-e, e), (e, e)] {
+            let (lx, ly) = (af[0] * u + af[1] * v + r[0], af[2] * u + af[3] * v + r[1]);
+            if lx.abs().max(ly.abs()) > MAX_LOCAL_PX {
+                return None;
             }
-            return Some(());
+            let (x0, y0) = (
+                base[0] + floor_local(lx) as i64,
+                base[1] + floor_local(ly) as i64,
+            );
+            inside &= x0 >= 1 && y0 >= 1 && x0 + 3 <= w && y0 + 3 <= h;
         }
-        let width = img.width;
-        for (w, &[u, v]) in out.iter_mut().zip(&self.offsets) {
-            let (x, y) = at(u as f64, v as f64);
-            let (fx, fy) = (x - 0.5, y - 0.5);
-            // In [0, size - 1) here: truncation through i32 is the floor, and cheaper than a
-            // saturating cast to usize.
-            let (x0, y0) = (fx as i32 as usize, fy as i32 as usize);
-            let (ax, ay) = ((fx - x0 as f64) as f32, (fy - y0 as f64) as f32);
-            let i = y0 * width + x0;
-            let (p, q) = (&img.data[i..i + 2], &img.data[i + width..i + width + 2]);
-            let top = p[0] + ax * (p[1] - p[0]);
-            let bottom = q[0] + ax * (q[1] - q[0]);
-            *w = top + ay * (bottom - top);
+        let warp = Warp {
+            a: af,
+            r,
+            base,
+            shift,
+        };
+        #[cfg(target_arch = "x86_64")]
+        if crate::simd::has_avx2() {
+            #[target_feature(enable = "avx2")]
+            fn lanes_avx2<const CHECKED: bool>(
+                t: &Template,
+                img: &GrayImage,
+                warp: &Warp,
+                out: &mut [f32],
+            ) -> Option<PatchSums> {
+                t.warp_lanes::<CHECKED>(img, warp, out)
+            }
+            // SAFETY: the CPU has AVX2.
+            return unsafe {
+                match inside {
+                    true => lanes_avx2::<false>(self, img, &warp, out),
+                    false => lanes_avx2::<true>(self, img, &warp, out),
+                }
+            };
         }
-        Some(())
+        match inside {
+            true => self.warp_lanes::<false>(img, &warp, out),
+            false => self.warp_lanes::<true>(img, &warp, out),
+        }
     }
+
+    /// `warp`'s pass, `LANES` samples at a time; `CHECKED` tests every sample against the
+    /// image's bounds.
+    #[inline(always)]
+    fn warp_lanes<const CHECKED: bool>(
+        &self,
+        img: &GrayImage,
+        warp: &Warp,
+        out: &mut [f32],
+    ) -> Option<PatchSums> {
+        let Warp { a, r, base, shift } = *warp;
+        let (w, h) = (img.width as i64, img.height as i64);
+        let width = img.width;
+        let (mut s1, mut s2) = ([0f32; LANES], [0f32; LANES]);
+        let mut g = [[0f32; LANES]; 6];
+        for c in (0..self.u.len()).step_by(LANES) {
+            let chunk = |x: &[f32]| -> [f32; LANES] { x[c..c + LANES].try_into().expect("padded") };
+            let (u, v) = (chunk(&self.u), chunk(&self.v));
+            let (mut lx, mut ly) = ([0f32; LANES], [0f32; LANES]);
+            for l in 0..LANES {
+                lx[l] = a[0] * u[l] + a[1] * v[l] + r[0];
+                ly[l] = a[2] * u[l] + a[3] * v[l] + r[1];
+            }
+            let (mut fx, mut fy) = ([0f32; LANES], [0f32; LANES]);
+            for l in 0..LANES {
+                (fx[l], fy[l]) = (floor_local(lx[l]), floor_local(ly[l]));
+            }
+            let mut p = [[0f32; LANES]; 4];
+            for l in 0..LANES {
+                let (x0, y0) = (base[0] + fx[l] as i64, base[1] + fy[l] as i64);
+                if CHECKED && (x0 < 0 || y0 < 0 || x0 + 1 >= w || y0 + 1 >= h) {
+                    return None;
+                }
+                let i = (y0 * w + x0) as usize;
+                let (top, bottom) = (&img.data[i..i + 2], &img.data[i + width..i + width + 2]);
+                (p[0][l], p[1][l], p[2][l], p[3][l]) = (top[0], top[1], bottom[0], bottom[1]);
+            }
+            let mut x = [0f32; LANES];
+            for l in 0..LANES {
+                let (ax, ay) = (lx[l] - fx[l], ly[l] - fy[l]);
+                let top = p[0][l] + ax * (p[1][l] - p[0][l]);
+                let bottom = p[2][l] + ax * (p[3][l] - p[2][l]);
+                x[l] = top + ay * (bottom - top);
+            }
+            out[c..c + LANES].copy_from_slice(&x);
+            let wt = chunk(&self.weights);
+            for l in 0..LANES {
+                let xs = x[l] - shift;
+                s1[l] += wt[l] * xs;
+                s2[l] += wt[l] * xs * xs;
+                x[l] = xs;
+            }
+            for (gj, sdj) in g.iter_mut().zip(&self.weighted_steepest) {
+                let sdj = chunk(sdj);
+                for l in 0..LANES {
+                    gj[l] += sdj[l] * x[l];
+                }
+            }
+        }
+        let total = |lanes: &[f32; LANES]| lanes.iter().map(|&x| x as f64).sum::<f64>();
+        Some(PatchSums {
+            s1: total(&s1),
+            s2: total(&s2),
+            g: std::array::from_fn(|j| total(&g[j])),
+        })
+    }
+}
+
+/// An affine warp in f32 about the pixel `base`: sample (u, v) lands at
+/// `base + a (u, v) + r` in pixel-corner coordinates; intensities are summed less `shift`.
+#[derive(Clone, Copy)]
+struct Warp {
+    a: [f32; 4],
+    r: [f32; 2],
+    base: [i64; 2],
+    shift: f32,
+}
+
+/// A warped patch reaches at most this far from its centre (px); beyond it the fit diverged.
+const MAX_LOCAL_PX: f32 = 1000.0;
+
+/// The floor of `x` for |x| <= `MAX_LOCAL_PX`, exact in f32 (the rounding trick: adding and
+/// taking away 1.5 x 2^23 rounds to the nearest integer, which both SIMD builds do alike and
+/// without a library call).
+#[inline(always)]
+fn floor_local(x: f32) -> f32 {
+    const MAGIC: f32 = 12_582_912.0;
+    let nearest = (x + MAGIC) - MAGIC;
+    if nearest > x { nearest - 1.0 } else { nearest }
 }
 
 /// An aligned observation: the refined position of the reference's centre and the aligned
