@@ -8,7 +8,7 @@
 
 use super::factor::Factor;
 use super::linearise::{
-    CHUNK, Linearised, Mat6, Mat6x3, Mat6xK, MatK, MatKx3, Vec6, VecK, m3, skew, v3,
+    CHUNK, Linearised, MAX_K, Mat6, Mat6x3, Mat6xK, MatK, MatKx3, Vec6, VecK, m3, skew, v3,
 };
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 use rayon::prelude::*;
@@ -449,11 +449,21 @@ fn pose_rows(
                     let l2 = &lins[ob2];
                     let j = p.observations[ob2].image;
                     if l2.valid && lay.pose_offset[j].is_some() {
-                        *row.entry(j).or_insert_with(Mat6::zeros) += t * l2.w_pose.transpose();
+                        let acc = row.entry(j).or_insert_with(Mat6::zeros);
+                        add_a_bt(
+                            acc.as_mut_slice(),
+                            6,
+                            t.as_slice(),
+                            6,
+                            l2.w_pose.as_slice(),
+                            6,
+                        );
                     }
                 }
                 for (c, s) in sums.get(pi).into_iter().flatten() {
-                    *to_intr.entry(*c).or_insert_with(Mat6xK::zeros) += t * s.transpose();
+                    let acc = to_intr.entry(*c).or_insert_with(Mat6xK::zeros);
+                    let k = lay.camera_params[*c].len();
+                    add_a_bt(acc.as_mut_slice(), 6, t.as_slice(), 6, s.as_slice(), k);
                 }
             }
             (row, to_intr)
@@ -468,7 +478,7 @@ fn intrinsics_rows(
     vinv: &[Option<Matrix3<f64>>],
     sums: &[Vec<(usize, MatKx3)>],
 ) -> BTreeMap<(usize, usize), MatK> {
-    let p = obs.p;
+    let (p, lay) = (obs.p, obs.lay);
     let mut intr_rows: BTreeMap<(usize, usize), MatK> = BTreeMap::new();
     let partial: Vec<BTreeMap<(usize, usize), MatK>> = (0..p.points.len())
         .collect::<Vec<_>>()
@@ -478,9 +488,19 @@ fn intrinsics_rows(
             for &pi in pts {
                 let Some(vi) = vinv[pi] else { continue };
                 for (ci, si) in &sums[pi] {
-                    let t = si * vi;
+                    let k1 = lay.camera_params[*ci].len();
+                    let t = kx3_times(si, &vi, k1);
                     for (c2, s2) in &sums[pi] {
-                        *acc.entry((*ci, *c2)).or_insert_with(MatK::zeros) += t * s2.transpose();
+                        let k2 = lay.camera_params[*c2].len();
+                        let acc = acc.entry((*ci, *c2)).or_insert_with(MatK::zeros);
+                        add_a_bt(
+                            acc.as_mut_slice(),
+                            MAX_K,
+                            t.as_slice(),
+                            k1,
+                            s2.as_slice(),
+                            k2,
+                        );
                     }
                 }
             }
@@ -493,6 +513,34 @@ fn intrinsics_rows(
         }
     }
     intr_rows
+}
+
+/// `acc[..m, ..n] += a[..m, :] b[..n, :]^T` for column-major `a` and `b` of three columns
+/// with `m` and `n` rows used (their leading dimensions `lda` and `ldb`), into the
+/// column-major `acc` of leading dimension `ldc`. The intrinsics blocks are `MAX_K` wide but
+/// a camera refines its first `k` (`Layout::camera_params`), and only those rows and columns
+/// are read: the rest stays zero, at a tenth of the products for the usual four.
+#[inline]
+fn add_a_bt(acc: &mut [f64], ldc: usize, a: &[f64], m: usize, b: &[f64], n: usize) {
+    let (lda, ldb) = (a.len() / 3, b.len() / 3);
+    for c in 0..n {
+        let (b0, b1, b2) = (b[c], b[ldb + c], b[2 * ldb + c]);
+        let col = &mut acc[c * ldc..c * ldc + m];
+        for (r, x) in col.iter_mut().enumerate() {
+            *x += a[r] * b0 + a[lda + r] * b1 + a[2 * lda + r] * b2;
+        }
+    }
+}
+
+/// `s[..k, :] v`, the rows below `k` zero.
+fn kx3_times(s: &MatKx3, v: &Matrix3<f64>, k: usize) -> MatKx3 {
+    let mut t = MatKx3::zeros();
+    for c in 0..3 {
+        for r in 0..k {
+            t[(r, c)] = s[(r, 0)] * v[(0, c)] + s[(r, 1)] * v[(1, c)] + s[(r, 2)] * v[(2, c)];
+        }
+    }
+    t
 }
 
 /// Sum over observations of W_ob x[point] into the camera rows (W_ob = J_c^T w J_p): pose
