@@ -532,6 +532,17 @@ fn add_a_bt(acc: &mut [f64], ldc: usize, a: &[f64], m: usize, b: &[f64], n: usiz
     }
 }
 
+/// `a[..y.len(), :]^T y` for the column-major `a` of three columns and leading dimension
+/// `lda` (by hand: nalgebra's product over a view of run-time size is generic and slow).
+#[inline]
+fn at_times(a: &[f64], lda: usize, y: &[f64]) -> Vector3<f64> {
+    let column = |d: usize| {
+        let c = &a[d * lda..d * lda + y.len()];
+        c.iter().zip(y).fold(0.0, |s, (a, y)| s + a * y)
+    };
+    Vector3::new(column(0), column(1), column(2))
+}
+
 /// `s[..k, :] v`, the rows below `k` zero.
 fn kx3_times(s: &MatKx3, v: &Matrix3<f64>, k: usize) -> MatKx3 {
     let mut t = MatKx3::zeros();
@@ -625,12 +636,12 @@ fn wt_times(obs: Linearised, y: &DVector<f64>) -> Vec<Vector3<f64>> {
                 let l = &lins[ob];
                 let i = p.observations[ob].image;
                 if let Some(a) = lay.pose_offset[i] {
-                    v += l.w_pose.transpose() * y.fixed_rows::<6>(a);
+                    v += at_times(l.w_pose.as_slice(), 6, &y.as_slice()[a..a + 6]);
                 }
                 let ci = p.pose_camera[i];
                 if let Some(c) = lay.camera_offset[ci] {
                     let k = lay.camera_params[ci].len();
-                    v += l.w_intr.rows(0, k).transpose() * y.rows(c, k);
+                    v += at_times(l.w_intr.as_slice(), MAX_K, &y.as_slice()[c..c + k]);
                 }
             }
             v
