@@ -145,16 +145,14 @@ fn sample(img: &GrayImage, x: f64, y: f64) -> Option<f32> {
 /// samples at the centre), so that a Gauss-Newton pass runs in SIMD lanes.
 #[derive(Debug, Clone)]
 pub struct Template {
-    /// Sample offsets from the reference position (px).
-    u: Vec<f32>,
-    v: Vec<f32>,
-    /// Window weight per sample.
-    weights: Vec<f32>,
-    values: Vec<f32>,
-    /// The steepest-descent images times the window weight, one array per warp parameter
-    /// (the gradient of the cost is their sum weighted by the residuals).
-    weighted_steepest: [Vec<f32>; 6],
-    /// Sums over the samples of `weighted_steepest`, and of it times `values`.
+    /// The per sample arrays, `padded` long each, one after the other in one allocation (a
+    /// refinement holds every track's template at once): the offsets `U`, `V` from the
+    /// reference position (px), the window `WEIGHT`, the mean-free `VALUE`, and from `STEEPEST`
+    /// on the steepest-descent images times the window weight, one per warp parameter (the
+    /// gradient of the cost is their sum weighted by the residuals).
+    samples: Vec<f32>,
+    padded: usize,
+    /// Sums over the samples of each steepest-descent image, and of it times the values.
     steepest_sum: [f64; 6],
     steepest_values: [f64; 6],
     /// Largest |offset| on either axis (px): the patch's corners.
@@ -171,6 +169,14 @@ pub struct Template {
 
 /// Samples per SIMD pass (8 f32 lanes of AVX2).
 const LANES: usize = 8;
+
+/// The template's per sample arrays (`Template::samples`).
+const U: usize = 0;
+const V: usize = 1;
+const WEIGHT: usize = 2;
+const VALUE: usize = 3;
+const STEEPEST: usize = 4;
+const COLUMNS: usize = STEEPEST + 6;
 
 /// One pass's sums over the warped patch, of its intensities less a shift `x` (near their
 /// mean, so that the f32 sums do not cancel): sum w x, sum w x^2, and per warp parameter
@@ -251,25 +257,30 @@ impl Template {
         let h_inv = h.try_inverse()?;
         let h_inv_translation = nalgebra::Matrix2::new(a, b, h[(5, 4)], d).try_inverse()?;
         let padded = offsets.len().div_ceil(LANES) * LANES;
-        let column = |f: &dyn Fn(usize) -> f32| -> Vec<f32> {
-            let mut c: Vec<f32> = (0..offsets.len()).map(f).collect();
-            c.resize(padded, 0.0);
-            c
+        let mut samples = Vec::with_capacity(COLUMNS * padded);
+        let mut column = |f: &dyn Fn(usize) -> f32| {
+            samples.extend((0..offsets.len()).map(f));
+            samples.resize(samples.len() + padded - offsets.len(), 0.0);
         };
-        let weighted_steepest: [Vec<f32>; 6] =
-            std::array::from_fn(|j| column(&|k| steepest(grads[k], offsets[k])[j] * weights[k]));
-        let steepest_sum =
-            std::array::from_fn(|j| weighted_steepest[j].iter().map(|&x| x as f64).sum());
+        column(&|k| offsets[k][0]);
+        column(&|k| offsets[k][1]);
+        column(&|k| weights[k]);
+        column(&|k| values[k]);
+        for j in 0..6 {
+            column(&|k| steepest(grads[k], offsets[k])[j] * weights[k]);
+        }
+        let sd = |j: usize| &samples[(STEEPEST + j) * padded..(STEEPEST + j + 1) * padded];
+        let steepest_sum = std::array::from_fn(|j| sd(j).iter().map(|&x| x as f64).sum());
         let steepest_values = std::array::from_fn(|j| {
-            let sd = weighted_steepest[j].iter();
-            sd.zip(&values).map(|(&x, &c)| x as f64 * c as f64).sum()
+            sd(j)
+                .iter()
+                .zip(&values)
+                .map(|(&x, &c)| x as f64 * c as f64)
+                .sum()
         });
         Some(Template {
-            u: column(&|k| offsets[k][0]),
-            v: column(&|k| offsets[k][1]),
-            weights: column(&|k| weights[k]),
-            values: column(&|k| values[k]),
-            weighted_steepest,
+            samples,
+            padded,
             steepest_sum,
             steepest_values,
             extent: (half * step as i64) as f32,
@@ -292,8 +303,8 @@ impl Template {
         let mut a = [ratio * cs, -ratio * sn, ratio * sn, ratio * cs];
         let start = [kp.x as f64, kp.y as f64];
         let mut b = start;
-        let mut warped = vec![0f32; self.values.len()];
-        let wsum: f64 = self.weights.iter().map(|&w| w as f64).sum();
+        let mut warped = vec![0f32; self.column(VALUE).len()];
+        let wsum: f64 = self.column(WEIGHT).iter().map(|&w| w as f64).sum();
         // First the translation alone under the detector's scale and rotation (a full affine
         // step from a position off by a pixel trades shift for shear and then crawls back),
         // then the whole warp.
@@ -356,11 +367,11 @@ impl Template {
             return None;
         }
         // Correlation of the aligned patches (weighted, mean-free).
-        let (mean, std) = weighted_mean_std(&warped, &self.weights, wsum);
+        let (mean, std) = weighted_mean_std(&warped, self.column(WEIGHT), wsum);
         let cov = warped
             .iter()
-            .zip(&self.values)
-            .zip(&self.weights)
+            .zip(self.column(VALUE))
+            .zip(self.column(WEIGHT))
             .map(|((&t, &s), &w)| w as f64 * (t as f64 - mean) * s as f64)
             .sum::<f64>()
             / wsum;
@@ -370,8 +381,8 @@ impl Template {
         let gain = self.std / std;
         let res = warped
             .iter()
-            .zip(&self.values)
-            .zip(&self.weights)
+            .zip(self.column(VALUE))
+            .zip(self.column(WEIGHT))
             .map(|((&t, &s), &w)| w as f64 * ((t as f64 - mean) * gain - s as f64).powi(2))
             .sum::<f64>()
             / wsum;
@@ -388,6 +399,12 @@ impl Template {
 }
 
 impl Template {
+    /// One of the per sample arrays (`U`, `V`, `WEIGHT`, `VALUE`, `STEEPEST + j`).
+    #[inline(always)]
+    fn column(&self, c: usize) -> &[f32] {
+        &self.samples[c * self.padded..(c + 1) * self.padded]
+    }
+
     /// The target image sampled at the template's offsets under the affine warp `(a, b)`, into
     /// `out`, and the pass's sums of those intensities less `shift`; `None` where the patch
     /// leaves the image. Positions are taken in f32 from the pixel below `b` (the patch spans
@@ -465,9 +482,9 @@ impl Template {
         let width = img.width;
         let (mut s1, mut s2) = ([0f32; LANES], [0f32; LANES]);
         let mut g = [[0f32; LANES]; 6];
-        for c in (0..self.u.len()).step_by(LANES) {
+        for c in (0..self.padded).step_by(LANES) {
             let chunk = |x: &[f32]| -> [f32; LANES] { x[c..c + LANES].try_into().expect("padded") };
-            let (u, v) = (chunk(&self.u), chunk(&self.v));
+            let (u, v) = (chunk(self.column(U)), chunk(self.column(V)));
             let (mut lx, mut ly) = ([0f32; LANES], [0f32; LANES]);
             for l in 0..LANES {
                 lx[l] = a[0] * u[l] + a[1] * v[l] + r[0];
@@ -495,15 +512,15 @@ impl Template {
                 x[l] = top + ay * (bottom - top);
             }
             out[c..c + LANES].copy_from_slice(&x);
-            let wt = chunk(&self.weights);
+            let wt = chunk(self.column(WEIGHT));
             for l in 0..LANES {
                 let xs = x[l] - shift;
                 s1[l] += wt[l] * xs;
                 s2[l] += wt[l] * xs * xs;
                 x[l] = xs;
             }
-            for (gj, sdj) in g.iter_mut().zip(&self.weighted_steepest) {
-                let sdj = chunk(sdj);
+            for (j, gj) in g.iter_mut().enumerate() {
+                let sdj = chunk(self.column(STEEPEST + j));
                 for l in 0..LANES {
                     gj[l] += sdj[l] * x[l];
                 }
