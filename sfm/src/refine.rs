@@ -178,8 +178,8 @@ const VALUE: usize = 3;
 const STEEPEST: usize = 4;
 const COLUMNS: usize = STEEPEST + 6;
 
-/// One pass's sums over the warped patch, of its intensities less a shift `x` (near their
-/// mean, so that the f32 sums do not cancel): sum w x, sum w x^2, and per warp parameter
+/// One pass's sums over the warped patch of x = intensity less a shift (near their mean, so
+/// that the f32 sums do not cancel): sum w x, sum w x^2, and per warp parameter
 /// sum (w steepest) x.
 struct PatchSums {
     s1: f64,
