@@ -130,25 +130,18 @@ fn point_geometry(recon: &Recon, p: &geometry::Point3D) -> Option<PointGeometry>
         ) else {
             continue;
         };
-        let project = |x: DVec3| cam.img_from_cam(im.cam_from_world.transform_point(x));
-        let Some(xy) = project(p.xyz) else { continue };
+        let Some(pr) = cam.project_with_jacobians(im.cam_from_world.transform_point(p.xyz)) else {
+            continue;
+        };
         let centre = im.cam_from_world.camera_center();
         let depth = (p.xyz - centre).length();
-        // Central differences at a millionth of the depth: the projection is smooth there.
-        let h = 1e-6 * depth.max(1e-9);
-        let mut cols = [DVec3::ZERO; 2];
-        for (axis, e) in [DVec3::X, DVec3::Y, DVec3::Z].into_iter().enumerate() {
-            let (Some(a), Some(b)) = (project(p.xyz + e * h), project(p.xyz - e * h)) else {
-                return None;
-            };
-            let dxy = (a - b) / (2.0 * h);
-            cols[0][axis] = dxy.x;
-            cols[1][axis] = dxy.y;
-        }
-        for row in cols {
+        // d(pixel)/d(world point): the camera frame's rows through the rotation.
+        let world_from_cam = im.cam_from_world.rotation.inverse();
+        for row in pr.d_xy_d_point {
+            let row = world_from_cam * row;
             normal += outer(row, row);
         }
-        residual_sq += (xy - obs.xy).length_squared();
+        residual_sq += (pr.xy - obs.xy).length_squared();
         ray += (p.xyz - centre) / depth;
         views += 1;
     }
