@@ -516,8 +516,8 @@ fn intrinsics_rows(
 }
 
 /// `acc[..m, ..n] += a[..m, :] b[..n, :]^T` for column-major `a` and `b` of three columns
-/// with `m` and `n` rows used (their leading dimensions `lda` and `ldb`), into the
-/// column-major `acc` of leading dimension `ldc`. The intrinsics blocks are `MAX_K` wide but
+/// (each one's rows its length over three) with `m` and `n` rows used, into the column-major
+/// `acc` of leading dimension `ldc`. The intrinsics blocks are `MAX_K` wide but
 /// a camera refines its first `k` (`Layout::camera_params`), and only those rows and columns
 /// are read: the rest stays zero, at a tenth of the products for the usual four.
 #[inline]
@@ -532,10 +532,11 @@ fn add_a_bt(acc: &mut [f64], ldc: usize, a: &[f64], m: usize, b: &[f64], n: usiz
     }
 }
 
-/// `a[..y.len(), :]^T y` for the column-major `a` of three columns and leading dimension
-/// `lda` (by hand: nalgebra's product over a view of run-time size is generic and slow).
+/// `a[..y.len(), :]^T y` for the column-major `a` of three columns (by hand: nalgebra's
+/// product over a view of run-time size is generic and slow).
 #[inline]
-fn at_times(a: &[f64], lda: usize, y: &[f64]) -> Vector3<f64> {
+fn at_times(a: &[f64], y: &[f64]) -> Vector3<f64> {
+    let lda = a.len() / 3;
     let column = |d: usize| {
         let c = &a[d * lda..d * lda + y.len()];
         c.iter().zip(y).fold(0.0, |s, (a, y)| s + a * y)
@@ -636,12 +637,12 @@ fn wt_times(obs: Linearised, y: &DVector<f64>) -> Vec<Vector3<f64>> {
                 let l = &lins[ob];
                 let i = p.observations[ob].image;
                 if let Some(a) = lay.pose_offset[i] {
-                    v += at_times(l.w_pose.as_slice(), 6, &y.as_slice()[a..a + 6]);
+                    v += at_times(l.w_pose.as_slice(), &y.as_slice()[a..a + 6]);
                 }
                 let ci = p.pose_camera[i];
                 if let Some(c) = lay.camera_offset[ci] {
                     let k = lay.camera_params[ci].len();
-                    v += at_times(l.w_intr.as_slice(), MAX_K, &y.as_slice()[c..c + k]);
+                    v += at_times(l.w_intr.as_slice(), &y.as_slice()[c..c + k]);
                 }
             }
             v
