@@ -456,15 +456,17 @@ impl Template {
             }
             // SAFETY: the CPU has AVX2.
             return unsafe {
-                match inside {
-                    true => lanes_avx2::<false>(self, img, &warp, out),
-                    false => lanes_avx2::<true>(self, img, &warp, out),
+                if inside {
+                    lanes_avx2::<false>(self, img, &warp, out)
+                } else {
+                    lanes_avx2::<true>(self, img, &warp, out)
                 }
             };
         }
-        match inside {
-            true => self.warp_lanes::<false>(img, &warp, out),
-            false => self.warp_lanes::<true>(img, &warp, out),
+        if inside {
+            self.warp_lanes::<false>(img, &warp, out)
+        } else {
+            self.warp_lanes::<true>(img, &warp, out)
         }
     }
 
