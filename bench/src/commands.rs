@@ -90,10 +90,15 @@ fn progress_printer() -> (indicatif::ProgressBar, bool) {
     (bar, tty)
 }
 
-fn report_check(baseline: &Path, rows: &[Row], expected: &[String]) -> Result<bool, String> {
-    let b = Baseline::load(baseline)?;
-    let r = check::check(&b, rows, expected);
-    for line in &r.unstable {
+fn report_check(
+    path: &Path,
+    b: &Baseline,
+    rows: &[Row],
+    expected: &[String],
+    reruns: &[String],
+) -> bool {
+    let r = check::check(b, rows, expected);
+    for line in reruns.iter().chain(&r.unstable) {
         eprintln!("unstable (not a regression): {line}");
     }
     for line in &r.verdicts {
@@ -108,7 +113,7 @@ fn report_check(baseline: &Path, rows: &[Row], expected: &[String]) -> Result<bo
     if r.passed() {
         println!(
             "check against {}: passed ({} rows judged{})",
-            baseline.display(),
+            path.display(),
             r.checked,
             if r.new_rows.is_empty() {
                 String::new()
@@ -116,18 +121,74 @@ fn report_check(baseline: &Path, rows: &[Row], expected: &[String]) -> Result<bo
                 format!(", {} new rows not in the baseline", r.new_rows.len())
             }
         );
-        Ok(true)
+        true
     } else {
         eprintln!(
             "check against {}: {} regression(s):",
-            baseline.display(),
+            path.display(),
             r.regressions.len()
         );
         for line in &r.regressions {
             eprintln!("  {line}");
         }
-        Ok(false)
+        false
     }
+}
+
+/// How many more runs a regressed row of a run-to-run varying method gets before its
+/// regression is believed. A row that fails one run in three fails three in a row one time in
+/// 27; one that regressed for a reason fails every time.
+const VARYING_RERUNS: usize = 2;
+
+/// Runs each regressed row of a varying method (COLMAP, pycolmap) again, up to
+/// [`VARYING_RERUNS`] times, and keeps the first run that passes in `result` (and in the cache);
+/// one line per row that needed it, saying what its first run did.
+fn rerun_varying_rows(o: &RunOptions, b: &Baseline, result: &mut runner::RunResult) -> Vec<String> {
+    let first = check::check(b, &result.rows, &result.expected);
+    let mut lines = Vec::new();
+    for name in first.rerunnable(b, &result.rows) {
+        let (Some(job), Some(at)) = (
+            o.matrix.iter().find(|j| j.name() == name),
+            result.rows.iter().position(|r| r.name == name),
+        ) else {
+            continue;
+        };
+        let why: Vec<&str> = first
+            .regressions
+            .iter()
+            .filter_map(|l| l.strip_prefix(name.as_str())?.strip_prefix(": "))
+            .collect();
+        let again = RunOptions {
+            suite: o.suite.clone(),
+            matrix: vec![job.clone()],
+            out: o.out.clone(),
+            cache: o.cache.clone(),
+            shard: None,
+            fresh: true,
+            verify: false,
+            reuse: Default::default(),
+        };
+        for attempt in 1..=VARYING_RERUNS {
+            eprintln!(
+                "{name}: regressed ({}); running it again ({attempt} of {VARYING_RERUNS})",
+                why.join("; ")
+            );
+            let Some(row) = run_with_progress(&again).rows.pop() else {
+                break;
+            };
+            result.rows[at] = row;
+            let now = check::check(b, &result.rows, &result.expected);
+            if !now.regressed_rows.contains(&name) {
+                lines.push(format!(
+                    "{name}: regressed on its first run ({}), passed on run {} of the same dataset",
+                    why.join("; "),
+                    attempt + 1
+                ));
+                break;
+            }
+        }
+    }
+    lines
 }
 
 fn write_baseline(path: &Path, suite: &suite::Suite, rows: &[Row]) -> Result<(), String> {
@@ -174,11 +235,10 @@ pub fn run(a: &RunArgs) -> ExitCode {
         Ok(x) => x,
         Err(e) => return fail("run", e),
     };
-    if let Some(b) = &a.check {
-        if let Err(e) = Baseline::load(b) {
-            return fail("run", e);
-        }
-    }
+    let baseline = match a.check.as_deref().map(Baseline::load).transpose() {
+        Ok(b) => b,
+        Err(e) => return fail("run", e),
+    };
     let out = a.out.clone().unwrap_or_else(|| match shard {
         Some((i, n)) => PathBuf::from(format!("results/{}-shard-{i}-of-{n}", s.name)),
         None => PathBuf::from(format!("results/{}", s.name)),
@@ -199,7 +259,11 @@ pub fn run(a: &RunArgs) -> ExitCode {
     };
     crate::interrupt::on_interrupt_say("run", &o.cache);
     let start = Instant::now();
-    let result = run_with_progress(&o);
+    let mut result = run_with_progress(&o);
+    let reruns = match &baseline {
+        Some(b) => rerun_varying_rows(&o, b, &mut result),
+        None => Vec::new(),
+    };
     let mut board = Leaderboard {
         suite: s.name.clone(),
         description: s.def.description.clone(),
@@ -229,12 +293,10 @@ pub fn run(a: &RunArgs) -> ExitCode {
             return fail("run", e);
         }
     }
-    if let Some(b) = &a.check {
-        match report_check(b, &result.rows, &result.expected) {
-            Ok(true) => {}
-            Ok(false) => return ExitCode::from(1),
-            Err(e) => return fail("run", e),
-        }
+    if let (Some(path), Some(b)) = (&a.check, &baseline)
+        && !report_check(path, b, &result.rows, &result.expected, &reruns)
+    {
+        return ExitCode::from(1);
     }
     ExitCode::SUCCESS
 }
@@ -355,11 +417,13 @@ pub fn merge(
         );
         return ExitCode::from(1);
     }
-    if let Some(b) = check_against {
-        match report_check(b, &board.rows, &board.matrix) {
-            Ok(true) => {}
-            Ok(false) => return ExitCode::from(1),
+    if let Some(path) = check_against {
+        let b = match Baseline::load(path) {
+            Ok(b) => b,
             Err(e) => return fail("merge", e),
+        };
+        if !report_check(path, &b, &board.rows, &board.matrix, &[]) {
+            return ExitCode::from(1);
         }
     }
     ExitCode::SUCCESS

@@ -242,7 +242,8 @@ enum Command {
     Reconstruct {
         /// The dataset folder.
         dataset: PathBuf,
-        /// rust, colmap (COLMAP 3.8 command line), pycolmap (COLMAP 4.x) or openmvg-rs.
+        /// rust, colmap (COLMAP 3.8 command line), pycolmap (COLMAP 4.x) or openmvg-rs; or
+        /// METHOD:PRESET (colmap:fast), as `bench run --methods` takes them.
         #[arg(long, default_value = "rust")]
         method: String,
         /// A preset: sfm/settings.toml for rust (default, fast, accurate, orb, no-gcp,

@@ -91,7 +91,18 @@ fn finish_out(partial: &Path, out: &Path) -> Result<(), String> {
 }
 
 pub fn reconstruct(a: &ReconstructArgs) -> ExitCode {
-    let spec = match MethodSpec::parse(&format!("{}:{}", a.method, a.settings)) {
+    // `--method colmap:fast` is the METHOD:PRESET form `bench run --methods` takes.
+    let text = match a.method.split_once(':') {
+        None => format!("{}:{}", a.method, a.settings),
+        Some(_) if a.settings == "default" => a.method.clone(),
+        Some((m, p)) => {
+            return fail(format!(
+                "--method {} names preset `{p}` and --settings `{}` another; give one: --method {m} --settings PRESET, or --method {m}:PRESET",
+                a.method, a.settings
+            ));
+        }
+    };
+    let spec = match MethodSpec::parse(&text) {
         Ok(s) => s,
         Err(e) => return fail(e),
     };

@@ -639,6 +639,21 @@ fn dataset_cases() -> Vec<Case> {
             ],
             expect: Refused(&["--sparse", "failed", "finished reconstruction"]),
         },
+        Case {
+            name: "method-and-settings-name-two-presets",
+            setup: |_| {},
+            args: &[
+                "reconstruct",
+                "{ds}",
+                "--method",
+                "rust:fast",
+                "--settings",
+                "accurate",
+                "--out",
+                "{dir}/out",
+            ],
+            expect: Refused(&["--method rust:fast", "`accurate`", "--method rust:PRESET"]),
+        },
         // priors/gnss.csv
         Case {
             name: "gnss-column-missing",

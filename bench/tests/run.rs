@@ -158,6 +158,48 @@ fn run_check_shard_merge_and_page() {
             && regressions[0].contains("uas-seed/ci/s1/rust:default: centre RMSE (GSD) worsened"),
         "{err}"
     );
+    assert!(
+        !err.contains("running it again"),
+        "a deterministic method's row was run again: {err}"
+    );
+
+    // A row of a method the baseline says varies from run to run (as COLMAP's do) is run again
+    // before its regression is believed: the cached row, marked as having registered half the
+    // images, fails the check; the fresh run of the same dataset passes, and its row is kept.
+    let mut varying: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.p("baseline.json")).unwrap()).unwrap();
+    varying["method_tolerances"]["rust"] =
+        serde_json::json!({ "registered_fraction": { "absolute": 0.0 } });
+    std::fs::write(d.p("varying.json"), varying.to_string()).unwrap();
+    let cached = std::fs::read_dir(d.root.join("cache/runs"))
+        .unwrap()
+        .map(|e| e.unwrap().path().join("row.json"))
+        .find(|p| p.to_string_lossy().contains("-rust-fast-"))
+        .unwrap();
+    let mut marked: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&cached).unwrap()).unwrap();
+    let images = marked["images"].as_u64().unwrap();
+    marked["registered"] = serde_json::json!(images / 2);
+    std::fs::write(&cached, marked.to_string()).unwrap();
+    let rerun = d.run("a4", &["--check", &d.p("varying.json")]);
+    assert!(rerun.status.success(), "{}", text(&rerun));
+    assert!(
+        text(&rerun).contains(
+            "unstable (not a regression): uas-seed/ci/s1/rust:fast: regressed on its first run"
+        ) && text(&rerun).contains("passed on run 2 of the same dataset"),
+        "{}",
+        text(&rerun)
+    );
+    let fast = |b: &serde_json::Value| {
+        b["rows"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["name"] == "uas-seed/ci/s1/rust:fast")
+            .unwrap()
+            .clone()
+    };
+    assert_eq!(fast(&board(&d.root.join("a4")))["registered"], images);
 
     // Two shards run afresh and merged: the same leaderboard as one run, times aside.
     for (i, name) in [(1, "s1"), (2, "s2")] {

@@ -10,7 +10,11 @@
 //! ok but registered fewer than every image sits at the edge of what the method can do, and
 //! may fail on the next run without anything having changed (pycolmap's global mapper made a
 //! 23-of-24 model of checker-room ci in one run and none in the next, from the same dataset).
-//! Such a row's failure is listed as unstable, not judged a regression.
+//! Such a row's failure is listed as unstable, not judged a regression. Any other regressed row
+//! of theirs is run again before it counts (`bench run` does, see [`CheckReport::rerunnable`]):
+//! COLMAP 3.8 cannot be made to repeat from outside. Its extraction threads number the images
+//! in the order they finish, and its CPU matcher differs by a match or two on 122 of 276 pairs
+//! of facade-orbit ci between two runs even on one thread with the image ids fixed.
 //!
 //! Times are judged at the baseline machine's speed: each is divided by the machine's time
 //! scale, the median over the rows ok in both of (time now / time in the baseline). The ci
@@ -153,6 +157,9 @@ impl Baseline {
 pub struct CheckReport {
     /// One line per regression, naming the row.
     pub regressions: Vec<String>,
+    /// The names of the rows those lines are about (a paired verdict names a method, not a
+    /// row, and is not among them).
+    pub regressed_rows: Vec<String>,
     /// Rows in this run the baseline does not know.
     pub new_rows: Vec<String>,
     /// Rows of a run-to-run varying method that had only partly solved their scene in the
@@ -224,6 +231,30 @@ fn time_scale(
 impl CheckReport {
     pub fn passed(&self) -> bool {
         self.regressions.is_empty()
+    }
+
+    fn regress(&mut self, row: &str, line: String) {
+        self.regressions.push(line);
+        if !self.regressed_rows.iter().any(|r| r == row) {
+            self.regressed_rows.push(row.to_string());
+        }
+    }
+
+    /// The regressed rows of methods that vary from run to run with the same seed
+    /// (`method_tolerances`): a row of theirs may fail once and pass on the next run of the
+    /// same dataset (COLMAP 3.8 registered 24, 24, then 19 of facade-orbit ci's 24 images),
+    /// so these are run again before the check is believed. Deterministic methods' rows are
+    /// not: the same inputs give them the same row.
+    pub fn rerunnable(&self, baseline: &Baseline, rows: &[Row]) -> Vec<String> {
+        self.regressed_rows
+            .iter()
+            .filter(|name| {
+                rows.iter().any(|r| {
+                    &r.name == *name && baseline.method_tolerances.contains_key(r.method.as_str())
+                })
+            })
+            .cloned()
+            .collect()
     }
 }
 
@@ -331,9 +362,7 @@ pub fn check(baseline: &Baseline, rows: &[Row], expected: &[String]) -> CheckRep
         }
         report.checked += 1;
         let Some(r) = by_name.get(b.name.as_str()) else {
-            report
-                .regressions
-                .push(format!("{}: in the baseline but not run", b.name));
+            report.regress(&b.name, format!("{}: in the baseline but not run", b.name));
             continue;
         };
         if judged.contains_key(&r.label()) {
@@ -387,12 +416,13 @@ pub fn check(baseline: &Baseline, rows: &[Row], expected: &[String]) -> CheckRep
             continue;
         }
         if b.status == Status::Ok && r.status != Status::Ok {
-            report.regressions.push(format!(
+            let line = format!(
                 "{}: was ok, now {}: {}",
                 b.name,
                 r.status.name(),
                 r.error.as_deref().unwrap_or("")
-            ));
+            );
+            report.regress(&b.name, line);
             continue;
         }
         if r.status != Status::Ok {
@@ -433,10 +463,8 @@ fn check_metrics(
             .find(|m| m.key == key)
             .expect("checked on load");
         let Some(measured) = (metric.get)(r) else {
-            report.regressions.push(format!(
-                "{}: {} was {was:.4}, now missing",
-                b.name, metric.label
-            ));
+            let line = format!("{}: {} was {was:.4}, now missing", b.name, metric.label);
+            report.regress(&b.name, line);
             continue;
         };
         let scaled = key == "time_s" && report.time_scale.ratio != 1.0;
@@ -460,10 +488,11 @@ fn check_metrics(
             } else {
                 String::new()
             };
-            report.regressions.push(format!(
+            let line = format!(
                 "{}: {} worsened from {was:.4} to {now:.4} (tolerance {allowed:.4}{measured_note})",
                 b.name, metric.label
-            ));
+            );
+            report.regress(&b.name, line);
         }
     }
 }
@@ -632,6 +661,26 @@ mod tests {
         now.error = Some("camera-centre RMSE 12.0 GSD, over the suite's bound".into());
         let r = check(&b, &[now], &names);
         assert_eq!(r.regressions.len(), 1, "{:?}", r.regressions);
+    }
+
+    #[test]
+    fn only_a_varying_methods_regressed_rows_are_run_again() {
+        let base = vec![
+            row("rust:default", 0.2, Status::Ok),
+            row("colmap:fast", 2.0, Status::Ok),
+            row("pycolmap:fast", 2.0, Status::Ok),
+        ];
+        let names: Vec<String> = base.iter().map(|r| r.name.clone()).collect();
+        let b = Baseline::from_rows("ci", default_tolerances(), &base);
+        // COLMAP registers 19 of 24 (as it did once on facade-orbit ci), rust:default's centre
+        // error doubles, pycolmap is as it was.
+        let mut now = base.clone();
+        now[0].centre_rmse_gsd = Some(0.4);
+        now[1].registered = Some(19);
+        let r = check(&b, &now, &names);
+        assert_eq!(r.regressed_rows, vec![names[0].clone(), names[1].clone()]);
+        assert_eq!(r.rerunnable(&b, &now), vec![names[1].clone()]);
+        assert!(check(&b, &base, &names).rerunnable(&b, &base).is_empty());
     }
 
     #[test]
