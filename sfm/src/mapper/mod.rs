@@ -9,6 +9,8 @@
 //! since the last one. A global adjustment after every image costs O(n^2) image-adjustments
 //! over a flight; this costs O(n).
 
+mod observations;
+
 use crate::bundle::{
     BundleOptions, BundleReport, Observation, PositionPrior, Problem, bundle_adjust,
 };
@@ -20,6 +22,7 @@ use crate::triangulation::{TriangulationOptions, View, max_ray_angle_deg, triang
 use crate::two_view::{Configuration, TwoViewGeometry};
 use geometry::{Camera, Rigid3};
 use glam::{DMat3, DQuat, DVec2, DVec3};
+use observations::ObservationIndex;
 use std::collections::{BTreeMap, BTreeSet};
 
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -203,9 +206,11 @@ struct State<'a> {
     g: &'a Graph<'a>,
     camera: Camera,
     poses: BTreeMap<usize, Rigid3>,
+    /// Points; between global adjustments, those a local filter dropped stay with empty
+    /// tracks (so that filter touches only the points it may change), and the next global
+    /// adjustment renumbers the rest in order.
     points: Vec<MapPoint>,
-    /// (image, feature) -> point.
-    point_of: BTreeMap<(usize, usize), usize>,
+    point_of: ObservationIndex<'a>,
     reports: Vec<BundleReport>,
     /// Registered images at the last global adjustment.
     last_global: usize,
@@ -241,13 +246,13 @@ impl State<'_> {
     fn triangulate_image(&mut self, image: usize, o: &MapperOptions) {
         let f = &self.g.features[image];
         for k in 0..f.len() {
-            if self.point_of.contains_key(&(image, k)) {
+            if self.point_of.contains(image, k) {
                 continue;
             }
             // A correspondence that already has a point: join its track if it reprojects.
             let existing = self.g.corr[image][k]
                 .iter()
-                .find_map(|&(j, b)| self.point_of.get(&(j as usize, b as usize)).copied());
+                .find_map(|&(j, b)| self.point_of.get(j as usize, b as usize));
             if let Some(pi) = existing {
                 let pose = &self.poses[&image];
                 let ok = self
@@ -258,7 +263,7 @@ impl State<'_> {
                     });
                 if ok && !self.points[pi].track.iter().any(|t| t.0 == image) {
                     self.points[pi].track.push((image, k));
-                    self.point_of.insert((image, k), pi);
+                    self.point_of.insert(image, k, pi);
                 }
                 continue;
             }
@@ -282,8 +287,8 @@ impl State<'_> {
                 .collect();
             if let Ok(x) = triangulate(&views, &o.triangulation) {
                 let pi = self.points.len();
-                for t in &track {
-                    self.point_of.insert(*t, pi);
+                for &(i, kk) in &track {
+                    self.point_of.insert(i, kk, pi);
                 }
                 self.points.push(MapPoint { xyz: x, track });
             }
@@ -456,19 +461,19 @@ impl State<'_> {
         let (point_of, completed) = (&mut self.point_of, &mut self.completed_observations);
         walk_tracks(&mut self.points, g, |points, pi, j, b| {
             if !poses.contains_key(&j)
-                || point_of.contains_key(&(j, b))
+                || point_of.contains(j, b)
                 || points[pi].track.iter().any(|t| t.0 == j)
                 || !reprojects(j, b, points[pi].xyz)
             {
                 return;
             }
             points[pi].track.push((j, b));
-            point_of.insert((j, b), pi);
+            point_of.insert(j, b, pi);
             *completed += 1;
         });
         let merged = &mut self.merged_tracks;
         walk_tracks(&mut self.points, g, |points, pi, j, b| {
-            let Some(&pj) = point_of.get(&(j, b)) else {
+            let Some(pj) = point_of.get(j, b) else {
                 return;
             };
             let (a, c) = (&points[pi], &points[pj]);
@@ -486,8 +491,8 @@ impl State<'_> {
                 return;
             }
             let moved = std::mem::take(&mut points[pj].track);
-            for t in &moved {
-                point_of.insert(*t, pi);
+            for &(m, f) in &moved {
+                point_of.insert(m, f, pi);
             }
             points[pi].track.extend(moved);
             points[pi].xyz = x;
@@ -520,11 +525,7 @@ impl State<'_> {
         gauge: (usize, usize, usize),
     ) -> bool {
         // Points seen by the new image, then how many of them each other image sees.
-        let mine: BTreeSet<usize> = self
-            .point_of
-            .range((image, 0)..(image + 1, 0))
-            .map(|(_, &pi)| pi)
-            .collect();
+        let mine: BTreeSet<usize> = self.point_of.of_image(image).map(|(_, pi)| pi).collect();
         let mut shared: BTreeMap<usize, usize> = BTreeMap::new();
         for &pi in &mine {
             let mut seen = BTreeSet::new();
@@ -542,13 +543,12 @@ impl State<'_> {
             .map(|&(i, _)| i)
             .chain([image])
             .collect();
-        let local_points: Vec<usize> = (0..self.points.len())
-            .filter(|&pi| {
-                self.points[pi]
-                    .track
-                    .iter()
-                    .any(|(i, _)| variable.contains(i))
-            })
+        // The points the variable images see, in order: those the adjustment may move.
+        let local_points: Vec<usize> = variable
+            .iter()
+            .flat_map(|&i| self.point_of.of_image(i).map(|(_, pi)| pi))
+            .collect::<BTreeSet<usize>>()
+            .into_iter()
             .collect();
         let images: BTreeSet<usize> = local_points
             .iter()
@@ -575,39 +575,60 @@ impl State<'_> {
             &BTreeMap::new(),
         );
         self.local_adjustments += 1;
-        self.filter(o);
+        // Only these points moved, and only their observations are in images that moved.
+        for &pi in &local_points {
+            self.filter_point(pi, o);
+        }
         true
     }
 
     /// Drops observations that reproject badly, then points left with fewer than two or
-    /// whose rays meet at too small an angle.
+    /// whose rays meet at too small an angle; renumbers the points left, in order.
     fn filter(&mut self, o: &MapperOptions) {
+        for pi in 0..self.points.len() {
+            self.filter_point(pi, o);
+        }
         let mut kept = Vec::with_capacity(self.points.len());
-        self.point_of.clear();
-        let centres: BTreeMap<usize, DVec3> = self
-            .poses
-            .iter()
-            .map(|(&i, p)| (i, p.camera_center()))
-            .collect();
-        for mut m in std::mem::take(&mut self.points) {
-            m.track.retain(|&(i, k)| {
-                self.camera
-                    .img_from_cam(self.poses[&i].transform_point(m.xyz))
-                    .is_some_and(|p| {
-                        (p - xy(&self.g.features[i], k)).length() <= o.filter_max_error_px
-                    })
-            });
-            let seen_from: Vec<DVec3> = m.track.iter().map(|(i, _)| centres[i]).collect();
-            if m.track.len() >= 2 && max_ray_angle_deg(m.xyz, &seen_from) >= o.filter_min_angle_deg
-            {
-                let pi = kept.len();
-                for t in &m.track {
-                    self.point_of.insert(*t, pi);
-                }
-                kept.push(m);
+        for m in std::mem::take(&mut self.points) {
+            if m.track.is_empty() {
+                continue;
             }
+            let pi = kept.len();
+            for &(i, k) in &m.track {
+                self.point_of.insert(i, k, pi);
+            }
+            kept.push(m);
         }
         self.points = kept;
+    }
+
+    /// `filter` of one point; a point dropped is left with an empty track.
+    fn filter_point(&mut self, pi: usize, o: &MapperOptions) {
+        let (camera, poses, g) = (&self.camera, &self.poses, self.g);
+        let index = &mut self.point_of;
+        let m = &mut self.points[pi];
+        let xyz = m.xyz;
+        m.track.retain(|&(i, k)| {
+            let ok = camera
+                .img_from_cam(poses[&i].transform_point(xyz))
+                .is_some_and(|p| (p - xy(&g.features[i], k)).length() <= o.filter_max_error_px);
+            if !ok {
+                index.remove(i, k);
+            }
+            ok
+        });
+        let seen_from: Vec<DVec3> = m
+            .track
+            .iter()
+            .map(|(i, _)| poses[i].camera_center())
+            .collect();
+        let keep =
+            m.track.len() >= 2 && max_ray_angle_deg(xyz, &seen_from) >= o.filter_min_angle_deg;
+        if !keep {
+            for (i, k) in m.track.drain(..) {
+                index.remove(i, k);
+            }
+        }
     }
 
     /// Registers `image` against the points its features see; false when too few inliers.
@@ -617,7 +638,7 @@ impl State<'_> {
         let mut seen = BTreeSet::new();
         for k in 0..f.len() {
             for &(j, b) in &self.g.corr[image][k] {
-                if let Some(&pi) = self.point_of.get(&(j as usize, b as usize))
+                if let Some(pi) = self.point_of.get(j as usize, b as usize)
                     && seen.insert((k, pi))
                 {
                     let Ok(u) = self.camera.cam_from_img(xy(f, k)) else {
@@ -704,7 +725,7 @@ pub fn reconstruct(
             camera: camera.clone(),
             poses: BTreeMap::new(),
             points: Vec::new(),
-            point_of: BTreeMap::new(),
+            point_of: ObservationIndex::new(&g.corr),
             reports: Vec::new(),
             last_global: 0,
             global_adjustments: 0,
@@ -730,13 +751,7 @@ pub fn reconstruct(
                 if st.poses.contains_key(&i) || used.contains(&i) || failed.contains(&i) {
                     continue;
                 }
-                let n = (0..features[i].len())
-                    .filter(|&k| {
-                        g.corr[i][k]
-                            .iter()
-                            .any(|&(j, bb)| st.point_of.contains_key(&(j as usize, bb as usize)))
-                    })
-                    .count();
+                let n = st.point_of.visible(i);
                 if best.is_none_or(|(_, m)| n > m) {
                     best = Some((i, n));
                 }
