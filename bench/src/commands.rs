@@ -4,6 +4,7 @@ use crate::run::check::{self, Baseline};
 use crate::run::job::MethodSpec;
 use crate::run::leaderboard::Row;
 use crate::run::output::{self, Leaderboard};
+use crate::run::rerun::Reruns;
 use crate::run::{self as runner, RunOptions, suite};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -95,10 +96,10 @@ fn report_check(
     b: &Baseline,
     rows: &[Row],
     expected: &[String],
-    reruns: &[String],
+    reruns: &Reruns,
 ) -> bool {
     let r = check::check(b, rows, expected);
-    for line in reruns.iter().chain(&r.unstable) {
+    for line in reruns.kept.iter().chain(&r.unstable) {
         eprintln!("unstable (not a regression): {line}");
     }
     for line in &r.verdicts {
@@ -131,64 +132,11 @@ fn report_check(
         for line in &r.regressions {
             eprintln!("  {line}");
         }
+        for line in &reruns.failed {
+            eprintln!("{line}");
+        }
         false
     }
-}
-
-/// How many more runs a regressed row of a run-to-run varying method gets before its
-/// regression is believed. A row that fails one run in three fails three in a row one time in
-/// 27; one that regressed for a reason fails every time.
-const VARYING_RERUNS: usize = 2;
-
-/// Runs each regressed row of a varying method (COLMAP, pycolmap) again, up to
-/// [`VARYING_RERUNS`] times, and keeps the first run that passes in `result` (and in the cache);
-/// one line per row that needed it, saying what its first run did.
-fn rerun_varying_rows(o: &RunOptions, b: &Baseline, result: &mut runner::RunResult) -> Vec<String> {
-    let first = check::check(b, &result.rows, &result.expected);
-    let mut lines = Vec::new();
-    for name in first.rerunnable(b, &result.rows) {
-        let (Some(job), Some(at)) = (
-            o.matrix.iter().find(|j| j.name() == name),
-            result.rows.iter().position(|r| r.name == name),
-        ) else {
-            continue;
-        };
-        let why: Vec<&str> = first
-            .regressions
-            .iter()
-            .filter_map(|l| l.strip_prefix(name.as_str())?.strip_prefix(": "))
-            .collect();
-        let again = RunOptions {
-            suite: o.suite.clone(),
-            matrix: vec![job.clone()],
-            out: o.out.clone(),
-            cache: o.cache.clone(),
-            shard: None,
-            fresh: true,
-            verify: false,
-            reuse: Default::default(),
-        };
-        for attempt in 1..=VARYING_RERUNS {
-            eprintln!(
-                "{name}: regressed ({}); running it again ({attempt} of {VARYING_RERUNS})",
-                why.join("; ")
-            );
-            let Some(row) = run_with_progress(&again).rows.pop() else {
-                break;
-            };
-            result.rows[at] = row;
-            let now = check::check(b, &result.rows, &result.expected);
-            if !now.regressed_rows.contains(&name) {
-                lines.push(format!(
-                    "{name}: regressed on its first run ({}), passed on run {} of the same dataset",
-                    why.join("; "),
-                    attempt + 1
-                ));
-                break;
-            }
-        }
-    }
-    lines
 }
 
 fn write_baseline(path: &Path, suite: &suite::Suite, rows: &[Row]) -> Result<(), String> {
@@ -261,15 +209,17 @@ pub fn run(a: &RunArgs) -> ExitCode {
     let start = Instant::now();
     let mut result = run_with_progress(&o);
     let reruns = match &baseline {
-        Some(b) => rerun_varying_rows(&o, b, &mut result),
-        None => Vec::new(),
+        Some(b) => runner::rerun::varying_rows(&o, b, &mut result, &mut run_with_progress),
+        None => Reruns::default(),
     };
+    let mut notes = result.notes.clone();
+    notes.extend(reruns.kept.iter().map(|l| format!("rerun by --check: {l}")));
     let mut board = Leaderboard {
         suite: s.name.clone(),
         description: s.def.description.clone(),
         shard: shard.map(|(i, n)| format!("{i}/{n}")),
         matrix: result.matrix.clone(),
-        notes: result.notes.clone(),
+        notes,
         tables: s.def.tables.clone(),
         rows: result.rows.clone(),
         aggregates: Vec::new(),
@@ -422,7 +372,7 @@ pub fn merge(
             Ok(b) => b,
             Err(e) => return fail("merge", e),
         };
-        if !report_check(path, &b, &board.rows, &board.matrix, &[]) {
+        if !report_check(path, &b, &board.rows, &board.matrix, &Reruns::default()) {
             return ExitCode::from(1);
         }
     }

@@ -90,22 +90,34 @@ fn finish_out(partial: &Path, out: &Path) -> Result<(), String> {
         .map_err(|e| format!("cannot move the reconstruction to {}: {e}", out.display()))
 }
 
-pub fn reconstruct(a: &ReconstructArgs) -> ExitCode {
-    // `--method colmap:fast` is the METHOD:PRESET form `bench run --methods` takes.
+/// The method and preset, from `--method M --settings P` or `--method M:P` (the form
+/// `bench run --methods` takes), and the arguments with them split out.
+fn method_and_settings(a: &ReconstructArgs) -> Result<(MethodSpec, ReconstructArgs), String> {
     let text = match a.method.split_once(':') {
         None => format!("{}:{}", a.method, a.settings),
         Some(_) if a.settings == "default" => a.method.clone(),
         Some((m, p)) => {
-            return fail(format!(
+            return Err(format!(
                 "--method {} names preset `{p}` and --settings `{}` another; give one: --method {m} --settings PRESET, or --method {m}:PRESET",
                 a.method, a.settings
             ));
         }
     };
-    let spec = match MethodSpec::parse(&text) {
-        Ok(s) => s,
+    let spec = MethodSpec::parse(&text)?;
+    let a = ReconstructArgs {
+        method: spec.method.clone(),
+        settings: spec.settings.clone(),
+        ..a.clone()
+    };
+    Ok((spec, a))
+}
+
+pub fn reconstruct(args: &ReconstructArgs) -> ExitCode {
+    let (spec, a) = match method_and_settings(args) {
+        Ok(x) => x,
         Err(e) => return fail(e),
     };
+    let a = &a;
     if !a.dataset.is_dir() {
         return fail(format!(
             "{}: not a dataset folder (there is no such folder); give a folder with images/ and optionally priors/ and gcp/",

@@ -641,7 +641,7 @@ fn dataset_cases() -> Vec<Case> {
         },
         Case {
             name: "method-and-settings-name-two-presets",
-            setup: |_| {},
+            setup: |d| ds_with(d, |_| {}),
             args: &[
                 "reconstruct",
                 "{ds}",
@@ -653,6 +653,21 @@ fn dataset_cases() -> Vec<Case> {
                 "{dir}/out",
             ],
             expect: Refused(&["--method rust:fast", "`accurate`", "--method rust:PRESET"]),
+        },
+        Case {
+            // The METHOD:PRESET form runs the Rust pipeline in this process, as --settings
+            // does (its summary counts the points; an external method's does not).
+            name: "method-with-its-preset",
+            setup: |d| ds_with(d, |_| {}),
+            args: &[
+                "reconstruct",
+                "{ds}",
+                "--method",
+                "rust:fast",
+                "--out",
+                "{dir}/out",
+            ],
+            expect: Works(&["ok: 24/24 images registered", " points, "]),
         },
         // priors/gnss.csv
         Case {

@@ -185,10 +185,40 @@ fn run_check_shard_merge_and_page() {
     assert!(rerun.status.success(), "{}", text(&rerun));
     assert!(
         text(&rerun).contains(
-            "unstable (not a regression): uas-seed/ci/s1/rust:fast: regressed on its first run"
-        ) && text(&rerun).contains("passed on run 2 of the same dataset"),
+            "unstable (not a regression): uas-seed/ci/s1/rust:fast: run 2 of the same dataset kept; the run before it regressed (registered worsened"
+        ),
         "{}",
         text(&rerun)
+    );
+    // The leaderboard says so, and the cache holds the run that was kept.
+    let a4 = board(&d.root.join("a4"));
+    assert!(
+        a4["notes"].as_array().unwrap().iter().any(|n| n
+            .as_str()
+            .unwrap()
+            .starts_with("rerun by --check: uas-seed/ci/s1/rust:fast: run 2")),
+        "{}",
+        a4["notes"]
+    );
+    let recached: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&cached).unwrap()).unwrap();
+    assert_eq!(recached["registered"], images);
+    // A row that regresses on every run is a regression, said so: here one whose baseline
+    // registered more images than the dataset has.
+    let row = varying["rows"]
+        .as_array_mut()
+        .unwrap()
+        .iter_mut()
+        .find(|r| r["name"] == "uas-seed/ci/s1/rust:fast")
+        .unwrap();
+    row["metrics"]["registered_fraction"] = serde_json::json!(2.0);
+    std::fs::write(d.p("never.json"), varying.to_string()).unwrap();
+    let never = d.run("a5", &["--check", &d.p("never.json")]);
+    assert_eq!(never.status.code(), Some(1), "{}", text(&never));
+    assert!(
+        text(&never).contains("uas-seed/ci/s1/rust:fast: regressed on each of its 3 runs"),
+        "{}",
+        text(&never)
     );
     let fast = |b: &serde_json::Value| {
         b["rows"]

@@ -11,7 +11,7 @@
 //! may fail on the next run without anything having changed (pycolmap's global mapper made a
 //! 23-of-24 model of checker-room ci in one run and none in the next, from the same dataset).
 //! Such a row's failure is listed as unstable, not judged a regression. Any other regressed row
-//! of theirs is run again before it counts (`bench run` does, see [`CheckReport::rerunnable`]):
+//! of theirs is run again before it counts (`bench run` does, in `super::rerun`):
 //! COLMAP 3.8 cannot be made to repeat from outside. Its extraction threads number the images
 //! in the order they finish, and its CPU matcher differs by a match or two on 122 of 276 pairs
 //! of facade-orbit ci between two runs even on one thread with the image ids fixed.
@@ -243,14 +243,17 @@ impl CheckReport {
     /// The regressed rows of methods that vary from run to run with the same seed
     /// (`method_tolerances`): a row of theirs may fail once and pass on the next run of the
     /// same dataset (COLMAP 3.8 registered 24, 24, then 19 of facade-orbit ci's 24 images),
-    /// so these are run again before the check is believed. Deterministic methods' rows are
-    /// not: the same inputs give them the same row.
+    /// so these are run again before the check is believed (`super::rerun`). Deterministic
+    /// methods' rows are not: the same inputs give them the same row. Nor are skipped rows: a
+    /// tool that is not installed stays so.
     pub fn rerunnable(&self, baseline: &Baseline, rows: &[Row]) -> Vec<String> {
         self.regressed_rows
             .iter()
             .filter(|name| {
                 rows.iter().any(|r| {
-                    &r.name == *name && baseline.method_tolerances.contains_key(r.method.as_str())
+                    &r.name == *name
+                        && r.status != Status::Skipped
+                        && baseline.method_tolerances.contains_key(r.method.as_str())
                 })
             })
             .cloned()
@@ -681,6 +684,9 @@ mod tests {
         assert_eq!(r.regressed_rows, vec![names[0].clone(), names[1].clone()]);
         assert_eq!(r.rerunnable(&b, &now), vec![names[1].clone()]);
         assert!(check(&b, &base, &names).rerunnable(&b, &base).is_empty());
+        // A peer that is not installed stays so: its row is not run again.
+        now[1].status = Status::Skipped;
+        assert!(check(&b, &now, &names).rerunnable(&b, &now).is_empty());
     }
 
     #[test]

@@ -18,6 +18,7 @@ pub mod methods;
 pub mod openmvg;
 pub mod output;
 pub mod process;
+pub mod rerun;
 pub mod reuse;
 pub mod stability;
 pub mod suite;

@@ -170,7 +170,8 @@ pub struct MapperReport {
 
 struct Graph<'a> {
     features: &'a [FeatureSet],
-    /// Per image, per feature: corresponding (image, feature).
+    /// Per image, per feature: corresponding (image, feature), both ways
+    /// ([`observations::Correspondences`]).
     corr: Vec<Vec<Vec<(u32, u32)>>>,
 }
 
@@ -210,7 +211,7 @@ struct State<'a> {
     /// tracks (so that filter touches only the points it may change), and the next global
     /// adjustment renumbers the rest in order.
     points: Vec<MapPoint>,
-    point_of: ObservationIndex<'a>,
+    observations: ObservationIndex<'a>,
     reports: Vec<BundleReport>,
     /// Registered images at the last global adjustment.
     last_global: usize,
@@ -246,13 +247,13 @@ impl State<'_> {
     fn triangulate_image(&mut self, image: usize, o: &MapperOptions) {
         let f = &self.g.features[image];
         for k in 0..f.len() {
-            if self.point_of.contains(image, k) {
+            if self.observations.contains(image, k) {
                 continue;
             }
             // A correspondence that already has a point: join its track if it reprojects.
             let existing = self.g.corr[image][k]
                 .iter()
-                .find_map(|&(j, b)| self.point_of.get(j as usize, b as usize));
+                .find_map(|&(j, b)| self.observations.get(j as usize, b as usize));
             if let Some(pi) = existing {
                 let pose = &self.poses[&image];
                 let ok = self
@@ -263,7 +264,7 @@ impl State<'_> {
                     });
                 if ok && !self.points[pi].track.iter().any(|t| t.0 == image) {
                     self.points[pi].track.push((image, k));
-                    self.point_of.insert(image, k, pi);
+                    self.observations.insert(image, k, pi);
                 }
                 continue;
             }
@@ -288,7 +289,7 @@ impl State<'_> {
             if let Ok(x) = triangulate(&views, &o.triangulation) {
                 let pi = self.points.len();
                 for &(i, kk) in &track {
-                    self.point_of.insert(i, kk, pi);
+                    self.observations.insert(i, kk, pi);
                 }
                 self.points.push(MapPoint { xyz: x, track });
             }
@@ -458,22 +459,22 @@ impl State<'_> {
                 .img_from_cam(poses[&image].transform_point(x))
                 .is_some_and(|p| (p - xy(&g.features[image], feature)).length() <= max_px)
         };
-        let (point_of, completed) = (&mut self.point_of, &mut self.completed_observations);
+        let (index, completed) = (&mut self.observations, &mut self.completed_observations);
         walk_tracks(&mut self.points, g, |points, pi, j, b| {
             if !poses.contains_key(&j)
-                || point_of.contains(j, b)
+                || index.contains(j, b)
                 || points[pi].track.iter().any(|t| t.0 == j)
                 || !reprojects(j, b, points[pi].xyz)
             {
                 return;
             }
             points[pi].track.push((j, b));
-            point_of.insert(j, b, pi);
+            index.insert(j, b, pi);
             *completed += 1;
         });
         let merged = &mut self.merged_tracks;
         walk_tracks(&mut self.points, g, |points, pi, j, b| {
-            let Some(pj) = point_of.get(j, b) else {
+            let Some(pj) = index.get(j, b) else {
                 return;
             };
             let (a, c) = (&points[pi], &points[pj]);
@@ -492,7 +493,7 @@ impl State<'_> {
             }
             let moved = std::mem::take(&mut points[pj].track);
             for &(m, f) in &moved {
-                point_of.insert(m, f, pi);
+                index.insert(m, f, pi);
             }
             points[pi].track.extend(moved);
             points[pi].xyz = x;
@@ -525,7 +526,11 @@ impl State<'_> {
         gauge: (usize, usize, usize),
     ) -> bool {
         // Points seen by the new image, then how many of them each other image sees.
-        let mine: BTreeSet<usize> = self.point_of.of_image(image).map(|(_, pi)| pi).collect();
+        let mine: BTreeSet<usize> = self
+            .observations
+            .of_image(image)
+            .map(|(_, pi)| pi)
+            .collect();
         let mut shared: BTreeMap<usize, usize> = BTreeMap::new();
         for &pi in &mine {
             let mut seen = BTreeSet::new();
@@ -546,7 +551,7 @@ impl State<'_> {
         // The points the variable images see, in order: those the adjustment may move.
         let local_points: Vec<usize> = variable
             .iter()
-            .flat_map(|&i| self.point_of.of_image(i).map(|(_, pi)| pi))
+            .flat_map(|&i| self.observations.of_image(i).map(|(_, pi)| pi))
             .collect::<BTreeSet<usize>>()
             .into_iter()
             .collect();
@@ -595,7 +600,7 @@ impl State<'_> {
             }
             let pi = kept.len();
             for &(i, k) in &m.track {
-                self.point_of.insert(i, k, pi);
+                self.observations.insert(i, k, pi);
             }
             kept.push(m);
         }
@@ -605,7 +610,7 @@ impl State<'_> {
     /// `filter` of one point; a point dropped is left with an empty track.
     fn filter_point(&mut self, pi: usize, o: &MapperOptions) {
         let (camera, poses, g) = (&self.camera, &self.poses, self.g);
-        let index = &mut self.point_of;
+        let index = &mut self.observations;
         let m = &mut self.points[pi];
         let xyz = m.xyz;
         m.track.retain(|&(i, k)| {
@@ -638,7 +643,7 @@ impl State<'_> {
         let mut seen = BTreeSet::new();
         for k in 0..f.len() {
             for &(j, b) in &self.g.corr[image][k] {
-                if let Some(pi) = self.point_of.get(j as usize, b as usize)
+                if let Some(pi) = self.observations.get(j as usize, b as usize)
                     && seen.insert((k, pi))
                 {
                     let Ok(u) = self.camera.cam_from_img(xy(f, k)) else {
@@ -725,7 +730,7 @@ pub fn reconstruct(
             camera: camera.clone(),
             poses: BTreeMap::new(),
             points: Vec::new(),
-            point_of: ObservationIndex::new(&g.corr),
+            observations: ObservationIndex::new(&g.corr),
             reports: Vec::new(),
             last_global: 0,
             global_adjustments: 0,
@@ -751,7 +756,7 @@ pub fn reconstruct(
                 if st.poses.contains_key(&i) || used.contains(&i) || failed.contains(&i) {
                     continue;
                 }
-                let n = st.point_of.visible(i);
+                let n = st.observations.visible(i);
                 if best.is_none_or(|(_, m)| n > m) {
                     best = Some((i, n));
                 }

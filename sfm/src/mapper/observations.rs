@@ -9,6 +9,9 @@ use std::collections::BTreeMap;
 /// Per image, per feature: the corresponding (image, feature)s.
 pub type Correspondences = [Vec<Vec<(u32, u32)>>];
 
+/// The index's keys are exactly the observations of the mapper's points' tracks: every
+/// change to a track goes through [`insert`](Self::insert) and [`remove`](Self::remove), which
+/// keep the counts.
 pub struct ObservationIndex<'a> {
     corr: &'a Correspondences,
     point_of: BTreeMap<(usize, usize), usize>,
@@ -61,6 +64,7 @@ impl<'a> ObservationIndex<'a> {
         }
     }
 
+    /// Forgets the observation of (image, feature), if there is one.
     pub fn remove(&mut self, image: usize, feature: usize) {
         if self.point_of.remove(&(image, feature)).is_some() {
             for &(j, b) in &self.corr[image][feature] {
@@ -104,5 +108,43 @@ mod tests {
         ix.remove(1, 1);
         assert_eq!(ix.visible(2), 0, "removing what is not there is a no-op");
         assert_eq!(ix.of_image(1).count(), 0);
+    }
+
+    /// The count as the mapper computed it before the index kept it: a scan of each feature's
+    /// correspondences.
+    fn scanned(corr: &Correspondences, ix: &ObservationIndex, image: usize) -> usize {
+        corr[image]
+            .iter()
+            .filter(|c| c.iter().any(|&(j, b)| ix.contains(j as usize, b as usize)))
+            .count()
+    }
+
+    #[test]
+    fn visible_equals_the_scan_through_random_inserts_and_removes() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        // 6 images of 40 features, symmetric correspondences as the mapper's graph builds them.
+        let (images, features) = (6, 40);
+        let mut corr: Vec<Vec<Vec<(u32, u32)>>> = vec![vec![Vec::new(); features]; images];
+        for _ in 0..300 {
+            let (i, j) = (rng.random_range(0..images), rng.random_range(0..images));
+            let (a, b) = (rng.random_range(0..features), rng.random_range(0..features));
+            if i != j {
+                corr[i][a].push((j as u32, b as u32));
+                corr[j][b].push((i as u32, a as u32));
+            }
+        }
+        let mut ix = ObservationIndex::new(&corr);
+        for step in 0..2000 {
+            let (i, k) = (rng.random_range(0..images), rng.random_range(0..features));
+            if rng.random_bool(0.6) {
+                ix.insert(i, k, rng.random_range(0..50));
+            } else {
+                ix.remove(i, k);
+            }
+            for image in 0..images {
+                assert_eq!(ix.visible(image), scanned(&corr, &ix, image), "step {step}");
+            }
+        }
     }
 }
