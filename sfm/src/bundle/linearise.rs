@@ -209,7 +209,10 @@ impl Groups {
 }
 
 /// Linearises every observation (in parallel, in order).
-pub(super) fn linearise(p: &Problem, lay: &Layout, o: &BundleOptions) -> Vec<Lin> {
+/// Into `lins`, whose buffer is reused: at some 800 bytes an observation a fresh one per
+/// iteration is tens of MB the kernel must map and zero each time (39 % of the page faults of
+/// a uas-seed standard run).
+pub(super) fn linearise(p: &Problem, lay: &Layout, o: &BundleOptions, lins: &mut Vec<Lin>) {
     p.observations
         .par_iter()
         .with_min_len(CHUNK)
@@ -259,7 +262,7 @@ pub(super) fn linearise(p: &Problem, lay: &Layout, o: &BundleOptions) -> Vec<Lin
             }
             lin
         })
-        .collect()
+        .collect_into_vec(lins);
 }
 
 /// An iteration's linearisation and what every pass over it reads.

@@ -3,7 +3,7 @@
 
 use super::factor::Factor;
 use super::linearise::{
-    Groups, Layout, Linearised, MAX_K, cost, d_point, layout, linearise, m3, v3,
+    Groups, Layout, Lin, Linearised, MAX_K, cost, d_point, layout, linearise, m3, v3,
 };
 use super::problem::{BundleOptions, BundleReport, Problem};
 use super::schur::{NormalEquations, PointsPart, damped_point_inverses};
@@ -44,9 +44,10 @@ pub fn bundle_adjust(p: &mut Problem, o: &BundleOptions) -> BundleReport {
     let by_image = Groups::new(p.poses.len(), p.observations.iter().map(|ob| ob.image));
     let mut damping = Damping::new(o.initial_lambda);
     let mut current = c0;
+    let mut lins = Vec::new();
     for it in 0..o.max_iterations {
         report.iterations = it + 1;
-        let lins = linearise(p, &lay, o);
+        linearise(p, &lay, o, &mut lins);
         let obs = Linearised {
             p,
             lay: &lay,
@@ -70,7 +71,8 @@ pub fn bundle_adjust(p: &mut Problem, o: &BundleOptions) -> BundleReport {
             break;
         }
     }
-    if let Some(chol) = undamped_factor(p, &lay, o, &by_point, &by_image).or(last_factor) {
+    if let Some(chol) = undamped_factor(p, &lay, o, &by_point, &by_image, &mut lins).or(last_factor)
+    {
         report.intrinsics_covariance = chol.intrinsics_covariance(&lay, p.cameras.len());
     }
     let (c, sq, n) = cost(p, o);
@@ -129,16 +131,17 @@ fn undamped_factor(
     o: &BundleOptions,
     by_point: &Groups,
     by_image: &Groups,
+    lins: &mut Vec<Lin>,
 ) -> Option<Factor> {
     if !lay.refines_intrinsics() {
         return None;
     }
-    let lins = linearise(p, lay, o);
+    linearise(p, lay, o, lins);
     let obs = Linearised {
         p,
         lay,
         prior_loss: o.prior_loss,
-        lins: &lins,
+        lins,
         by_point,
         by_image,
     };
