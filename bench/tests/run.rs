@@ -86,6 +86,16 @@ fn comparable(rows: &serde_json::Value) -> Vec<serde_json::Value> {
         .collect()
 }
 
+/// The row `name` of a baseline's JSON, to edit.
+fn baseline_row<'a>(baseline: &'a mut serde_json::Value, name: &str) -> &'a mut serde_json::Value {
+    baseline["rows"]
+        .as_array_mut()
+        .unwrap()
+        .iter_mut()
+        .find(|r| r["name"] == name)
+        .unwrap()
+}
+
 #[test]
 fn run_check_shard_merge_and_page() {
     let d = Dirs::new();
@@ -139,12 +149,7 @@ fn run_check_shard_merge_and_page() {
         base["tolerances"]["centre_rmse_gsd"]["relative"], 0.1,
         "the suite's tolerance overrides the default"
     );
-    let row = base["rows"]
-        .as_array_mut()
-        .unwrap()
-        .iter_mut()
-        .find(|r| r["name"] == "uas-seed/ci/s1/rust:default")
-        .unwrap();
+    let row = baseline_row(&mut base, "uas-seed/ci/s1/rust:default");
     let was = row["metrics"]["centre_rmse_gsd"].as_f64().unwrap();
     row["metrics"]["centre_rmse_gsd"] = serde_json::json!(was / 10.0);
     std::fs::write(d.p("strict.json"), base.to_string()).unwrap();
@@ -205,12 +210,7 @@ fn run_check_shard_merge_and_page() {
     assert_eq!(recached["registered"], images);
     // A row that regresses on every run is a regression, said so: here one whose baseline
     // registered more images than the dataset has.
-    let row = varying["rows"]
-        .as_array_mut()
-        .unwrap()
-        .iter_mut()
-        .find(|r| r["name"] == "uas-seed/ci/s1/rust:fast")
-        .unwrap();
+    let row = baseline_row(&mut varying, "uas-seed/ci/s1/rust:fast");
     row["metrics"]["registered_fraction"] = serde_json::json!(2.0);
     std::fs::write(d.p("never.json"), varying.to_string()).unwrap();
     let never = d.run("a5", &["--check", &d.p("never.json")]);
