@@ -52,11 +52,14 @@ pub struct RefineOptions {
     /// `wide_below_median_correlation`), tracks with an observation whose fit correlates below
     /// this (noise, not the warp, limits it) are fitted again with wide patches: `wide_radius_factor` times the radius, sampled
     /// at most `wide_samples_across` times across from the image low-passed to that spacing
-    /// (sigma half the step). The wide fit replaces the narrow one where its precision is better:
-    /// the patch grows where the image's noise calls for it and shrinks back where relief or
-    /// occlusion breaks the affine warp. 0 turns the wide pass off. On uas-seed standard (the
-    /// paper's noise on smooth aerial texture) 16-24 px patches meet the true correspondence
-    /// to 1.11 px (median over the observation pairs of a track), wide ones to 0.50 px.
+    /// (sigma half the step). The wide fit replaces the narrow one wherever it succeeds, and only
+    /// it can confirm such a track's proposals; a detected observation the wide pass cannot fit
+    /// keeps its narrow fit. On uas-seed standard (the paper's noise on smooth aerial texture,
+    /// scored against the true correspondences) the narrow fits of those tracks were 2 px or
+    /// more off for 12.5 % of the observations both passes fitted and for 45 % of those the wide
+    /// pass could not fit, the wide fits for 1.3 % (median 0.45 px against 0.87); where the wide
+    /// pass failed on a detected observation its narrow fit was still nearer than the detection
+    /// (median 1.65 px against 2.56). 0 turns the wide pass off.
     pub wide_below_correlation: f64,
     /// The images are noisy when the narrow fits' median correlation is below this (a median
     /// signal-to-noise ratio under 5.7): on noise-free images a fit's misfit is the warp's,
@@ -101,6 +104,8 @@ pub struct RefineReport {
     /// Tracks fitted again with wide patches, and observations whose wide fit was kept.
     pub wide_tracks: usize,
     pub wide_refined: usize,
+    /// Proposals of those tracks that only the narrow pass fitted, and so not confirmed.
+    pub narrow_unconfirmed: usize,
     /// Median correlation of the narrow fits.
     pub narrow_correlation_median: f64,
     /// Proposed observations (`crate::extend`) fitted, and those whose fit confirmed them.
@@ -672,18 +677,19 @@ pub fn refine_tracks(
             load: &smoothed,
         };
         let wide_fits = wide.fit(kps, tracks, &reference, &wide_track, o)?;
-        for (list, wide_list) in best.iter_mut().zip(wide_fits) {
+        for (i, (list, wide_list)) in best.iter_mut().zip(wide_fits).enumerate() {
             let by_key: std::collections::HashMap<(usize, usize), Option<Fit>> = wide_list
                 .into_iter()
                 .map(|(pi, k, f)| ((pi, k), f))
                 .collect();
-            for (pi, k, fit) in list.iter_mut() {
-                let Some(Some(w)) = by_key.get(&(*pi, *k)) else {
-                    continue;
-                };
-                if fit.is_none_or(|f| w.sigma_px < f.sigma_px) {
-                    *fit = Some(*w);
+            for (pi, k, fit) in list.iter_mut().filter(|(pi, _, _)| wide_track[*pi]) {
+                let w = by_key.get(&(*pi, *k)).copied().flatten();
+                if w.is_some() {
                     report.wide_refined += 1;
+                    *fit = w;
+                } else if fit.is_some() && proposed((i, *k)) {
+                    report.narrow_unconfirmed += 1;
+                    *fit = None;
                 }
             }
         }
@@ -941,6 +947,73 @@ mod tests {
         );
         // The references kept their positions: the detections in image 0.
         assert_eq!((kps[0][0].x, kps[0][1].y), (a.0 as f32, b.1 as f32));
+    }
+
+    /// Under heavy noise a proposal whose wide patch leaves the image is not confirmed by its
+    /// narrow fit alone: on noisy images the narrow fits of noise-limited tracks are often
+    /// another optimum, so only the wide pass may confirm. With the wide pass off the same
+    /// narrow fit confirms it. A detected observation there keeps its narrow fit.
+    #[test]
+    fn a_noise_limited_tracks_proposal_is_confirmed_by_its_wide_fit_alone() {
+        let tex = Texture::new(21, 1200, 200.0);
+        let mut noise = 9u64;
+        let mut noisy = |mut img: GrayImage| {
+            for v in &mut img.data {
+                let (u, w) = (
+                    crate::bundle::lcg(&mut noise),
+                    crate::bundle::lcg(&mut noise),
+                );
+                let g = (-2.0 * u.max(1e-12).ln()).sqrt() * (std::f64::consts::TAU * w).cos();
+                *v += (0.3 * g) as f32;
+            }
+            img
+        };
+        // The target sees the reference's texture 60 px to the left.
+        let images = [
+            noisy(tex.render(200, 200, |x, y| (x, y))),
+            noisy(tex.render(200, 200, |x, y| (x + 60.0, y))),
+        ];
+        // Eight tracks inside both images, then a detection and a proposal 20 px from the
+        // target's left edge: room for the narrow patch (16 px) but not for the wide one (32 px).
+        let mut refs: Vec<(f64, f64)> = (0..8)
+            .map(|k| (100.0 + 25.0 * (k % 4) as f64, 70.0 + 50.0 * (k / 4) as f64))
+            .collect();
+        refs.push((80.0, 60.0));
+        refs.push((80.0, 100.0));
+        let run = |o: &RefineOptions| {
+            let mut kps = vec![
+                refs.iter()
+                    .map(|&(x, y)| kp(x, y, 2.0, 0.0))
+                    .collect::<Vec<_>>(),
+                refs.iter()
+                    .map(|&(x, y)| kp(x - 60.0 + 0.4, y - 0.3, 2.0, 0.0))
+                    .collect(),
+            ];
+            let tracks: Vec<Vec<(usize, usize)>> =
+                (0..refs.len()).map(|k| vec![(0, k), (1, k)]).collect();
+            let refined = refine_tracks(
+                &mut kps,
+                &tracks,
+                &[usize::MAX, refs.len() - 1],
+                &|i| Ok(images[i].clone()),
+                o,
+            )
+            .unwrap();
+            (refined, kps[1][8])
+        };
+        let (narrow_only, narrow_fit) = run(&RefineOptions {
+            wide_below_correlation: 0.0,
+            ..Default::default()
+        });
+        assert_eq!(narrow_only.confirmed, [(1, 9)], "{:?}", narrow_only.report);
+        let (both, kept) = run(&RefineOptions::default());
+        let r = &both.report;
+        assert!(r.wide_tracks > 0 && r.narrow_unconfirmed == 1, "{r:?}");
+        assert!(both.confirmed.is_empty(), "{:?} {r:?}", both.confirmed);
+        // The detection by the edge: moved by its narrow fit, and to the same place either way.
+        let (x, y) = refs[8];
+        assert!((narrow_fit.x as f64 - x + 59.6).hypot(narrow_fit.y as f64 - y + 0.3) > 0.01);
+        assert_eq!((kept.x, kept.y), (narrow_fit.x, narrow_fit.y));
     }
 
     /// Smooth texture under heavy noise: the narrow fits are noise-limited, the wide pass
