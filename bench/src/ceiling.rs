@@ -361,7 +361,13 @@ fn adjust(
     let geo = georegistration::run(&mut block, inputs, &s)?;
     let t = Instant::now();
     // The focal prior as the methods have it: centred on the nominal camera, not the truth.
-    let fa = final_adjustment::run(&mut block, &features, &inputs.camera, &s);
+    let fa = final_adjustment::run(
+        &mut block,
+        &features,
+        &inputs.camera,
+        &Default::default(),
+        &s,
+    );
     json.seconds.adjustment = t.elapsed().as_secs_f64();
     json.georegistered = geo.is_some();
     json.registered = block.images.len();

@@ -169,11 +169,16 @@ fn run_stages(
     }
     let mut model = model?;
     let seconds: &mut StageSeconds = &mut r.summary.seconds;
-    r.stages.refinement = refinement::run(&mut extracted, &mut model, &inputs.images, s)?;
+    let refined = refinement::run(&mut extracted, &mut model, &inputs.images, s)?;
+    let (report, unfitted) = refined.map_or((None, Default::default()), |r| {
+        (Some(r.report), r.unfitted_wide)
+    });
+    r.stages.refinement = report;
     let features = extracted.features;
     let mut block = Block::new(model, &features, s)?;
     r.stages.georegistration = georegistration::run(&mut block, &inputs, s)?;
-    r.stages.final_adjustment = final_adjustment::run(&mut block, &features, &inputs.camera, s);
+    r.stages.final_adjustment =
+        final_adjustment::run(&mut block, &features, &inputs.camera, &unfitted, s);
     seconds.adjustment = lap(&mut t);
     r.summary.georegistered = r.stages.georegistration.is_some();
     r.summary.registered = block.images.len();

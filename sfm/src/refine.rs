@@ -116,12 +116,14 @@ pub struct RefineReport {
     pub seconds: f64,
 }
 
-/// The refinement's result: its report and the proposed observations it confirmed, as
-/// (image, keypoint).
+/// The refinement's result: its report, the proposed observations it confirmed, and the
+/// detected observations of noise-limited tracks that the wide pass could not fit (left at
+/// their narrow fit or detection), each as (image, keypoint).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Refined {
     pub report: RefineReport,
     pub confirmed: Vec<(usize, usize)>,
+    pub unfitted_wide: Vec<(usize, usize)>,
 }
 
 /// Bilinear sample at a workspace position (pixel centres at half integers); `None` outside
@@ -660,6 +662,7 @@ pub fn refine_tracks(
         }
     }
     report.wide_tracks = wide_track.iter().filter(|&&w| w).count();
+    let mut unfitted_wide = Vec::new();
     if report.wide_tracks > 0 {
         let wide_radius =
             |kp: &Keypoint| (narrow_radius(kp, o) as f64 * o.wide_radius_factor).round() as usize;
@@ -687,7 +690,9 @@ pub fn refine_tracks(
                 if w.is_some() {
                     report.wide_refined += 1;
                     *fit = w;
-                } else if fit.is_some() && proposed((i, *k)) {
+                } else if !proposed((i, *k)) {
+                    unfitted_wide.push((i, *k));
+                } else if fit.is_some() {
                     report.narrow_unconfirmed += 1;
                     *fit = None;
                 }
@@ -713,7 +718,11 @@ pub fn refine_tracks(
     report.confirmed = confirmed.len();
     report.mean_shift_px = shift_sum / report.refined.max(1) as f64;
     report.seconds = start.elapsed().as_secs_f64();
-    Ok(Refined { report, confirmed })
+    Ok(Refined {
+        report,
+        confirmed,
+        unfitted_wide,
+    })
 }
 
 /// A track's reference among `observations` (image, keypoint): the one of smallest `scale`,
@@ -1010,6 +1019,17 @@ mod tests {
         let r = &both.report;
         assert!(r.wide_tracks > 0 && r.narrow_unconfirmed == 1, "{r:?}");
         assert!(both.confirmed.is_empty(), "{:?} {r:?}", both.confirmed);
+        // ... and is named for the final adjustment, which keeps it out of its point.
+        assert!(
+            both.unfitted_wide.contains(&(1, 8)),
+            "{:?}",
+            both.unfitted_wide
+        );
+        assert!(
+            both.unfitted_wide.iter().all(|&(_, k)| k < 9),
+            "no proposal"
+        );
+        assert!(narrow_only.unfitted_wide.is_empty());
         // The detection by the edge: moved by its narrow fit, and to the same place either way.
         let (x, y) = refs[8];
         assert!((narrow_fit.x as f64 - x + 59.6).hypot(narrow_fit.y as f64 - y + 0.3) > 0.01);

@@ -103,6 +103,15 @@ pub struct Settings {
     /// epipolar line (on uas-seed standard a quarter of the final two-view points, and
     /// among the worst of the sparse cloud's tail).
     pub drop_two_view_remnants: bool,
+    /// The points are estimated again, cameras held, from their fitted observations alone:
+    /// without the detected observations of noise-limited tracks that the refinement's wide
+    /// pass could not fit (`crate::refine::Refined::unfitted_wide`), which stay in the camera
+    /// solution; a point left with fewer than two leaves the cloud. Each camera holds hundreds
+    /// of observations and averages their error out, a point three to eight (on uas-seed
+    /// standard those observations were 1.65 px from the truth at the median, the wide fits
+    /// 0.45 px): taken out of the adjustment they cost the rotations 15 %, out of the points
+    /// they take the cloud's std from 2.99 to 2.51 cm at the same cameras.
+    pub points_from_fitted_observations: bool,
     /// Sigma of the prior on the focal length in the final adjustment, as a fraction of the
     /// nominal focal length (a lens is within a few percent of its label); 0 = no prior.
     pub focal_prior_fraction: f64,
@@ -150,6 +159,7 @@ impl Default for Settings {
             depth_outlier_sigmas: 5.0,
             max_uncertainty_ratio: 15.0,
             drop_two_view_remnants: true,
+            points_from_fitted_observations: true,
             focal_prior_fraction: 0.05,
             use_gcps: true,
             escalate_unregistered_fraction: 0.1,

@@ -12,7 +12,7 @@ use crate::camera_choice::CameraModelChoice;
 use crate::features::FeatureSet;
 use crate::settings::Settings;
 use geometry::{Camera, CameraId, CameraModel, DVec2, DVec3};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
 pub struct FinalAdjustmentReport {
@@ -31,6 +31,9 @@ pub struct FinalAdjustmentReport {
     pub passes: Vec<BundleReport>,
     /// The model points the final filters dropped, by reason, over every filter pass.
     pub points_filtered: PointFilterReport,
+    /// Observations kept for the cameras but taken out of the points they observe
+    /// (`Settings::points_from_fitted_observations`).
+    pub observations_out_of_points: usize,
 }
 
 /// Model points dropped by the final filters.
@@ -72,6 +75,7 @@ pub fn run(
     block: &mut Block,
     features: &[FeatureSet],
     nominal: &Camera,
+    unfitted: &BTreeSet<(usize, usize)>,
     s: &Settings,
 ) -> FinalAdjustmentReport {
     if s.focal_prior_fraction > 0.0 {
@@ -135,6 +139,9 @@ pub fn run(
     // became too parallel (far, unstable points), then adjust once more without them.
     if passes.filter() > 0 {
         br = passes.adjust();
+    }
+    if s.points_from_fitted_observations && !unfitted.is_empty() {
+        passes.points_without(unfitted);
     }
     passes.report.final_rms_px = Some(br.final_rms_px);
     passes.report
@@ -243,6 +250,23 @@ impl Passes<'_> {
             self.bounds,
             &mut self.report.points_filtered,
         )
+    }
+
+    /// The points estimated again, cameras held, without the observations `unfitted` names
+    /// (image, keypoint), which stay in the solved cameras; points left with fewer than two
+    /// leave the cloud, and the final filter runs on what is left.
+    fn points_without(&mut self, unfitted: &BTreeSet<(usize, usize)>) {
+        let b = &mut *self.block;
+        let before: usize = b.points.iter().map(|m| m.track.len()).sum();
+        for m in &mut b.points {
+            m.track.retain(|o| !unfitted.contains(o));
+        }
+        let after: usize = b.points.iter().map(|m| m.track.len()).sum();
+        self.report.observations_out_of_points = before - after;
+        // The filter rebuilds the problem's observations from the tracks.
+        self.filter();
+        crate::bundle::adjust_points(&mut self.block.problem, &self.options, 5);
+        self.filter();
     }
 
     /// The tie points weighted by the sigma their residuals show, the blunders beyond
@@ -620,6 +644,60 @@ mod tests {
         );
         assert_eq!(report.uncertainty, 1, "{report:?}");
         assert_eq!(p.points, vec![ground, seen_by_all]);
+    }
+
+    /// The observations named unfitted leave their points, not the cameras: a point keeps its
+    /// fitted views and is estimated from them again, one left with a single fitted view
+    /// leaves the cloud, and the poses do not move.
+    #[test]
+    fn unfitted_observations_are_taken_out_of_the_points_and_not_the_cameras() {
+        let mut p = crate::bundle::synthetic_problem();
+        let x = DVec3::new(2.0, 1.0, -30.0);
+        p.points = vec![x, DVec3::new(1.0, 2.0, -25.0)];
+        p.observations.clear();
+        // Point 0: three exact views and one 2 px off; point 1: one exact view, one 2 px off.
+        let views: [&[(usize, f64)]; 2] = [
+            &[(0, 0.0), (1, 0.0), (2, 0.0), (3, 2.0)],
+            &[(4, 0.0), (5, 2.0)],
+        ];
+        let (features, points) = tracks_seen(&p, &views);
+        // Where the off view pulled point 0.
+        p.points[0] = x + DVec3::new(0.03, -0.02, 0.05);
+        let unfitted: BTreeSet<(usize, usize)> = [points[0].track[3], points[1].track[1]].into();
+        let poses = p.poses.clone();
+        let mut block = Block {
+            index: (0..p.poses.len()).map(|i| (i, i)).collect(),
+            images: (0..p.poses.len()).collect(),
+            problem: p,
+            points,
+            stated_gnss_sigma: BTreeMap::new(),
+            gnss: None,
+        };
+        let mut passes = Passes {
+            block: &mut block,
+            features: &features,
+            options: BundleOptions::default(),
+            bounds: FilterBounds {
+                max_error_px: 4.0,
+                min_angle_deg: 0.0,
+                depth_fence_sigmas: 0.0,
+                max_uncertainty_ratio: 0.0,
+                drop_two_view_remnants: true,
+            },
+            report: FinalAdjustmentReport::default(),
+        };
+        passes.points_without(&unfitted);
+        assert_eq!(passes.report.observations_out_of_points, 2);
+        assert_eq!(passes.report.points_filtered.reprojection, 1);
+        assert_eq!(block.points.len(), 1);
+        assert_eq!(block.points[0].track.len(), 3);
+        let moved = (block.points[0].xyz - x).length();
+        assert!(
+            moved < 1e-4,
+            "point 0 is {moved} m from its fitted views' point"
+        );
+        assert_eq!(block.problem.poses, poses);
+        assert_eq!(block.problem.observations.len(), 3);
     }
 
     /// A point whose third and fourth observations the reprojection bound drops is dropped

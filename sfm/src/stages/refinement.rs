@@ -1,7 +1,9 @@
 //! Stage 6: the short tracks extended into the images that should see them (`crate::extend`),
 //! then least-squares refinement of every mapped track's observations (`crate::refine`), on
 //! the images kept in memory by the extraction, else read again from disk. Proposals the
-//! refinement does not confirm leave the tracks and the feature sets.
+//! refinement does not confirm leave the tracks and the feature sets. The detected observations
+//! its wide pass could not fit are named for the final adjustment, which keeps them for the
+//! cameras but not for the points (`Settings::points_from_fitted_observations`).
 
 use super::extraction::{Extracted, load_gray};
 use crate::extend::{Proposal, propose};
@@ -13,6 +15,13 @@ use crate::settings::Settings;
 use dataset::ImageFile;
 use std::collections::BTreeSet;
 
+/// What the stage did, and the detected observations of noise-limited tracks that the wide
+/// pass could not fit, as (image, keypoint).
+pub struct Refinement {
+    pub report: RefineReport,
+    pub unfitted_wide: BTreeSet<(usize, usize)>,
+}
+
 /// Refines the keypoints of `extracted` that the model's tracks use, in place, and adds the
 /// confirmed proposals to both.
 pub fn run(
@@ -20,7 +29,7 @@ pub fn run(
     model: &mut Model,
     images: &[ImageFile],
     s: &Settings,
-) -> Result<Option<RefineReport>, String> {
+) -> Result<Option<Refinement>, String> {
     if !s.refine.enabled {
         return Ok(None);
     }
@@ -54,7 +63,11 @@ pub fn run(
     let mut report = refined.report;
     report.refuted_points = drop_refuted(model, &first_proposal, &confirmed, &s.extend);
     keep_confirmed(&mut extracted.features, model, &first_proposal, &confirmed);
-    Ok(Some(report))
+    // Detected keypoints keep their indices: only proposals were renumbered.
+    Ok(Some(Refinement {
+        report,
+        unfitted_wide: refined.unfitted_wide.into_iter().collect(),
+    }))
 }
 
 /// Each proposal as a new keypoint of its image (with the descriptor of its track's first
