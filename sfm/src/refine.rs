@@ -118,7 +118,9 @@ pub struct RefineReport {
 
 /// The refinement's result: its report, the proposed observations it confirmed, and the
 /// detected observations of noise-limited tracks that the wide pass could not fit (left at
-/// their narrow fit or detection), each as (image, keypoint).
+/// their narrow fit or detection), each as (image, keypoint). A track whose reference's wide
+/// patch leaves the image has no wide fit at all: all its detected observations are named and
+/// none of its proposals is confirmed.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Refined {
     pub report: RefineReport,

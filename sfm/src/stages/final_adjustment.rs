@@ -2,8 +2,9 @@
 //! refined observations moved), the whole block; the tie points re-weighted by the sigma
 //! their residuals show and the blunders beyond it dropped; the GNSS priors likewise, until
 //! their sigma settles (variance component estimation); the camera model chosen (and the
-//! block adjusted with it if it changed); optionally a camera per image; and as COLMAP ends,
-//! the final filter and one more pass.
+//! block adjusted with it if it changed); optionally a camera per image; as COLMAP ends, the
+//! final filter and one more pass; last, the points estimated again, cameras held, without the
+//! observations the refinement's wide pass could not fit.
 
 use super::block::Block;
 use super::gnss_accuracy::{self, GnssAccuracy};
@@ -32,8 +33,10 @@ pub struct FinalAdjustmentReport {
     /// The model points the final filters dropped, by reason, over every filter pass.
     pub points_filtered: PointFilterReport,
     /// Observations kept for the cameras but taken out of the points they observe
-    /// (`Settings::points_from_fitted_observations`).
+    /// (`Settings::points_from_fitted_observations`; the exported tracks do not list them), and
+    /// the points that left the cloud for want of two fitted observations.
     pub observations_out_of_points: usize,
+    pub points_without_two_fitted: usize,
 }
 
 /// Model points dropped by the final filters.
@@ -258,13 +261,19 @@ impl Passes<'_> {
     fn points_without(&mut self, unfitted: &BTreeSet<(usize, usize)>) {
         let b = &mut *self.block;
         let before: usize = b.points.iter().map(|m| m.track.len()).sum();
+        let mut lone = 0;
         for m in &mut b.points {
             m.track.retain(|o| !unfitted.contains(o));
+            lone += usize::from(m.track.len() < 2);
         }
         let after: usize = b.points.iter().map(|m| m.track.len()).sum();
         self.report.observations_out_of_points = before - after;
-        // The filter rebuilds the problem's observations from the tracks.
+        self.report.points_without_two_fitted = lone;
+        // The filter rebuilds the problem's observations from the tracks; it counts the lone
+        // points under the reprojection bound, so they are counted here instead.
         self.filter();
+        let r = &mut self.report.points_filtered.reprojection;
+        *r = r.saturating_sub(lone);
         crate::bundle::adjust_points(&mut self.block.problem, &self.options, 5);
         self.filter();
     }
@@ -688,7 +697,8 @@ mod tests {
         };
         passes.points_without(&unfitted);
         assert_eq!(passes.report.observations_out_of_points, 2);
-        assert_eq!(passes.report.points_filtered.reprojection, 1);
+        assert_eq!(passes.report.points_without_two_fitted, 1);
+        assert_eq!(passes.report.points_filtered.reprojection, 0);
         assert_eq!(block.points.len(), 1);
         assert_eq!(block.points[0].track.len(), 3);
         let moved = (block.points[0].xyz - x).length();
