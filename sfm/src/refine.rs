@@ -868,6 +868,16 @@ mod tests {
         }
     }
 
+    /// `img` with seeded Gaussian noise of sigma `amplitude` (Box-Muller over `lcg`).
+    fn add_noise(mut img: GrayImage, amplitude: f64, state: &mut u64) -> GrayImage {
+        for v in &mut img.data {
+            let (u, w) = (crate::bundle::lcg(state), crate::bundle::lcg(state));
+            let g = (-2.0 * u.max(1e-12).ln()).sqrt() * (std::f64::consts::TAU * w).cos();
+            *v += (amplitude * g) as f32;
+        }
+        img
+    }
+
     fn kp(x: f64, y: f64, scale: f64, orientation: f64) -> Keypoint {
         Keypoint {
             x: x as f32,
@@ -968,17 +978,7 @@ mod tests {
     fn a_noise_limited_tracks_proposal_is_confirmed_by_its_wide_fit_alone() {
         let tex = Texture::new(21, 1200, 200.0);
         let mut noise = 9u64;
-        let mut noisy = |mut img: GrayImage| {
-            for v in &mut img.data {
-                let (u, w) = (
-                    crate::bundle::lcg(&mut noise),
-                    crate::bundle::lcg(&mut noise),
-                );
-                let g = (-2.0 * u.max(1e-12).ln()).sqrt() * (std::f64::consts::TAU * w).cos();
-                *v += (0.3 * g) as f32;
-            }
-            img
-        };
+        let mut noisy = |img: GrayImage| add_noise(img, 0.3, &mut noise);
         // The target sees the reference's texture 60 px to the left.
         let images = [
             noisy(tex.render(200, 200, |x, y| (x, y))),
@@ -1058,17 +1058,7 @@ mod tests {
         );
         let shift = (0.37, -0.21);
         let mut noise = 5u64;
-        let mut noisy = |mut img: GrayImage, amplitude: f64| {
-            for v in &mut img.data {
-                let (u, w) = (
-                    crate::bundle::lcg(&mut noise),
-                    crate::bundle::lcg(&mut noise),
-                );
-                let g = (-2.0 * u.max(1e-12).ln()).sqrt() * (std::f64::consts::TAU * w).cos();
-                *v += (amplitude * g) as f32;
-            }
-            img
-        };
+        let mut noisy = |img: GrayImage, amplitude: f64| add_noise(img, amplitude, &mut noise);
         let mut pair = |amplitude: f64| {
             [
                 noisy(tex.render(160, 160, |x, y| (x, y)), amplitude),
