@@ -245,6 +245,12 @@ fn converged(
         || after < 1e-18 * p.observations.len() as f64
 }
 
+/// The RMS reprojection error (px) of the observations that project, as a pass reports it.
+pub fn rms_px(p: &Problem, o: &BundleOptions) -> f64 {
+    let (_, sq, n) = cost(p, o);
+    (sq / n.max(1) as f64).sqrt()
+}
+
 /// Structure only: each point re-estimated with the cameras held (Gauss-Newton under the
 /// options' loss, `iterations` steps at most, a step kept only if it lowers the point's cost).
 /// Run after the observations moved (track refinement), so that the joint adjustment starts

@@ -31,7 +31,7 @@ mod synthetic;
 #[cfg(test)]
 mod tests;
 
-pub use lm::{adjust_points, bundle_adjust};
+pub use lm::{adjust_points, bundle_adjust, rms_px};
 pub use problem::{
     BundleOptions, BundleReport, GnssShift, IntrinsicsMode, Loss, Observation, PositionPrior,
     Problem, refined_params, residual_sigma_px,

@@ -64,6 +64,18 @@ struct FilterBounds {
     drop_two_view_remnants: bool,
 }
 
+impl FilterBounds {
+    /// No bound: the filter only drops the points left with fewer than two observations and
+    /// rebuilds the problem's observations from the tracks.
+    const NONE: FilterBounds = FilterBounds {
+        max_error_px: f64::INFINITY,
+        min_angle_deg: 0.0,
+        depth_fence_sigmas: 0.0,
+        max_uncertainty_ratio: 0.0,
+        drop_two_view_remnants: false,
+    };
+}
+
 /// The passes' shared state: the options (re-weighted as the sigma is estimated) and the
 /// final filter's bound.
 struct Passes<'a> {
@@ -133,20 +145,25 @@ pub fn run(
     }
     passes.report.gnss = passes.block.gnss.clone();
     if s.choose_camera_model {
-        br = passes.choose_camera_model(br, s.camera_model_tolerance_px, s.simpler_camera_models);
+        passes.choose_camera_model(br, s.camera_model_tolerance_px, s.simpler_camera_models);
     }
     if s.per_image_intrinsics {
-        br = passes.camera_per_image();
+        passes.camera_per_image();
     }
     // As COLMAP ends: drop what the refined cameras reproject badly and points whose rays
     // became too parallel (far, unstable points), then adjust once more without them.
     if passes.filter() > 0 {
-        br = passes.adjust();
+        passes.adjust();
     }
     if s.points_from_fitted_observations && !unfitted.is_empty() {
         passes.points_without(unfitted);
     }
-    passes.report.final_rms_px = Some(br.final_rms_px);
+    // The model's own RMS: after the points left their unfitted observations, not the last
+    // pass's.
+    passes.report.final_rms_px = Some(crate::bundle::rms_px(
+        &passes.block.problem,
+        &passes.options,
+    ));
     passes.report
 }
 
@@ -257,7 +274,7 @@ impl Passes<'_> {
 
     /// The points estimated again, cameras held, without the observations `unfitted` names
     /// (image, keypoint), which stay in the solved cameras; points left with fewer than two
-    /// leave the cloud, and the final filter runs on what is left.
+    /// leave the cloud, and the final filter runs on the re-estimated rest.
     fn points_without(&mut self, unfitted: &BTreeSet<(usize, usize)>) {
         let b = &mut *self.block;
         let before: usize = b.points.iter().map(|m| m.track.len()).sum();
@@ -269,12 +286,20 @@ impl Passes<'_> {
         let after: usize = b.points.iter().map(|m| m.track.len()).sum();
         self.report.observations_out_of_points = before - after;
         self.report.points_without_two_fitted = lone;
-        // The filter rebuilds the problem's observations from the tracks; it counts the lone
-        // points under the reprojection bound, so they are counted here instead.
-        self.filter();
-        let r = &mut self.report.points_filtered.reprojection;
-        *r = r.saturating_sub(lone);
-        crate::bundle::adjust_points(&mut self.block.problem, &self.options, 5);
+        // The problem's observations rebuilt from the tracks with no bound (only the lone
+        // points go), so that the points are re-estimated before any bound judges them.
+        let b = &mut *self.block;
+        let mut lone_report = PointFilterReport::default();
+        filter_final(
+            &mut b.problem,
+            &mut b.points,
+            self.features,
+            &b.index,
+            FilterBounds::NONE,
+            &mut lone_report,
+        );
+        debug_assert_eq!(lone_report.reprojection, lone);
+        crate::bundle::adjust_points(&mut b.problem, &self.options, 5);
         self.filter();
     }
 
@@ -708,6 +733,56 @@ mod tests {
         );
         assert_eq!(block.problem.poses, poses);
         assert_eq!(block.problem.observations.len(), 3);
+    }
+
+    /// The bound judges a point where its fitted views put it, not where the unfitted one
+    /// pulled it: a fitted view beyond the bound only at the pulled position stays.
+    #[test]
+    fn the_bound_judges_points_after_they_leave_their_unfitted_views() {
+        let mut p = crate::bundle::synthetic_problem();
+        let x = DVec3::new(2.0, 1.0, -30.0);
+        p.points = vec![x];
+        p.observations.clear();
+        let views: [&[(usize, f64)]; 1] = [&[(0, 0.0), (1, 0.0), (2, 0.0), (3, 6.0)]];
+        let (features, points) = tracks_seen(&p, &views);
+        let pulled = x + DVec3::new(0.05, -0.03, 0.08);
+        // The largest error of a fitted view at the pulled position; the bound is half of it.
+        let worst_px = points[0].track[..3]
+            .iter()
+            .map(|&(i, k)| {
+                let kp = &features[i].keypoints[k];
+                let q = p.cameras[0]
+                    .img_from_cam(p.poses[i].transform_point(pulled))
+                    .expect("in front");
+                (q - DVec2::new(kp.x as f64, kp.y as f64)).length()
+            })
+            .fold(0.0, f64::max);
+        assert!(worst_px > 0.2, "the pull moves a fitted view by {worst_px} px only");
+        p.points[0] = pulled;
+        let unfitted: BTreeSet<(usize, usize)> = [points[0].track[3]].into();
+        let mut block = Block {
+            index: (0..p.poses.len()).map(|i| (i, i)).collect(),
+            images: (0..p.poses.len()).collect(),
+            problem: p,
+            points,
+            stated_gnss_sigma: BTreeMap::new(),
+            gnss: None,
+        };
+        let mut passes = Passes {
+            block: &mut block,
+            features: &features,
+            options: BundleOptions::default(),
+            bounds: FilterBounds {
+                max_error_px: 0.5 * worst_px,
+                ..FilterBounds::NONE
+            },
+            report: FinalAdjustmentReport::default(),
+        };
+        passes.points_without(&unfitted);
+        assert_eq!(passes.report.points_filtered, PointFilterReport::default());
+        assert_eq!(block.points.len(), 1);
+        assert_eq!(block.points[0].track.len(), 3);
+        assert!((block.points[0].xyz - x).length() < 1e-4);
     }
 
     /// A point whose third and fourth observations the reprojection bound drops is dropped
