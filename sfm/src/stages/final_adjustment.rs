@@ -757,7 +757,10 @@ mod tests {
                 (q - DVec2::new(kp.x as f64, kp.y as f64)).length()
             })
             .fold(0.0, f64::max);
-        assert!(worst_px > 0.2, "the pull moves a fitted view by {worst_px} px only");
+        assert!(
+            worst_px > 0.2,
+            "the pull moves a fitted view by {worst_px} px only"
+        );
         p.points[0] = pulled;
         let unfitted: BTreeSet<(usize, usize)> = [points[0].track[3]].into();
         let mut block = Block {
