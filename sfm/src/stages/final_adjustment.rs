@@ -572,6 +572,33 @@ mod tests {
         (features, points)
     }
 
+    /// A block of `p` with every image registered under its own index.
+    fn every_image_registered(p: Problem, points: Vec<crate::mapper::MapPoint>) -> Block {
+        Block {
+            index: (0..p.poses.len()).map(|i| (i, i)).collect(),
+            images: (0..p.poses.len()).collect(),
+            problem: p,
+            points,
+            stated_gnss_sigma: BTreeMap::new(),
+            gnss: None,
+        }
+    }
+
+    /// The passes over `block` at the default bundle options and `bounds`.
+    fn test_passes<'a>(
+        block: &'a mut Block,
+        features: &'a [FeatureSet],
+        bounds: FilterBounds,
+    ) -> Passes<'a> {
+        Passes {
+            block,
+            features,
+            options: BundleOptions::default(),
+            bounds,
+            report: FinalAdjustmentReport::default(),
+        }
+    }
+
     /// The final filter renumbers the GCP points behind the model points it keeps: their
     /// priors and their own observation sigma must follow them.
     #[test]
@@ -699,27 +726,18 @@ mod tests {
         p.points[0] = x + DVec3::new(0.03, -0.02, 0.05);
         let unfitted: BTreeSet<(usize, usize)> = [points[0].track[3], points[1].track[1]].into();
         let poses = p.poses.clone();
-        let mut block = Block {
-            index: (0..p.poses.len()).map(|i| (i, i)).collect(),
-            images: (0..p.poses.len()).collect(),
-            problem: p,
-            points,
-            stated_gnss_sigma: BTreeMap::new(),
-            gnss: None,
-        };
-        let mut passes = Passes {
-            block: &mut block,
-            features: &features,
-            options: BundleOptions::default(),
-            bounds: FilterBounds {
+        let mut block = every_image_registered(p, points);
+        let mut passes = test_passes(
+            &mut block,
+            &features,
+            FilterBounds {
                 max_error_px: 4.0,
                 min_angle_deg: 0.0,
                 depth_fence_sigmas: 0.0,
                 max_uncertainty_ratio: 0.0,
                 drop_two_view_remnants: true,
             },
-            report: FinalAdjustmentReport::default(),
-        };
+        );
         passes.points_without(&unfitted);
         assert_eq!(passes.report.observations_out_of_points, 2);
         assert_eq!(passes.report.points_without_two_fitted, 1);
@@ -763,24 +781,15 @@ mod tests {
         );
         p.points[0] = pulled;
         let unfitted: BTreeSet<(usize, usize)> = [points[0].track[3]].into();
-        let mut block = Block {
-            index: (0..p.poses.len()).map(|i| (i, i)).collect(),
-            images: (0..p.poses.len()).collect(),
-            problem: p,
-            points,
-            stated_gnss_sigma: BTreeMap::new(),
-            gnss: None,
-        };
-        let mut passes = Passes {
-            block: &mut block,
-            features: &features,
-            options: BundleOptions::default(),
-            bounds: FilterBounds {
+        let mut block = every_image_registered(p, points);
+        let mut passes = test_passes(
+            &mut block,
+            &features,
+            FilterBounds {
                 max_error_px: 0.5 * worst_px,
                 ..FilterBounds::NONE
             },
-            report: FinalAdjustmentReport::default(),
-        };
+        );
         passes.points_without(&unfitted);
         assert_eq!(passes.report.points_filtered, PointFilterReport::default());
         assert_eq!(block.points.len(), 1);
