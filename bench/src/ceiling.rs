@@ -361,13 +361,12 @@ fn adjust(
     let geo = georegistration::run(&mut block, inputs, &s)?;
     let t = Instant::now();
     // The focal prior as the methods have it: centred on the nominal camera, not the truth.
-    let fa = final_adjustment::run(
-        &mut block,
-        &features,
-        &inputs.camera,
-        &Default::default(),
-        &s,
-    );
+    // Independent noise on each observation: no correlation to allow for.
+    let refined = final_adjustment::RefinedObservations {
+        unfitted: &Default::default(),
+        correlation_radius_px: 0.0,
+    };
+    let fa = final_adjustment::run(&mut block, &features, &inputs.camera, refined, &s);
     json.seconds.adjustment = t.elapsed().as_secs_f64();
     json.georegistered = geo.is_some();
     json.registered = block.images.len();

@@ -7,7 +7,12 @@
 //! distortion thus gets a pinhole camera, and a distorted one keeps the terms it shows.
 //!
 //! The covariance is the adjustment's (the intrinsics' block of the inverse reduced camera
-//! system) scaled by the residuals' variance, estimated robustly from their median.
+//! system) scaled by the residuals' variance, estimated robustly from their median, and by
+//! their spatial correlation (`residual_correlation_inflation`): the adjustment takes the
+//! observations as independent, but where the refinement's patches of neighbouring points
+//! overlap their errors share image noise, and an intrinsic parameter, which every observation
+//! of an image moves alike, is then known less well than the adjustment says. The Schwarz
+//! threshold counts the observations by the same factor (their effective number).
 //!
 //! A model is also taken when what it drops moves the observations by less than
 //! `tolerance_px` (RMS over the observed positions, after the best common focal length):
@@ -21,6 +26,7 @@
 use crate::bundle::{BundleReport, IntrinsicsMode, Problem, refined_params};
 use geometry::{Camera, CameraModel};
 use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
 
 /// One model tested.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -46,6 +52,9 @@ pub struct CameraModelChoice {
     /// reprojection error, corrected for the degrees of freedom the adjustment took.
     pub sigma_px: f64,
     pub observations: usize,
+    /// The factor the covariance was inflated by, and the observations' count divided by, for
+    /// the residuals' correlation between neighbouring observations of an image (1: none).
+    pub correlation_inflation: f64,
     pub tests: Vec<ModelTest>,
     /// Whether the chosen model keeps the nominal focal length: the data do not show it wrong
     /// (a nadir block at one height without GCPs trades focal length against depth freely).
@@ -164,16 +173,88 @@ fn effect_px(camera: &Camera, simple: &Camera, observed: &[glam::DVec2]) -> f64 
         .sqrt()
 }
 
+/// Variance inflation of a statistic that every observation of an image moves alike (an
+/// intrinsic parameter), from the residuals' correlation between the tie-point observations
+/// of one image less than `radius_px` apart: `1 + sum_i sum_(j near i) r_i . r_j / sum_i
+/// |r_i|^2`, at least 1 (the effective sample size of correlated data, Bretherton et al.
+/// 1999). Residuals are clipped at `clip_px` so that a blunder left in does not dominate the
+/// sums. On uas-seed standard's 15-image block, where the wide refinement patches of
+/// neighbouring points overlap, the true errors of fits 10-20 px apart correlate at 0.33 and
+/// 20-40 px apart at 0.16; the residuals give a factor of 3.0 within 96 px.
+pub fn residual_correlation_inflation(p: &Problem, radius_px: f64, clip_px: f64) -> f64 {
+    if radius_px <= 0.0 {
+        return 1.0;
+    }
+    let mut by_image: Vec<Vec<(glam::DVec2, glam::DVec2)>> = vec![Vec::new(); p.poses.len()];
+    for ob in &p.observations {
+        if p.point_sigma_px.contains_key(&ob.point) {
+            continue;
+        }
+        let cam = &p.cameras[p.pose_camera[ob.image]];
+        let Some(xy) = cam.img_from_cam(p.poses[ob.image].transform_point(p.points[ob.point]))
+        else {
+            continue;
+        };
+        let r = ob.xy - xy;
+        let n = r.length();
+        let r = if n > clip_px { r * (clip_px / n) } else { r };
+        by_image[ob.image].push((ob.xy, r));
+    }
+    let sums: Vec<(f64, f64)> = by_image
+        .par_iter()
+        .map(|obs| neighbour_products(obs, radius_px))
+        .collect();
+    let (own, cross) = sums
+        .iter()
+        .fold((0.0, 0.0), |(a, b), &(o, c)| (a + o, b + c));
+    if own <= 0.0 {
+        return 1.0;
+    }
+    (1.0 + cross / own).max(1.0)
+}
+
+/// Over the (position, residual) pairs of one image: the sum of |r|^2, and of r_i . r_j over
+/// the ordered pairs i != j closer than `radius_px` (found through a grid of that cell size).
+fn neighbour_products(obs: &[(glam::DVec2, glam::DVec2)], radius_px: f64) -> (f64, f64) {
+    let cell = |x: glam::DVec2| {
+        (
+            (x.x / radius_px).floor() as i64,
+            (x.y / radius_px).floor() as i64,
+        )
+    };
+    let mut grid: std::collections::HashMap<(i64, i64), Vec<usize>> = Default::default();
+    for (k, &(x, _)) in obs.iter().enumerate() {
+        grid.entry(cell(x)).or_default().push(k);
+    }
+    let own = obs.iter().map(|(_, r)| r.length_squared()).sum();
+    let mut cross = 0.0;
+    for (k, &(x, r)) in obs.iter().enumerate() {
+        let (cx, cy) = cell(x);
+        // Summed per observation in a fixed order: the same total at any thread count.
+        let mut near = 0.0;
+        for (dx, dy) in (-1..=1).flat_map(|dx| (-1..=1).map(move |dy| (dx, dy))) {
+            for &j in grid.get(&(cx + dx, cy + dy)).map_or(&[][..], Vec::as_slice) {
+                if j != k && (obs[j].0 - x).length() < radius_px {
+                    near += r.dot(obs[j].1);
+                }
+            }
+        }
+        cross += near;
+    }
+    (own, cross)
+}
+
 /// Tests the simpler models for camera 0 of `p` (unless `simpler` is false), then the nominal
 /// focal length, fitted under `mode` by the adjustment that gave `report`, which weighted the
-/// observations by `weighted_sigma_px`. `None` when nothing was refined or no covariance is
-/// known.
+/// observations by `weighted_sigma_px`; the covariance inflated for the residuals' correlation
+/// within `correlation_radius_px` (0: none). `None` when nothing was refined or no covariance
+/// is known.
 pub fn choose(
     p: &Problem,
     report: &BundleReport,
     mode: IntrinsicsMode,
-    tolerance_px: f64,
-    weighted_sigma_px: f64,
+    (tolerance_px, weighted_sigma_px): (f64, f64),
+    correlation_radius_px: f64,
     simpler: bool,
 ) -> Option<CameraModelChoice> {
     let camera = p.cameras.first()?;
@@ -183,6 +264,9 @@ pub fn choose(
         return None;
     }
     let (sigma, n) = crate::bundle::residual_sigma_px(p, cov.nrows())?;
+    let inflation = residual_correlation_inflation(p, correlation_radius_px, 3.0 * sigma);
+    // The observations' effective number, for the Schwarz thresholds.
+    let n_eff = (n as f64 / inflation).max(2.0);
     let observed: Vec<glam::DVec2> = p
         .observations
         .iter()
@@ -195,6 +279,7 @@ pub fn choose(
         chosen: camera.model.name().to_string(),
         sigma_px: sigma,
         observations: n,
+        correlation_inflation: inflation,
         tests: Vec::new(),
         nominal_focal: false,
     };
@@ -203,7 +288,7 @@ pub fn choose(
     let wald = |rows: &[Vec<f64>], d: &[f64]| {
         let c = DMatrix::from_fn(rows.len(), refined.len(), |i, j| rows[i][j]);
         let ct = &c * &theta - DVector::from_column_slice(d);
-        let v = &c * cov * c.transpose() * (sigma / weighted_sigma_px).powi(2);
+        let v = &c * cov * c.transpose() * (sigma / weighted_sigma_px).powi(2) * inflation;
         v.cholesky()
             .map_or(f64::INFINITY, |ch| ct.dot(&ch.solve(&ct)))
     };
@@ -219,7 +304,7 @@ pub fn choose(
             continue;
         }
         let statistic = wald(&rows, &vec![0.0; rows.len()]);
-        let threshold = rows.len() as f64 * (n as f64).ln();
+        let threshold = rows.len() as f64 * n_eff.ln();
         let effect = effect_px(camera, &convert(camera, target), &observed);
         let accepted = statistic < threshold || effect < tolerance_px;
         choice.tests.push(ModelTest {
@@ -241,7 +326,7 @@ pub fn choose(
         // noise; a focal length the data barely fix (a nadir block at one height) would be read
         // off them: repetitive-texture ci's free focal length sat 3.2 sigma (1.4 %) off the true
         // nominal one at sigma 0.018 px.
-        let scale = (sigma.max(tolerance_px) / weighted_sigma_px).powi(2);
+        let scale = (sigma.max(tolerance_px) / weighted_sigma_px).powi(2) * inflation;
         let test = nominal_focal_test(
             camera,
             &choice.chosen,
@@ -249,7 +334,7 @@ pub fn choose(
             (&theta, cov, scale),
             &chosen_rows,
             (f0, prior_sigma),
-            n,
+            n_eff,
         );
         choice.nominal_focal = test.accepted;
         choice.tests.push(test);
@@ -274,7 +359,7 @@ fn nominal_focal_test(
     fit: (&DVector<f64>, &DMatrix<f64>, f64),
     chosen_rows: &[Vec<f64>],
     (f0, prior_sigma): (f64, f64),
-    n: usize,
+    n_eff: f64,
 ) -> ModelTest {
     let (theta, cov, scale) = fit;
     let names = camera.model.param_names();
@@ -344,7 +429,7 @@ fn nominal_focal_test(
         wald(focal_rows, &d[chosen_rows.len()..])
     };
     test.constraints = rows.len() - chosen_rows.len();
-    test.threshold = test.constraints as f64 * (n as f64).ln();
+    test.threshold = test.constraints as f64 * n_eff.ln();
     test.accepted = test.statistic < test.threshold;
     test
 }
@@ -357,24 +442,62 @@ mod tests {
     /// The synthetic problem's observations with seeded Gaussian noise, re-rendered through
     /// `truth_camera`; adjusted as OPENCV (all terms), then the choice made.
     fn choose_for(truth_camera: Camera) -> CameraModelChoice {
-        choose_with_nominal(truth_camera, None, 0.0, (0.3, 0.0))
+        choose_in(truth_camera, Case::default())
     }
 
-    /// With `nominal_px`, the final adjustment's 5 % focal prior on it; the cameras tilted by
-    /// `tilt_deg` about their x axes, alternately forwards and backwards; the observations'
-    /// noise and the choice's tolerance in `(noise_px, tolerance_px)`.
+    /// How the synthetic problem is observed and judged.
+    #[derive(Clone, Copy)]
+    struct Case {
+        /// The final adjustment's 5 % focal prior on this nominal focal length.
+        nominal_px: Option<f64>,
+        /// The cameras tilted about their x axes, alternately forwards and backwards.
+        tilt_deg: f64,
+        noise_px: f64,
+        tolerance_px: f64,
+        /// Every point twice, 2 mm apart, each twin's observations with the same noise (as two
+        /// refined points whose patches overlap).
+        twins: bool,
+        correlation_radius_px: f64,
+    }
+
+    impl Default for Case {
+        fn default() -> Self {
+            Case {
+                nominal_px: None,
+                tilt_deg: 0.0,
+                noise_px: 0.3,
+                tolerance_px: 0.0,
+                twins: false,
+                correlation_radius_px: 0.0,
+            }
+        }
+    }
+
+    /// `choose_for` with a nominal focal length (and so its test) on views tilted `tilt_deg`,
+    /// the observations' noise and the choice's tolerance in `(noise_px, tolerance_px)`.
     fn choose_with_nominal(
         truth_camera: Camera,
         nominal_px: Option<f64>,
         tilt_deg: f64,
         (noise_px, tolerance_px): (f64, f64),
     ) -> CameraModelChoice {
+        let case = Case {
+            nominal_px,
+            tilt_deg,
+            noise_px,
+            tolerance_px,
+            ..Case::default()
+        };
+        choose_in(truth_camera, case)
+    }
+
+    fn choose_in(truth_camera: Camera, case: Case) -> CameraModelChoice {
         let mut p = synthetic_problem();
         for (k, pose) in p.poses.iter_mut().enumerate() {
             let c = pose.camera_center();
             let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
             pose.rotation =
-                glam::DQuat::from_rotation_x((sign * tilt_deg).to_radians()) * pose.rotation;
+                glam::DQuat::from_rotation_x((sign * case.tilt_deg).to_radians()) * pose.rotation;
             pose.translation = -(pose.rotation * c);
         }
         let mut s = 5u64;
@@ -383,17 +506,38 @@ mod tests {
             let (a, b) = (u().max(1e-12), u());
             (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
         };
-        for ob in p.observations.iter_mut() {
-            let x = truth_camera
-                .img_from_cam(p.poses[ob.image].transform_point(p.points[ob.point]))
-                .unwrap();
-            ob.xy = x + glam::DVec2::new(gauss(), gauss()) * noise_px;
+        let n_points = p.points.len();
+        let project = |p: &Problem, image: usize, x: glam::DVec3| {
+            truth_camera
+                .img_from_cam(p.poses[image].transform_point(x))
+                .unwrap()
+        };
+        let mut twins = Vec::new();
+        for k in 0..p.observations.len() {
+            let ob = p.observations[k];
+            let noise = glam::DVec2::new(gauss(), gauss()) * case.noise_px;
+            p.observations[k].xy = project(&p, ob.image, p.points[ob.point]) + noise;
+            if case.twins {
+                let x = p.points[ob.point] + glam::DVec3::new(0.002, 0.0, 0.0);
+                let point = n_points + ob.point;
+                let xy = project(&p, ob.image, x) + noise;
+                twins.push(crate::bundle::Observation { point, xy, ..ob });
+            }
+        }
+        if case.twins {
+            let shifted: Vec<glam::DVec3> = p
+                .points
+                .iter()
+                .map(|x| *x + glam::DVec3::new(0.002, 0.0, 0.0))
+                .collect();
+            p.points.extend(shifted);
+            p.observations.extend(twins);
         }
         p.cameras[0] = convert(&truth_camera, CameraModel::OpenCv);
         p.fixed_poses[0] = true;
         p.fixed_translation = Some((1, 0));
         // The nominal focal length as the final adjustment gives it: a 5 % prior.
-        if let Some(f0) = nominal_px {
+        if let Some(f0) = case.nominal_px {
             p.focal_priors.insert(0, (f0, 0.05 * f0));
         }
         let o = BundleOptions {
@@ -402,8 +546,16 @@ mod tests {
             ..Default::default()
         };
         let r = bundle_adjust(&mut p, &o);
-        choose(&p, &r, IntrinsicsMode::All, tolerance_px, 1.0, true)
-            .expect("intrinsics were refined")
+        let (tolerance_px, radius_px) = (case.tolerance_px, case.correlation_radius_px);
+        choose(
+            &p,
+            &r,
+            IntrinsicsMode::All,
+            (tolerance_px, 1.0),
+            radius_px,
+            true,
+        )
+        .expect("intrinsics were refined")
     }
 
     #[test]
@@ -462,6 +614,49 @@ mod tests {
         // A label 3 % off is still rejected with the floor.
         let off = choose_with_nominal(pinhole, Some(927.0), 10.0, (0.01, 0.1));
         assert!(!off.nominal_focal, "{off:?}");
+    }
+
+    /// The same observation counted twice is not twice the evidence: with every point and its
+    /// noise doubled the adjustment's covariance halves and the nominal focal length's statistic
+    /// doubles, unless the residuals' correlation is allowed for, which finds the factor of 2
+    /// and gives the single points' statistic back. Independent observations show none.
+    #[test]
+    fn observations_that_share_their_errors_count_once() {
+        let pinhole = convert(&synthetic_problem().cameras[0], CameraModel::SimplePinhole);
+        let case = Case {
+            nominal_px: Some(903.0),
+            tilt_deg: 10.0,
+            correlation_radius_px: 5.0,
+            ..Case::default()
+        };
+        let statistic = |c: &CameraModelChoice| c.tests.last().unwrap().statistic;
+        let single = choose_in(pinhole.clone(), case);
+        assert!(
+            (single.correlation_inflation - 1.0).abs() < 0.1,
+            "{single:?}"
+        );
+        let twins = Case {
+            twins: true,
+            ..case
+        };
+        let counted = choose_in(pinhole.clone(), twins);
+        assert!(
+            (counted.correlation_inflation - 2.0).abs() < 0.1,
+            "{counted:?}"
+        );
+        let ratio = statistic(&counted) / statistic(&single);
+        assert!((ratio - 1.0).abs() < 0.15, "{ratio} {single:?} {counted:?}");
+        let uncounted = Case {
+            correlation_radius_px: 0.0,
+            ..twins
+        };
+        let uncounted = choose_in(pinhole, uncounted);
+        assert_eq!(uncounted.correlation_inflation, 1.0);
+        let ratio = statistic(&uncounted) / statistic(&single);
+        assert!(
+            (ratio - 2.0).abs() < 0.3,
+            "{ratio} {single:?} {uncounted:?}"
+        );
     }
 
     #[test]

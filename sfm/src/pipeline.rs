@@ -173,12 +173,18 @@ fn run_stages(
     let (report, unfitted) = refined.map_or((None, Default::default()), |r| {
         (Some(r.report), r.unfitted_wide)
     });
+    // Observations closer than the widest refinement patch may share image noise.
+    let correlation_radius_px = report.as_ref().map_or(0.0, |r| r.widest_patch_px);
     r.stages.refinement = report;
     let features = extracted.features;
     let mut block = Block::new(model, &features, s)?;
     r.stages.georegistration = georegistration::run(&mut block, &inputs, s)?;
+    let refined = final_adjustment::RefinedObservations {
+        unfitted: &unfitted,
+        correlation_radius_px,
+    };
     r.stages.final_adjustment =
-        final_adjustment::run(&mut block, &features, &inputs.camera, &unfitted, s);
+        final_adjustment::run(&mut block, &features, &inputs.camera, refined, s);
     seconds.adjustment = lap(&mut t);
     r.summary.georegistered = r.stages.georegistration.is_some();
     r.summary.registered = block.images.len();

@@ -108,6 +108,9 @@ pub struct RefineReport {
     pub narrow_unconfirmed: usize,
     /// Median correlation of the narrow fits.
     pub narrow_correlation_median: f64,
+    /// Width of the widest patch fitted (px): observations closer than this may share image
+    /// noise, and so errors (`camera_choice::residual_correlation_inflation`).
+    pub widest_patch_px: f64,
     /// Proposed observations (`crate::extend`) fitted, and those whose fit confirmed them.
     pub proposed: usize,
     pub confirmed: usize,
@@ -664,12 +667,14 @@ pub fn refine_tracks(
         }
     }
     report.wide_tracks = wide_track.iter().filter(|&&w| w).count();
+    let max_narrow = o.max_radius_px.max(o.min_radius_px);
+    report.widest_patch_px = (2 * max_narrow + 1) as f64;
     let mut unfitted_wide = Vec::new();
     if report.wide_tracks > 0 {
         let wide_radius =
             |kp: &Keypoint| (narrow_radius(kp, o) as f64 * o.wide_radius_factor).round() as usize;
-        let max_wide =
-            (o.max_radius_px.max(o.min_radius_px) as f64 * o.wide_radius_factor).round() as usize;
+        let max_wide = (max_narrow as f64 * o.wide_radius_factor).round() as usize;
+        report.widest_patch_px = report.widest_patch_px.max((2 * max_wide + 1) as f64);
         // Samples `step` px apart see the image low-passed to that spacing (sigma half the
         // step): a sparse sample then carries the information of all its pixels, not aliased
         // noise.

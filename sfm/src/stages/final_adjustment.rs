@@ -86,13 +86,22 @@ struct Passes<'a> {
     report: FinalAdjustmentReport,
 }
 
+/// What the refinement stage tells the final adjustment about the observations.
+pub struct RefinedObservations<'a> {
+    /// Detected observations the wide pass could not fit: kept for the cameras, not the points.
+    pub unfitted: &'a BTreeSet<(usize, usize)>,
+    /// Observations of an image closer than this (px) may share image noise (0: none do).
+    pub correlation_radius_px: f64,
+}
+
 pub fn run(
     block: &mut Block,
     features: &[FeatureSet],
     nominal: &Camera,
-    unfitted: &BTreeSet<(usize, usize)>,
+    refined: RefinedObservations,
     s: &Settings,
 ) -> FinalAdjustmentReport {
+    let unfitted = refined.unfitted;
     if s.focal_prior_fraction > 0.0 {
         let (fx, fy) = nominal.focal();
         let f0 = 0.5 * (fx + fy);
@@ -145,7 +154,9 @@ pub fn run(
     }
     passes.report.gnss = passes.block.gnss.clone();
     if s.choose_camera_model {
-        passes.choose_camera_model(br, s.camera_model_tolerance_px, s.simpler_camera_models);
+        let tolerance_px = s.camera_model_tolerance_px;
+        let radius_px = refined.correlation_radius_px;
+        passes.choose_camera_model(br, (tolerance_px, radius_px), s.simpler_camera_models);
     }
     if s.per_image_intrinsics {
         passes.camera_per_image();
@@ -323,18 +334,19 @@ impl Passes<'_> {
 
     /// The simplest camera model the data do not reject (`camera_choice`); a pass with it
     /// when it differs from the fitted one.
+    /// `(tolerance_px, correlation_radius_px)` as `camera_choice::choose` takes them.
     fn choose_camera_model(
         &mut self,
         br: BundleReport,
-        tolerance_px: f64,
+        (tolerance_px, correlation_radius_px): (f64, f64),
         simpler: bool,
     ) -> BundleReport {
         let Some(choice) = crate::camera_choice::choose(
             &self.block.problem,
             &br,
             self.options.intrinsics,
-            tolerance_px,
-            self.options.observation_sigma_px,
+            (tolerance_px, self.options.observation_sigma_px),
+            correlation_radius_px,
             simpler,
         ) else {
             return br;
