@@ -10,9 +10,10 @@
 //! system) scaled by the residuals' variance, estimated robustly from their median, and by
 //! their spatial correlation (`residual_correlation_inflation`): the adjustment takes the
 //! observations as independent, but where the refinement's patches of neighbouring points
-//! overlap their errors share image noise, and an intrinsic parameter, which every observation
-//! of an image moves alike, is then known less well than the adjustment says. The Schwarz
-//! threshold counts the observations by the same factor (their effective number).
+//! overlap their errors share image noise, and an intrinsic parameter, whose effect on the
+//! observations varies little over a patch's width, is then known less well than the
+//! adjustment says. The Schwarz threshold counts the observations by the same factor (their
+//! effective number).
 //!
 //! A model is also taken when what it drops moves the observations by less than
 //! `tolerance_px` (RMS over the observed positions, after the best common focal length):
@@ -173,14 +174,16 @@ fn effect_px(camera: &Camera, simple: &Camera, observed: &[glam::DVec2]) -> f64 
         .sqrt()
 }
 
-/// Variance inflation of a statistic that every observation of an image moves alike (an
-/// intrinsic parameter), from the residuals' correlation between the tie-point observations
-/// of one image less than `radius_px` apart: `1 + sum_i sum_(j near i) r_i . r_j / sum_i
-/// |r_i|^2`, at least 1 (the effective sample size of correlated data, Bretherton et al.
-/// 1999). Residuals are clipped at `clip_px` so that a blunder left in does not dominate the
-/// sums. On uas-seed standard's 15-image block, where the wide refinement patches of
-/// neighbouring points overlap, the true errors of fits 10-20 px apart correlate at 0.33 and
-/// 20-40 px apart at 0.16; the residuals give a factor of 3.0 within 96 px.
+/// Variance inflation of a statistic whose effect on the observations varies little over
+/// `radius_px` (an intrinsic parameter), from the residuals' correlation between the
+/// tie-point observations of one image less than `radius_px` apart: `1 + sum_i sum_(j near
+/// i) r_i . r_j / sum_i |r_i|^2`, at least 1 (the effective sample size of correlated data,
+/// Bretherton et al. 1999). Residuals are clipped at `clip_px` so that a blunder left in does
+/// not dominate the sums. On uas-seed's 15-image block (aoi=50), where the wide refinement
+/// patches of neighbouring points overlap, the true errors of fits 10-20 px apart correlate at
+/// 0.33 and 20-40 px apart at 0.16; the residuals give a factor of 3.0 within 97 px. A smooth
+/// systematic error the model leaves in the residuals (of the lens, the renderer, the matcher)
+/// raises the factor too, as it should: it is evidence the tests must not count as noise.
 pub fn residual_correlation_inflation(p: &Problem, radius_px: f64, clip_px: f64) -> f64 {
     if radius_px <= 0.0 {
         return 1.0;
@@ -200,6 +203,7 @@ pub fn residual_correlation_inflation(p: &Problem, radius_px: f64, clip_px: f64)
         let r = if n > clip_px { r * (clip_px / n) } else { r };
         by_image[ob.image].push((ob.xy, r));
     }
+    // Per image in parallel, summed in image order: the same total at any thread count.
     let sums: Vec<(f64, f64)> = by_image
         .par_iter()
         .map(|obs| neighbour_products(obs, radius_px))
@@ -230,7 +234,6 @@ fn neighbour_products(obs: &[(glam::DVec2, glam::DVec2)], radius_px: f64) -> (f6
     let mut cross = 0.0;
     for (k, &(x, r)) in obs.iter().enumerate() {
         let (cx, cy) = cell(x);
-        // Summed per observation in a fixed order: the same total at any thread count.
         let mut near = 0.0;
         for (dx, dy) in (-1..=1).flat_map(|dx| (-1..=1).map(move |dy| (dx, dy))) {
             for &j in grid.get(&(cx + dx, cy + dy)).map_or(&[][..], Vec::as_slice) {
@@ -646,6 +649,17 @@ mod tests {
         );
         let ratio = statistic(&counted) / statistic(&single);
         assert!((ratio - 1.0).abs() < 0.15, "{ratio} {single:?} {counted:?}");
+        // Every test alike: the simpler models' statistics and all thresholds as the singles'.
+        for (a, b) in single.tests.iter().zip(&counted.tests) {
+            assert!(
+                (b.threshold / a.threshold - 1.0).abs() < 0.02,
+                "{a:?} {b:?}"
+            );
+            assert!(
+                (b.statistic / a.statistic - 1.0).abs() < 0.15,
+                "{a:?} {b:?}"
+            );
+        }
         let uncounted = Case {
             correlation_radius_px: 0.0,
             ..twins
@@ -657,6 +671,33 @@ mod tests {
             (ratio - 2.0).abs() < 0.3,
             "{ratio} {single:?} {uncounted:?}"
         );
+    }
+
+    /// The grid finds every pair closer than the radius, across cell borders too: the same
+    /// sums as over all pairs, on seeded points about as far apart as the radius.
+    #[test]
+    fn neighbour_products_are_those_of_every_close_pair() {
+        let mut s = 11u64;
+        let mut u = || crate::bundle::lcg(&mut s);
+        let obs: Vec<(glam::DVec2, glam::DVec2)> = (0..400)
+            .map(|_| {
+                let x = glam::DVec2::new(u() * 200.0, u() * 200.0);
+                (x, glam::DVec2::new(u() - 0.5 + x.x / 400.0, u() - 0.5))
+            })
+            .collect();
+        let radius = 10.0;
+        let (own, cross) = neighbour_products(&obs, radius);
+        let brute: f64 = obs
+            .iter()
+            .enumerate()
+            .flat_map(|(k, a)| obs.iter().enumerate().map(move |(j, b)| (k, a, j, b)))
+            .filter(|(k, a, j, b)| k != j && (a.0 - b.0).length() < radius)
+            .map(|(_, a, _, b)| a.1.dot(b.1))
+            .sum();
+        let own_brute: f64 = obs.iter().map(|(_, r)| r.length_squared()).sum();
+        assert!((own - own_brute).abs() < 1e-9 && (cross - brute).abs() < 1e-9);
+        // The residuals' x trend over the image makes close pairs alike.
+        assert!(cross > 0.0, "{cross}");
     }
 
     #[test]
