@@ -111,6 +111,9 @@ pub struct RefineReport {
     /// Width of the widest patch fitted (px): observations closer than this may share image
     /// noise, and so errors (`camera_choice::residual_correlation_inflation`).
     pub widest_patch_px: f64,
+    /// Mean Gauss-Newton iterations of the fits that succeeded, narrow and wide.
+    pub narrow_iterations_mean: f64,
+    pub wide_iterations_mean: f64,
     /// Proposed observations (`crate::extend`) fitted, and those whose fit confirmed them.
     pub proposed: usize,
     pub confirmed: usize,
@@ -322,6 +325,7 @@ impl Template {
         // then the whole warp.
         let h_inv_t = self.h_inv_translation;
         let mut converged = false;
+        let mut iterations = 0;
         let mut affine = false;
         let mut shift = sample(img, b[0], b[1]).unwrap_or(0.5);
         for it in 0..o.max_iterations {
@@ -370,6 +374,7 @@ impl Template {
             let moved = (na[0] * dp[4] + na[1] * dp[5]).hypot(na[2] * dp[4] + na[3] * dp[5]);
             if affine && moved < o.tolerance_px {
                 converged = true;
+                iterations = it + 1;
                 break;
             }
             // The translation has settled to a tenth of a pixel: free the whole warp.
@@ -406,6 +411,7 @@ impl Template {
             xy: b,
             correlation,
             sigma_px,
+            iterations,
         })
     }
 }
@@ -580,6 +586,8 @@ pub struct Fit {
     pub correlation: f64,
     /// The position's standard deviation along its weakest direction (px), from the residuals.
     pub sigma_px: f64,
+    /// Gauss-Newton iterations it took.
+    pub iterations: usize,
 }
 
 /// The steepest-descent row of the affine warp at template offset `(u, v)`.
@@ -646,6 +654,7 @@ pub fn refine_tracks(
     };
     let all = vec![true; tracks.len()];
     let mut best = narrow.fit(kps, tracks, &reference, &all, o)?;
+    report.narrow_iterations_mean = iterations_mean(&best);
     let mut correlations: Vec<f64> = best
         .iter()
         .flatten()
@@ -687,6 +696,7 @@ pub fn refine_tracks(
             load: &smoothed,
         };
         let wide_fits = wide.fit(kps, tracks, &reference, &wide_track, o)?;
+        report.wide_iterations_mean = iterations_mean(&wide_fits);
         for (i, (list, wide_list)) in best.iter_mut().zip(wide_fits).enumerate() {
             let by_key: std::collections::HashMap<(usize, usize), Option<Fit>> = wide_list
                 .into_iter()
@@ -730,6 +740,16 @@ pub fn refine_tracks(
         confirmed,
         unfitted_wide,
     })
+}
+
+/// Mean iterations of the fits of `fits` that succeeded (0 without any).
+fn iterations_mean(fits: &Fits) -> f64 {
+    let (n, sum) = fits
+        .iter()
+        .flatten()
+        .filter_map(|(_, _, f)| f.map(|f| f.iterations))
+        .fold((0usize, 0usize), |(n, s), it| (n + 1, s + it));
+    sum as f64 / n.max(1) as f64
 }
 
 /// A track's reference among `observations` (image, keypoint): the one of smallest `scale`,
@@ -1122,6 +1142,16 @@ mod tests {
             "{clean_report:?}"
         );
         assert!(wide.wide_tracks > 0 && wide.wide_refined > 0, "{wide:?}");
+        // Iterations are counted per pass; noise slows the narrow fits' convergence.
+        let max = RefineOptions::default().max_iterations as f64;
+        assert!(narrow.wide_iterations_mean == 0.0 && wide.wide_iterations_mean >= 1.0);
+        assert!(wide.wide_iterations_mean <= max, "{wide:?}");
+        assert!(
+            clean_report.narrow_iterations_mean >= 1.0
+                && clean_report.narrow_iterations_mean < narrow.narrow_iterations_mean
+                && narrow.narrow_iterations_mean <= max,
+            "{clean_report:?} {narrow:?}"
+        );
         assert!(
             wide_err < 0.7 * narrow_err,
             "wide patches {wide_err} px from the truth, narrow ones {narrow_err} px"
