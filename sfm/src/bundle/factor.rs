@@ -146,10 +146,15 @@ fn dense_reduced_system(
         let Some(a) = lay.pose_offset[i] else {
             continue;
         };
+        // The lower triangle's blocks, mirrored.
         for (j, blk) in row {
             let bj = lay.pose_offset[*j].expect("only adjusted poses have blocks");
             let mut v = s.fixed_view_mut::<6, 6>(a, bj);
             v -= blk;
+            if bj != a {
+                let mut v = s.fixed_view_mut::<6, 6>(bj, a);
+                v -= blk.transpose();
+            }
         }
         for (c2, blk) in to_intr {
             let c = lay.camera_offset[*c2].expect("only refined cameras have blocks");

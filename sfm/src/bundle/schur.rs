@@ -353,8 +353,10 @@ pub(super) fn damped_point_inverses(
         .collect()
 }
 
-/// One image's row of `W V^-1 W^T`: its pose against every adjusted pose and refined camera
-/// its points see, by image and by camera.
+/// One image's row of `W V^-1 W^T`: its pose against every adjusted pose its points see at or
+/// before its own in the layout (the lower triangle: the system is symmetric, and both
+/// factorisations read only that) and against every refined camera they see, by image and by
+/// camera.
 pub(super) type PoseRow = (BTreeMap<usize, Mat6>, BTreeMap<usize, Mat6xK>);
 
 /// The points' part `W V^-1 W^T` of the reduced camera system, by block.
@@ -435,9 +437,9 @@ fn pose_rows(
         .map(|i| {
             let mut row: BTreeMap<usize, Mat6> = BTreeMap::new();
             let mut to_intr: BTreeMap<usize, Mat6xK> = BTreeMap::new();
-            if lay.pose_offset[i].is_none() {
+            let Some(own) = lay.pose_offset[i] else {
                 return (row, to_intr);
-            }
+            };
             for &ob in by_image.of(i) {
                 let pi = p.observations[ob].point;
                 let Some(vi) = vinv[pi] else { continue };
@@ -448,7 +450,7 @@ fn pose_rows(
                 for &ob2 in by_point.of(pi) {
                     let l2 = &lins[ob2];
                     let j = p.observations[ob2].image;
-                    if l2.valid && lay.pose_offset[j].is_some() {
+                    if l2.valid && lay.pose_offset[j].is_some_and(|o| o <= own) {
                         let acc = row.entry(j).or_insert_with(Mat6::zeros);
                         add_a_bt(
                             acc.as_mut_slice(),
